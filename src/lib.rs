@@ -1,0 +1,15 @@
+//! sumo-llm-rl: the SUMO traffic simulator coupled with reinforcement learning and small
+//! local LLMs, reproducing "Are LLMs The Way Forward? A Case Study on LLM-Guided
+//! Reinforcement Learning for Decentralized Autonomous Driving" on SUMO networks.
+//!
+//! Layers, each depending only on those below it:
+//! `cli` -> `bench` / `drive` -> `scenario` -> `traci` (wire codec, connection, launcher),
+//! with `provision` (finding and installing SUMO) and `fsutil` at the bottom.
+
+pub mod bench;
+pub mod cli;
+pub mod drive;
+pub mod fsutil;
+pub mod provision;
+pub mod scenario;
+pub mod traci;

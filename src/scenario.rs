@@ -1,0 +1,568 @@
+//! Scenarios: a `.sumocfg`, the network it loads, and the ego's start and episode settings
+//! from the `<name>.ego.toml` beside it (or in `configs/`). Everything is checked against the
+//! network at load time, so a typo in an edge name fails here, naming the file and the field.
+//! Also rebuilds the committed `.net.xml` files from their plain-XML sources.
+
+use std::collections::{HashMap, HashSet};
+use std::fs;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use serde::{Deserialize, Serialize};
+
+#[derive(Debug, thiserror::Error)]
+pub enum ScenarioError {
+    #[error("--net {net:?}: no such .sumocfg (looked for {tried}); available in {dir}: {available}")]
+    UnknownNet {
+        net: String,
+        tried: String,
+        dir: String,
+        available: String,
+    },
+    #[error("cannot read {path}: {error}")]
+    Read {
+        path: PathBuf,
+        error: std::io::Error,
+    },
+    #[error("{path}: not valid XML: {detail}")]
+    Xml { path: PathBuf, detail: String },
+    #[error("{path}: {detail}")]
+    Config { path: PathBuf, detail: String },
+    #[error("no ego scenario for {sumocfg}: expected {beside} or {in_configs}")]
+    MissingEgo {
+        sumocfg: PathBuf,
+        beside: PathBuf,
+        in_configs: PathBuf,
+    },
+    #[error("{path}: {error}")]
+    Toml {
+        path: PathBuf,
+        error: toml::de::Error,
+    },
+    #[error("{path}: field `{field}`: {detail}")]
+    Invalid {
+        path: PathBuf,
+        field: String,
+        detail: String,
+    },
+    #[error("netconvert failed for {config}: {detail}")]
+    Netconvert { config: PathBuf, detail: String },
+}
+
+type Result<T> = std::result::Result<T, ScenarioError>;
+
+fn default_depart_speed() -> f64 {
+    25.0
+}
+
+/// Where and how the ego enters.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EgoStart {
+    /// Edges the ego drives, in order; consecutive edges must be connected.
+    pub route: Vec<String>,
+    /// SUMO lane index on `route[0]` (0 = rightmost).
+    pub depart_lane: u32,
+    /// Metres along `route[0]`.
+    pub depart_pos: f64,
+    #[serde(default = "default_depart_speed")]
+    pub depart_speed: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EgoSection {
+    pub route: Vec<String>,
+    pub depart_lane: u32,
+    pub depart_pos: f64,
+    #[serde(default = "default_depart_speed")]
+    pub depart_speed: f64,
+    /// Alternative start on an on-ramp (merge scenarios).
+    #[serde(default)]
+    pub ramp: Option<EgoStart>,
+}
+
+impl EgoSection {
+    pub fn main_start(&self) -> EgoStart {
+        EgoStart {
+            route: self.route.clone(),
+            depart_lane: self.depart_lane,
+            depart_pos: self.depart_pos,
+            depart_speed: self.depart_speed,
+        }
+    }
+}
+
+/// A point on the network (merge: success once the ego passed it).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Goal {
+    pub edge: String,
+    pub pos: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EpisodeSection {
+    /// Time limit of one episode in simulated seconds.
+    pub duration_s: f64,
+    /// Simulated seconds of background traffic before the ego enters.
+    pub warmup_s: f64,
+    #[serde(default)]
+    pub goal: Option<Goal>,
+}
+
+/// The contents of `<name>.ego.toml`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EgoFile {
+    pub ego: EgoSection,
+    pub episode: EpisodeSection,
+}
+
+/// What the harness needs to know of a network's edges.
+#[derive(Debug, Clone, PartialEq)]
+pub struct EdgeInfo {
+    pub lanes: u32,
+    pub length: f64,
+    pub speed: f64,
+}
+
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct NetInfo {
+    pub edges: HashMap<String, EdgeInfo>,
+    pub connections: HashSet<(String, String)>,
+}
+
+/// A ready scenario.
+#[derive(Debug, Clone)]
+pub struct Scenario {
+    /// The `.sumocfg`'s stem, e.g. `merge`.
+    pub name: String,
+    pub sumocfg: PathBuf,
+    pub net_file: PathBuf,
+    /// SUMO's step length in seconds (1.0 when the config does not set one, SUMO's default).
+    pub step_length: f64,
+    pub ego_file: PathBuf,
+    pub ego: EgoFile,
+    pub net: NetInfo,
+}
+
+impl Scenario {
+    /// Simulation steps per 1 s policy step.
+    pub fn substeps_per_second(&self) -> u32 {
+        (1.0 / self.step_length).round().max(1.0) as u32
+    }
+}
+
+/// The directory holding the shipped scenarios.
+pub fn nets_dir(root: &Path) -> PathBuf {
+    root.join("sumo_nets")
+}
+
+/// Resolves `--net`: a path to a `.sumocfg`, or a name (with or without `.sumocfg`) in
+/// `sumo_nets/`.
+pub fn resolve_sumocfg(net: &str, root: &Path) -> Result<PathBuf> {
+    let as_path = PathBuf::from(net);
+    if as_path.is_file() {
+        return Ok(as_path);
+    }
+    let dir = nets_dir(root);
+    let mut tried = vec![as_path.display().to_string()];
+    for cand in [dir.join(net), dir.join(format!("{net}.sumocfg"))] {
+        if cand.is_file() {
+            return Ok(cand);
+        }
+        tried.push(cand.display().to_string());
+    }
+    Err(ScenarioError::UnknownNet {
+        net: net.to_owned(),
+        tried: tried.join(", "),
+        dir: dir.display().to_string(),
+        available: available_nets(root).join(", "),
+    })
+}
+
+/// Names of the `.sumocfg` files in `sumo_nets/`.
+pub fn available_nets(root: &Path) -> Vec<String> {
+    let mut v: Vec<String> = fs::read_dir(nets_dir(root))
+        .into_iter()
+        .flatten()
+        .filter_map(|e| e.ok())
+        .filter_map(|e| {
+            let n = e.file_name().to_string_lossy().into_owned();
+            n.ends_with(".sumocfg").then_some(n)
+        })
+        .collect();
+    v.sort();
+    v
+}
+
+fn read(path: &Path) -> Result<String> {
+    fs::read_to_string(path).map_err(|error| ScenarioError::Read {
+        path: path.to_path_buf(),
+        error,
+    })
+}
+
+fn stem_of(sumocfg: &Path) -> String {
+    let name = sumocfg
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    name.strip_suffix(".sumocfg").unwrap_or(&name).to_owned()
+}
+
+/// What a `.sumocfg` says about the network and the step length.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SumoConfig {
+    pub net_file: PathBuf,
+    pub step_length: f64,
+}
+
+pub fn parse_sumocfg(path: &Path) -> Result<SumoConfig> {
+    let text = read(path)?;
+    let doc = roxmltree::Document::parse(&text).map_err(|e| ScenarioError::Xml {
+        path: path.to_path_buf(),
+        detail: e.to_string(),
+    })?;
+    let value_of = |tag: &str| {
+        doc.descendants()
+            .find(|n| n.has_tag_name(tag))
+            .and_then(|n| n.attribute("value"))
+            .map(str::to_owned)
+    };
+    let dir = path.parent().unwrap_or(Path::new("."));
+    let net = value_of("net-file").ok_or_else(|| ScenarioError::Config {
+        path: path.to_path_buf(),
+        detail: "has no <net-file value=...>".into(),
+    })?;
+    let step_length = match value_of("step-length") {
+        None => 1.0,
+        Some(s) => s
+            .trim()
+            .parse::<f64>()
+            .ok()
+            .filter(|v| *v > 0.0 && *v <= 1.0)
+            .ok_or_else(|| ScenarioError::Config {
+                path: path.to_path_buf(),
+                detail: format!("<step-length value={s:?}> is not a number in (0, 1] seconds"),
+            })?,
+    };
+    Ok(SumoConfig {
+        net_file: dir.join(net.trim()),
+        step_length,
+    })
+}
+
+/// Reads edges (with lane counts, lengths, speeds) and edge-to-edge connections of a net.
+pub fn parse_net(path: &Path) -> Result<NetInfo> {
+    let text = read(path)?;
+    let doc = roxmltree::Document::parse(&text).map_err(|e| ScenarioError::Xml {
+        path: path.to_path_buf(),
+        detail: e.to_string(),
+    })?;
+    let mut net = NetInfo::default();
+    for e in doc.root_element().children().filter(|n| n.has_tag_name("edge")) {
+        if e.attribute("function") == Some("internal") {
+            continue;
+        }
+        let Some(id) = e.attribute("id") else { continue };
+        let lanes: Vec<_> = e.children().filter(|n| n.has_tag_name("lane")).collect();
+        let num = |n: &roxmltree::Node, a: &str| {
+            n.attribute(a).and_then(|v| v.parse::<f64>().ok()).unwrap_or(0.0)
+        };
+        let (length, speed) = lanes
+            .first()
+            .map(|l| (num(l, "length"), num(l, "speed")))
+            .unwrap_or((0.0, 0.0));
+        net.edges.insert(
+            id.to_owned(),
+            EdgeInfo {
+                lanes: lanes.len() as u32,
+                length,
+                speed,
+            },
+        );
+    }
+    for c in doc.root_element().children().filter(|n| n.has_tag_name("connection")) {
+        if let (Some(f), Some(t)) = (c.attribute("from"), c.attribute("to")) {
+            if !f.starts_with(':') && !t.starts_with(':') {
+                net.connections.insert((f.to_owned(), t.to_owned()));
+            }
+        }
+    }
+    Ok(net)
+}
+
+/// Finds `<stem>.ego.toml` beside the `.sumocfg`, else in `configs/`.
+pub fn ego_file_for(sumocfg: &Path, root: &Path) -> Result<PathBuf> {
+    let stem = stem_of(sumocfg);
+    let beside = sumocfg
+        .parent()
+        .unwrap_or(Path::new("."))
+        .join(format!("{stem}.ego.toml"));
+    if beside.is_file() {
+        return Ok(beside);
+    }
+    let in_configs = root.join("configs").join(format!("{stem}.ego.toml"));
+    if in_configs.is_file() {
+        return Ok(in_configs);
+    }
+    Err(ScenarioError::MissingEgo {
+        sumocfg: sumocfg.to_path_buf(),
+        beside,
+        in_configs,
+    })
+}
+
+pub fn parse_ego_file(path: &Path) -> Result<EgoFile> {
+    let text = read(path)?;
+    toml::from_str(&text).map_err(|error| ScenarioError::Toml {
+        path: path.to_path_buf(),
+        error,
+    })
+}
+
+fn check_start(path: &Path, field: &str, s: &EgoStart, net: &NetInfo) -> Result<()> {
+    let invalid = |f: &str, detail: String| ScenarioError::Invalid {
+        path: path.to_path_buf(),
+        field: format!("{field}.{f}"),
+        detail,
+    };
+    let Some(first) = s.route.first() else {
+        return Err(invalid("route", "is empty; list the edges the ego drives".into()));
+    };
+    for (i, e) in s.route.iter().enumerate() {
+        if !net.edges.contains_key(e) {
+            let mut known: Vec<&String> = net.edges.keys().collect();
+            known.sort();
+            return Err(invalid(
+                "route",
+                format!("edge {e:?} (entry {i}) is not in the network; its edges: {known:?}"),
+            ));
+        }
+    }
+    for w in s.route.windows(2) {
+        if !net.connections.contains(&(w[0].clone(), w[1].clone())) {
+            return Err(invalid(
+                "route",
+                format!("edge {:?} is not connected to {:?}", w[0], w[1]),
+            ));
+        }
+    }
+    let edge = &net.edges[first];
+    if s.depart_lane >= edge.lanes {
+        return Err(invalid(
+            "depart_lane",
+            format!(
+                "{} but edge {first:?} has {} lane(s) (0 = rightmost)",
+                s.depart_lane, edge.lanes
+            ),
+        ));
+    }
+    if !(0.0..=edge.length).contains(&s.depart_pos) {
+        return Err(invalid(
+            "depart_pos",
+            format!("{} is outside edge {first:?} (0 ..= {} m)", s.depart_pos, edge.length),
+        ));
+    }
+    if !(0.0..=70.0).contains(&s.depart_speed) {
+        return Err(invalid(
+            "depart_speed",
+            format!("{} m/s; expected 0 ..= 70", s.depart_speed),
+        ));
+    }
+    Ok(())
+}
+
+/// Checks an ego file against the network it will drive on.
+pub fn validate_ego(path: &Path, ego: &EgoFile, net: &NetInfo) -> Result<()> {
+    check_start(path, "ego", &ego.ego.main_start(), net)?;
+    if let Some(r) = &ego.ego.ramp {
+        check_start(path, "ego.ramp", r, net)?;
+    }
+    let invalid = |f: &str, detail: String| ScenarioError::Invalid {
+        path: path.to_path_buf(),
+        field: f.to_owned(),
+        detail,
+    };
+    if !(ego.episode.duration_s > 0.0 && ego.episode.duration_s.is_finite()) {
+        return Err(invalid(
+            "episode.duration_s",
+            format!("{}; expected a positive number of seconds", ego.episode.duration_s),
+        ));
+    }
+    if !(ego.episode.warmup_s >= 0.0 && ego.episode.warmup_s.is_finite()) {
+        return Err(invalid(
+            "episode.warmup_s",
+            format!("{}; expected seconds >= 0", ego.episode.warmup_s),
+        ));
+    }
+    if let Some(g) = &ego.episode.goal {
+        let Some(edge) = net.edges.get(&g.edge) else {
+            return Err(invalid(
+                "episode.goal.edge",
+                format!("edge {:?} is not in the network", g.edge),
+            ));
+        };
+        if !ego.ego.route.contains(&g.edge) {
+            return Err(invalid(
+                "episode.goal.edge",
+                format!("edge {:?} is not on the ego's route {:?}", g.edge, ego.ego.route),
+            ));
+        }
+        if !(0.0..=edge.length).contains(&g.pos) {
+            return Err(invalid(
+                "episode.goal.pos",
+                format!("{} is outside edge {:?} (0 ..= {} m)", g.pos, g.edge, edge.length),
+            ));
+        }
+    }
+    Ok(())
+}
+
+impl Scenario {
+    /// Loads and validates the scenario `--net` names.
+    pub fn load(net: &str, root: &Path) -> Result<Scenario> {
+        let sumocfg = resolve_sumocfg(net, root)?;
+        let sumocfg = sumocfg.canonicalize().unwrap_or(sumocfg);
+        let cfg = parse_sumocfg(&sumocfg)?;
+        let net_info = parse_net(&cfg.net_file)?;
+        let ego_file = ego_file_for(&sumocfg, root)?;
+        let ego = parse_ego_file(&ego_file)?;
+        validate_ego(&ego_file, &ego, &net_info)?;
+        Ok(Scenario {
+            name: stem_of(&sumocfg),
+            sumocfg,
+            net_file: cfg.net_file,
+            step_length: cfg.step_length,
+            ego_file,
+            ego,
+            net: net_info,
+        })
+    }
+}
+
+/// The `.netccfg` files (netconvert configurations) in `dir`, sorted.
+pub fn netconvert_configs(dir: &Path) -> Vec<PathBuf> {
+    let mut v: Vec<PathBuf> = fs::read_dir(dir)
+        .into_iter()
+        .flatten()
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|x| x == "netccfg"))
+        .collect();
+    v.sort();
+    v
+}
+
+/// Runs `netconvert -c CONFIG`, writing to `output` when given (else where the config says).
+pub fn run_netconvert(netconvert: &Path, config: &Path, output: Option<&Path>) -> Result<()> {
+    let mut cmd = Command::new(netconvert);
+    cmd.arg("-c").arg(config);
+    if let Some(o) = output {
+        cmd.arg("--output-file").arg(o);
+    }
+    let out = cmd.output().map_err(|e| ScenarioError::Netconvert {
+        config: config.to_path_buf(),
+        detail: format!("cannot run {}: {e}", netconvert.display()),
+    })?;
+    if !out.status.success() {
+        return Err(ScenarioError::Netconvert {
+            config: config.to_path_buf(),
+            detail: format!("{}: {}", out.status, String::from_utf8_lossy(&out.stderr)),
+        });
+    }
+    Ok(())
+}
+
+/// A net file without netconvert's leading `<!-- generated on ... -->` comment, which holds
+/// the date, the version and the command line and so differs between otherwise equal builds.
+pub fn strip_generated_header(xml: &str) -> &str {
+    let s = xml.trim_start();
+    let s = s
+        .strip_prefix("<?xml")
+        .and_then(|r| r.find("?>").map(|i| &r[i + 2..]))
+        .unwrap_or(s)
+        .trim_start();
+    match s.strip_prefix("<!--").and_then(|r| r.find("-->").map(|i| &r[i + 3..])) {
+        Some(rest) => rest.trim_start(),
+        None => s,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn strips_the_generated_comment_only() {
+        let a = "<?xml version=\"1.0\"?>\n<!-- generated on 2026 by netconvert -->\n<net a=\"1\"/>\n";
+        let b = "<?xml version=\"1.0\"?>\n<!-- generated on 2027 by netconvert v2 -->\n<net a=\"1\"/>\n";
+        assert_eq!(strip_generated_header(a), strip_generated_header(b));
+        assert_eq!(strip_generated_header(a), "<net a=\"1\"/>\n");
+        let c = "<?xml version=\"1.0\"?>\n<!-- x -->\n<net a=\"2\"/>\n";
+        assert_ne!(strip_generated_header(a), strip_generated_header(c));
+    }
+
+    fn net() -> NetInfo {
+        let mut n = NetInfo::default();
+        for (id, lanes) in [("a", 2), ("b", 3)] {
+            n.edges.insert(
+                id.into(),
+                EdgeInfo {
+                    lanes,
+                    length: 100.0,
+                    speed: 30.0,
+                },
+            );
+        }
+        n.connections.insert(("a".into(), "b".into()));
+        n
+    }
+
+    fn ego(route: &[&str], lane: u32, pos: f64) -> EgoFile {
+        EgoFile {
+            ego: EgoSection {
+                route: route.iter().map(|s| s.to_string()).collect(),
+                depart_lane: lane,
+                depart_pos: pos,
+                depart_speed: 25.0,
+                ramp: None,
+            },
+            episode: EpisodeSection {
+                duration_s: 40.0,
+                warmup_s: 10.0,
+                goal: None,
+            },
+        }
+    }
+
+    #[test]
+    fn validation_names_the_field() {
+        let p = Path::new("x.ego.toml");
+        assert!(validate_ego(p, &ego(&["a", "b"], 1, 50.0), &net()).is_ok());
+        let e = validate_ego(p, &ego(&["a", "zz"], 0, 5.0), &net()).unwrap_err().to_string();
+        assert!(e.contains("x.ego.toml") && e.contains("ego.route") && e.contains("\"zz\""), "{e}");
+        let e = validate_ego(p, &ego(&["b", "a"], 0, 5.0), &net()).unwrap_err().to_string();
+        assert!(e.contains("not connected"), "{e}");
+        let e = validate_ego(p, &ego(&["a"], 2, 5.0), &net()).unwrap_err().to_string();
+        assert!(e.contains("ego.depart_lane") && e.contains("2 lane"), "{e}");
+        let e = validate_ego(p, &ego(&["a"], 0, 500.0), &net()).unwrap_err().to_string();
+        assert!(e.contains("ego.depart_pos"), "{e}");
+        let mut g = ego(&["a"], 0, 5.0);
+        g.episode.goal = Some(Goal {
+            edge: "b".into(),
+            pos: 1.0,
+        });
+        let e = validate_ego(p, &g, &net()).unwrap_err().to_string();
+        assert!(e.contains("episode.goal.edge") && e.contains("not on the ego's route"), "{e}");
+    }
+
+    #[test]
+    fn unknown_toml_fields_are_rejected_by_name() {
+        let text = "[ego]\nroute=[\"a\"]\ndepart_lane=0\ndepart_pos=1.0\ncolour=1\n[episode]\nduration_s=1.0\nwarmup_s=0.0\n";
+        let e = toml::from_str::<EgoFile>(text).unwrap_err().to_string();
+        assert!(e.contains("colour"), "{e}");
+    }
+}
