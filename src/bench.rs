@@ -7,10 +7,9 @@
 use std::process::{Command, Stdio};
 use std::time::Instant;
 
-use crate::drive::{ego_view, DriveError, Session};
+use crate::drive::{ego_view, launch_options, DriveError, Session};
 use crate::provision::SumoInstall;
 use crate::scenario::Scenario;
-use crate::traci::LaunchOptions;
 
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct BenchRow {
@@ -39,11 +38,12 @@ pub enum BenchError {
 }
 
 fn bare_run(sumo: &SumoInstall, scenario: &Scenario, seed: u64, end: f64) -> Result<f64, BenchError> {
-    let mut opts = LaunchOptions::new(sumo.sumo(), &scenario.sumocfg);
+    let mut opts = launch_options(sumo, &scenario.sumocfg, false);
     opts.seed = seed;
     let t = Instant::now();
-    let status = Command::new(sumo.sumo())
+    let status = Command::new(&opts.binary)
         .args(opts.args())
+        .envs(opts.env.iter().map(|(k, v)| (k, v)))
         .arg("--end")
         .arg(format!("{end}"))
         .stdout(Stdio::null())

@@ -48,6 +48,18 @@ pub enum EgoStartKind {
     Ramp,
 }
 
+/// Launch options for `sumo` (or `sumo-gui`) of this installation on `sumocfg`, with its
+/// `SUMO_HOME` set so SUMO finds its XML schemas.
+pub fn launch_options(sumo: &SumoInstall, sumocfg: &Path, gui: bool) -> LaunchOptions {
+    let binary = if gui { sumo.sumo_gui() } else { sumo.sumo() };
+    let mut opts = LaunchOptions::new(binary, sumocfg);
+    opts.gui = gui;
+    if let Some(home) = &sumo.home {
+        opts.env.push(("SUMO_HOME".into(), home.clone()));
+    }
+    opts
+}
+
 /// A running simulation of a scenario.
 pub struct Session {
     pub client: Client,
@@ -63,10 +75,8 @@ impl Session {
         seed: u64,
         gui: bool,
     ) -> Result<Session, DriveError> {
-        let binary = if gui { sumo.sumo_gui() } else { sumo.sumo() };
-        let mut opts = LaunchOptions::new(binary, &scenario.sumocfg);
+        let mut opts = launch_options(sumo, &scenario.sumocfg, gui);
         opts.seed = seed;
-        opts.gui = gui;
         let (process, client) = launch(&opts).await?;
         Ok(Session {
             client,

@@ -325,11 +325,47 @@ impl<'a> Reader<'a> {
     /// The value of variable `var` in the reply of a getter of `domain` (the get command id),
     /// where a few variables use a non-standard layout.
     pub fn var_value(&mut self, domain: u8, var: u8) -> DecodeResult<Value> {
-        if domain == tc::CMD_GET_VEHICLE_VARIABLE && var == tc::VAR_NEIGHBORS {
-            self.id_dist_list()
-        } else {
-            self.value()
+        match (domain, var) {
+            (tc::CMD_GET_VEHICLE_VARIABLE, tc::VAR_NEIGHBORS) => self.id_dist_list(),
+            (tc::CMD_GET_SIM_VARIABLE, tc::VAR_COLLISIONS) => self.collision_list(),
+            _ => self.value(),
         }
+    }
+
+    /// `simulation.getCollisions`' reply: TYPE_COMPOUND, an int32 SUMO does not keep in step
+    /// with the payload, a typed int n, then 9 typed fields per collision. Returned as
+    /// `Compound([Int(n), field, ...])`.
+    pub fn collision_list(&mut self) -> DecodeResult<Value> {
+        let ty = self.u8()?;
+        if ty != tc::TYPE_COMPOUND {
+            return Err(self.invalid(format!(
+                "expected compound (0x0f) for collisions, found 0x{ty:02x}"
+            )));
+        }
+        let _declared = self.i32()?;
+        let n = match self.value()? {
+            Value::Int(n) => usize::try_from(n).map_err(|_| self.invalid("negative collision count"))?,
+            other => {
+                return Err(self.invalid(format!(
+                    "expected the collision count, found a {}",
+                    other.type_name()
+                )))
+            }
+        };
+        // Each collision has 9 typed fields of at least 5 bytes.
+        if n.saturating_mul(45) > self.remaining() {
+            return Err(DecodeError::Truncated {
+                what: "collision list",
+                offset: self.pos,
+                needed: n * 45 - self.remaining(),
+            });
+        }
+        let mut v = Vec::with_capacity(1 + 9 * n);
+        v.push(Value::Int(n as i32));
+        for _ in 0..9 * n {
+            v.push(self.value()?);
+        }
+        Ok(Value::Compound(v))
     }
 }
 

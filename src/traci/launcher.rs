@@ -52,6 +52,8 @@ pub struct LaunchOptions {
     /// SUMO's `--collision.action` (`warn`, `teleport`, `remove`, `none`).
     pub collision_action: String,
     pub extra_args: Vec<String>,
+    /// Environment variables for the child (e.g. `SUMO_HOME`).
+    pub env: Vec<(String, PathBuf)>,
     pub connect_timeout: Duration,
     pub io_timeout: Duration,
     pub port_attempts: usize,
@@ -68,6 +70,7 @@ impl LaunchOptions {
             step_length: None,
             collision_action: "remove".into(),
             extra_args: Vec::new(),
+            env: Vec::new(),
             connect_timeout: Duration::from_secs(30),
             io_timeout: Duration::from_secs(60),
             port_attempts: 5,
@@ -88,6 +91,10 @@ impl LaunchOptions {
             "true".to_owned(),
             "--no-step-log".to_owned(),
             "true".to_owned(),
+            // saveState/loadState must restore positions and speeds exactly (default: 2 digits),
+            // or a reset from a saved state would not reproduce the trajectory.
+            "--save-state.precision".to_owned(),
+            "17".to_owned(),
         ];
         if let Some(s) = self.step_length {
             a.push("--step-length".into());
@@ -177,6 +184,9 @@ fn spawn(opts: &LaunchOptions, port: u16) -> Result<SumoProcess, LaunchError> {
         .stdin(Stdio::null())
         .stdout(Stdio::null())
         .stderr(Stdio::piped());
+    for (k, v) in &opts.env {
+        cmd.env(k, v);
+    }
     if let Some(dir) = opts.config.parent().filter(|d| !d.as_os_str().is_empty()) {
         cmd.current_dir(dir);
     }
@@ -280,6 +290,15 @@ async fn connect_to(proc: &mut SumoProcess, opts: &LaunchOptions) -> Result<Clie
                 delay = (delay * 2).min(Duration::from_millis(100));
             }
             Err(error) => {
+                // SUMO accepts the connection before it loads the network; a config error
+                // then closes it. Report the exit with SUMO's words rather than "closed".
+                std::thread::sleep(Duration::from_millis(50));
+                if let Ok(Some(status)) = proc.child.try_wait() {
+                    return Err(LaunchError::Exited {
+                        status: status.to_string(),
+                        tail: proc.stderr_tail(),
+                    });
+                }
                 return Err(LaunchError::Handshake {
                     error,
                     tail: proc.stderr_tail(),

@@ -1,0 +1,160 @@
+//! The shipped scenarios: up-to-date builds, loadable configs, realistic traffic, and clear
+//! errors for a user's broken scenario files.
+
+mod common;
+
+use std::fs;
+
+use sumo_llm_rl::drive::{Session, EGO_ID};
+use sumo_llm_rl::scenario::{self, Scenario};
+
+#[test]
+fn committed_nets_are_up_to_date() {
+    let netconvert = common::pinned().netconvert();
+    let dir = scenario::nets_dir(&common::root());
+    let configs = scenario::netconvert_configs(&dir);
+    assert_eq!(configs.len(), 3, "{configs:?}");
+    let tmp = tempfile::tempdir().unwrap();
+    for cfg in configs {
+        let stem = cfg.file_stem().unwrap().to_string_lossy().into_owned();
+        let fresh = tmp.path().join(format!("{stem}.net.xml"));
+        scenario::run_netconvert(&netconvert, &cfg, Some(&fresh)).unwrap();
+        let committed = fs::read_to_string(dir.join(format!("{stem}.net.xml"))).unwrap();
+        let fresh = fs::read_to_string(&fresh).unwrap();
+        assert!(
+            scenario::strip_generated_header(&committed) == scenario::strip_generated_header(&fresh),
+            "sumo_nets/{stem}.net.xml is stale: run `cargo run -- nets build`"
+        );
+    }
+}
+
+#[test]
+fn shipped_scenarios_match_the_paper_setup() {
+    let h = common::scenario("highway.sumocfg");
+    assert_eq!(h.step_length, 0.1);
+    assert_eq!(h.substeps_per_second(), 10);
+    assert_eq!(h.ego.episode.duration_s, 40.0);
+    assert_eq!(h.net.edges[&h.ego.ego.route[0]].lanes, 4);
+    let f = common::scenario("highway-fast");
+    assert_eq!(f.step_length, 0.2);
+    assert_eq!(f.substeps_per_second(), 5);
+    assert_eq!(f.ego.episode.duration_s, 30.0);
+    assert_eq!(f.net.edges[&f.ego.ego.route[0]].lanes, 3);
+    let m = common::scenario("merge");
+    assert_eq!(m.step_length, 0.1);
+    assert_eq!(m.net.edges[&m.ego.ego.route[0]].lanes, 2);
+    assert!(m.ego.ego.ramp.is_some(), "merge offers a ramp start");
+    assert!(m.ego.episode.goal.is_some(), "merge ends past the merge zone");
+    // Long enough for 40 s at 30 m/s from the ego's start.
+    let route_len: f64 = h.ego.ego.route.iter().map(|e| h.net.edges[e].length).sum();
+    assert!(route_len - h.ego.ego.depart_pos >= 1200.0 + 200.0, "{route_len}");
+}
+
+async fn vehicles_around_ego(name: &str, seed: u64) -> (usize, usize) {
+    let s = common::scenario(name);
+    let mut session = Session::start(common::sumo(), &s, seed, false).await.unwrap();
+    session.run_until(s.ego.episode.warmup_s).await.unwrap();
+    session.insert_ego(&s.ego.ego.main_start(), 30.0).await.unwrap();
+    session.subscribe_ego().await.unwrap();
+    let c = &mut session.client;
+    let subs = c.simulation_step(0.0).await.unwrap();
+    let view = sumo_llm_rl::drive::ego_view(0.0, &subs).unwrap().unwrap();
+    let at_start = view.nearby;
+    // A slow ego is caught up by followers: flows keep feeding traffic from upstream.
+    c.vehicle_set_speed(EGO_ID, 15.0).await.unwrap();
+    let mut behind = 0;
+    for _ in 0..(20 * s.substeps_per_second()) {
+        let subs = c.simulation_step(0.0).await.unwrap();
+        if let Some(v) = sumo_llm_rl::drive::ego_view(0.0, &subs).unwrap() {
+            behind = v
+                .neighbours
+                .iter()
+                .filter(|n| n.road == v.road && n.lane_pos < v.lane_pos && v.lane_pos - n.lane_pos < 150.0)
+                .count();
+        }
+    }
+    session.close().await;
+    (at_start, behind)
+}
+
+#[tokio::test]
+async fn traffic_surrounds_the_ego_and_keeps_coming() {
+    for (name, min_nearby) in [("highway", 12), ("highway-fast", 6), ("merge", 2)] {
+        let (nearby, behind) = vehicles_around_ego(name, 1).await;
+        assert!(nearby >= min_nearby, "{name}: {nearby} vehicles within 200 m");
+        assert!(behind >= 1, "{name}: nobody caught up with a slow ego");
+    }
+}
+
+#[tokio::test]
+async fn the_merge_ego_can_start_on_the_ramp() {
+    let s = common::scenario("merge");
+    let ramp = s.ego.ego.ramp.clone().unwrap();
+    let mut session = Session::start(common::sumo(), &s, 2, false).await.unwrap();
+    session.run_until(s.ego.episode.warmup_s).await.unwrap();
+    session.insert_ego(&ramp, 30.0).await.unwrap();
+    let road = session.client.vehicle_road_id(EGO_ID).await.unwrap();
+    assert_eq!(road, ramp.route[0]);
+    session.close().await;
+}
+
+fn user_scenario(ego_toml: Option<&str>) -> (tempfile::TempDir, std::path::PathBuf) {
+    let d = tempfile::tempdir().unwrap();
+    let src = scenario::nets_dir(&common::root());
+    for f in fs::read_dir(&src).unwrap() {
+        let p = f.unwrap().path();
+        let n = p.file_name().unwrap().to_string_lossy().into_owned();
+        if n.starts_with("highway-fast.") && !n.ends_with(".ego.toml") || n == "vtypes.add.xml" {
+            fs::copy(&p, d.path().join(n.replace("highway-fast", "mine"))).unwrap();
+        }
+    }
+    // The copied sumocfg still names highway-fast.* files.
+    let cfg = d.path().join("mine.sumocfg");
+    let text = fs::read_to_string(&cfg).unwrap().replace("highway-fast.", "mine.");
+    fs::write(&cfg, text).unwrap();
+    if let Some(t) = ego_toml {
+        fs::write(d.path().join("mine.ego.toml"), t).unwrap();
+    }
+    (d, cfg)
+}
+
+const GOOD: &str = r#"
+[ego]
+route = ["e_main", "e_out"]
+depart_lane = 2
+depart_pos = 100.0
+[episode]
+duration_s = 20.0
+warmup_s = 30.0
+"#;
+
+#[test]
+fn a_users_own_network_works_and_its_errors_name_the_problem() {
+    let (_d, cfg) = user_scenario(Some(GOOD));
+    let s = Scenario::load(cfg.to_str().unwrap(), &common::root()).unwrap();
+    assert_eq!(s.name, "mine");
+    assert_eq!(s.ego.ego.depart_speed, 25.0, "default depart speed");
+
+    let (_d, cfg) = user_scenario(None);
+    let e = Scenario::load(cfg.to_str().unwrap(), &common::root()).unwrap_err().to_string();
+    assert!(e.contains("mine.ego.toml") && e.contains("configs"), "{e}");
+
+    let (_d, cfg) = user_scenario(Some("[ego]\nroute = [\"e_main\"\n"));
+    let e = Scenario::load(cfg.to_str().unwrap(), &common::root()).unwrap_err().to_string();
+    assert!(e.contains("mine.ego.toml"), "{e}");
+
+    let (_d, cfg) = user_scenario(Some(&GOOD.replace("\"e_out\"", "\"e_nowhere\"")));
+    let e = Scenario::load(cfg.to_str().unwrap(), &common::root()).unwrap_err().to_string();
+    assert!(e.contains("ego.route") && e.contains("e_nowhere"), "{e}");
+
+    let (_d, cfg) = user_scenario(Some(&GOOD.replace("depart_lane = 2", "depart_lane = 3")));
+    let e = Scenario::load(cfg.to_str().unwrap(), &common::root()).unwrap_err().to_string();
+    assert!(e.contains("ego.depart_lane") && e.contains("3 lane"), "{e}");
+
+    let (_d, cfg) = user_scenario(Some(&GOOD.replace("warmup_s", "warm_up")));
+    let e = Scenario::load(cfg.to_str().unwrap(), &common::root()).unwrap_err().to_string();
+    assert!(e.contains("warm_up"), "{e}");
+
+    let e = Scenario::load("no-such-net", &common::root()).unwrap_err().to_string();
+    assert!(e.contains("no-such-net") && e.contains("merge.sumocfg"), "{e}");
+}
