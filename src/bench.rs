@@ -37,7 +37,12 @@ pub enum BenchError {
     Bare(String),
 }
 
-fn bare_run(sumo: &SumoInstall, scenario: &Scenario, seed: u64, end: f64) -> Result<f64, BenchError> {
+fn bare_run(
+    sumo: &SumoInstall,
+    scenario: &Scenario,
+    seed: u64,
+    end: f64,
+) -> Result<f64, BenchError> {
     let mut opts = launch_options(sumo, &scenario.sumocfg, false);
     opts.seed = seed;
     let t = Instant::now();
@@ -51,7 +56,10 @@ fn bare_run(sumo: &SumoInstall, scenario: &Scenario, seed: u64, end: f64) -> Res
         .status()
         .map_err(|e| BenchError::Bare(e.to_string()))?;
     if !status.success() {
-        return Err(BenchError::Bare(format!("{} exited with {status}", sumo.sumo().display())));
+        return Err(BenchError::Bare(format!(
+            "{} exited with {status}",
+            sumo.sumo().display()
+        )));
     }
     Ok(t.elapsed().as_secs_f64())
 }
@@ -85,7 +93,10 @@ pub async fn bench_net(
         s.run_until(warm).await?;
         let t = Instant::now();
         for _ in 0..steps_per_run {
-            s.client.simulation_step(0.0).await.map_err(DriveError::from)?;
+            s.client
+                .simulation_step(0.0)
+                .await
+                .map_err(DriveError::from)?;
         }
         step_s += t.elapsed().as_secs_f64();
         s.close().await;
@@ -100,7 +111,11 @@ pub async fn bench_net(
         s.subscribe_ego().await?;
         let t = Instant::now();
         for _ in 0..steps_per_run {
-            let subs = s.client.simulation_step(0.0).await.map_err(DriveError::from)?;
+            let subs = s
+                .client
+                .simulation_step(0.0)
+                .await
+                .map_err(DriveError::from)?;
             ego_steps += 1;
             // Decoding into the ego's view is part of what a client pays per step.
             if ego_view(0.0, &subs)?.is_none() {

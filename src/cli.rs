@@ -11,7 +11,11 @@ use crate::provision::{self, Discovery, SumoInstall};
 use crate::scenario::{self, Scenario};
 
 #[derive(Debug, Parser)]
-#[command(name = "sumo-llm-rl", version, about = "SUMO + RL + local LLMs for highway driving")]
+#[command(
+    name = "sumo-llm-rl",
+    version,
+    about = "SUMO + RL + local LLMs for highway driving"
+)]
 pub struct Cli {
     /// Scenario: a name in sumo_nets/ (e.g. merge.sumocfg, highway) or a path to a .sumocfg.
     #[arg(long, global = true)]
@@ -59,6 +63,9 @@ pub enum Cmd {
     },
     /// Print where SUMO was found and its version.
     Sumo,
+    /// Install the pinned SUMO into the project's .venv if it is not there yet (what tests
+    /// and CI use, whatever else is on PATH).
+    Provision,
 }
 
 #[derive(Debug, Subcommand)]
@@ -112,7 +119,22 @@ pub fn run(cli: Cli) -> Result<()> {
         None => main_job(&cli, &root),
         Some(Cmd::Sumo) => {
             let s = find_sumo(&cli)?;
-            println!("sumo {} ({:?}) at {}", s.version, s.origin, s.sumo().display());
+            println!(
+                "sumo {} ({:?}) at {}",
+                s.version,
+                s.origin,
+                s.sumo().display()
+            );
+            Ok(())
+        }
+        Some(Cmd::Provision) => {
+            let s = provision::pinned(&root).context("provisioning the pinned SUMO")?;
+            println!(
+                "sumo {} ({:?}) at {}",
+                s.version,
+                s.origin,
+                s.sumo().display()
+            );
             Ok(())
         }
         Some(Cmd::Nets {
@@ -166,7 +188,9 @@ fn main_job(cli: &Cli, root: &Path) -> Result<()> {
                     v.lane,
                     v.road,
                     v.lane_pos,
-                    v.leader_gap.map(|g| format!("{g:.1}")).unwrap_or_else(|| "-".into()),
+                    v.leader_gap
+                        .map(|g| format!("{g:.1}"))
+                        .unwrap_or_else(|| "-".into()),
                     v.nearby
                 );
             }
@@ -219,7 +243,11 @@ fn nets_build(cli: &Cli, root: &Path, check: bool) -> Result<()> {
         } else {
             crate::fsutil::write_atomic(&committed, new.as_bytes())
                 .with_context(|| format!("writing {}", committed.display()))?;
-            println!("{}: rebuilt with netconvert {}", committed.display(), sumo.version);
+            println!(
+                "{}: rebuilt with netconvert {}",
+                committed.display(),
+                sumo.version
+            );
         }
     }
     let _ = std::fs::remove_dir_all(&tmp);

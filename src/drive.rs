@@ -92,7 +92,11 @@ impl Session {
     }
 
     /// Adds the ego and steps until SUMO has inserted it; returns the time it entered.
-    pub async fn insert_ego(&mut self, start: &EgoStart, max_wait_s: f64) -> Result<f64, DriveError> {
+    pub async fn insert_ego(
+        &mut self,
+        start: &EgoStart,
+        max_wait_s: f64,
+    ) -> Result<f64, DriveError> {
         self.client.route_add(EGO_ROUTE_ID, &start.route).await?;
         let spec = VehicleSpec {
             route: EGO_ROUTE_ID.into(),
@@ -106,7 +110,13 @@ impl Session {
         let t0 = self.client.time().await?;
         loop {
             self.client.simulation_step(0.0).await?;
-            if self.client.departed_ids().await?.iter().any(|v| v == EGO_ID) {
+            if self
+                .client
+                .departed_ids()
+                .await?
+                .iter()
+                .any(|v| v == EGO_ID)
+            {
                 return self.client.time().await.map_err(Into::into);
             }
             let t = self.client.time().await?;
@@ -194,7 +204,7 @@ pub struct Neighbour {
     pub y: f64,
 }
 
-fn var<'a>(vars: &'a [crate::traci::VarResult], id: u8) -> Result<&'a Value, DriveError> {
+fn var(vars: &[crate::traci::VarResult], id: u8) -> Result<&Value, DriveError> {
     let r = vars
         .iter()
         .find(|v| v.var == id)
@@ -241,7 +251,8 @@ pub fn ego_view(time: f64, subs: &[SubscriptionResponse]) -> Result<Option<EgoVi
         match sub {
             SubscriptionResponse::Variable { object, vars, .. } if object == EGO_ID => {
                 let (x, y) = xy(vars, tc::VAR_POSITION)?;
-                let leader = crate::traci::client::parse_leader(var(vars, tc::VAR_LEADER)?, EGO_ID)?;
+                let leader =
+                    crate::traci::client::parse_leader(var(vars, tc::VAR_LEADER)?, EGO_ID)?;
                 view = Some(EgoView {
                     time,
                     speed: f(vars, tc::VAR_SPEED)?,
@@ -257,7 +268,9 @@ pub fn ego_view(time: f64, subs: &[SubscriptionResponse]) -> Result<Option<EgoVi
                     neighbours: Vec::new(),
                 });
             }
-            SubscriptionResponse::Context { object, objects, .. } if object == EGO_ID => {
+            SubscriptionResponse::Context {
+                object, objects, ..
+            } if object == EGO_ID => {
                 for (id, vars) in objects {
                     if id == EGO_ID {
                         continue;
@@ -321,7 +334,10 @@ pub async fn scripted_drive(
     let entered = session.insert_ego(&start, 30.0).await?;
     // The scripted ego holds 25 m/s and changes lanes only when told, with SUMO's safety
     // checks on (512: no autonomous changes, collision avoidance and safe gaps kept).
-    session.client.vehicle_set_lane_change_mode(EGO_ID, 512).await?;
+    session
+        .client
+        .vehicle_set_lane_change_mode(EGO_ID, 512)
+        .await?;
     session.client.vehicle_set_speed(EGO_ID, 25.0).await?;
     session.subscribe_ego().await?;
     let substeps = scenario.substeps_per_second();

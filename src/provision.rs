@@ -78,7 +78,10 @@ impl SumoInstall {
     pub fn from_path(path: &Path, origin: Origin) -> Result<Self, String> {
         let (bin_dir, home) = if path.is_file() {
             let dir = path.parent().map(Path::to_path_buf).unwrap_or_default();
-            let home = dir.parent().filter(|h| h.join("data").is_dir()).map(Path::to_path_buf);
+            let home = dir
+                .parent()
+                .filter(|h| h.join("data").is_dir())
+                .map(Path::to_path_buf);
             (dir, home)
         } else if path.join("bin").join("sumo").is_file() {
             (path.join("bin"), Some(path.to_path_buf()))
@@ -242,7 +245,10 @@ pub fn provision_venv(root: &Path) -> Result<SumoInstall, ProvisionError> {
         venv.display()
     );
     if !venv.join("bin").join("python").is_file() {
-        eprintln!("sumo-llm-rl: creating {} with `python3 -m venv`", venv.display());
+        eprintln!(
+            "sumo-llm-rl: creating {} with `python3 -m venv`",
+            venv.display()
+        );
         run_step(Command::new("python3").arg("-m").arg("venv").arg(&venv))?;
     }
     let py = venv.join("bin").join("python");
@@ -255,15 +261,20 @@ pub fn provision_venv(root: &Path) -> Result<SumoInstall, ProvisionError> {
             .args(["-m", "pip", "install", "--disable-pip-version-check", "-q"])
             .args(PINNED_PACKAGES),
     )?;
-    let mut install = venv_install(root, Origin::Provisioned).ok_or_else(|| ProvisionError::Failed {
-        step: "locate sumo after pip install".into(),
-        detail: format!(
-            "{}/lib/python*/site-packages/sumo/bin/sumo is missing or does not run",
-            venv.display()
-        ),
-    })?;
+    let mut install =
+        venv_install(root, Origin::Provisioned).ok_or_else(|| ProvisionError::Failed {
+            step: "locate sumo after pip install".into(),
+            detail: format!(
+                "{}/lib/python*/site-packages/sumo/bin/sumo is missing or does not run",
+                venv.display()
+            ),
+        })?;
     install.origin = Origin::Provisioned;
-    eprintln!("sumo-llm-rl: SUMO {} ready in {}", install.version, install.bin_dir.display());
+    eprintln!(
+        "sumo-llm-rl: SUMO {} ready in {}",
+        install.version,
+        install.bin_dir.display()
+    );
     Ok(install)
 }
 

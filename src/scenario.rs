@@ -12,7 +12,9 @@ use serde::{Deserialize, Serialize};
 
 #[derive(Debug, thiserror::Error)]
 pub enum ScenarioError {
-    #[error("--net {net:?}: no such .sumocfg (looked for {tried}); available in {dir}: {available}")]
+    #[error(
+        "--net {net:?}: no such .sumocfg (looked for {tried}); available in {dir}: {available}"
+    )]
     UnknownNet {
         net: String,
         tried: String,
@@ -263,14 +265,22 @@ pub fn parse_net(path: &Path) -> Result<NetInfo> {
         detail: e.to_string(),
     })?;
     let mut net = NetInfo::default();
-    for e in doc.root_element().children().filter(|n| n.has_tag_name("edge")) {
+    for e in doc
+        .root_element()
+        .children()
+        .filter(|n| n.has_tag_name("edge"))
+    {
         if e.attribute("function") == Some("internal") {
             continue;
         }
-        let Some(id) = e.attribute("id") else { continue };
+        let Some(id) = e.attribute("id") else {
+            continue;
+        };
         let lanes: Vec<_> = e.children().filter(|n| n.has_tag_name("lane")).collect();
         let num = |n: &roxmltree::Node, a: &str| {
-            n.attribute(a).and_then(|v| v.parse::<f64>().ok()).unwrap_or(0.0)
+            n.attribute(a)
+                .and_then(|v| v.parse::<f64>().ok())
+                .unwrap_or(0.0)
         };
         let (length, speed) = lanes
             .first()
@@ -285,7 +295,11 @@ pub fn parse_net(path: &Path) -> Result<NetInfo> {
             },
         );
     }
-    for c in doc.root_element().children().filter(|n| n.has_tag_name("connection")) {
+    for c in doc
+        .root_element()
+        .children()
+        .filter(|n| n.has_tag_name("connection"))
+    {
         if let (Some(f), Some(t)) = (c.attribute("from"), c.attribute("to")) {
             if !f.starts_with(':') && !t.starts_with(':') {
                 net.connections.insert((f.to_owned(), t.to_owned()));
@@ -331,7 +345,10 @@ fn check_start(path: &Path, field: &str, s: &EgoStart, net: &NetInfo) -> Result<
         detail,
     };
     let Some(first) = s.route.first() else {
-        return Err(invalid("route", "is empty; list the edges the ego drives".into()));
+        return Err(invalid(
+            "route",
+            "is empty; list the edges the ego drives".into(),
+        ));
     };
     for (i, e) in s.route.iter().enumerate() {
         if !net.edges.contains_key(e) {
@@ -364,7 +381,10 @@ fn check_start(path: &Path, field: &str, s: &EgoStart, net: &NetInfo) -> Result<
     if !(0.0..=edge.length).contains(&s.depart_pos) {
         return Err(invalid(
             "depart_pos",
-            format!("{} is outside edge {first:?} (0 ..= {} m)", s.depart_pos, edge.length),
+            format!(
+                "{} is outside edge {first:?} (0 ..= {} m)",
+                s.depart_pos, edge.length
+            ),
         ));
     }
     if !(0.0..=70.0).contains(&s.depart_speed) {
@@ -390,7 +410,10 @@ pub fn validate_ego(path: &Path, ego: &EgoFile, net: &NetInfo) -> Result<()> {
     if !(ego.episode.duration_s > 0.0 && ego.episode.duration_s.is_finite()) {
         return Err(invalid(
             "episode.duration_s",
-            format!("{}; expected a positive number of seconds", ego.episode.duration_s),
+            format!(
+                "{}; expected a positive number of seconds",
+                ego.episode.duration_s
+            ),
         ));
     }
     if !(ego.episode.warmup_s >= 0.0 && ego.episode.warmup_s.is_finite()) {
@@ -409,13 +432,19 @@ pub fn validate_ego(path: &Path, ego: &EgoFile, net: &NetInfo) -> Result<()> {
         if !ego.ego.route.contains(&g.edge) {
             return Err(invalid(
                 "episode.goal.edge",
-                format!("edge {:?} is not on the ego's route {:?}", g.edge, ego.ego.route),
+                format!(
+                    "edge {:?} is not on the ego's route {:?}",
+                    g.edge, ego.ego.route
+                ),
             ));
         }
         if !(0.0..=edge.length).contains(&g.pos) {
             return Err(invalid(
                 "episode.goal.pos",
-                format!("{} is outside edge {:?} (0 ..= {} m)", g.pos, g.edge, edge.length),
+                format!(
+                    "{} is outside edge {:?} (0 ..= {} m)",
+                    g.pos, g.edge, edge.length
+                ),
             ));
         }
     }
@@ -485,7 +514,10 @@ pub fn strip_generated_header(xml: &str) -> &str {
         .and_then(|r| r.find("?>").map(|i| &r[i + 2..]))
         .unwrap_or(s)
         .trim_start();
-    match s.strip_prefix("<!--").and_then(|r| r.find("-->").map(|i| &r[i + 3..])) {
+    match s
+        .strip_prefix("<!--")
+        .and_then(|r| r.find("-->").map(|i| &r[i + 3..]))
+    {
         Some(rest) => rest.trim_start(),
         None => s,
     }
@@ -497,7 +529,8 @@ mod tests {
 
     #[test]
     fn strips_the_generated_comment_only() {
-        let a = "<?xml version=\"1.0\"?>\n<!-- generated on 2026 by netconvert -->\n<net a=\"1\"/>\n";
+        let a =
+            "<?xml version=\"1.0\"?>\n<!-- generated on 2026 by netconvert -->\n<net a=\"1\"/>\n";
         let b = "<?xml version=\"1.0\"?>\n<!-- generated on 2027 by netconvert v2 -->\n<net a=\"1\"/>\n";
         assert_eq!(strip_generated_header(a), strip_generated_header(b));
         assert_eq!(strip_generated_header(a), "<net a=\"1\"/>\n");
@@ -542,13 +575,24 @@ mod tests {
     fn validation_names_the_field() {
         let p = Path::new("x.ego.toml");
         assert!(validate_ego(p, &ego(&["a", "b"], 1, 50.0), &net()).is_ok());
-        let e = validate_ego(p, &ego(&["a", "zz"], 0, 5.0), &net()).unwrap_err().to_string();
-        assert!(e.contains("x.ego.toml") && e.contains("ego.route") && e.contains("\"zz\""), "{e}");
-        let e = validate_ego(p, &ego(&["b", "a"], 0, 5.0), &net()).unwrap_err().to_string();
+        let e = validate_ego(p, &ego(&["a", "zz"], 0, 5.0), &net())
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("x.ego.toml") && e.contains("ego.route") && e.contains("\"zz\""),
+            "{e}"
+        );
+        let e = validate_ego(p, &ego(&["b", "a"], 0, 5.0), &net())
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("not connected"), "{e}");
-        let e = validate_ego(p, &ego(&["a"], 2, 5.0), &net()).unwrap_err().to_string();
+        let e = validate_ego(p, &ego(&["a"], 2, 5.0), &net())
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("ego.depart_lane") && e.contains("2 lane"), "{e}");
-        let e = validate_ego(p, &ego(&["a"], 0, 500.0), &net()).unwrap_err().to_string();
+        let e = validate_ego(p, &ego(&["a"], 0, 500.0), &net())
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("ego.depart_pos"), "{e}");
         let mut g = ego(&["a"], 0, 5.0);
         g.episode.goal = Some(Goal {
@@ -556,7 +600,10 @@ mod tests {
             pos: 1.0,
         });
         let e = validate_ego(p, &g, &net()).unwrap_err().to_string();
-        assert!(e.contains("episode.goal.edge") && e.contains("not on the ego's route"), "{e}");
+        assert!(
+            e.contains("episode.goal.edge") && e.contains("not on the ego's route"),
+            "{e}"
+        );
     }
 
     #[test]

@@ -23,7 +23,11 @@ fn main_job_drives_and_records_the_sumo_version() {
         .arg(out_dir.path())
         .output()
         .unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let stdout = String::from_utf8_lossy(&out.stdout);
     assert!(stdout.contains("SUMO 1.28.0"), "{stdout}");
     let run: serde_json::Value =
@@ -40,7 +44,10 @@ fn unknown_net_lists_the_available_ones() {
     let out = bin().args(["--net", "nowhere"]).output().unwrap();
     assert!(!out.status.success());
     let err = String::from_utf8_lossy(&out.stderr);
-    assert!(err.contains("nowhere") && err.contains("highway.sumocfg"), "{err}");
+    assert!(
+        err.contains("nowhere") && err.contains("highway.sumocfg"),
+        "{err}"
+    );
 }
 
 #[test]
@@ -55,7 +62,10 @@ fn no_provision_without_sumo_says_what_to_run() {
         .unwrap();
     assert!(!out.status.success());
     let err = String::from_utf8_lossy(&out.stderr);
-    assert!(err.contains("--no-provision") && err.contains("pip install eclipse-sumo==1.28.0"), "{err}");
+    assert!(
+        err.contains("--no-provision") && err.contains("pip install eclipse-sumo==1.28.0"),
+        "{err}"
+    );
 }
 
 #[test]
@@ -66,7 +76,11 @@ fn discovery_order_flag_then_env() {
         .env("SUMO_HOME", "/nonexistent")
         .output()
         .unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     assert!(String::from_utf8_lossy(&out.stdout).contains("1.28.0 (Flag)"));
     let out = bin()
         .args(["sumo"])

@@ -72,9 +72,7 @@ fn typed_encodings_match_the_python_client_byte_for_byte() {
         .value(&Value::String("ab".into()));
     assert_eq!(
         w.buf,
-        [
-            0x09, 0, 0, 0, 5, 0x0b, 0x3f, 0xf0, 0, 0, 0, 0, 0, 0, 0x0c, 0, 0, 0, 2, b'a', b'b'
-        ]
+        [0x09, 0, 0, 0, 5, 0x0b, 0x3f, 0xf0, 0, 0, 0, 0, 0, 0, 0x0c, 0, 0, 0, 2, b'a', b'b']
     );
 }
 
@@ -85,7 +83,11 @@ fn neighbour_lists_use_untyped_pairs() {
     w.value(&v);
     assert_eq!(w.buf[0], tc::TYPE_COMPOUND);
     let mut r = Reader::new(&w.buf);
-    assert_eq!(r.var_value(tc::CMD_GET_VEHICLE_VARIABLE, tc::VAR_NEIGHBORS).unwrap(), v);
+    assert_eq!(
+        r.var_value(tc::CMD_GET_VEHICLE_VARIABLE, tc::VAR_NEIGHBORS)
+            .unwrap(),
+        v
+    );
     assert!(r.is_empty());
 }
 
@@ -96,7 +98,10 @@ fn short_and_long_command_headers() {
         let mut out = Vec::new();
         encode_message([&c], &mut out);
         // total length prefix
-        assert_eq!(i32::from_be_bytes(out[..4].try_into().unwrap()) as usize, out.len());
+        assert_eq!(
+            i32::from_be_bytes(out[..4].try_into().unwrap()) as usize,
+            out.len()
+        );
         if len + 2 <= 255 {
             assert_eq!(out[4] as usize, len + 2, "short header for {len}");
         } else {
@@ -127,7 +132,14 @@ fn several_commands_in_one_message() {
     encode_message([&a.command, &b.command, &c.command], &mut out);
     let cmds = decode_message(&out).unwrap();
     let ids: Vec<u8> = cmds.iter().map(|c| c.id).collect();
-    assert_eq!(ids, [tc::CMD_GET_VEHICLE_VARIABLE, tc::CMD_SIMSTEP, tc::CMD_SET_VEHICLE_VARIABLE]);
+    assert_eq!(
+        ids,
+        [
+            tc::CMD_GET_VEHICLE_VARIABLE,
+            tc::CMD_SIMSTEP,
+            tc::CMD_SET_VEHICLE_VARIABLE
+        ]
+    );
     assert_eq!(cmds[1].body, 12.5f64.to_be_bytes());
 }
 
@@ -197,9 +209,15 @@ fn step_reply_with_variable_and_context_subscriptions() {
     body.extend(response(0xe4, &w.buf));
     // context subscription response: domain vehicle, 1 var, 2 objects
     let mut w = Writer::new();
-    w.string("ego").u8(tc::CMD_GET_VEHICLE_VARIABLE).u8(1).i32(2);
+    w.string("ego")
+        .u8(tc::CMD_GET_VEHICLE_VARIABLE)
+        .u8(1)
+        .i32(2);
     for (id, v) in [("a", 20.0), ("b", 22.0)] {
-        w.string(id).u8(tc::VAR_SPEED).u8(0).value(&Value::Double(v));
+        w.string(id)
+            .u8(tc::VAR_SPEED)
+            .u8(0)
+            .value(&Value::Double(v));
     }
     body.extend(response(0x94, &w.buf));
     let r = parse_replies(&body, &[protocol::simulation_step(0.0)]).unwrap();
@@ -216,7 +234,9 @@ fn step_reply_with_variable_and_context_subscriptions() {
         other => panic!("{other:?}"),
     }
     match &subs[1] {
-        sumo_llm_rl::traci::SubscriptionResponse::Context { objects, domain, .. } => {
+        sumo_llm_rl::traci::SubscriptionResponse::Context {
+            objects, domain, ..
+        } => {
             assert_eq!(*domain, tc::CMD_GET_VEHICLE_VARIABLE);
             assert_eq!(objects.len(), 2);
             assert_eq!(objects[1].0, "b");

@@ -24,7 +24,10 @@ struct Row {
 fn python_rows(net: &str, seed: u64) -> Vec<Row> {
     let sumo = common::pinned();
     let s = common::scenario(net);
-    let python = sumo.python.clone().expect("the pinned SUMO comes with a venv python");
+    let python = sumo
+        .python
+        .clone()
+        .expect("the pinned SUMO comes with a venv python");
     let mut opts = launch_options(sumo, &s.sumocfg, false);
     opts.seed = seed;
     let mut args = vec![sumo.sumo().display().to_string()];
@@ -61,9 +64,14 @@ fn python_rows(net: &str, seed: u64) -> Vec<Row> {
 
 async fn rust_rows(net: &str, seed: u64) -> Vec<Row> {
     let s = common::scenario(net);
-    let mut session = Session::start(common::pinned(), &s, seed, false).await.unwrap();
+    let mut session = Session::start(common::pinned(), &s, seed, false)
+        .await
+        .unwrap();
     session.run_until(s.ego.episode.warmup_s).await.unwrap();
-    session.insert_ego(&s.ego.ego.main_start(), 60.0).await.unwrap();
+    session
+        .insert_ego(&s.ego.ego.main_start(), 60.0)
+        .await
+        .unwrap();
     let c = &mut session.client;
     c.subscribe_vehicle_context(EGO_ID, RANGE, &[tc::VAR_SPEED, tc::VAR_POSITION], &[])
         .await
@@ -105,9 +113,20 @@ fn compare(net: &str, py: &[Row], rs: &[Row]) {
     assert!(py.len() >= 100, "{net}: only {} steps", py.len());
     let mut neighbours = 0;
     for (p, r) in py.iter().zip(rs) {
-        assert!((p.time - r.time).abs() < 1e-9, "{net}: time {} vs {}", p.time, r.time);
+        assert!(
+            (p.time - r.time).abs() < 1e-9,
+            "{net}: time {} vs {}",
+            p.time,
+            r.time
+        );
         for k in 0..3 {
-            assert!((p.ego[k] - r.ego[k]).abs() < 1e-9, "{net} t={}: ego {:?} vs {:?}", p.time, p.ego, r.ego);
+            assert!(
+                (p.ego[k] - r.ego[k]).abs() < 1e-9,
+                "{net} t={}: ego {:?} vs {:?}",
+                p.time,
+                p.ego,
+                r.ego
+            );
         }
         let pk: Vec<_> = p.others.keys().collect();
         let rk: Vec<_> = r.others.keys().collect();
@@ -115,7 +134,11 @@ fn compare(net: &str, py: &[Row], rs: &[Row]) {
         for (id, pv) in &p.others {
             let rv = &r.others[id];
             for k in 0..3 {
-                assert!((pv[k] - rv[k]).abs() < 1e-9, "{net} t={} {id}: {pv:?} vs {rv:?}", p.time);
+                assert!(
+                    (pv[k] - rv[k]).abs() < 1e-9,
+                    "{net} t={} {id}: {pv:?} vs {rv:?}",
+                    p.time
+                );
             }
         }
         neighbours += p.others.len();

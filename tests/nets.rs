@@ -22,7 +22,8 @@ fn committed_nets_are_up_to_date() {
         let committed = fs::read_to_string(dir.join(format!("{stem}.net.xml"))).unwrap();
         let fresh = fs::read_to_string(&fresh).unwrap();
         assert!(
-            scenario::strip_generated_header(&committed) == scenario::strip_generated_header(&fresh),
+            scenario::strip_generated_header(&committed)
+                == scenario::strip_generated_header(&fresh),
             "sumo_nets/{stem}.net.xml is stale: run `cargo run -- nets build`"
         );
     }
@@ -44,17 +45,28 @@ fn shipped_scenarios_match_the_paper_setup() {
     assert_eq!(m.step_length, 0.1);
     assert_eq!(m.net.edges[&m.ego.ego.route[0]].lanes, 2);
     assert!(m.ego.ego.ramp.is_some(), "merge offers a ramp start");
-    assert!(m.ego.episode.goal.is_some(), "merge ends past the merge zone");
+    assert!(
+        m.ego.episode.goal.is_some(),
+        "merge ends past the merge zone"
+    );
     // Long enough for 40 s at 30 m/s from the ego's start.
     let route_len: f64 = h.ego.ego.route.iter().map(|e| h.net.edges[e].length).sum();
-    assert!(route_len - h.ego.ego.depart_pos >= 1200.0 + 200.0, "{route_len}");
+    assert!(
+        route_len - h.ego.ego.depart_pos >= 1200.0 + 200.0,
+        "{route_len}"
+    );
 }
 
 async fn vehicles_around_ego(name: &str, seed: u64) -> (usize, usize) {
     let s = common::scenario(name);
-    let mut session = Session::start(common::sumo(), &s, seed, false).await.unwrap();
+    let mut session = Session::start(common::sumo(), &s, seed, false)
+        .await
+        .unwrap();
     session.run_until(s.ego.episode.warmup_s).await.unwrap();
-    session.insert_ego(&s.ego.ego.main_start(), 30.0).await.unwrap();
+    session
+        .insert_ego(&s.ego.ego.main_start(), 30.0)
+        .await
+        .unwrap();
     session.subscribe_ego().await.unwrap();
     let c = &mut session.client;
     let subs = c.simulation_step(0.0).await.unwrap();
@@ -69,7 +81,9 @@ async fn vehicles_around_ego(name: &str, seed: u64) -> (usize, usize) {
             behind = v
                 .neighbours
                 .iter()
-                .filter(|n| n.road == v.road && n.lane_pos < v.lane_pos && v.lane_pos - n.lane_pos < 150.0)
+                .filter(|n| {
+                    n.road == v.road && n.lane_pos < v.lane_pos && v.lane_pos - n.lane_pos < 150.0
+                })
                 .count();
         }
     }
@@ -81,7 +95,10 @@ async fn vehicles_around_ego(name: &str, seed: u64) -> (usize, usize) {
 async fn traffic_surrounds_the_ego_and_keeps_coming() {
     for (name, min_nearby) in [("highway", 12), ("highway-fast", 6), ("merge", 2)] {
         let (nearby, behind) = vehicles_around_ego(name, 1).await;
-        assert!(nearby >= min_nearby, "{name}: {nearby} vehicles within 200 m");
+        assert!(
+            nearby >= min_nearby,
+            "{name}: {nearby} vehicles within 200 m"
+        );
         assert!(behind >= 1, "{name}: nobody caught up with a slow ego");
     }
 }
@@ -110,7 +127,9 @@ fn user_scenario(ego_toml: Option<&str>) -> (tempfile::TempDir, std::path::PathB
     }
     // The copied sumocfg still names highway-fast.* files.
     let cfg = d.path().join("mine.sumocfg");
-    let text = fs::read_to_string(&cfg).unwrap().replace("highway-fast.", "mine.");
+    let text = fs::read_to_string(&cfg)
+        .unwrap()
+        .replace("highway-fast.", "mine.");
     fs::write(&cfg, text).unwrap();
     if let Some(t) = ego_toml {
         fs::write(d.path().join("mine.ego.toml"), t).unwrap();
@@ -136,25 +155,40 @@ fn a_users_own_network_works_and_its_errors_name_the_problem() {
     assert_eq!(s.ego.ego.depart_speed, 25.0, "default depart speed");
 
     let (_d, cfg) = user_scenario(None);
-    let e = Scenario::load(cfg.to_str().unwrap(), &common::root()).unwrap_err().to_string();
+    let e = Scenario::load(cfg.to_str().unwrap(), &common::root())
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("mine.ego.toml") && e.contains("configs"), "{e}");
 
     let (_d, cfg) = user_scenario(Some("[ego]\nroute = [\"e_main\"\n"));
-    let e = Scenario::load(cfg.to_str().unwrap(), &common::root()).unwrap_err().to_string();
+    let e = Scenario::load(cfg.to_str().unwrap(), &common::root())
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("mine.ego.toml"), "{e}");
 
     let (_d, cfg) = user_scenario(Some(&GOOD.replace("\"e_out\"", "\"e_nowhere\"")));
-    let e = Scenario::load(cfg.to_str().unwrap(), &common::root()).unwrap_err().to_string();
+    let e = Scenario::load(cfg.to_str().unwrap(), &common::root())
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("ego.route") && e.contains("e_nowhere"), "{e}");
 
     let (_d, cfg) = user_scenario(Some(&GOOD.replace("depart_lane = 2", "depart_lane = 3")));
-    let e = Scenario::load(cfg.to_str().unwrap(), &common::root()).unwrap_err().to_string();
+    let e = Scenario::load(cfg.to_str().unwrap(), &common::root())
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("ego.depart_lane") && e.contains("3 lane"), "{e}");
 
     let (_d, cfg) = user_scenario(Some(&GOOD.replace("warmup_s", "warm_up")));
-    let e = Scenario::load(cfg.to_str().unwrap(), &common::root()).unwrap_err().to_string();
+    let e = Scenario::load(cfg.to_str().unwrap(), &common::root())
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("warm_up"), "{e}");
 
-    let e = Scenario::load("no-such-net", &common::root()).unwrap_err().to_string();
-    assert!(e.contains("no-such-net") && e.contains("merge.sumocfg"), "{e}");
+    let e = Scenario::load("no-such-net", &common::root())
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("no-such-net") && e.contains("merge.sumocfg"),
+        "{e}"
+    );
 }

@@ -60,10 +60,17 @@ async fn client(addr: SocketAddr, io: Duration) -> Result<Client, TraciError> {
 
 #[tokio::test]
 async fn old_api_versions_are_refused_newer_accepted() {
-    let e = client(fake(19, None).await, Duration::from_secs(5)).await.unwrap_err();
-    assert!(matches!(e, TraciError::UnsupportedVersion { api: 19, .. }), "{e:?}");
+    let e = client(fake(19, None).await, Duration::from_secs(5))
+        .await
+        .unwrap_err();
+    assert!(
+        matches!(e, TraciError::UnsupportedVersion { api: 19, .. }),
+        "{e:?}"
+    );
     assert!(e.to_string().contains("1.28.0"), "{e}");
-    let c = client(fake(25, None).await, Duration::from_secs(5)).await.unwrap();
+    let c = client(fake(25, None).await, Duration::from_secs(5))
+        .await
+        .unwrap();
     assert_eq!(c.version().api, 25);
 }
 
@@ -80,7 +87,9 @@ async fn a_reply_cut_mid_message_is_an_error() {
     whole.extend(0i32.to_be_bytes());
     let mut cut = framed(&whole);
     cut.truncate(cut.len() - 3);
-    let mut c = client(fake(22, Some(cut)).await, Duration::from_secs(5)).await.unwrap();
+    let mut c = client(fake(22, Some(cut)).await, Duration::from_secs(5))
+        .await
+        .unwrap();
     let e = c.simulation_step(0.0).await.unwrap_err();
     assert!(matches!(e, TraciError::Closed), "{e:?}");
 }
@@ -88,7 +97,9 @@ async fn a_reply_cut_mid_message_is_an_error() {
 #[tokio::test]
 async fn garbage_is_a_decode_error() {
     let garbage = framed(&[0x07, 0xff, 0x00, 0x10, 0x42, 0x42]);
-    let mut c = client(fake(22, Some(garbage)).await, Duration::from_secs(5)).await.unwrap();
+    let mut c = client(fake(22, Some(garbage)).await, Duration::from_secs(5))
+        .await
+        .unwrap();
     let e = c.simulation_step(0.0).await.unwrap_err();
     assert!(
         matches!(e, TraciError::Decode(_) | TraciError::Protocol(_)),
@@ -110,7 +121,9 @@ async fn an_absurd_length_is_refused_without_allocating() {
 
 #[tokio::test]
 async fn a_server_that_hangs_times_out() {
-    let mut c = client(fake(22, None).await, Duration::from_millis(300)).await.unwrap();
+    let mut c = client(fake(22, None).await, Duration::from_millis(300))
+        .await
+        .unwrap();
     let t = Instant::now();
     let e = c.simulation_step(0.0).await.unwrap_err();
     assert!(matches!(e, TraciError::Timeout { .. }), "{e:?}");

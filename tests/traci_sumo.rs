@@ -49,7 +49,10 @@ async fn handshake_reports_a_supported_api_version() {
 async fn time_advances_by_the_step_length() {
     let (_proc, mut c) = launch(&opts("highway-fast")).await.unwrap();
     let dt = c.delta_t().await.unwrap();
-    assert!((dt - 0.2).abs() < 1e-12, "highway-fast steps 0.2 s, SUMO says {dt}");
+    assert!(
+        (dt - 0.2).abs() < 1e-12,
+        "highway-fast steps 0.2 s, SUMO says {dt}"
+    );
     assert_eq!(c.time().await.unwrap(), 0.0);
     for k in 1..=5 {
         c.simulation_step(0.0).await.unwrap();
@@ -69,12 +72,20 @@ async fn added_vehicle_reports_the_speed_and_lane_sumo_gives_it() {
     c.route_add("probe_route", &["e_main".into(), "e_out".into()])
         .await
         .unwrap();
-    assert!(c.route_ids().await.unwrap().contains(&"probe_route".to_string()));
+    assert!(c
+        .route_ids()
+        .await
+        .unwrap()
+        .contains(&"probe_route".to_string()));
     c.vehicle_add("probe", &probe("probe_route", 2, 300.0, 20.0))
         .await
         .unwrap();
     c.simulation_step(0.0).await.unwrap();
-    assert!(c.departed_ids().await.unwrap().contains(&"probe".to_string()));
+    assert!(c
+        .departed_ids()
+        .await
+        .unwrap()
+        .contains(&"probe".to_string()));
     assert_eq!(c.vehicle_lane_index("probe").await.unwrap(), 2);
     assert_eq!(c.vehicle_lane_id("probe").await.unwrap(), "e_main_2");
     assert_eq!(c.vehicle_road_id("probe").await.unwrap(), "e_main");
@@ -84,14 +95,20 @@ async fn added_vehicle_reports_the_speed_and_lane_sumo_gives_it() {
     assert_eq!(c.edge_lane_count("e_main").await.unwrap(), 3);
     assert!(c.lane_length("e_main_0").await.unwrap() > 1000.0);
     assert!(c.lane_max_speed("e_main_0").await.unwrap() > 30.0);
-    assert!(c.vehicle_ids().await.unwrap().contains(&"probe".to_string()));
+    assert!(c
+        .vehicle_ids()
+        .await
+        .unwrap()
+        .contains(&"probe".to_string()));
 
     // Setters act: a set speed is held, a lane change happens, moveTo moves.
     c.vehicle_set_speed_mode("probe", 0).await.unwrap();
     c.vehicle_set_lane_change_mode("probe", 0).await.unwrap();
     c.vehicle_set_speed("probe", 15.0).await.unwrap();
-    c.vehicle_change_lane("probe", 1, 5.0).await.unwrap();
-    c.vehicle_set_color("probe", (255, 0, 0, 255)).await.unwrap();
+    c.vehicle_change_lane("probe", 1, 1.0).await.unwrap();
+    c.vehicle_set_color("probe", (255, 0, 0, 255))
+        .await
+        .unwrap();
     for _ in 0..10 {
         c.simulation_step(0.0).await.unwrap();
     }
@@ -105,12 +122,21 @@ async fn added_vehicle_reports_the_speed_and_lane_sumo_gives_it() {
     assert!((900.0..905.0).contains(&p), "after moveTo: {p}");
     let (x, _y) = c.vehicle_position("probe").await.unwrap();
     assert!(x > 900.0, "{x}");
+    // SUMO derives the heading from the last movement, which moveTo made sideways; after a
+    // few normal steps the vehicle heads east along the road again.
+    for _ in 0..5 {
+        c.simulation_step(0.0).await.unwrap();
+    }
     let a = c.vehicle_angle("probe").await.unwrap();
-    // Eastbound road; the lane change under way tilts the heading a little.
-    assert!((a - 90.0).abs() < 10.0, "angle {a}");
+    assert!((a - 90.0).abs() < 0.1, "angle {a}");
+    assert_eq!(c.vehicle_lane_index("probe").await.unwrap(), 0);
     c.vehicle_remove("probe").await.unwrap();
     c.simulation_step(0.0).await.unwrap();
-    assert!(!c.vehicle_ids().await.unwrap().contains(&"probe".to_string()));
+    assert!(!c
+        .vehicle_ids()
+        .await
+        .unwrap()
+        .contains(&"probe".to_string()));
 }
 
 #[tokio::test]
@@ -133,10 +159,18 @@ async fn unknown_vehicle_returns_sumos_own_error() {
 #[tokio::test]
 async fn leader_neighbours_and_batches() {
     let (_proc, mut c) = launch(&opts("highway-fast")).await.unwrap();
-    c.route_add("r", &["e_main".into(), "e_out".into()]).await.unwrap();
-    c.vehicle_add("front", &probe("r", 1, 400.0, 10.0)).await.unwrap();
-    c.vehicle_add("back", &probe("r", 1, 350.0, 10.0)).await.unwrap();
-    c.vehicle_add("side", &probe("r", 2, 380.0, 10.0)).await.unwrap();
+    c.route_add("r", &["e_main".into(), "e_out".into()])
+        .await
+        .unwrap();
+    c.vehicle_add("front", &probe("r", 1, 400.0, 10.0))
+        .await
+        .unwrap();
+    c.vehicle_add("back", &probe("r", 1, 350.0, 10.0))
+        .await
+        .unwrap();
+    c.vehicle_add("side", &probe("r", 2, 380.0, 10.0))
+        .await
+        .unwrap();
     c.simulation_step(0.0).await.unwrap();
     let (id, gap) = c.vehicle_leader("back", 100.0).await.unwrap().unwrap();
     assert_eq!(id, "front");
@@ -153,7 +187,12 @@ async fn leader_neighbours_and_batches() {
     let replies = c
         .batch(&[
             protocol::get(tc::CMD_GET_VEHICLE_VARIABLE, tc::VAR_SPEED, "front", None),
-            protocol::get(tc::CMD_GET_VEHICLE_VARIABLE, tc::VAR_LANE_INDEX, "side", None),
+            protocol::get(
+                tc::CMD_GET_VEHICLE_VARIABLE,
+                tc::VAR_LANE_INDEX,
+                "side",
+                None,
+            ),
             protocol::get(tc::CMD_GET_SIM_VARIABLE, tc::VAR_TIME, "", None),
         ])
         .await
@@ -168,7 +207,10 @@ async fn subscription_results_equal_plain_getters() {
     let s = common::scenario("highway-fast");
     let mut session = Session::start(common::sumo(), &s, 7, false).await.unwrap();
     session.run_until(60.0).await.unwrap();
-    session.insert_ego(&s.ego.ego.main_start(), 30.0).await.unwrap();
+    session
+        .insert_ego(&s.ego.ego.main_start(), 30.0)
+        .await
+        .unwrap();
     session.subscribe_ego().await.unwrap();
     let c = &mut session.client;
     for _ in 0..20 {
@@ -178,7 +220,10 @@ async fn subscription_results_equal_plain_getters() {
         assert_eq!(view.speed, c.vehicle_speed(EGO_ID).await.unwrap());
         assert_eq!(view.lane, c.vehicle_lane_index(EGO_ID).await.unwrap());
         assert_eq!(view.road, c.vehicle_road_id(EGO_ID).await.unwrap());
-        assert_eq!(view.lane_pos, c.vehicle_lane_position(EGO_ID).await.unwrap());
+        assert_eq!(
+            view.lane_pos,
+            c.vehicle_lane_position(EGO_ID).await.unwrap()
+        );
         assert_eq!((view.x, view.y), c.vehicle_position(EGO_ID).await.unwrap());
         assert_eq!(view.angle, c.vehicle_angle(EGO_ID).await.unwrap());
         let leader = c.vehicle_leader(EGO_ID, 200.0).await.unwrap();
@@ -198,7 +243,10 @@ async fn context_filters_narrow_to_leaders_and_followers() {
     let s = common::scenario("highway");
     let mut session = Session::start(common::sumo(), &s, 3, false).await.unwrap();
     session.run_until(s.ego.episode.warmup_s).await.unwrap();
-    session.insert_ego(&s.ego.ego.main_start(), 30.0).await.unwrap();
+    session
+        .insert_ego(&s.ego.ego.main_start(), 30.0)
+        .await
+        .unwrap();
     let c = &mut session.client;
     let all = c
         .subscribe_vehicle_context(EGO_ID, 200.0, &[tc::VAR_LANE_INDEX], &[])
@@ -263,24 +311,38 @@ async fn collisions_are_reported_with_their_kind() {
         o.collision_action = "warn".into();
         launch(&o).await.unwrap()
     };
-    c.route_add("r", &["e_main".into(), "e_out".into()]).await.unwrap();
+    c.route_add("r", &["e_main".into(), "e_out".into()])
+        .await
+        .unwrap();
     // Inserted one after the other: SUMO refuses to insert a fast vehicle that could not
     // stop behind a standing one.
-    c.vehicle_add("fast", &probe("r", 0, 400.0, 30.0)).await.unwrap();
+    c.vehicle_add("fast", &probe("r", 0, 400.0, 30.0))
+        .await
+        .unwrap();
     c.simulation_step(0.0).await.unwrap();
     c.vehicle_set_speed_mode("fast", 0).await.unwrap();
     c.vehicle_set_lane_change_mode("fast", 0).await.unwrap();
     c.vehicle_set_speed("fast", 30.0).await.unwrap();
-    c.vehicle_add("stopped", &probe("r", 0, 560.0, 0.0)).await.unwrap();
+    c.vehicle_add("stopped", &probe("r", 0, 560.0, 0.0))
+        .await
+        .unwrap();
     c.simulation_step(0.0).await.unwrap();
-    assert!(c.vehicle_ids().await.unwrap().contains(&"stopped".to_string()));
+    assert!(c
+        .vehicle_ids()
+        .await
+        .unwrap()
+        .contains(&"stopped".to_string()));
     c.vehicle_set_speed("stopped", 0.0).await.unwrap();
     let mut found = Vec::new();
     for _ in 0..50 {
         c.simulation_step(0.0).await.unwrap();
         let cols = c.collisions().await.unwrap();
         if !cols.is_empty() {
-            assert!(c.colliding_ids().await.unwrap().contains(&"fast".to_string()));
+            assert!(c
+                .colliding_ids()
+                .await
+                .unwrap()
+                .contains(&"fast".to_string()));
             found = cols;
             break;
         }
@@ -288,7 +350,10 @@ async fn collisions_are_reported_with_their_kind() {
     let col = found.first().expect("a rear-end collision within 10 s");
     assert_eq!(col.collider, "fast");
     assert_eq!(col.victim, "stopped");
-    assert_eq!(col.kind, "collision", "SUMO calls a rear-end a plain collision");
+    assert_eq!(
+        col.kind, "collision",
+        "SUMO calls a rear-end a plain collision"
+    );
     assert_eq!(col.lane, "e_main_0");
 }
 
@@ -303,7 +368,11 @@ async fn a_sumo_that_dies_mid_run_gives_an_error_not_a_hang() {
         matches!(e, TraciError::Closed | TraciError::Io { .. }),
         "{e:?}"
     );
-    assert!(t.elapsed() < Duration::from_secs(15), "took {:?}", t.elapsed());
+    assert!(
+        t.elapsed() < Duration::from_secs(15),
+        "took {:?}",
+        t.elapsed()
+    );
 }
 
 #[tokio::test]
@@ -332,7 +401,10 @@ async fn no_orphan_sumo_after_the_client_is_dropped() {
     assert!(r.is_err());
     let pid = *pid.lock().unwrap();
     assert!(pid > 0);
-    assert!(!process_exists(pid), "sumo {pid} outlived a panicking owner");
+    assert!(
+        !process_exists(pid),
+        "sumo {pid} outlived a panicking owner"
+    );
 }
 
 #[tokio::test]
@@ -355,7 +427,9 @@ async fn parallel_launches_get_distinct_ports() {
 #[tokio::test]
 async fn startup_errors_carry_sumos_output() {
     let mut o = opts("highway-fast");
-    o.config = common::root().join("sumo_nets").join("does-not-exist.sumocfg");
+    o.config = common::root()
+        .join("sumo_nets")
+        .join("does-not-exist.sumocfg");
     let e = launch(&o).await.unwrap_err().to_string();
     assert!(e.contains("does-not-exist"), "{e}");
 }

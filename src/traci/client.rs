@@ -54,7 +54,11 @@ pub struct Client {
 
 impl Client {
     /// Connects to a SUMO listening on `addr` and performs the `getVersion` handshake.
-    pub async fn connect(addr: SocketAddr, connect_timeout: Duration, io_timeout: Duration) -> Result<Self> {
+    pub async fn connect(
+        addr: SocketAddr,
+        connect_timeout: Duration,
+        io_timeout: Duration,
+    ) -> Result<Self> {
         let conn = Connection::connect(addr, connect_timeout, io_timeout).await?;
         Self::handshake(conn).await
     }
@@ -100,7 +104,10 @@ impl Client {
         if requests.is_empty() {
             return Ok(Vec::new());
         }
-        let body = self.conn.roundtrip(requests.iter().map(|r| &r.command)).await?;
+        let body = self
+            .conn
+            .roundtrip(requests.iter().map(|r| &r.command))
+            .await?;
         protocol::parse_replies(body, requests)
     }
 
@@ -112,8 +119,17 @@ impl Client {
     }
 
     /// A getter's value.
-    pub async fn get(&mut self, get_cmd: u8, var: u8, object: &str, param: Option<&Value>) -> Result<Value> {
-        match self.request(protocol::get(get_cmd, var, object, param)).await? {
+    pub async fn get(
+        &mut self,
+        get_cmd: u8,
+        var: u8,
+        object: &str,
+        param: Option<&Value>,
+    ) -> Result<Value> {
+        match self
+            .request(protocol::get(get_cmd, var, object, param))
+            .await?
+        {
             Reply::Value(v) => Ok(v),
             other => Err(unexpected_reply("a getter", &other)),
         }
@@ -121,7 +137,8 @@ impl Client {
 
     async fn get_f64(&mut self, get_cmd: u8, var: u8, object: &str) -> Result<f64> {
         let v = self.get(get_cmd, var, object, None).await?;
-        v.as_f64().ok_or_else(|| type_error(var, object, "double", &v))
+        v.as_f64()
+            .ok_or_else(|| type_error(var, object, "double", &v))
     }
 
     async fn get_i32(&mut self, get_cmd: u8, var: u8, object: &str) -> Result<i32> {
@@ -165,11 +182,13 @@ impl Client {
     // ----- simulation -----
 
     pub async fn time(&mut self) -> Result<f64> {
-        self.get_f64(tc::CMD_GET_SIM_VARIABLE, tc::VAR_TIME, "").await
+        self.get_f64(tc::CMD_GET_SIM_VARIABLE, tc::VAR_TIME, "")
+            .await
     }
 
     pub async fn delta_t(&mut self) -> Result<f64> {
-        self.get_f64(tc::CMD_GET_SIM_VARIABLE, tc::VAR_DELTA_T, "").await
+        self.get_f64(tc::CMD_GET_SIM_VARIABLE, tc::VAR_DELTA_T, "")
+            .await
     }
 
     pub async fn departed_ids(&mut self) -> Result<Vec<String>> {
@@ -246,11 +265,13 @@ impl Client {
     }
 
     pub async fn lane_length(&mut self, lane: &str) -> Result<f64> {
-        self.get_f64(tc::CMD_GET_LANE_VARIABLE, tc::VAR_LENGTH, lane).await
+        self.get_f64(tc::CMD_GET_LANE_VARIABLE, tc::VAR_LENGTH, lane)
+            .await
     }
 
     pub async fn lane_max_speed(&mut self, lane: &str) -> Result<f64> {
-        self.get_f64(tc::CMD_GET_LANE_VARIABLE, tc::VAR_MAXSPEED, lane).await
+        self.get_f64(tc::CMD_GET_LANE_VARIABLE, tc::VAR_MAXSPEED, lane)
+            .await
     }
 
     pub async fn edge_lane_count(&mut self, edge: &str) -> Result<i32> {
@@ -266,7 +287,8 @@ impl Client {
     }
 
     pub async fn vehicle_speed(&mut self, id: &str) -> Result<f64> {
-        self.get_f64(tc::CMD_GET_VEHICLE_VARIABLE, tc::VAR_SPEED, id).await
+        self.get_f64(tc::CMD_GET_VEHICLE_VARIABLE, tc::VAR_SPEED, id)
+            .await
     }
 
     pub async fn vehicle_lane_index(&mut self, id: &str) -> Result<i32> {
@@ -300,11 +322,13 @@ impl Client {
     }
 
     pub async fn vehicle_angle(&mut self, id: &str) -> Result<f64> {
-        self.get_f64(tc::CMD_GET_VEHICLE_VARIABLE, tc::VAR_ANGLE, id).await
+        self.get_f64(tc::CMD_GET_VEHICLE_VARIABLE, tc::VAR_ANGLE, id)
+            .await
     }
 
     pub async fn vehicle_length(&mut self, id: &str) -> Result<f64> {
-        self.get_f64(tc::CMD_GET_VEHICLE_VARIABLE, tc::VAR_LENGTH, id).await
+        self.get_f64(tc::CMD_GET_VEHICLE_VARIABLE, tc::VAR_LENGTH, id)
+            .await
     }
 
     /// The leader within `dist` metres and the gap to it (SUMO: front minus minGap to the
@@ -515,12 +539,20 @@ pub fn check_api_version(v: &Version) -> Result<()> {
 pub fn parse_leader(v: &Value, id: &str) -> Result<Option<(String, f64)>> {
     match v {
         Value::Compound(items) => match items.as_slice() {
-            [Value::String(l), Value::Double(d)] => {
-                Ok((!l.is_empty()).then(|| (l.clone(), *d)))
-            }
-            _ => Err(type_error(tc::VAR_LEADER, id, "compound(string, double)", v)),
+            [Value::String(l), Value::Double(d)] => Ok((!l.is_empty()).then(|| (l.clone(), *d))),
+            _ => Err(type_error(
+                tc::VAR_LEADER,
+                id,
+                "compound(string, double)",
+                v,
+            )),
         },
-        _ => Err(type_error(tc::VAR_LEADER, id, "compound(string, double)", v)),
+        _ => Err(type_error(
+            tc::VAR_LEADER,
+            id,
+            "compound(string, double)",
+            v,
+        )),
     }
 }
 

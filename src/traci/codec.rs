@@ -39,12 +39,31 @@ pub enum Value {
     StringList(Vec<String>),
     DoubleList(Vec<f64>),
     Compound(Vec<Value>),
-    Position2D { x: f64, y: f64 },
-    Position3D { x: f64, y: f64, z: f64 },
-    RoadMap { road: String, pos: f64, lane: u8 },
-    LonLat { lon: f64, lat: f64 },
+    Position2D {
+        x: f64,
+        y: f64,
+    },
+    Position3D {
+        x: f64,
+        y: f64,
+        z: f64,
+    },
+    RoadMap {
+        road: String,
+        pos: f64,
+        lane: u8,
+    },
+    LonLat {
+        lon: f64,
+        lat: f64,
+    },
     Polygon(Vec<(f64, f64)>),
-    Color { r: u8, g: u8, b: u8, a: u8 },
+    Color {
+        r: u8,
+        g: u8,
+        b: u8,
+        a: u8,
+    },
     /// `vehicle.getNeighbors`: a compound-tagged list of untyped (id, distance) pairs.
     IdDistList(Vec<(String, f64)>),
 }
@@ -344,7 +363,9 @@ impl<'a> Reader<'a> {
         }
         let _declared = self.i32()?;
         let n = match self.value()? {
-            Value::Int(n) => usize::try_from(n).map_err(|_| self.invalid("negative collision count"))?,
+            Value::Int(n) => {
+                usize::try_from(n).map_err(|_| self.invalid("negative collision count"))?
+            }
             other => {
                 return Err(self.invalid(format!(
                     "expected the collision count, found a {}",
@@ -442,9 +463,11 @@ impl Writer {
             Value::Position2D { x, y } => self.u8(tc::POSITION_2D).f64(*x).f64(*y),
             Value::Position3D { x, y, z } => self.u8(tc::POSITION_3D).f64(*x).f64(*y).f64(*z),
             Value::LonLat { lon, lat } => self.u8(tc::POSITION_LON_LAT).f64(*lon).f64(*lat),
-            Value::RoadMap { road, pos, lane } => {
-                self.u8(tc::POSITION_ROADMAP).string(road).f64(*pos).u8(*lane)
-            }
+            Value::RoadMap { road, pos, lane } => self
+                .u8(tc::POSITION_ROADMAP)
+                .string(road)
+                .f64(*pos)
+                .u8(*lane),
             Value::Polygon(points) => {
                 self.u8(tc::TYPE_POLYGON);
                 if points.len() <= 255 && !points.is_empty() {

@@ -24,7 +24,11 @@ pub struct Connection {
 
 impl Connection {
     /// Connects once; the caller (the launcher) owns the retry policy.
-    pub async fn connect(addr: SocketAddr, timeout: Duration, io_timeout: Duration) -> Result<Self> {
+    pub async fn connect(
+        addr: SocketAddr,
+        timeout: Duration,
+        io_timeout: Duration,
+    ) -> Result<Self> {
         let stream = tokio::time::timeout(timeout, TcpStream::connect(addr))
             .await
             .map_err(|_| TraciError::Timeout {

@@ -34,10 +34,7 @@ pub enum LaunchError {
         tail: String,
     },
     #[error("TraCI handshake with sumo failed: {error}; its last output:\n{tail}")]
-    Handshake {
-        error: TraciError,
-        tail: String,
-    },
+    Handshake { error: TraciError, tail: String },
     #[error("sumo could not bind a port after {attempts} attempts; its last output:\n{tail}")]
     PortsExhausted { attempts: usize, tail: String },
 }
@@ -302,7 +299,7 @@ async fn connect_to(proc: &mut SumoProcess, opts: &LaunchOptions) -> Result<Clie
                 return Err(LaunchError::Handshake {
                     error,
                     tail: proc.stderr_tail(),
-                })
+                });
             }
         }
     }

@@ -11,7 +11,11 @@ pub enum Expect {
     /// Only a status (set commands, close, filters, ...).
     Status,
     /// A getter's response command: `id + 0x10, var, object id, typed value`.
-    Value { get_cmd: u8, var: u8, object: String },
+    Value {
+        get_cmd: u8,
+        var: u8,
+        object: String,
+    },
     /// `getVersion`: `api version int, version string`.
     Version,
     /// `simulationStep`: `int n` and n subscription responses.
@@ -123,7 +127,12 @@ pub fn read_subscription_response(r: &mut Reader<'_>) -> Result<SubscriptionResp
     let out = if is_variable_response(response) {
         let n = usize::from(b.u8()?);
         let mut vars = Vec::with_capacity(n);
-        read_var_results(&mut b, get_domain_of_variable_response(response), n, &mut vars)?;
+        read_var_results(
+            &mut b,
+            get_domain_of_variable_response(response),
+            n,
+            &mut vars,
+        )?;
         SubscriptionResponse::Variable {
             response,
             object,
@@ -416,10 +425,12 @@ pub fn add_filter(filter: &Filter) -> Request {
             w.u8(tc::FILTER_TYPE_NOOPPOSITE);
         }
         Filter::Downstream(d) => {
-            w.u8(tc::FILTER_TYPE_DOWNSTREAM_DIST).value(&Value::Double(*d));
+            w.u8(tc::FILTER_TYPE_DOWNSTREAM_DIST)
+                .value(&Value::Double(*d));
         }
         Filter::Upstream(d) => {
-            w.u8(tc::FILTER_TYPE_UPSTREAM_DIST).value(&Value::Double(*d));
+            w.u8(tc::FILTER_TYPE_UPSTREAM_DIST)
+                .value(&Value::Double(*d));
         }
         Filter::LeadFollow => {
             w.u8(tc::FILTER_TYPE_LEAD_FOLLOW);

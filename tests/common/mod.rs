@@ -18,11 +18,13 @@ pub fn root() -> PathBuf {
 
 pub fn sumo() -> &'static SumoInstall {
     static SUMO: OnceLock<SumoInstall> = OnceLock::new();
-    SUMO.get_or_init(|| match std::env::var_os("SUMO_UNDER_TEST").filter(|s| !s.is_empty()) {
-        Some(p) => SumoInstall::from_path(Path::new(&p), Origin::Explicit)
-            .unwrap_or_else(|e| panic!("SUMO_UNDER_TEST={}: {e}", Path::new(&p).display())),
-        None => provision::pinned(&root()).unwrap_or_else(|e| panic!("pinned SUMO: {e}")),
-    })
+    SUMO.get_or_init(
+        || match std::env::var_os("SUMO_UNDER_TEST").filter(|s| !s.is_empty()) {
+            Some(p) => SumoInstall::from_path(Path::new(&p), Origin::Explicit)
+                .unwrap_or_else(|e| panic!("SUMO_UNDER_TEST={}: {e}", Path::new(&p).display())),
+            None => provision::pinned(&root()).unwrap_or_else(|e| panic!("pinned SUMO: {e}")),
+        },
+    )
 }
 
 /// The pinned 1.28 (the cross-check with Python needs its venv).
