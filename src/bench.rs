@@ -1,15 +1,21 @@
-//! The `bench` subcommand: SUMO's own speed against our client, per net, as a table.
+//! The `bench` subcommand: SUMO's own speed against our client and the environment, per net,
+//! as a table.
 //!
-//! Every measurement simulates the same interval: the episode's duration after the warm-up,
-//! with the same seeds. Bare SUMO is timed as `sumo --end warmup+duration` minus
-//! `sumo --end warmup`, which cancels loading the network and the warm-up itself.
+//! Every measurement simulates the same interval: one episode after the warm-up, for the same
+//! seeds. Bare SUMO is timed as `sumo --end warmup+duration` minus `sumo --end warmup`, which
+//! cancels loading the network and the warm-up itself. Rates are SUMO steps per second
+//! (a policy step is 1 s = 10 SUMO steps on highway and merge, 5 on highway-fast).
 
 use std::process::{Command, Stdio};
 use std::time::Instant;
 
-use crate::drive::{ego_view, launch_options, DriveError, Session};
+use crate::agent::{Policy, RandomPolicy};
+use crate::env::{Env, EnvConfig, EnvError, StartKind};
 use crate::provision::SumoInstall;
 use crate::scenario::Scenario;
+use crate::sim::traci::{launch_options, TraciSim};
+use crate::sim::SimError;
+use crate::traci::launch;
 
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct BenchRow {
@@ -29,10 +35,25 @@ impl BenchRow {
     }
 }
 
+/// Times of the environment's resets, seconds each.
+#[derive(Debug, Clone, Default, serde::Serialize)]
+pub struct ResetCosts {
+    /// First reset of a seed: restart, warm-up, save, load, insert.
+    pub first: f64,
+    /// A later reset of the same seed: load the saved state, insert.
+    pub cached: f64,
+    /// Continuing the running traffic: remove and re-insert the ego.
+    pub continued: f64,
+    /// Bare SUMO's time for one episode's simulation.
+    pub episode_sim: f64,
+}
+
 #[derive(Debug, thiserror::Error)]
 pub enum BenchError {
     #[error(transparent)]
-    Drive(#[from] DriveError),
+    Env(#[from] EnvError),
+    #[error(transparent)]
+    Sim(#[from] SimError),
     #[error("bare sumo run failed: {0}")]
     Bare(String),
 }
@@ -58,20 +79,49 @@ fn bare_run(
     if !status.success() {
         return Err(BenchError::Bare(format!(
             "{} exited with {status}",
-            sumo.sumo().display()
+            opts.binary.display()
         )));
     }
     Ok(t.elapsed().as_secs_f64())
 }
 
-/// Runs the three measurements of one net over `seeds` and returns one row for each.
-pub async fn bench_net(
+fn client_stepping(
+    sumo: &SumoInstall,
+    scenario: &Scenario,
+    seed: u64,
+    steps: u64,
+) -> Result<f64, BenchError> {
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .map_err(|e| BenchError::Bare(e.to_string()))?;
+    rt.block_on(async {
+        let mut opts = launch_options(sumo, &scenario.sumocfg, false);
+        opts.seed = seed;
+        let (proc, mut c) = launch(&opts).await.map_err(SimError::from)?;
+        c.simulation_step(scenario.ego.episode.warmup_s)
+            .await
+            .map_err(SimError::from)?;
+        let t = Instant::now();
+        for _ in 0..steps {
+            c.simulation_step(0.0).await.map_err(SimError::from)?;
+        }
+        let s = t.elapsed().as_secs_f64();
+        let _ = c.close().await;
+        proc.shutdown(std::time::Duration::from_secs(2));
+        Ok(s)
+    })
+}
+
+/// Runs every measurement of one net over `seeds`.
+pub fn bench_net(
     sumo: &SumoInstall,
     scenario: &Scenario,
     seeds: &[u64],
-) -> Result<Vec<BenchRow>, BenchError> {
+) -> Result<(Vec<BenchRow>, ResetCosts), BenchError> {
     let warm = scenario.ego.episode.warmup_s;
     let dur = scenario.ego.episode.duration_s;
+    let substeps = u64::from(scenario.substeps_per_second());
     let steps_per_run = (dur / scenario.step_length).round() as u64;
     let row = |m: &str, steps: u64, seconds: f64| BenchRow {
         net: scenario.name.clone(),
@@ -89,53 +139,88 @@ pub async fn bench_net(
 
     let mut step_s = 0.0;
     for &seed in seeds {
-        let mut s = Session::start(sumo, scenario, seed, false).await?;
-        s.run_until(warm).await?;
-        let t = Instant::now();
-        for _ in 0..steps_per_run {
-            s.client
-                .simulation_step(0.0)
-                .await
-                .map_err(DriveError::from)?;
-        }
-        step_s += t.elapsed().as_secs_f64();
-        s.close().await;
+        step_s += client_stepping(sumo, scenario, seed, steps_per_run)?;
     }
 
-    let mut ego_s = 0.0;
-    let mut ego_steps = 0;
+    // The environment on the TraCI backend: subscriptions only, then random actions.
+    let sim = TraciSim::for_scenario(sumo, &scenario.sumocfg, seeds[0], false)?;
+    let mut env = Env::new(
+        Box::new(sim),
+        scenario.clone(),
+        EnvConfig::default(),
+        StartKind::Main,
+    )?;
+    let mut policy = RandomPolicy::new(42);
+    let (mut sub_s, mut sub_steps) = (0.0, 0u64);
+    let (mut env_s, mut env_steps) = (0.0, 0u64);
+    let mut costs = ResetCosts::default();
+    let mut total_s = 0.0;
     for &seed in seeds {
-        let mut s = Session::start(sumo, scenario, seed, false).await?;
-        s.run_until(warm).await?;
-        s.insert_ego(&scenario.ego.ego.main_start(), 30.0).await?;
-        s.subscribe_ego().await?;
+        let t = Instant::now();
+        let info = env.reset(seed)?;
+        costs.first += t.elapsed().as_secs_f64();
+        total_s += t.elapsed().as_secs_f64();
         let t = Instant::now();
         for _ in 0..steps_per_run {
-            let subs = s
-                .client
-                .simulation_step(0.0)
-                .await
-                .map_err(DriveError::from)?;
-            ego_steps += 1;
-            // Decoding into the ego's view is part of what a client pays per step.
-            if ego_view(0.0, &subs)?.is_none() {
+            let f = env.sim_mut().step()?;
+            sub_steps += 1;
+            if f.ego.is_none() {
                 break;
             }
         }
-        ego_s += t.elapsed().as_secs_f64();
-        s.close().await;
+        sub_s += t.elapsed().as_secs_f64();
+
+        let t = Instant::now();
+        let info2 = env.reset(seed)?;
+        costs.cached += t.elapsed().as_secs_f64();
+        debug_assert_eq!(info.inserted_pos, info2.inserted_pos);
+        policy.begin_episode(seed);
+        let mut obs = info2.observation;
+        let t = Instant::now();
+        loop {
+            let out = env.step(policy.act(&obs))?;
+            obs = out.observation;
+            env_steps += substeps;
+            if out.done.is_some() {
+                break;
+            }
+        }
+        env_s += t.elapsed().as_secs_f64();
+        total_s += t.elapsed().as_secs_f64();
+
+        let t = Instant::now();
+        env.reset_continue()?;
+        costs.continued += t.elapsed().as_secs_f64();
     }
+    let n = seeds.len() as f64;
+    costs.first /= n;
+    costs.cached /= n;
+    costs.continued /= n;
+    costs.episode_sim = bare_s / n;
 
     let total = steps_per_run * seeds.len() as u64;
-    Ok(vec![
-        row("bare sumo (no client)", total, bare_s),
-        row("TraCI client, stepping only", total, step_s),
-        row("TraCI client, ego + context subscription", ego_steps, ego_s),
-    ])
+    Ok((
+        vec![
+            row("bare sumo (no client)", total, bare_s),
+            row("TraCI client, stepping only", total, step_s),
+            row(
+                "TraCI backend, ego + context + simulation subscriptions",
+                sub_steps,
+                sub_s,
+            ),
+            row("env, random actions, resets excluded", env_steps, env_s),
+            row(
+                "env, random actions, resets included (one first reset per episode)",
+                env_steps,
+                total_s,
+            ),
+        ],
+        costs,
+    ))
 }
 
 /// Formats one net's rows as a Markdown table with the ratio to bare SUMO.
-pub fn format_table(rows: &[BenchRow]) -> String {
+pub fn format_table(rows: &[BenchRow], costs: Option<&ResetCosts>) -> String {
     let bare = rows
         .iter()
         .find(|r| r.measurement.starts_with("bare"))
@@ -144,7 +229,7 @@ pub fn format_table(rows: &[BenchRow]) -> String {
     if let Some(first) = rows.first() {
         out.push_str(&format!("\n### {}\n\n", first.net));
     }
-    out.push_str("| measurement | steps | seconds | steps/s | x bare sumo |\n");
+    out.push_str("| measurement | SUMO steps | seconds | steps/s | x bare sumo |\n");
     out.push_str("|---|---:|---:|---:|---:|\n");
     for r in rows {
         let ratio = match bare {
@@ -158,6 +243,27 @@ pub fn format_table(rows: &[BenchRow]) -> String {
             r.seconds,
             r.steps_per_s(),
             ratio
+        ));
+    }
+    if let Some(c) = costs {
+        let pct = |x: f64| {
+            if c.episode_sim > 0.0 {
+                format!("{:.0} %", 100.0 * x / c.episode_sim)
+            } else {
+                "-".into()
+            }
+        };
+        out.push_str(&format!(
+            "\nreset: first of a seed {:.1} ms ({} of one episode's bare simulation), \
+             from the saved state {:.1} ms ({}), continuing the traffic {:.1} ms ({}); \
+             one episode simulates in {:.1} ms bare\n",
+            1e3 * c.first,
+            pct(c.first),
+            1e3 * c.cached,
+            pct(c.cached),
+            1e3 * c.continued,
+            pct(c.continued),
+            1e3 * c.episode_sim
         ));
     }
     out

@@ -4,11 +4,24 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use anyhow::{bail, Context, Result};
-use clap::{Parser, Subcommand};
+use clap::{Parser, Subcommand, ValueEnum};
+use serde::Serialize;
 
-use crate::drive::{self, EgoStartKind};
+use crate::agent::{IdlePolicy, Policy, RandomPolicy};
+use crate::env::{Env, EnvConfig, ObsMode, StartKind};
+use crate::eval::{self, metrics};
 use crate::provision::{self, Discovery, SumoInstall};
 use crate::scenario::{self, Scenario};
+use crate::sim::traci::TraciSim;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum AgentKind {
+    /// Always IDLE (keep lane, keep 25 m/s).
+    Idle,
+    /// Uniformly random meta-actions.
+    Random,
+}
 
 #[derive(Debug, Parser)]
 #[command(
@@ -20,25 +33,37 @@ pub struct Cli {
     /// Scenario: a name in sumo_nets/ (e.g. merge.sumocfg, highway) or a path to a .sumocfg.
     #[arg(long, global = true)]
     pub net: Option<String>,
+    /// Agent to evaluate.
+    #[arg(long, global = true, value_enum, default_value_t = AgentKind::Idle)]
+    pub agent: AgentKind,
+    /// Evaluation episodes; episode i is seeded with i.
+    #[arg(long, global = true, default_value_t = 10)]
+    pub episodes: u64,
+    /// Seed of the agent (and of SUMO's first start).
+    #[arg(long, global = true, default_value_t = 42)]
+    pub seed: u64,
+    /// Environment settings (TOML); default: configs/env.toml.
+    #[arg(long, global = true, value_name = "FILE")]
+    pub env_config: Option<PathBuf>,
+    /// Override the observation mode of the environment settings.
+    #[arg(long, global = true, value_enum)]
+    pub obs_mode: Option<ObsMode>,
+    /// Where the ego starts (merge: `ramp` puts it on the on-ramp).
+    #[arg(long, global = true, value_enum, default_value_t = StartKind::Main)]
+    pub ego_start: StartKind,
     /// SUMO installation to use (a SUMO home with bin/sumo, or a directory holding sumo).
     #[arg(long, global = true, value_name = "DIR")]
     pub sumo_home: Option<PathBuf>,
     /// Fail instead of installing the pinned SUMO into .venv when none is found.
     #[arg(long, global = true)]
     pub no_provision: bool,
-    /// Random seed passed to SUMO.
-    #[arg(long, global = true, default_value_t = 42)]
-    pub seed: u64,
     /// Run sumo-gui instead of sumo.
     #[arg(long, global = true)]
     pub gui: bool,
-    /// Where the ego starts (merge: `ramp` puts it on the on-ramp).
-    #[arg(long, global = true, value_enum, default_value_t = EgoStartKind::Main)]
-    pub ego_start: EgoStartKind,
-    /// Output directory (default: runs/<net>-<job>-<timestamp>/).
+    /// Output directory (default: runs/<net>-<agent>-<timestamp>/).
     #[arg(long, global = true, value_name = "DIR")]
     pub out: Option<PathBuf>,
-    /// Print only results, no per-step output.
+    /// No progress bars; only results.
     #[arg(long, short, global = true)]
     pub quiet: bool,
     #[command(subcommand)]
@@ -52,7 +77,7 @@ pub enum Cmd {
         #[command(subcommand)]
         action: NetsCmd,
     },
-    /// Speed of bare SUMO against our TraCI client, per net.
+    /// Speed of bare SUMO against our TraCI client and the environment, per net.
     Bench {
         /// Nets to measure (comma-separated); default: all in sumo_nets/.
         #[arg(long, value_delimiter = ',')]
@@ -106,13 +131,6 @@ fn find_sumo(cli: &Cli) -> Result<SumoInstall> {
         .context("finding SUMO")
 }
 
-fn runtime() -> Result<tokio::runtime::Runtime> {
-    tokio::runtime::Builder::new_current_thread()
-        .enable_all()
-        .build()
-        .context("starting the async runtime")
-}
-
 pub fn run(cli: Cli) -> Result<()> {
     let root = provision::project_root();
     match &cli.command {
@@ -151,6 +169,48 @@ fn out_dir(cli: &Cli, root: &Path, net: &str, job: &str) -> PathBuf {
     })
 }
 
+/// The environment settings: `--env-config`, else `configs/env.toml`, else the defaults;
+/// then the flags that override them.
+fn env_config(cli: &Cli, root: &Path) -> Result<EnvConfig> {
+    let default_path = root.join("configs").join("env.toml");
+    let mut cfg = match &cli.env_config {
+        Some(p) => EnvConfig::load(p)?,
+        None if default_path.is_file() => EnvConfig::load(&default_path)?,
+        None => EnvConfig::default(),
+    };
+    if let Some(m) = cli.obs_mode {
+        cfg.observation.mode = m;
+    }
+    Ok(cfg)
+}
+
+/// Everything a run was made with, written next to its results.
+#[derive(Serialize)]
+struct ResolvedConfig<'a> {
+    net: &'a str,
+    sumocfg: String,
+    ego_file: String,
+    agent: AgentKind,
+    episodes: u64,
+    seed: u64,
+    ego_start: StartKind,
+    backend: &'static str,
+    sumo_version: &'a str,
+    sumo_binary: String,
+    env: &'a EnvConfig,
+}
+
+#[derive(Serialize)]
+struct MetricsFile<'a> {
+    net: &'a str,
+    agent: AgentKind,
+    backend: &'static str,
+    sumo_version: &'a str,
+    traci_api: i32,
+    #[serde(flatten)]
+    metrics: &'a metrics::Metrics,
+}
+
 fn main_job(cli: &Cli, root: &Path) -> Result<()> {
     let Some(net) = &cli.net else {
         bail!(
@@ -159,57 +219,82 @@ fn main_job(cli: &Cli, root: &Path) -> Result<()> {
         );
     };
     let scenario = Scenario::load(net, root)?;
+    let cfg = env_config(cli, root)?;
     let sumo = find_sumo(cli)?;
+    let sim = TraciSim::for_scenario(&sumo, &scenario.sumocfg, cli.seed, cli.gui)?;
+    let info = crate::sim::Simulator::info(&sim).clone();
+    let mut env = Env::new(Box::new(sim), scenario.clone(), cfg.clone(), cli.ego_start)?;
+    let mut policy: Box<dyn Policy> = match cli.agent {
+        AgentKind::Idle => Box::new(IdlePolicy),
+        AgentKind::Random => Box::new(RandomPolicy::new(cli.seed)),
+    };
     if !cli.quiet {
         eprintln!(
-            "scenario {} (step {} s, warm-up {} s, ego on {:?}); SUMO {} at {}",
+            "{} on {} ({} episodes, SUMO {} via {}, observation {:?})",
+            policy.name(),
             scenario.name,
-            scenario.step_length,
-            scenario.ego.episode.warmup_s,
-            cli.ego_start,
-            sumo.version,
-            sumo.sumo().display()
+            cli.episodes,
+            info.sumo_version,
+            info.backend,
+            cfg.observation.mode
         );
-        println!("  time  speed lane road             lane_pos   leader_gap nearby");
     }
-    let quiet = cli.quiet;
-    let report = runtime()?.block_on(drive::scripted_drive(
-        &sumo,
-        &scenario,
-        cli.seed,
-        cli.ego_start,
-        cli.gui,
-        |v| {
-            if !quiet {
-                println!(
-                    "{:6.1} {:6.2} {:4} {:16} {:9.1} {:>12} {:6}",
-                    v.time,
-                    v.speed,
-                    v.lane,
-                    v.road,
-                    v.lane_pos,
-                    v.leader_gap
-                        .map(|g| format!("{g:.1}"))
-                        .unwrap_or_else(|| "-".into()),
-                    v.nearby
-                );
-            }
-        },
-    ))?;
-    let dir = out_dir(cli, root, &scenario.name, "drive");
-    drive::write_report(&dir, &report).with_context(|| format!("writing {}", dir.display()))?;
-    let mean_speed = if report.views.is_empty() {
-        0.0
-    } else {
-        report.views.iter().map(|v| v.speed).sum::<f64>() / report.views.len() as f64
+    let dir = out_dir(cli, root, &scenario.name, policy.name());
+    std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+    let resolved = ResolvedConfig {
+        net,
+        sumocfg: scenario.sumocfg.display().to_string(),
+        ego_file: scenario.ego_file.display().to_string(),
+        agent: cli.agent,
+        episodes: cli.episodes,
+        seed: cli.seed,
+        ego_start: cli.ego_start,
+        backend: info.backend,
+        sumo_version: &info.sumo_version,
+        sumo_binary: sumo.sumo().display().to_string(),
+        env: &cfg,
     };
+    let toml_text = toml::to_string_pretty(&resolved).context("serialising the resolved config")?;
+    crate::fsutil::write_atomic(&dir.join("config.toml"), toml_text.as_bytes())
+        .with_context(|| format!("writing {}", dir.join("config.toml").display()))?;
+
+    let bar = eval::episode_bar(cli.episodes, &format!("eval {}", scenario.name), cli.quiet);
+    let logs = eval::run_episodes(&mut env, policy.as_mut(), 0, cli.episodes, &bar)?;
+    bar.finish_and_clear();
+    let m = metrics::compute(&logs);
+    eval::write_episodes_csv(&dir.join("episodes.csv"), &logs)
+        .with_context(|| format!("writing {}", dir.join("episodes.csv").display()))?;
+    let mf = MetricsFile {
+        net: &scenario.name,
+        agent: cli.agent,
+        backend: info.backend,
+        sumo_version: &info.sumo_version,
+        traci_api: info.api_version,
+        metrics: &m,
+    };
+    let json = serde_json::to_string_pretty(&mf).context("serialising metrics")?;
+    crate::fsutil::write_atomic(&dir.join("metrics.json"), json.as_bytes())
+        .with_context(|| format!("writing {}", dir.join("metrics.json").display()))?;
     println!(
-        "drove {} s on {} (ended: {}), mean speed {:.2} m/s; SUMO {}; results in {}",
-        report.views.len(),
-        report.scenario,
-        report.ended,
-        mean_speed,
-        report.sumo_version,
+        "| net | agent | episodes | success rate | 95% CI | lane changes | speed score | mean speed |"
+    );
+    println!("|---|---|---:|---:|---|---:|---:|---:|");
+    println!(
+        "| {} | {} | {} | {:.2} | [{:.2}, {:.2}] | {:.2} | {:.2} | {:.2} m/s |",
+        scenario.name,
+        policy.name(),
+        m.episodes,
+        m.success_rate,
+        m.success_ci95[0],
+        m.success_ci95[1],
+        m.lane_changes_commanded,
+        m.speed_score,
+        m.mean_speed
+    );
+    println!(
+        "terminations: {:?}; SUMO {}; results in {}",
+        m.terminations,
+        info.sumo_version,
         dir.display()
     );
     Ok(())
@@ -222,7 +307,7 @@ fn nets_build(cli: &Cli, root: &Path, check: bool) -> Result<()> {
     if configs.is_empty() {
         bail!("no *.netccfg in {}", dir.display());
     }
-    let tmp = tempdir_in(root)?;
+    let tmp = tempfile::tempdir().context("creating a temporary directory")?;
     let mut stale = Vec::new();
     for cfg in &configs {
         let name = cfg
@@ -230,7 +315,7 @@ fn nets_build(cli: &Cli, root: &Path, check: bool) -> Result<()> {
             .map(|s| s.to_string_lossy().into_owned())
             .unwrap_or_default();
         let committed = dir.join(format!("{name}.net.xml"));
-        let fresh = tmp.join(format!("{name}.net.xml"));
+        let fresh = tmp.path().join(format!("{name}.net.xml"));
         scenario::run_netconvert(&sumo.netconvert(), cfg, Some(&fresh))?;
         let new = std::fs::read_to_string(&fresh)
             .with_context(|| format!("reading {}", fresh.display()))?;
@@ -250,7 +335,6 @@ fn nets_build(cli: &Cli, root: &Path, check: bool) -> Result<()> {
             );
         }
     }
-    let _ = std::fs::remove_dir_all(&tmp);
     if !stale.is_empty() {
         bail!(
             "out of date (run `cargo run -- nets build`): {}",
@@ -258,14 +342,6 @@ fn nets_build(cli: &Cli, root: &Path, check: bool) -> Result<()> {
         );
     }
     Ok(())
-}
-
-fn tempdir_in(root: &Path) -> Result<PathBuf> {
-    let d = root
-        .join("target")
-        .join(format!("nets-build-{}", std::process::id()));
-    std::fs::create_dir_all(&d).with_context(|| format!("creating {}", d.display()))?;
-    Ok(d)
 }
 
 fn bench(cli: &Cli, root: &Path, nets: &[String], runs: u64) -> Result<()> {
@@ -282,11 +358,10 @@ fn bench(cli: &Cli, root: &Path, nets: &[String], runs: u64) -> Result<()> {
         sumo.sumo().display(),
         seeds.len()
     );
-    let rt = runtime()?;
     for n in &names {
         let scenario = Scenario::load(n, root)?;
-        let rows = rt.block_on(crate::bench::bench_net(&sumo, &scenario, &seeds))?;
-        println!("{}", crate::bench::format_table(&rows));
+        let (rows, costs) = crate::bench::bench_net(&sumo, &scenario, &seeds)?;
+        println!("{}", crate::bench::format_table(&rows, Some(&costs)));
     }
     Ok(())
 }

@@ -6,10 +6,13 @@
 //! `cli` -> `bench` / `drive` -> `scenario` -> `traci` (wire codec, connection, launcher),
 //! with `provision` (finding and installing SUMO) and `fsutil` at the bottom.
 
+pub mod agent;
 pub mod bench;
 pub mod cli;
-pub mod drive;
+pub mod env;
+pub mod eval;
 pub mod fsutil;
 pub mod provision;
 pub mod scenario;
+pub mod sim;
 pub mod traci;

@@ -114,12 +114,26 @@ pub struct EpisodeSection {
     pub goal: Option<Goal>,
 }
 
+/// An on-ramp merge: where merging happens and what counts as not having merged.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MergeSection {
+    /// Lane ids of acceleration lanes (they end; their vehicles must merge left).
+    pub acceleration_lanes: Vec<String>,
+    /// Edges of the on-ramp; an ego still on one at the end has failed to merge.
+    #[serde(default)]
+    pub ramp_edges: Vec<String>,
+}
+
 /// The contents of `<name>.ego.toml`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct EgoFile {
     pub ego: EgoSection,
     pub episode: EpisodeSection,
+    /// Present for merge scenarios: selects the merge reward and the `merge_failed` outcome.
+    #[serde(default)]
+    pub merge: Option<MergeSection>,
 }
 
 /// What the harness needs to know of a network's edges.
@@ -128,6 +142,8 @@ pub struct EdgeInfo {
     pub lanes: u32,
     pub length: f64,
     pub speed: f64,
+    /// Width of its lanes, metres (SUMO's default 3.2 where the net does not say).
+    pub width: f64,
 }
 
 #[derive(Debug, Clone, Default, PartialEq)]
@@ -151,6 +167,16 @@ pub struct Scenario {
 }
 
 impl Scenario {
+    /// Lanes of `edge` that are acceleration lanes (they sit on the right).
+    pub fn aux_lanes_on(&self, edge: &str) -> u32 {
+        self.ego.merge.as_ref().map_or(0, |m| {
+            m.acceleration_lanes
+                .iter()
+                .filter(|l| l.rsplit_once('_').is_some_and(|(e, _)| e == edge))
+                .count() as u32
+        })
+    }
+
     /// Simulation steps per 1 s policy step.
     pub fn substeps_per_second(&self) -> u32 {
         (1.0 / self.step_length).round().max(1.0) as u32
@@ -286,12 +312,18 @@ pub fn parse_net(path: &Path) -> Result<NetInfo> {
             .first()
             .map(|l| (num(l, "length"), num(l, "speed")))
             .unwrap_or((0.0, 0.0));
+        let width = lanes
+            .first()
+            .and_then(|l| l.attribute("width"))
+            .and_then(|v| v.parse::<f64>().ok())
+            .unwrap_or(3.2);
         net.edges.insert(
             id.to_owned(),
             EdgeInfo {
                 lanes: lanes.len() as u32,
                 length,
                 speed,
+                width,
             },
         );
     }
@@ -422,6 +454,32 @@ pub fn validate_ego(path: &Path, ego: &EgoFile, net: &NetInfo) -> Result<()> {
             format!("{}; expected seconds >= 0", ego.episode.warmup_s),
         ));
     }
+    if let Some(m) = &ego.merge {
+        for (i, lane) in m.acceleration_lanes.iter().enumerate() {
+            let ok = lane.rsplit_once('_').is_some_and(|(edge, idx)| {
+                net.edges
+                    .get(edge)
+                    .zip(idx.parse::<u32>().ok())
+                    .is_some_and(|(e, k)| k < e.lanes)
+            });
+            if !ok {
+                return Err(invalid(
+                    "merge.acceleration_lanes",
+                    format!(
+                        "lane {lane:?} (entry {i}) is not in the network (expected EDGE_INDEX)"
+                    ),
+                ));
+            }
+        }
+        for e in &m.ramp_edges {
+            if !net.edges.contains_key(e) {
+                return Err(invalid(
+                    "merge.ramp_edges",
+                    format!("edge {e:?} is not in the network"),
+                ));
+            }
+        }
+    }
     if let Some(g) = &ego.episode.goal {
         let Some(edge) = net.edges.get(&g.edge) else {
             return Err(invalid(
@@ -547,6 +605,7 @@ mod tests {
                     lanes,
                     length: 100.0,
                     speed: 30.0,
+                    width: 3.2,
                 },
             );
         }
@@ -568,6 +627,7 @@ mod tests {
                 warmup_s: 10.0,
                 goal: None,
             },
+            merge: None,
         }
     }
 

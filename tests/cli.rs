@@ -14,10 +14,17 @@ fn pinned_home() -> String {
 }
 
 #[test]
-fn main_job_drives_and_records_the_sumo_version() {
+fn main_job_evaluates_and_records_the_sumo_version() {
     let out_dir = tempfile::tempdir().unwrap();
     let out = bin()
-        .args(["--net", "merge.sumocfg", "--quiet", "--sumo-home"])
+        .args([
+            "--net",
+            "highway.sumocfg",
+            "--agent",
+            "idle",
+            "--quiet",
+            "--sumo-home",
+        ])
         .arg(pinned_home())
         .arg("--out")
         .arg(out_dir.path())
@@ -29,14 +36,33 @@ fn main_job_drives_and_records_the_sumo_version() {
         String::from_utf8_lossy(&out.stderr)
     );
     let stdout = String::from_utf8_lossy(&out.stdout);
-    assert!(stdout.contains("SUMO 1.28.0"), "{stdout}");
-    let run: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(out_dir.path().join("run.json")).unwrap()).unwrap();
-    assert_eq!(run["sumo_version"], "1.28.0");
-    assert_eq!(run["scenario"], "merge");
-    assert!(run["views"].as_array().unwrap().len() >= 5);
-    let csv = std::fs::read_to_string(out_dir.path().join("drive.csv")).unwrap();
-    assert!(csv.lines().count() >= 6, "{csv}");
+    assert!(
+        stdout.contains("success rate")
+            && stdout.contains("lane changes")
+            && stdout.contains("speed score"),
+        "{stdout}"
+    );
+    let m: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out_dir.path().join("metrics.json")).unwrap())
+            .unwrap();
+    assert_eq!(m["sumo_version"], "1.28.0");
+    assert_eq!(m["net"], "highway");
+    assert_eq!(m["episodes"], 10, "the smoke path drives 10 episodes");
+    assert_eq!(m["lane_changes_commanded"], 0.0, "IDLE never changes lanes");
+    let sr = m["success_rate"].as_f64().unwrap();
+    assert!((0.0..=1.0).contains(&sr));
+    let cfg = std::fs::read_to_string(out_dir.path().join("config.toml")).unwrap();
+    assert!(
+        cfg.contains("sumo_version = \"1.28.0\"") && cfg.contains("[env.reward]"),
+        "{cfg}"
+    );
+    let csv = std::fs::read_to_string(out_dir.path().join("episodes.csv")).unwrap();
+    let header = csv.lines().next().unwrap();
+    assert!(
+        header.starts_with("episode,seed,step,time,speed,lane"),
+        "{header}"
+    );
+    assert!(csv.lines().count() > 10);
 }
 
 #[test]

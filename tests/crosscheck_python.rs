@@ -7,11 +7,12 @@ mod common;
 use std::collections::BTreeMap;
 use std::process::Command;
 
-use sumo_llm_rl::drive::{launch_options, Session, EGO_ID};
+use sumo_llm_rl::sim::traci::launch_options;
 use sumo_llm_rl::traci::constants as tc;
 use sumo_llm_rl::traci::{SubscriptionResponse, Value};
 
 const STEPS: usize = 200;
+const EGO_ID: &str = "ego";
 const RANGE: f64 = 100.0;
 
 #[derive(Debug, PartialEq, serde::Deserialize)]
@@ -63,16 +64,7 @@ fn python_rows(net: &str, seed: u64) -> Vec<Row> {
 }
 
 async fn rust_rows(net: &str, seed: u64) -> Vec<Row> {
-    let s = common::scenario(net);
-    let mut session = Session::start(common::pinned(), &s, seed, false)
-        .await
-        .unwrap();
-    session.run_until(s.ego.episode.warmup_s).await.unwrap();
-    session
-        .insert_ego(&s.ego.ego.main_start(), 60.0)
-        .await
-        .unwrap();
-    let c = &mut session.client;
+    let (_proc, mut c) = common::client_with_ego(common::pinned(), net, seed).await;
     c.subscribe_vehicle_context(EGO_ID, RANGE, &[tc::VAR_SPEED, tc::VAR_POSITION], &[])
         .await
         .unwrap();
@@ -104,7 +96,6 @@ async fn rust_rows(net: &str, seed: u64) -> Vec<Row> {
             others,
         });
     }
-    session.close().await;
     rows
 }
 

@@ -5,8 +5,9 @@ mod common;
 
 use std::fs;
 
-use sumo_llm_rl::drive::{Session, EGO_ID};
+use sumo_llm_rl::env::{Env, EnvConfig, StartKind};
 use sumo_llm_rl::scenario::{self, Scenario};
+use sumo_llm_rl::sim::traci::TraciSim;
 
 #[test]
 fn committed_nets_are_up_to_date() {
@@ -57,44 +58,47 @@ fn shipped_scenarios_match_the_paper_setup() {
     );
 }
 
-async fn vehicles_around_ego(name: &str, seed: u64) -> (usize, usize) {
+fn env(name: &str, start: StartKind) -> Env {
     let s = common::scenario(name);
-    let mut session = Session::start(common::sumo(), &s, seed, false)
-        .await
-        .unwrap();
-    session.run_until(s.ego.episode.warmup_s).await.unwrap();
-    session
-        .insert_ego(&s.ego.ego.main_start(), 30.0)
-        .await
-        .unwrap();
-    session.subscribe_ego().await.unwrap();
-    let c = &mut session.client;
-    let subs = c.simulation_step(0.0).await.unwrap();
-    let view = sumo_llm_rl::drive::ego_view(0.0, &subs).unwrap().unwrap();
-    let at_start = view.nearby;
+    let sim = TraciSim::for_scenario(common::sumo(), &s.sumocfg, 1, false).unwrap();
+    Env::new(Box::new(sim), s, EnvConfig::default(), start).unwrap()
+}
+
+/// (vehicles within 200 m at the start, followers within 150 m behind a slow ego 20 s later)
+fn vehicles_around_ego(name: &str, seed: u64) -> (usize, usize) {
+    let mut env = env(name, StartKind::Main);
+    env.reset(seed).unwrap();
+    let sim = env.sim_mut();
+    let f = sim.step().unwrap();
+    let at_start = f.neighbours.len();
+    let ego = f.ego.unwrap();
+    let at_start = f
+        .neighbours
+        .iter()
+        .filter(|n| (n.x - ego.x).hypot(n.y - ego.y) <= 200.0)
+        .count()
+        .min(at_start);
     // A slow ego is caught up by followers: flows keep feeding traffic from upstream.
-    c.vehicle_set_speed(EGO_ID, 15.0).await.unwrap();
+    sim.set_ego_speed(15.0).unwrap();
     let mut behind = 0;
-    for _ in 0..(20 * s.substeps_per_second()) {
-        let subs = c.simulation_step(0.0).await.unwrap();
-        if let Some(v) = sumo_llm_rl::drive::ego_view(0.0, &subs).unwrap() {
-            behind = v
+    let steps = (20.0 / sim.info().step_length).round() as usize;
+    for _ in 0..steps {
+        let f = sim.step().unwrap();
+        if let Some(e) = &f.ego {
+            behind = f
                 .neighbours
                 .iter()
-                .filter(|n| {
-                    n.road == v.road && n.lane_pos < v.lane_pos && v.lane_pos - n.lane_pos < 150.0
-                })
+                .filter(|n| n.x < e.x && e.x - n.x < 150.0)
                 .count();
         }
     }
-    session.close().await;
     (at_start, behind)
 }
 
-#[tokio::test]
-async fn traffic_surrounds_the_ego_and_keeps_coming() {
+#[test]
+fn traffic_surrounds_the_ego_and_keeps_coming() {
     for (name, min_nearby) in [("highway", 12), ("highway-fast", 6), ("merge", 2)] {
-        let (nearby, behind) = vehicles_around_ego(name, 1).await;
+        let (nearby, behind) = vehicles_around_ego(name, 1);
         assert!(
             nearby >= min_nearby,
             "{name}: {nearby} vehicles within 200 m"
@@ -103,16 +107,13 @@ async fn traffic_surrounds_the_ego_and_keeps_coming() {
     }
 }
 
-#[tokio::test]
-async fn the_merge_ego_can_start_on_the_ramp() {
-    let s = common::scenario("merge");
-    let ramp = s.ego.ego.ramp.clone().unwrap();
-    let mut session = Session::start(common::sumo(), &s, 2, false).await.unwrap();
-    session.run_until(s.ego.episode.warmup_s).await.unwrap();
-    session.insert_ego(&ramp, 30.0).await.unwrap();
-    let road = session.client.vehicle_road_id(EGO_ID).await.unwrap();
-    assert_eq!(road, ramp.route[0]);
-    session.close().await;
+#[test]
+fn the_merge_ego_can_start_on_the_ramp() {
+    let mut env = env("merge", StartKind::Ramp);
+    let info = env.reset(2).unwrap();
+    assert_eq!(info.lane, "ramp_0");
+    let f = env.sim_mut().step().unwrap();
+    assert_eq!(f.ego.unwrap().road, "ramp");
 }
 
 fn user_scenario(ego_toml: Option<&str>) -> (tempfile::TempDir, std::path::PathBuf) {

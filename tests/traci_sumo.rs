@@ -5,7 +5,6 @@ mod common;
 
 use std::time::{Duration, Instant};
 
-use sumo_llm_rl::drive::{ego_view, Session, EGO_ID};
 use sumo_llm_rl::traci::constants as tc;
 use sumo_llm_rl::traci::launcher::process_exists;
 use sumo_llm_rl::traci::{
@@ -14,7 +13,7 @@ use sumo_llm_rl::traci::{
 
 fn opts(net: &str) -> LaunchOptions {
     let s = common::scenario(net);
-    let mut o = sumo_llm_rl::drive::launch_options(common::sumo(), &s.sumocfg, false);
+    let mut o = sumo_llm_rl::sim::traci::launch_options(common::sumo(), &s.sumocfg, false);
     o.io_timeout = Duration::from_secs(20);
     o
 }
@@ -202,52 +201,92 @@ async fn leader_neighbours_and_batches() {
     assert!(matches!(replies[2], Reply::Value(Value::Double(t)) if t > 0.0));
 }
 
+const EGO_ID: &str = "ego";
+
+fn var(vars: &[sumo_llm_rl::traci::VarResult], id: u8) -> &Value {
+    vars.iter()
+        .find(|v| v.var == id)
+        .and_then(|v| v.value.as_ref().ok())
+        .unwrap_or_else(|| panic!("variable 0x{id:02x} missing in {vars:?}"))
+}
+
 #[tokio::test]
 async fn subscription_results_equal_plain_getters() {
-    let s = common::scenario("highway-fast");
-    let mut session = Session::start(common::sumo(), &s, 7, false).await.unwrap();
-    session.run_until(60.0).await.unwrap();
-    session
-        .insert_ego(&s.ego.ego.main_start(), 30.0)
+    let (_proc, mut c) = common::client_with_ego(common::sumo(), "highway-fast", 7).await;
+    let vars = [
+        tc::VAR_SPEED,
+        tc::VAR_LANE_INDEX,
+        tc::VAR_ROAD_ID,
+        tc::VAR_LANEPOSITION,
+        tc::VAR_POSITION,
+        tc::VAR_ANGLE,
+        tc::VAR_LEADER,
+    ];
+    c.subscribe_vehicle(EGO_ID, &vars, &[(tc::VAR_LEADER, Value::Double(200.0))])
         .await
         .unwrap();
-    session.subscribe_ego().await.unwrap();
-    let c = &mut session.client;
+    c.subscribe_vehicle_context(EGO_ID, 200.0, &[tc::VAR_SPEED, tc::VAR_LANEPOSITION], &[])
+        .await
+        .unwrap();
+    let mut neighbours_seen = 0;
     for _ in 0..20 {
         let subs = c.simulation_step(0.0).await.unwrap();
-        let t = c.time().await.unwrap();
-        let view = ego_view(t, &subs).unwrap().expect("ego present");
-        assert_eq!(view.speed, c.vehicle_speed(EGO_ID).await.unwrap());
-        assert_eq!(view.lane, c.vehicle_lane_index(EGO_ID).await.unwrap());
-        assert_eq!(view.road, c.vehicle_road_id(EGO_ID).await.unwrap());
+        let ego = subs
+            .iter()
+            .find_map(|s| match s {
+                SubscriptionResponse::Variable { object, vars, .. } if object == EGO_ID => {
+                    Some(vars.clone())
+                }
+                _ => None,
+            })
+            .expect("ego results");
         assert_eq!(
-            view.lane_pos,
+            var(&ego, tc::VAR_SPEED).as_f64().unwrap(),
+            c.vehicle_speed(EGO_ID).await.unwrap()
+        );
+        assert_eq!(
+            var(&ego, tc::VAR_LANE_INDEX).as_i32().unwrap(),
+            c.vehicle_lane_index(EGO_ID).await.unwrap()
+        );
+        assert_eq!(
+            var(&ego, tc::VAR_ROAD_ID).as_str().unwrap(),
+            c.vehicle_road_id(EGO_ID).await.unwrap()
+        );
+        assert_eq!(
+            var(&ego, tc::VAR_LANEPOSITION).as_f64().unwrap(),
             c.vehicle_lane_position(EGO_ID).await.unwrap()
         );
-        assert_eq!((view.x, view.y), c.vehicle_position(EGO_ID).await.unwrap());
-        assert_eq!(view.angle, c.vehicle_angle(EGO_ID).await.unwrap());
-        let leader = c.vehicle_leader(EGO_ID, 200.0).await.unwrap();
-        assert_eq!(view.leader, leader.as_ref().map(|l| l.0.clone()));
-        assert_eq!(view.leader_gap, leader.map(|l| l.1));
-        assert!(view.nearby > 0, "the warmed-up road has neighbours");
-        for n in &view.neighbours {
-            assert_eq!(n.speed, c.vehicle_speed(&n.id).await.unwrap());
-            assert_eq!(n.lane_pos, c.vehicle_lane_position(&n.id).await.unwrap());
+        let (x, y) = c.vehicle_position(EGO_ID).await.unwrap();
+        assert_eq!(var(&ego, tc::VAR_POSITION), &Value::Position2D { x, y });
+        assert_eq!(
+            var(&ego, tc::VAR_ANGLE).as_f64().unwrap(),
+            c.vehicle_angle(EGO_ID).await.unwrap()
+        );
+        let leader =
+            sumo_llm_rl::traci::client::parse_leader(var(&ego, tc::VAR_LEADER), EGO_ID).unwrap();
+        assert_eq!(leader, c.vehicle_leader(EGO_ID, 200.0).await.unwrap());
+        for s in &subs {
+            if let SubscriptionResponse::Context { objects, .. } = s {
+                for (id, vars) in objects {
+                    assert_eq!(
+                        var(vars, tc::VAR_SPEED).as_f64().unwrap(),
+                        c.vehicle_speed(id).await.unwrap()
+                    );
+                    assert_eq!(
+                        var(vars, tc::VAR_LANEPOSITION).as_f64().unwrap(),
+                        c.vehicle_lane_position(id).await.unwrap()
+                    );
+                    neighbours_seen += 1;
+                }
+            }
         }
     }
-    session.close().await;
+    assert!(neighbours_seen > 20, "the warmed-up road has neighbours");
 }
 
 #[tokio::test]
 async fn context_filters_narrow_to_leaders_and_followers() {
-    let s = common::scenario("highway");
-    let mut session = Session::start(common::sumo(), &s, 3, false).await.unwrap();
-    session.run_until(s.ego.episode.warmup_s).await.unwrap();
-    session
-        .insert_ego(&s.ego.ego.main_start(), 30.0)
-        .await
-        .unwrap();
-    let c = &mut session.client;
+    let (_proc, mut c) = common::client_with_ego(common::sumo(), "highway", 3).await;
     let all = c
         .subscribe_vehicle_context(EGO_ID, 200.0, &[tc::VAR_LANE_INDEX], &[])
         .await
@@ -280,7 +319,6 @@ async fn context_filters_narrow_to_leaders_and_followers() {
         "{filtered:?}"
     );
     assert!(!filtered.is_empty());
-    session.close().await;
 }
 
 #[tokio::test]

@@ -170,6 +170,11 @@ impl Client {
         }
     }
 
+    /// Restarts the simulation with a new command line (same process, same connection).
+    pub async fn load(&mut self, args: &[String]) -> Result<()> {
+        self.ok(protocol::load(args)).await
+    }
+
     pub async fn set_order(&mut self, order: i32) -> Result<()> {
         self.ok(protocol::set_order(order)).await
     }

@@ -9,6 +9,7 @@ pub const MAX_KNOWN_API_VERSION: i32 = 22;
 
 // Control commands.
 pub const CMD_GETVERSION: u8 = 0x00;
+pub const CMD_LOAD: u8 = 0x01;
 pub const CMD_SIMSTEP: u8 = 0x02;
 pub const CMD_SETORDER: u8 = 0x03;
 pub const CMD_ADD_SUBSCRIPTION_FILTER: u8 = 0x7e;
@@ -80,6 +81,8 @@ pub const VAR_FOLLOWER: u8 = 0x78;
 pub const VAR_DISTANCE: u8 = 0x84;
 pub const VAR_SPEEDSETMODE: u8 = 0xb3;
 pub const VAR_LANECHANGE_MODE: u8 = 0xb6;
+pub const VAR_ALLOWED_SPEED: u8 = 0xb7;
+pub const VAR_LANEPOSITION_LAT: u8 = 0xb8;
 pub const VAR_NEIGHBORS: u8 = 0xbf;
 
 // Vehicle commands.

@@ -92,6 +92,13 @@ impl LaunchOptions {
             // or a reset from a saved state would not reproduce the trajectory.
             "--save-state.precision".to_owned(),
             "17".to_owned(),
+            // ... and the random number generators, so the traffic after a load is the same
+            // as after the warm-up that produced the state.
+            "--save-state.rng".to_owned(),
+            "true".to_owned(),
+            // Only physical contact is a collision (SUMO's default also flags gaps < minGap).
+            "--collision.mingap-factor".to_owned(),
+            "0".to_owned(),
         ];
         if let Some(s) = self.step_length {
             a.push("--step-length".into());

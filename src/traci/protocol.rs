@@ -293,6 +293,17 @@ pub fn simulation_step(target: f64) -> Request {
     }
 }
 
+/// `load`: restarts the simulation in the same process with a new command line (without the
+/// binary and `--remote-port`).
+pub fn load(args: &[String]) -> Request {
+    let mut w = Writer::new();
+    w.value(&Value::StringList(args.to_vec()));
+    Request {
+        command: Command::new(tc::CMD_LOAD, w.buf),
+        expect: Expect::Status,
+    }
+}
+
 pub fn close() -> Request {
     Request {
         command: Command::new(tc::CMD_CLOSE, Vec::new()),

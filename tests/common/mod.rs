@@ -11,6 +11,7 @@ use std::sync::OnceLock;
 
 use sumo_llm_rl::provision::{self, Origin, SumoInstall};
 use sumo_llm_rl::scenario::Scenario;
+use sumo_llm_rl::traci::{launch, Client, SumoProcess, VehicleSpec};
 
 pub fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
@@ -35,4 +36,32 @@ pub fn pinned() -> &'static SumoInstall {
 
 pub fn scenario(name: &str) -> Scenario {
     Scenario::load(name, &root()).unwrap_or_else(|e| panic!("{name}: {e}"))
+}
+
+/// SUMO on a scenario at the end of its warm-up with the ego inserted at its configured start
+/// (SUMO's own insertion, as the Python client would do it), driven by our client.
+pub async fn client_with_ego(sumo: &SumoInstall, name: &str, seed: u64) -> (SumoProcess, Client) {
+    let s = scenario(name);
+    let mut opts = sumo_llm_rl::sim::traci::launch_options(sumo, &s.sumocfg, false);
+    opts.seed = seed;
+    let (proc, mut c) = launch(&opts).await.unwrap();
+    c.simulation_step(s.ego.episode.warmup_s).await.unwrap();
+    let start = s.ego.ego.main_start();
+    c.route_add("ego_route", &start.route).await.unwrap();
+    let spec = VehicleSpec {
+        route: "ego_route".into(),
+        vtype: "ego".into(),
+        depart: "now".into(),
+        depart_lane: start.depart_lane.to_string(),
+        depart_pos: start.depart_pos.to_string(),
+        depart_speed: start.depart_speed.to_string(),
+    };
+    c.vehicle_add("ego", &spec).await.unwrap();
+    for _ in 0..600 {
+        c.simulation_step(0.0).await.unwrap();
+        if c.departed_ids().await.unwrap().iter().any(|v| v == "ego") {
+            return (proc, c);
+        }
+    }
+    panic!("{name}: the ego was not inserted within 600 steps");
 }

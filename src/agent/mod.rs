@@ -1,0 +1,85 @@
+//! Agents: anything that maps an observation to one of the five meta-actions. The reference
+//! policies live here; the DQN and the LLM policies build on the same trait.
+
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+use crate::env::{Action, Observation};
+
+pub trait Policy {
+    fn name(&self) -> &str;
+    /// Called at the start of every episode with its seed.
+    fn begin_episode(&mut self, _seed: u64) {}
+    fn act(&mut self, obs: &Observation) -> Action;
+}
+
+/// Always IDLE: keeps the lane and the initial 25 m/s target.
+#[derive(Debug, Default)]
+pub struct IdlePolicy;
+
+impl Policy for IdlePolicy {
+    fn name(&self) -> &str {
+        "idle"
+    }
+
+    fn act(&mut self, _obs: &Observation) -> Action {
+        Action::Idle
+    }
+}
+
+/// Uniformly random actions, reseeded per episode so episode `i` is reproducible.
+#[derive(Debug)]
+pub struct RandomPolicy {
+    base_seed: u64,
+    rng: ChaCha8Rng,
+}
+
+impl RandomPolicy {
+    pub fn new(base_seed: u64) -> Self {
+        RandomPolicy {
+            base_seed,
+            rng: ChaCha8Rng::seed_from_u64(base_seed),
+        }
+    }
+}
+
+impl Policy for RandomPolicy {
+    fn name(&self) -> &str {
+        "random"
+    }
+
+    fn begin_episode(&mut self, seed: u64) {
+        self.rng =
+            ChaCha8Rng::seed_from_u64(self.base_seed ^ seed.wrapping_mul(0x9e37_79b9_7f4a_7c15));
+    }
+
+    fn act(&mut self, _obs: &Observation) -> Action {
+        Action::ALL[self.rng.random_range(0..Action::ALL.len())]
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn random_policy_is_reproducible_per_episode_and_covers_all_actions() {
+        let obs = Observation {
+            speed: 25.0,
+            ttc: [10.0; 3],
+        };
+        let mut a = RandomPolicy::new(42);
+        let mut b = RandomPolicy::new(42);
+        a.begin_episode(3);
+        b.begin_episode(3);
+        let xs: Vec<Action> = (0..200).map(|_| a.act(&obs)).collect();
+        let ys: Vec<Action> = (0..200).map(|_| b.act(&obs)).collect();
+        assert_eq!(xs, ys);
+        for act in Action::ALL {
+            assert!(xs.contains(&act), "{act:?} never drawn");
+        }
+        b.begin_episode(4);
+        let zs: Vec<Action> = (0..200).map(|_| b.act(&obs)).collect();
+        assert_ne!(xs, zs);
+    }
+}

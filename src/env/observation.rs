@@ -1,0 +1,258 @@
+//! The paper's observation: `[ego speed, TTC left, TTC current, TTC right]`, "left" being the
+//! driver's left (SUMO lane index + 1). Pure functions over one simulation frame.
+//!
+//! Lanes are assigned geometrically in the ego's frame (longitudinal and lateral offsets from
+//! its lane centre, lane width from the network), so vehicles on other edges (the next edge, an
+//! on-ramp running alongside) count like those on the ego's edge, as in highway-env.
+
+use serde::Serialize;
+
+use super::config::{ObsMode, ObservationConfig};
+use crate::sim::{EgoState, VehicleState};
+
+/// Per-lane times to collision, seconds, capped at the horizon: `[left, current, right]`.
+pub type LaneTtc = [f64; 3];
+
+/// What the ego sees, in both presentations.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Observation {
+    pub speed: f64,
+    pub ttc: LaneTtc,
+}
+
+impl Observation {
+    pub fn to_array(&self) -> [f32; 4] {
+        [
+            self.speed as f32,
+            self.ttc[0] as f32,
+            self.ttc[1] as f32,
+            self.ttc[2] as f32,
+        ]
+    }
+}
+
+/// Which neighbouring lanes exist for the ego, from the number of lanes of its edge.
+pub fn lanes_exist(ego_lane: i32, lanes_on_edge: u32) -> (bool, bool) {
+    let left = ego_lane + 1 < lanes_on_edge as i32;
+    let right = ego_lane >= 1;
+    (left, right)
+}
+
+/// Exact TTCs (continuous, capped at `horizon`), with `missing` for lanes that do not exist.
+///
+/// For each lane, the smallest TTC with a vehicle ahead the ego is closing on and, on the side
+/// lanes, with a vehicle behind closing on the ego; gaps are bumper to bumper. A vehicle
+/// overlapping the ego longitudinally on a lane gives 0.
+pub fn exact_ttc(
+    ego: &EgoState,
+    others: &[VehicleState],
+    lanes_on_edge: u32,
+    lane_width: f64,
+    horizon: f64,
+    missing: f64,
+) -> LaneTtc {
+    let th = ego.angle.to_radians();
+    let (hx, hy) = (th.sin(), th.cos());
+    // Left normal of the heading (SUMO angles are clockwise from north).
+    let (lx, ly) = (-hy, hx);
+    let mut ttc = [horizon; 3];
+    for o in others {
+        let dx = o.x - ego.x;
+        let dy = o.y - ego.y;
+        let long = dx * hx + dy * hy;
+        let lat = dx * lx + dy * ly + ego.lane_pos_lat;
+        let rel = (lat / lane_width).round();
+        let slot = match rel as i64 {
+            1 => 0,
+            0 => 1,
+            -1 => 2,
+            _ => continue,
+        };
+        let v_other = o.speed * (o.angle - ego.angle).to_radians().cos();
+        let t = if long > 0.0 {
+            let gap = long - o.length;
+            if gap <= 0.0 {
+                0.0
+            } else if ego.speed > v_other {
+                gap / (ego.speed - v_other)
+            } else {
+                continue;
+            }
+        } else {
+            let gap = -long - ego.length;
+            if gap <= 0.0 {
+                0.0
+            } else if slot != 1 && v_other > ego.speed {
+                gap / (v_other - ego.speed)
+            } else {
+                continue;
+            }
+        };
+        ttc[slot] = ttc[slot].min(t);
+    }
+    let (left, right) = lanes_exist(ego.lane, lanes_on_edge);
+    for t in &mut ttc {
+        *t = t.min(horizon).max(0.0);
+    }
+    if !left {
+        ttc[0] = missing;
+    }
+    if !right {
+        ttc[2] = missing;
+    }
+    ttc
+}
+
+/// The authors' decoding of highway-env's TTC grid: a TTC below the horizon falls in 1 s bin
+/// `floor(t)`, reported as bin + 1; no occupied bin reads as the horizon.
+pub fn quantize_ttc(t: f64, horizon: f64) -> f64 {
+    if t < horizon {
+        (t.floor() + 1.0).min(horizon)
+    } else {
+        horizon
+    }
+}
+
+/// Builds the observation agents see from the exact values.
+pub fn observe(
+    speed: f64,
+    exact: LaneTtc,
+    lanes_exist: (bool, bool),
+    cfg: &ObservationConfig,
+) -> Observation {
+    match cfg.mode {
+        ObsMode::Exact => Observation { speed, ttc: exact },
+        ObsMode::Paper => {
+            let mut ttc = exact.map(|t| quantize_ttc(t, cfg.horizon_s));
+            // A missing lane keeps its configured value (1 s), not a quantised one.
+            if !lanes_exist.0 {
+                ttc[0] = cfg.missing_lane_ttc;
+            }
+            if !lanes_exist.1 {
+                ttc[2] = cfg.missing_lane_ttc;
+            }
+            // Python's round(): halves to even, as the authors' decoder did.
+            Observation {
+                speed: speed.round_ties_even(),
+                ttc,
+            }
+        }
+    }
+}
+
+/// Vehicles within `radius` metres of the ego (straight-line distance).
+pub fn nearby(ego: &EgoState, others: &[VehicleState], radius: f64) -> usize {
+    others
+        .iter()
+        .filter(|o| (o.x - ego.x).hypot(o.y - ego.y) <= radius)
+        .count()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn ego(speed: f64, lane: i32) -> EgoState {
+        EgoState {
+            speed,
+            x: 100.0,
+            y: 0.0,
+            angle: 90.0,
+            length: 5.0,
+            lane,
+            road: "e".into(),
+            lane_pos: 100.0,
+            lane_pos_lat: 0.0,
+        }
+    }
+
+    fn car(x: f64, rel_lane: f64, speed: f64) -> VehicleState {
+        VehicleState {
+            id: format!("v{x}"),
+            speed,
+            x,
+            y: rel_lane * 3.2,
+            angle: 90.0,
+            length: 5.0,
+            lane: 0,
+            road: "e".into(),
+            allowed_speed: 30.0,
+        }
+    }
+
+    #[test]
+    fn leader_side_leader_side_follower() {
+        let e = ego(30.0, 1);
+        // Leader 55 m ahead (front to front) -> gap 50 m, closing 10 m/s -> 5 s.
+        let others = [
+            car(155.0, 0.0, 20.0),
+            car(125.0, 1.0, 25.0),
+            car(70.0, -1.0, 35.0),
+        ];
+        let t = exact_ttc(&e, &others, 3, 3.2, 10.0, 1.0);
+        assert!((t[1] - 5.0).abs() < 1e-12, "{t:?}");
+        // Left leader: gap 20 m, closing 5 m/s -> 4 s.
+        assert!((t[0] - 4.0).abs() < 1e-12, "{t:?}");
+        // Right follower: ego back at 95, follower front at 70: gap 25, closing 5 -> 5 s.
+        assert!((t[2] - 5.0).abs() < 1e-12, "{t:?}");
+    }
+
+    #[test]
+    fn followers_do_not_count_in_the_current_lane_and_openers_never() {
+        let e = ego(25.0, 1);
+        let others = [car(50.0, 0.0, 35.0), car(200.0, 0.0, 30.0)];
+        assert_eq!(
+            exact_ttc(&e, &others, 3, 3.2, 10.0, 1.0),
+            [10.0, 10.0, 10.0]
+        );
+    }
+
+    #[test]
+    fn missing_lanes_and_the_horizon_cap() {
+        let e = ego(30.0, 0);
+        // A standing car 395 m ahead: 13 s away at 30 m/s, beyond the horizon.
+        let t = exact_ttc(&e, &[car(500.0, 0.0, 0.0)], 1, 3.2, 10.0, 1.0);
+        assert_eq!(t, [1.0, 10.0, 1.0]);
+    }
+
+    #[test]
+    fn overlap_is_zero() {
+        let e = ego(25.0, 1);
+        let t = exact_ttc(&e, &[car(102.0, 1.0, 25.0)], 3, 3.2, 10.0, 1.0);
+        assert_eq!(t[0], 0.0);
+    }
+
+    #[test]
+    fn paper_quantisation_matches_the_authors_decoder() {
+        assert_eq!(quantize_ttc(0.0, 10.0), 1.0);
+        assert_eq!(quantize_ttc(0.99, 10.0), 1.0);
+        assert_eq!(quantize_ttc(1.0, 10.0), 2.0);
+        assert_eq!(quantize_ttc(4.5, 10.0), 5.0);
+        assert_eq!(quantize_ttc(9.99, 10.0), 10.0);
+        assert_eq!(quantize_ttc(10.0, 10.0), 10.0);
+        let cfg = ObservationConfig::default();
+        let o = observe(24.5, [1.0, 4.5, 10.0], (false, true), &cfg);
+        assert_eq!(o.speed, 24.0, "ties to even like Python's round");
+        assert_eq!(o.ttc, [1.0, 5.0, 10.0]);
+        assert_eq!(observe(25.5, [3.0; 3], (true, true), &cfg).speed, 26.0);
+        let exact = ObservationConfig {
+            mode: ObsMode::Exact,
+            ..cfg
+        };
+        assert_eq!(
+            observe(24.5, [1.5, 4.5, 10.0], (true, true), &exact).ttc,
+            [1.5, 4.5, 10.0]
+        );
+    }
+
+    #[test]
+    fn lateral_offset_of_a_changing_ego_uses_its_lane_centre() {
+        // Ego half-way through a change to the left: its lane index already says 2 and it sits
+        // 1.28 m right of that lane's centre. A car in lane 1 (one lane right of 2):
+        let mut e = ego(30.0, 2);
+        e.lane_pos_lat = -1.28;
+        e.y = -1.28;
+        let t = exact_ttc(&e, &[car(130.0, -1.0, 20.0)], 3, 3.2, 10.0, 1.0);
+        assert!((t[2] - 2.5).abs() < 1e-12, "{t:?}");
+    }
+}

@@ -1,0 +1,281 @@
+//! The paper's metrics and ours, computed from per-step records.
+//!
+//! Paper definitions (see `../shared/reference/paper-protocol.md`): SR is the share of episodes
+//! without a collision or failure; LC is the mean number of commanded lane changes (actions 0
+//! and 2) per episode, executed or not; the speed score is clip((v - 20) / 10, 0, 1) with v the
+//! mean over all episodes of each episode's mean observed speed, the initial observation
+//! included.
+
+use std::collections::BTreeMap;
+
+use serde::{Deserialize, Serialize};
+
+use crate::env::{StepRecord, Termination};
+
+/// One finished episode.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EpisodeLog {
+    pub episode: u64,
+    pub seed: Option<u64>,
+    /// The observed speed at reset (part of the paper's per-episode mean).
+    pub initial_obs_speed: f64,
+    pub initial_speed: f64,
+    pub steps: Vec<StepRecord>,
+    pub termination: Termination,
+}
+
+impl EpisodeLog {
+    pub fn success(&self) -> bool {
+        self.termination.is_success()
+    }
+
+    pub fn episode_return(&self) -> f64 {
+        self.steps.iter().map(|s| s.reward).sum()
+    }
+
+    fn mean_obs_speed(&self) -> f64 {
+        let sum: f64 = self.initial_obs_speed + self.steps.iter().map(|s| s.obs_speed).sum::<f64>();
+        sum / (1 + self.steps.len()) as f64
+    }
+
+    fn mean_speed(&self) -> f64 {
+        let sum: f64 = self.initial_speed + self.steps.iter().map(|s| s.speed).sum::<f64>();
+        sum / (1 + self.steps.len()) as f64
+    }
+}
+
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct CollisionsByKind {
+    pub rear_end: u32,
+    pub lane_change: u32,
+    pub other: u32,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Metrics {
+    pub episodes: usize,
+    pub success_rate: f64,
+    /// Wilson 95 % interval of the success rate.
+    pub success_ci95: [f64; 2],
+    pub lane_changes_commanded: f64,
+    pub lane_changes_executed: f64,
+    pub speed_score: f64,
+    pub speed_score_success: Option<f64>,
+    pub mean_speed: f64,
+    pub mean_return: f64,
+    pub mean_length: f64,
+    pub collisions_by_kind: CollisionsByKind,
+    /// 5th percentile over all steps of the exact current-lane TTC, seconds.
+    pub min_ttc_p5: Option<f64>,
+    pub mean_vehicles_nearby: f64,
+    pub terminations: BTreeMap<String, u32>,
+}
+
+/// The paper's speed score of a mean speed.
+pub fn speed_score(v: f64) -> f64 {
+    ((v - 20.0) / 10.0).clamp(0.0, 1.0)
+}
+
+/// Wilson score interval for `k` successes out of `n` at 95 %.
+pub fn wilson_ci95(k: usize, n: usize) -> [f64; 2] {
+    if n == 0 {
+        return [0.0, 1.0];
+    }
+    let z = 1.959_963_984_540_054_f64;
+    let n_f = n as f64;
+    let p = k as f64 / n_f;
+    let denom = 1.0 + z * z / n_f;
+    let centre = (p + z * z / (2.0 * n_f)) / denom;
+    let half = z * (p * (1.0 - p) / n_f + z * z / (4.0 * n_f * n_f)).sqrt() / denom;
+    [(centre - half).max(0.0), (centre + half).min(1.0)]
+}
+
+/// Classifies the ego's collision: SUMO's `collision` is a rear-end unless the ego had just
+/// changed lanes; `side` and `swap` are lane-change collisions.
+fn collision_kind(ep: &EpisodeLog) -> Option<&'static str> {
+    if ep.termination != Termination::Collision {
+        return None;
+    }
+    let last = ep.steps.last()?;
+    let kind = last.collision_kind.as_deref().unwrap_or("");
+    let changing = last.lc_executed || ep.steps.iter().rev().nth(1).is_some_and(|s| s.lc_executed);
+    Some(match kind {
+        "side" | "swap" => "lane_change",
+        "collision" if changing => "lane_change",
+        "collision" => "rear_end",
+        _ => "other",
+    })
+}
+
+fn percentile(mut xs: Vec<f64>, q: f64) -> Option<f64> {
+    if xs.is_empty() {
+        return None;
+    }
+    xs.sort_by(f64::total_cmp);
+    let idx = ((xs.len() - 1) as f64 * q).round() as usize;
+    Some(xs[idx])
+}
+
+fn mean(xs: impl Iterator<Item = f64>) -> f64 {
+    let (s, n) = xs.fold((0.0, 0usize), |(s, n), x| (s + x, n + 1));
+    if n == 0 {
+        0.0
+    } else {
+        s / n as f64
+    }
+}
+
+pub fn compute(episodes: &[EpisodeLog]) -> Metrics {
+    let n = episodes.len();
+    let ok: Vec<&EpisodeLog> = episodes.iter().filter(|e| e.success()).collect();
+    let mut kinds = CollisionsByKind::default();
+    let mut terms = BTreeMap::new();
+    for e in episodes {
+        *terms.entry(e.termination.name().to_owned()).or_insert(0) += 1;
+        match collision_kind(e) {
+            Some("rear_end") => kinds.rear_end += 1,
+            Some("lane_change") => kinds.lane_change += 1,
+            Some(_) => kinds.other += 1,
+            None => {}
+        }
+    }
+    let all_steps = || episodes.iter().flat_map(|e| e.steps.iter());
+    Metrics {
+        episodes: n,
+        success_rate: if n == 0 {
+            0.0
+        } else {
+            ok.len() as f64 / n as f64
+        },
+        success_ci95: wilson_ci95(ok.len(), n),
+        lane_changes_commanded: mean(
+            episodes
+                .iter()
+                .map(|e| e.steps.iter().filter(|s| s.lc_commanded).count() as f64),
+        ),
+        lane_changes_executed: mean(
+            episodes
+                .iter()
+                .map(|e| e.steps.iter().filter(|s| s.lc_executed).count() as f64),
+        ),
+        speed_score: speed_score(mean(episodes.iter().map(EpisodeLog::mean_obs_speed))),
+        speed_score_success: (!ok.is_empty())
+            .then(|| speed_score(mean(ok.iter().map(|e| e.mean_obs_speed())))),
+        mean_speed: mean(episodes.iter().map(EpisodeLog::mean_speed)),
+        mean_return: mean(episodes.iter().map(EpisodeLog::episode_return)),
+        mean_length: mean(episodes.iter().map(|e| e.steps.len() as f64)),
+        collisions_by_kind: kinds,
+        min_ttc_p5: percentile(all_steps().map(|s| s.ttc_current).collect(), 0.05),
+        mean_vehicles_nearby: mean(all_steps().map(|s| s.nearby as f64)),
+        terminations: terms,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn rec(speed: f64, action: u8, executed: bool, reward: f64, ttc: f64) -> StepRecord {
+        StepRecord {
+            episode: 0,
+            seed: Some(0),
+            step: 1,
+            time: 0.0,
+            speed,
+            lane: 0,
+            road: "e".into(),
+            x: 0.0,
+            y: 0.0,
+            obs_speed: speed.round(),
+            obs_ttc_left: 10.0,
+            obs_ttc_current: 10.0,
+            obs_ttc_right: 10.0,
+            ttc_left: 10.0,
+            ttc_current: ttc,
+            ttc_right: 10.0,
+            action,
+            target_speed: 25.0,
+            lc_commanded: action == 0 || action == 2,
+            lc_executed: executed,
+            reward,
+            collision: false,
+            collision_kind: None,
+            nearby: 10,
+            done: None,
+        }
+    }
+
+    fn ep(speeds: &[f64], actions: &[u8], term: Termination) -> EpisodeLog {
+        let steps = speeds
+            .iter()
+            .zip(actions)
+            .map(|(&s, &a)| rec(s, a, a == 0, 0.5, 4.0))
+            .collect();
+        EpisodeLog {
+            episode: 0,
+            seed: Some(0),
+            initial_obs_speed: 25.0,
+            initial_speed: 25.0,
+            steps,
+            termination: term,
+        }
+    }
+
+    #[test]
+    fn the_papers_definitions() {
+        let a = ep(&[30.0, 30.0, 30.0], &[0, 2, 1], Termination::TimeLimit);
+        let mut b = ep(&[20.0], &[3], Termination::Collision);
+        b.steps[0].collision = true;
+        b.steps[0].collision_kind = Some("collision".into());
+        let m = compute(&[a, b]);
+        assert_eq!(m.episodes, 2);
+        assert_eq!(m.success_rate, 0.5);
+        // LC: commanded 0 and 2 count, executed or not: (2 + 0) / 2
+        assert_eq!(m.lane_changes_commanded, 1.0);
+        assert_eq!(m.lane_changes_executed, 0.5);
+        // Per-episode means include the initial observation: (25+90)/4 = 28.75 and (25+20)/2 = 22.5
+        let v = (28.75 + 22.5) / 2.0;
+        assert!((m.speed_score - (v - 20.0) / 10.0).abs() < 1e-12);
+        assert_eq!(m.speed_score_success, Some(0.875));
+        assert_eq!(m.collisions_by_kind.rear_end, 1);
+        assert_eq!(m.mean_length, 2.0);
+        assert!((m.mean_return - 1.0).abs() < 1e-12);
+        assert_eq!(m.terminations["collision"], 1);
+        assert_eq!(m.terminations["time_limit"], 1);
+        assert_eq!(m.min_ttc_p5, Some(4.0));
+        assert_eq!(m.mean_vehicles_nearby, 10.0);
+    }
+
+    #[test]
+    fn the_authors_20k_model_numbers() {
+        // Their 20k model on highway: 28.31 m/s over all episodes -> 0.83.
+        assert!((speed_score(28.31) - 0.831).abs() < 1e-9);
+        assert_eq!(speed_score(35.0), 1.0);
+        assert_eq!(speed_score(15.0), 0.0);
+    }
+
+    #[test]
+    fn wilson_interval() {
+        let [lo, hi] = wilson_ci95(63, 100);
+        // p = 0.63, n = 100: centre 0.6252, half-width 0.0930.
+        assert!(
+            (lo - 0.5322).abs() < 1e-4 && (hi - 0.7182).abs() < 1e-4,
+            "{lo} {hi}"
+        );
+        assert_eq!(wilson_ci95(0, 0), [0.0, 1.0]);
+        let [lo, hi] = wilson_ci95(10, 10);
+        assert!(hi > 1.0 - 1e-12 && lo > 0.69 && lo < 0.73, "{lo} {hi}");
+    }
+
+    #[test]
+    fn lane_change_collisions_are_told_apart() {
+        let mut e = ep(&[25.0, 25.0], &[1, 0], Termination::Collision);
+        e.steps[1].collision_kind = Some("collision".into());
+        assert_eq!(compute(&[e.clone()]).collisions_by_kind.lane_change, 1);
+        e.steps[1].lc_executed = false;
+        e.steps[1].action = 1;
+        assert_eq!(compute(&[e.clone()]).collisions_by_kind.rear_end, 1);
+        e.steps[1].collision_kind = Some("frontal".into());
+        assert_eq!(compute(&[e]).collisions_by_kind.other, 1);
+    }
+}

@@ -1,0 +1,147 @@
+//! The simulator backend seen by the environment: the [`Simulator`] trait with the few calls an
+//! episode needs, and the plain data it returns. The TraCI client is the first implementation
+//! ([`traci::TraciSim`]); the environment never builds protocol bytes itself.
+
+pub mod traci;
+
+use std::path::Path;
+
+use serde::Serialize;
+
+/// The vehicle id of the ego in every backend.
+pub const EGO_ID: &str = "ego";
+
+#[derive(Debug, thiserror::Error)]
+pub enum SimError {
+    #[error(transparent)]
+    Traci(#[from] crate::traci::TraciError),
+    #[error(transparent)]
+    Launch(#[from] crate::traci::LaunchError),
+    #[error("SUMO sent an unexpected subscription result: {0}")]
+    Subscription(String),
+    #[error("{0}")]
+    Other(String),
+}
+
+pub type Result<T> = std::result::Result<T, SimError>;
+
+/// What the backend says about itself, recorded next to results.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SimInfo {
+    pub backend: &'static str,
+    pub sumo_version: String,
+    pub api_version: i32,
+    pub step_length: f64,
+}
+
+/// The ego's state after a simulation step.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct EgoState {
+    pub speed: f64,
+    /// Front bumper, network coordinates.
+    pub x: f64,
+    pub y: f64,
+    /// SUMO's heading: degrees, 0 = north, clockwise.
+    pub angle: f64,
+    pub length: f64,
+    /// SUMO lane index (0 = rightmost).
+    pub lane: i32,
+    pub road: String,
+    pub lane_pos: f64,
+    /// Lateral offset from the lane's centre line (left positive).
+    pub lane_pos_lat: f64,
+}
+
+/// A vehicle near the ego.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct VehicleState {
+    pub id: String,
+    pub speed: f64,
+    pub x: f64,
+    pub y: f64,
+    pub angle: f64,
+    pub length: f64,
+    pub lane: i32,
+    pub road: String,
+    /// The speed it wants on its lane (limit x speed factor).
+    pub allowed_speed: f64,
+}
+
+/// One collision as SUMO reports it.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Collision {
+    pub collider: String,
+    pub victim: String,
+    /// SUMO's kind: `collision` (rear-end), `frontal`, `side`, `swap`, `crossing`, ...
+    pub kind: String,
+    pub lane: String,
+}
+
+/// Everything one simulation step reported about the ego's world.
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct Frame {
+    pub time: f64,
+    /// `None` once the ego has left the simulation.
+    pub ego: Option<EgoState>,
+    pub neighbours: Vec<VehicleState>,
+    pub collisions: Vec<Collision>,
+    pub teleported: Vec<String>,
+    pub arrived: Vec<String>,
+    pub departed: Vec<String>,
+}
+
+/// A vehicle on a lane, for finding a gap to insert the ego into.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Occupant {
+    pub id: String,
+    /// Front bumper position along the lane.
+    pub pos: f64,
+    pub length: f64,
+    pub speed: f64,
+}
+
+/// A vehicle to insert: the ego, or a scripted one in a test scene.
+#[derive(Debug, Clone, PartialEq)]
+pub struct VehicleInsert {
+    pub id: String,
+    pub vtype: String,
+    /// Edges it drives; the backend defines a route `route_<id>` for them.
+    pub route: Vec<String>,
+    pub lane: u32,
+    pub pos: f64,
+    pub speed: f64,
+}
+
+/// The calls an episode needs. Implementations: TraCI over TCP, libsumo in-process.
+pub trait Simulator {
+    fn info(&self) -> &SimInfo;
+    /// Current simulation time in seconds.
+    fn time(&self) -> f64;
+    /// Starts the scenario afresh at t = 0 with SUMO seeded with `seed`.
+    fn restart(&mut self, seed: u64) -> Result<()>;
+    /// Advances to `t` seconds without reporting anything (warm-up).
+    fn run_until(&mut self, t: f64) -> Result<()>;
+    fn save_state(&mut self, path: &Path) -> Result<()>;
+    /// Restores a saved state exactly, random number generators included: the same state
+    /// and the same commands give the same trajectory.
+    fn load_state(&mut self, path: &Path) -> Result<()>;
+    /// Vehicles on a lane right now.
+    fn lane_occupants(&mut self, lane_id: &str) -> Result<Vec<Occupant>>;
+    /// Queues a vehicle for insertion (SUMO may delay it while unsafe).
+    fn add_vehicle(&mut self, spec: &VehicleInsert) -> Result<()>;
+    /// Makes a vehicle drive at exactly `speed`, with no lane changes and no safety checks
+    /// (scripted scenes).
+    fn hold_speed(&mut self, id: &str, speed: f64) -> Result<()>;
+    /// A vehicle's current state by plain getters, `None` if it is not in the simulation.
+    fn vehicle_state(&mut self, id: &str) -> Result<Option<VehicleState>>;
+    /// Removes a vehicle, inserted or still queued.
+    fn remove_vehicle(&mut self, id: &str) -> Result<()>;
+    /// Subscribes to the ego and everything within `range` metres; returns the current frame.
+    fn watch_ego(&mut self, range: f64) -> Result<Frame>;
+    fn set_ego_modes(&mut self, speed_mode: i32, lane_change_mode: i32) -> Result<()>;
+    fn set_ego_speed(&mut self, speed: f64) -> Result<()>;
+    /// Requests a change to SUMO lane index `lane`, held for `duration` seconds.
+    fn change_ego_lane(&mut self, lane: u8, duration: f64) -> Result<()>;
+    /// One simulation step; the frame carries the subscribed results.
+    fn step(&mut self) -> Result<Frame>;
+}

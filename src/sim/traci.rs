@@ -1,0 +1,520 @@
+//! The TraCI backend: a `sumo` child driven over our tokio client. One step is one round trip:
+//! `simulationStep` carries the results of three subscriptions (simulation, ego, and the
+//! ego's surroundings), so the environment never polls getters in the hot path.
+
+use std::path::Path;
+use std::time::Duration;
+
+use tokio::runtime::Runtime;
+
+use super::{
+    Collision, EgoState, Frame, Occupant, Result, SimError, SimInfo, Simulator, VehicleInsert,
+    VehicleState, EGO_ID,
+};
+use crate::provision::SumoInstall;
+use crate::traci::client::{parse_collisions, VehicleSpec};
+use crate::traci::constants as tc;
+use crate::traci::protocol::{self, Reply};
+use crate::traci::{
+    launch, Client, LaunchOptions, SubscriptionResponse, SumoProcess, Value, VarResult,
+};
+
+/// Ego variables, in the order [`parse_ego`] reads them.
+const EGO_VARS: [u8; 8] = [
+    tc::VAR_SPEED,
+    tc::VAR_POSITION,
+    tc::VAR_ANGLE,
+    tc::VAR_LENGTH,
+    tc::VAR_LANE_INDEX,
+    tc::VAR_ROAD_ID,
+    tc::VAR_LANEPOSITION,
+    tc::VAR_LANEPOSITION_LAT,
+];
+/// Neighbour variables, in the order [`parse_neighbour`] reads them.
+const CONTEXT_VARS: [u8; 7] = [
+    tc::VAR_SPEED,
+    tc::VAR_POSITION,
+    tc::VAR_ANGLE,
+    tc::VAR_LENGTH,
+    tc::VAR_LANE_INDEX,
+    tc::VAR_ROAD_ID,
+    tc::VAR_ALLOWED_SPEED,
+];
+const SIM_VARS: [u8; 5] = [
+    tc::VAR_TIME,
+    tc::VAR_COLLISIONS,
+    tc::VAR_TELEPORT_STARTING_VEHICLES_IDS,
+    tc::VAR_ARRIVED_VEHICLES_IDS,
+    tc::VAR_DEPARTED_VEHICLES_IDS,
+];
+
+/// Runs one client call to completion on the backend's runtime.
+macro_rules! call {
+    ($self:ident, |$c:ident| $e:expr) => {{
+        let $c = $self
+            .client
+            .as_mut()
+            .ok_or_else(|| SimError::Other("the TraCI connection is closed".into()))?;
+        $self.rt.block_on($e)?
+    }};
+}
+
+/// Launch options for `sumo` (or `sumo-gui`) of this installation on `sumocfg`, with its
+/// `SUMO_HOME` set so SUMO finds its XML schemas.
+pub fn launch_options(sumo: &SumoInstall, sumocfg: &Path, gui: bool) -> LaunchOptions {
+    let binary = if gui { sumo.sumo_gui() } else { sumo.sumo() };
+    let mut opts = LaunchOptions::new(binary, sumocfg);
+    opts.gui = gui;
+    if let Some(home) = &sumo.home {
+        opts.env.push(("SUMO_HOME".into(), home.clone()));
+    }
+    opts
+}
+
+pub struct TraciSim {
+    rt: Runtime,
+    client: Option<Client>,
+    process: SumoProcess,
+    opts: LaunchOptions,
+    info: SimInfo,
+    time: f64,
+    /// The seed each saved state was produced with: SUMO re-seeds some generators from
+    /// `--seed` when it loads a state, so a state must be loaded with its own seed.
+    state_seeds: std::collections::HashMap<std::path::PathBuf, u64>,
+}
+
+impl TraciSim {
+    /// Starts `sumo` (or `sumo-gui`) of `sumo` on a scenario.
+    pub fn for_scenario(
+        sumo: &SumoInstall,
+        sumocfg: &Path,
+        seed: u64,
+        gui: bool,
+    ) -> Result<TraciSim> {
+        let mut opts = launch_options(sumo, sumocfg, gui);
+        opts.seed = seed;
+        Self::start(sumo, opts)
+    }
+
+    /// Starts SUMO with explicit launch options.
+    pub fn start(sumo: &SumoInstall, opts: LaunchOptions) -> Result<TraciSim> {
+        let rt = tokio::runtime::Builder::new_current_thread()
+            .enable_all()
+            .build()
+            .map_err(|e| SimError::Other(format!("cannot start the async runtime: {e}")))?;
+        let (process, client) = rt.block_on(launch(&opts))?;
+        let mut sim = TraciSim {
+            info: SimInfo {
+                backend: "traci",
+                sumo_version: sumo.version.clone(),
+                api_version: client.version().api,
+                step_length: 0.0,
+            },
+            rt,
+            client: Some(client),
+            process,
+            opts,
+            time: 0.0,
+            state_seeds: std::collections::HashMap::new(),
+        };
+        sim.info.step_length = call!(sim, |c| c.delta_t());
+        sim.subscribe_simulation()?;
+        Ok(sim)
+    }
+
+    /// The child process (tests kill it or check it is reaped).
+    pub fn process(&mut self) -> &mut SumoProcess {
+        &mut self.process
+    }
+
+    fn batch(&mut self, reqs: &[protocol::Request]) -> Result<Vec<Reply>> {
+        Ok(call!(self, |c| c.batch(reqs)))
+    }
+
+    fn subscribe_simulation(&mut self) -> Result<()> {
+        let req = protocol::subscribe(
+            tc::CMD_SUBSCRIBE_SIM_VARIABLE,
+            "",
+            &SIM_VARS,
+            &[],
+            tc::INVALID_DOUBLE_VALUE,
+            tc::INVALID_DOUBLE_VALUE,
+        );
+        self.batch(&[req])?;
+        Ok(())
+    }
+
+    fn refresh_time(&mut self) -> Result<()> {
+        self.time = call!(self, |c| c.time());
+        Ok(())
+    }
+
+    /// Ends the simulation and reaps the process.
+    pub fn close(mut self) {
+        if let Some(c) = self.client.take() {
+            let _ = self.rt.block_on(c.close());
+        }
+        let TraciSim { process, .. } = self;
+        process.shutdown(Duration::from_secs(2));
+    }
+}
+
+fn var<'a>(vars: &'a [VarResult], i: usize, what: &str) -> Result<&'a Value> {
+    let r = vars
+        .get(i)
+        .ok_or_else(|| SimError::Subscription(format!("{what}: variable {i} missing")))?;
+    r.value
+        .as_ref()
+        .map_err(|e| SimError::Subscription(format!("{what}: variable 0x{:02x}: {e}", r.var)))
+}
+
+fn num(vars: &[VarResult], i: usize, what: &str) -> Result<f64> {
+    var(vars, i, what)?
+        .as_f64()
+        .ok_or_else(|| SimError::Subscription(format!("{what}: variable {i} is not a number")))
+}
+
+fn int(vars: &[VarResult], i: usize, what: &str) -> Result<i32> {
+    var(vars, i, what)?
+        .as_i32()
+        .ok_or_else(|| SimError::Subscription(format!("{what}: variable {i} is not an integer")))
+}
+
+fn text(vars: &[VarResult], i: usize, what: &str) -> Result<String> {
+    var(vars, i, what)?
+        .as_str()
+        .map(str::to_owned)
+        .ok_or_else(|| SimError::Subscription(format!("{what}: variable {i} is not a string")))
+}
+
+fn pos(vars: &[VarResult], i: usize, what: &str) -> Result<(f64, f64)> {
+    match var(vars, i, what)? {
+        Value::Position2D { x, y } => Ok((*x, *y)),
+        v => Err(SimError::Subscription(format!(
+            "{what}: variable {i} is a {}, not a position",
+            v.type_name()
+        ))),
+    }
+}
+
+fn strings(vars: &[VarResult], i: usize, what: &str) -> Result<Vec<String>> {
+    match var(vars, i, what)? {
+        Value::StringList(l) => Ok(l.clone()),
+        v => Err(SimError::Subscription(format!(
+            "{what}: variable {i} is a {}, not a string list",
+            v.type_name()
+        ))),
+    }
+}
+
+fn parse_ego(vars: &[VarResult]) -> Result<EgoState> {
+    let (x, y) = pos(vars, 1, "ego")?;
+    Ok(EgoState {
+        speed: num(vars, 0, "ego")?,
+        x,
+        y,
+        angle: num(vars, 2, "ego")?,
+        length: num(vars, 3, "ego")?,
+        lane: int(vars, 4, "ego")?,
+        road: text(vars, 5, "ego")?,
+        lane_pos: num(vars, 6, "ego")?,
+        lane_pos_lat: num(vars, 7, "ego")?,
+    })
+}
+
+fn parse_neighbour(id: &str, vars: &[VarResult]) -> Result<VehicleState> {
+    let (x, y) = pos(vars, 1, id)?;
+    Ok(VehicleState {
+        id: id.to_owned(),
+        speed: num(vars, 0, id)?,
+        x,
+        y,
+        angle: num(vars, 2, id)?,
+        length: num(vars, 3, id)?,
+        lane: int(vars, 4, id)?,
+        road: text(vars, 5, id)?,
+        allowed_speed: num(vars, 6, id)?,
+    })
+}
+
+/// Assembles a frame from one step's subscription responses.
+pub fn frame_from(subs: &[SubscriptionResponse], time: f64) -> Result<Frame> {
+    let mut f = Frame {
+        time,
+        ..Frame::default()
+    };
+    for s in subs {
+        match s {
+            SubscriptionResponse::Variable { response, vars, .. }
+                if *response == tc::CMD_SUBSCRIBE_SIM_VARIABLE + tc::RESPONSE_OFFSET =>
+            {
+                f.time = num(vars, 0, "simulation")?;
+                f.collisions = parse_collisions(var(vars, 1, "simulation")?)?
+                    .into_iter()
+                    .map(|c| Collision {
+                        collider: c.collider,
+                        victim: c.victim,
+                        kind: c.kind,
+                        lane: c.lane,
+                    })
+                    .collect();
+                f.teleported = strings(vars, 2, "simulation")?;
+                f.arrived = strings(vars, 3, "simulation")?;
+                f.departed = strings(vars, 4, "simulation")?;
+            }
+            SubscriptionResponse::Variable { object, vars, .. } if object == EGO_ID => {
+                f.ego = Some(parse_ego(vars)?);
+            }
+            SubscriptionResponse::Context {
+                object, objects, ..
+            } if object == EGO_ID => {
+                f.neighbours.reserve(objects.len());
+                for (id, vars) in objects {
+                    if id != EGO_ID {
+                        f.neighbours.push(parse_neighbour(id, vars)?);
+                    }
+                }
+            }
+            _ => {}
+        }
+    }
+    Ok(f)
+}
+
+impl Simulator for TraciSim {
+    fn info(&self) -> &SimInfo {
+        &self.info
+    }
+
+    fn time(&self) -> f64 {
+        self.time
+    }
+
+    fn restart(&mut self, seed: u64) -> Result<()> {
+        self.opts.seed = seed;
+        let args = self.opts.args();
+        call!(self, |c| c.load(&args));
+        self.subscribe_simulation()?;
+        self.refresh_time()
+    }
+
+    fn run_until(&mut self, t: f64) -> Result<()> {
+        call!(self, |c| c.simulation_step(t));
+        self.refresh_time()
+    }
+
+    fn save_state(&mut self, path: &Path) -> Result<()> {
+        let p = path.display().to_string();
+        call!(self, |c| c.save_state(&p));
+        self.state_seeds.insert(path.to_path_buf(), self.opts.seed);
+        Ok(())
+    }
+
+    fn load_state(&mut self, path: &Path) -> Result<()> {
+        // TraCI's loadState does not restore SUMO's random number generators (two loads of
+        // one state diverge within seconds, even with --save-state.rng), so the same seed would
+        // not give the same trajectory. Restarting with --load-state does restore them, and
+        // costs about the same.
+        if let Some(seed) = self.state_seeds.get(path) {
+            self.opts.seed = *seed;
+        }
+        let mut args = self.opts.args();
+        args.push("--load-state".into());
+        args.push(path.display().to_string());
+        call!(self, |c| c.load(&args));
+        self.subscribe_simulation()?;
+        self.refresh_time()
+    }
+
+    fn lane_occupants(&mut self, lane_id: &str) -> Result<Vec<Occupant>> {
+        let ids = match self
+            .batch(&[protocol::get(
+                tc::CMD_GET_LANE_VARIABLE,
+                tc::LAST_STEP_VEHICLE_ID_LIST,
+                lane_id,
+                None,
+            )])?
+            .pop()
+        {
+            Some(Reply::Value(Value::StringList(ids))) => ids,
+            other => {
+                return Err(SimError::Other(format!(
+                    "lane {lane_id}: unexpected vehicle list {other:?}"
+                )))
+            }
+        };
+        if ids.is_empty() {
+            return Ok(Vec::new());
+        }
+        let mut reqs = Vec::with_capacity(ids.len() * 3);
+        for id in &ids {
+            for v in [tc::VAR_LANEPOSITION, tc::VAR_LENGTH, tc::VAR_SPEED] {
+                reqs.push(protocol::get(tc::CMD_GET_VEHICLE_VARIABLE, v, id, None));
+            }
+        }
+        let replies = self.batch(&reqs)?;
+        let numv = |r: &Reply| match r {
+            Reply::Value(v) => v.as_f64(),
+            _ => None,
+        };
+        ids.into_iter()
+            .zip(replies.chunks_exact(3))
+            .map(|(id, r)| match (numv(&r[0]), numv(&r[1]), numv(&r[2])) {
+                (Some(pos), Some(length), Some(speed)) => Ok(Occupant {
+                    id,
+                    pos,
+                    length,
+                    speed,
+                }),
+                _ => Err(SimError::Other(format!(
+                    "lane {lane_id}: bad state of {id}"
+                ))),
+            })
+            .collect()
+    }
+
+    fn add_vehicle(&mut self, spec: &VehicleInsert) -> Result<()> {
+        let route_id = format!("route_{}", spec.id);
+        let exists = call!(self, |c| c.route_ids())
+            .iter()
+            .any(|r| *r == route_id);
+        // A route id cannot be redefined; a vehicle's route is the same every episode.
+        if !exists {
+            call!(self, |c| c.route_add(&route_id, &spec.route));
+        }
+        let v = VehicleSpec {
+            route: route_id,
+            vtype: spec.vtype.clone(),
+            depart: "now".into(),
+            depart_lane: spec.lane.to_string(),
+            depart_pos: format!("{}", spec.pos),
+            depart_speed: format!("{}", spec.speed),
+        };
+        call!(self, |c| c.vehicle_add(&spec.id, &v));
+        Ok(())
+    }
+
+    fn hold_speed(&mut self, id: &str, speed: f64) -> Result<()> {
+        let reqs = [
+            protocol::set(
+                tc::CMD_SET_VEHICLE_VARIABLE,
+                tc::VAR_SPEEDSETMODE,
+                id,
+                &Value::Int(0),
+            ),
+            protocol::set(
+                tc::CMD_SET_VEHICLE_VARIABLE,
+                tc::VAR_LANECHANGE_MODE,
+                id,
+                &Value::Int(0),
+            ),
+            protocol::set(
+                tc::CMD_SET_VEHICLE_VARIABLE,
+                tc::VAR_SPEED,
+                id,
+                &Value::Double(speed),
+            ),
+        ];
+        self.batch(&reqs)?;
+        Ok(())
+    }
+
+    fn vehicle_state(&mut self, id: &str) -> Result<Option<VehicleState>> {
+        let ids = call!(self, |c| c.vehicle_ids());
+        if !ids.iter().any(|v| v == id) {
+            return Ok(None);
+        }
+        let reqs: Vec<_> = CONTEXT_VARS
+            .iter()
+            .map(|v| protocol::get(tc::CMD_GET_VEHICLE_VARIABLE, *v, id, None))
+            .collect();
+        let vars: Vec<VarResult> = self
+            .batch(&reqs)?
+            .into_iter()
+            .zip(CONTEXT_VARS)
+            .map(|(r, var)| VarResult {
+                var,
+                value: match r {
+                    Reply::Value(v) => Ok(v),
+                    other => Err(format!("{other:?}")),
+                },
+            })
+            .collect();
+        parse_neighbour(id, &vars).map(Some)
+    }
+
+    fn remove_vehicle(&mut self, id: &str) -> Result<()> {
+        call!(self, |c| c.vehicle_remove(id));
+        Ok(())
+    }
+
+    fn watch_ego(&mut self, range: f64) -> Result<Frame> {
+        let reqs = [
+            protocol::subscribe(
+                tc::CMD_SUBSCRIBE_VEHICLE_VARIABLE,
+                EGO_ID,
+                &EGO_VARS,
+                &[],
+                tc::INVALID_DOUBLE_VALUE,
+                tc::INVALID_DOUBLE_VALUE,
+            ),
+            protocol::subscribe_context(
+                tc::CMD_SUBSCRIBE_VEHICLE_CONTEXT,
+                EGO_ID,
+                tc::CMD_GET_VEHICLE_VARIABLE,
+                range,
+                &CONTEXT_VARS,
+                tc::INVALID_DOUBLE_VALUE,
+                tc::INVALID_DOUBLE_VALUE,
+            ),
+        ];
+        let replies = self.batch(&reqs)?;
+        let subs: Vec<SubscriptionResponse> = replies
+            .into_iter()
+            .filter_map(|r| match r {
+                Reply::Subscribed(s) => s,
+                _ => None,
+            })
+            .collect();
+        let mut f = frame_from(&subs, self.time)?;
+        f.time = self.time;
+        Ok(f)
+    }
+
+    fn set_ego_modes(&mut self, speed_mode: i32, lane_change_mode: i32) -> Result<()> {
+        let reqs = [
+            protocol::set(
+                tc::CMD_SET_VEHICLE_VARIABLE,
+                tc::VAR_SPEEDSETMODE,
+                EGO_ID,
+                &Value::Int(speed_mode),
+            ),
+            protocol::set(
+                tc::CMD_SET_VEHICLE_VARIABLE,
+                tc::VAR_LANECHANGE_MODE,
+                EGO_ID,
+                &Value::Int(lane_change_mode),
+            ),
+        ];
+        self.batch(&reqs)?;
+        Ok(())
+    }
+
+    fn set_ego_speed(&mut self, speed: f64) -> Result<()> {
+        call!(self, |c| c.vehicle_set_speed(EGO_ID, speed));
+        Ok(())
+    }
+
+    fn change_ego_lane(&mut self, lane: u8, duration: f64) -> Result<()> {
+        let lane = i8::try_from(lane).unwrap_or(i8::MAX);
+        call!(self, |c| c.vehicle_change_lane(EGO_ID, lane, duration));
+        Ok(())
+    }
+
+    fn step(&mut self) -> Result<Frame> {
+        let subs = call!(self, |c| c.simulation_step(0.0));
+        let f = frame_from(&subs, self.time + self.info.step_length)?;
+        self.time = f.time;
+        Ok(f)
+    }
+}
