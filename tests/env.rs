@@ -390,3 +390,22 @@ fn env_config_from_configs_dir_and_bad_files() {
         "{e}"
     );
 }
+
+#[test]
+fn removing_the_watched_ego_keeps_sumo_alive() {
+    // SUMO 1.28 quits on the step after a vehicle with a context subscription is removed over
+    // TraCI; the backend drops the subscriptions first.
+    let s = common::scenario("highway-fast");
+    let mut env = env_on(s, EnvConfig::default(), StartKind::Main);
+    env.reset(0).unwrap();
+    let sim = env.sim_mut();
+    sim.remove_vehicle(EGO_ID).unwrap();
+    for _ in 0..3 {
+        let f = sim.step().unwrap();
+        assert!(f.ego.is_none());
+    }
+    // And a later episode starts normally.
+    let info = env.reset_continue().unwrap();
+    assert!(info.inserted_pos > 0.0);
+    env.step(Action::Idle).unwrap();
+}

@@ -17,6 +17,11 @@ pub enum SimError {
     Traci(#[from] crate::traci::TraciError),
     #[error(transparent)]
     Launch(#[from] crate::traci::LaunchError),
+    #[error("{error}; SUMO's last output:\n{tail}")]
+    Died {
+        error: crate::traci::TraciError,
+        tail: String,
+    },
     #[error("SUMO sent an unexpected subscription result: {0}")]
     Subscription(String),
     #[error("{0}")]

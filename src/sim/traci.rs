@@ -55,7 +55,11 @@ macro_rules! call {
             .client
             .as_mut()
             .ok_or_else(|| SimError::Other("the TraCI connection is closed".into()))?;
-        $self.rt.block_on($e)?
+        tracing::trace!(target: "traci_calls", "{}", stringify!($e));
+        match $self.rt.block_on($e) {
+            Ok(v) => v,
+            Err(e) => return Err($self.explain(e)),
+        }
     }};
 }
 
@@ -81,6 +85,8 @@ pub struct TraciSim {
     /// The seed each saved state was produced with: SUMO re-seeds some generators from
     /// `--seed` when it loads a state, so a state must be loaded with its own seed.
     state_seeds: std::collections::HashMap<std::path::PathBuf, u64>,
+    /// The range of the ego's context subscription while it is active (see `remove_vehicle`).
+    watching: Option<f64>,
 }
 
 impl TraciSim {
@@ -116,6 +122,7 @@ impl TraciSim {
             opts,
             time: 0.0,
             state_seeds: std::collections::HashMap::new(),
+            watching: None,
         };
         sim.info.step_length = call!(sim, |c| c.delta_t());
         sim.subscribe_simulation()?;
@@ -125,6 +132,19 @@ impl TraciSim {
     /// The child process (tests kill it or check it is reaped).
     pub fn process(&mut self) -> &mut SumoProcess {
         &mut self.process
+    }
+
+    /// A lost connection usually means SUMO died; its last words say why.
+    fn explain(&mut self, e: crate::traci::TraciError) -> SimError {
+        use crate::traci::TraciError as E;
+        if matches!(e, E::Closed | E::Io { .. } | E::Timeout { .. }) {
+            std::thread::sleep(Duration::from_millis(50));
+            let tail = self.process.stderr_tail();
+            if !tail.is_empty() {
+                return SimError::Died { error: e, tail };
+            }
+        }
+        SimError::Traci(e)
     }
 
     fn batch(&mut self, reqs: &[protocol::Request]) -> Result<Vec<Reply>> {
@@ -294,6 +314,7 @@ impl Simulator for TraciSim {
         self.opts.seed = seed;
         let args = self.opts.args();
         call!(self, |c| c.load(&args));
+        self.watching = None;
         self.subscribe_simulation()?;
         self.refresh_time()
     }
@@ -322,6 +343,7 @@ impl Simulator for TraciSim {
         args.push("--load-state".into());
         args.push(path.display().to_string());
         call!(self, |c| c.load(&args));
+        self.watching = None;
         self.subscribe_simulation()?;
         self.refresh_time()
     }
@@ -444,6 +466,37 @@ impl Simulator for TraciSim {
     }
 
     fn remove_vehicle(&mut self, id: &str) -> Result<()> {
+        if let (EGO_ID, Some(range)) = (id, self.watching) {
+            // SUMO 1.28 quits ("Vehicle 'ego' is not known") on the next step after a
+            // vehicle with a context subscription is removed over TraCI, so drop the
+            // subscriptions first. SUMO already dropped them if the ego left by itself.
+            self.watching = None;
+            let unsubscribe = [
+                protocol::subscribe_context(
+                    tc::CMD_SUBSCRIBE_VEHICLE_CONTEXT,
+                    EGO_ID,
+                    tc::CMD_GET_VEHICLE_VARIABLE,
+                    range,
+                    &[],
+                    tc::INVALID_DOUBLE_VALUE,
+                    tc::INVALID_DOUBLE_VALUE,
+                ),
+                protocol::subscribe(
+                    tc::CMD_SUBSCRIBE_VEHICLE_VARIABLE,
+                    EGO_ID,
+                    &[],
+                    &[],
+                    tc::INVALID_DOUBLE_VALUE,
+                    tc::INVALID_DOUBLE_VALUE,
+                ),
+            ];
+            for req in unsubscribe {
+                match self.batch(std::slice::from_ref(&req)) {
+                    Ok(_) | Err(SimError::Traci(crate::traci::TraciError::Sumo { .. })) => {}
+                    Err(e) => return Err(e),
+                }
+            }
+        }
         call!(self, |c| c.vehicle_remove(id));
         Ok(())
     }
@@ -469,6 +522,7 @@ impl Simulator for TraciSim {
             ),
         ];
         let replies = self.batch(&reqs)?;
+        self.watching = Some(range);
         let subs: Vec<SubscriptionResponse> = replies
             .into_iter()
             .filter_map(|r| match r {

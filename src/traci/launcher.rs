@@ -96,6 +96,10 @@ impl LaunchOptions {
             // as after the warm-up that produced the state.
             "--save-state.rng".to_owned(),
             "true".to_owned(),
+            // Schema validation dominates the cost of (re)loading these small scenarios (about
+            // 140 of 160 ms per reset); SUMO still rejects malformed files when it parses them.
+            "--xml-validation".to_owned(),
+            "never".to_owned(),
             // Only physical contact is a collision (SUMO's default also flags gaps < minGap).
             "--collision.mingap-factor".to_owned(),
             "0".to_owned(),
