@@ -3,8 +3,8 @@
 //! Reinforcement Learning for Decentralized Autonomous Driving" on SUMO networks.
 //!
 //! Layers, each depending only on those below it:
-//! `cli` -> `bench` / `drive` -> `scenario` -> `traci` (wire codec, connection, launcher),
-//! with `provision` (finding and installing SUMO) and `fsutil` at the bottom.
+//! `cli` -> `bench` / `eval` -> `agent` -> `env` -> `sim` -> `traci` (wire codec, connection,
+//! launcher), with `scenario`, `provision` (finding and installing SUMO) and `fsutil` below.
 
 pub mod agent;
 pub mod bench;
