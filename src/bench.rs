@@ -198,6 +198,26 @@ pub fn bench_net(
     costs.continued /= n;
     costs.episode_sim = bare_s / n;
 
+    // End-to-end DQN training: the paper's hyperparameters, learning from the start so that
+    // every 4 environment steps carry 4 gradient steps, as in the bulk of a real run.
+    let train_steps = 1_000u64;
+    let cfg = crate::agent::dqn::DqnConfig {
+        learning_starts: 64,
+        ..Default::default()
+    };
+    let mut dqn = crate::agent::dqn::Dqn::new(cfg).map_err(|e| BenchError::Bare(e.to_string()))?;
+    let mut adapter = crate::agent::train::EnvAdapter::new(&mut env, seeds[0]);
+    let t = Instant::now();
+    crate::agent::train::train(
+        &mut dqn,
+        &mut adapter,
+        train_steps,
+        None,
+        &indicatif::ProgressBar::hidden(),
+    )
+    .map_err(|e| BenchError::Bare(e.to_string()))?;
+    let train_s = t.elapsed().as_secs_f64();
+
     let total = steps_per_run * seeds.len() as u64;
     Ok((
         vec![
@@ -213,6 +233,11 @@ pub fn bench_net(
                 "env, random actions, resets included (one first reset per episode)",
                 env_steps,
                 total_s,
+            ),
+            row(
+                "DQN training end to end (env + 4 gradient steps per 4 env steps)",
+                train_steps * substeps,
+                train_s,
             ),
         ],
         costs,
@@ -267,4 +292,26 @@ pub fn format_table(rows: &[BenchRow], costs: Option<&ResetCosts>) -> String {
         ));
     }
     out
+}
+
+/// DQN gradient updates per second (batch 64, the paper's network), without SUMO.
+pub fn dqn_updates_per_s(n: u32) -> Result<f64, BenchError> {
+    use crate::agent::dqn::{Dqn, DqnConfig};
+    let mut dqn = Dqn::new(DqnConfig::default()).map_err(|e| BenchError::Bare(e.to_string()))?;
+    for i in 0..2_000u32 {
+        let f = i as f32;
+        dqn.buffer.push(
+            [20.0 + f % 10.0, 10.0, 5.0, 1.0],
+            (i % 5) as usize,
+            0.5,
+            [21.0, 9.0, 5.0, 1.0],
+            i % 40 == 0,
+        );
+    }
+    let t = Instant::now();
+    for _ in 0..n {
+        dqn.train_step()
+            .map_err(|e| BenchError::Bare(e.to_string()))?;
+    }
+    Ok(f64::from(n) / t.elapsed().as_secs_f64())
 }

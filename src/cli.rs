@@ -4,24 +4,14 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use anyhow::{bail, Context, Result};
-use clap::{Parser, Subcommand, ValueEnum};
-use serde::Serialize;
+use clap::{Parser, Subcommand};
+use serde::Deserialize;
 
-use crate::agent::{IdlePolicy, Policy, RandomPolicy};
-use crate::env::{Env, EnvConfig, ObsMode, StartKind};
-use crate::eval::{self, metrics};
+use crate::agent::dqn::{self, DqnConfig};
+use crate::env::{EnvConfig, ObsMode, StartKind};
 use crate::provision::{self, Discovery, SumoInstall};
+use crate::run::{self, AgentKind, RunSpec};
 use crate::scenario::{self, Scenario};
-use crate::sim::traci::TraciSim;
-
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum, Serialize)]
-#[serde(rename_all = "snake_case")]
-pub enum AgentKind {
-    /// Always IDLE (keep lane, keep 25 m/s).
-    Idle,
-    /// Uniformly random meta-actions.
-    Random,
-}
 
 #[derive(Debug, Parser)]
 #[command(
@@ -33,15 +23,36 @@ pub struct Cli {
     /// Scenario: a name in sumo_nets/ (e.g. merge.sumocfg, highway) or a path to a .sumocfg.
     #[arg(long, global = true)]
     pub net: Option<String>,
-    /// Agent to evaluate.
-    #[arg(long, global = true, value_enum, default_value_t = AgentKind::Idle)]
+    /// Agent: `rl` trains a DQN on --net and evaluates it; `idle` and `random` only evaluate.
+    #[arg(long, global = true, value_enum, default_value_t = AgentKind::Rl)]
     pub agent: AgentKind,
-    /// Evaluation episodes; episode i is seeded with i.
-    #[arg(long, global = true, default_value_t = 10)]
-    pub episodes: u64,
-    /// Seed of the agent (and of SUMO's first start).
+    /// The paper's protocol: train on highway-fast, evaluate on highway, highway-fast, merge.
+    #[arg(long, global = true)]
+    pub paper: bool,
+    /// Training steps (rl).
+    #[arg(long, global = true, default_value_t = 20_000)]
+    pub steps: u64,
+    /// Nets to evaluate on (comma-separated); default: the training net.
+    #[arg(long, global = true, value_delimiter = ',')]
+    pub eval_nets: Vec<String>,
+    /// Evaluation episodes per net, episode i seeded with i (default 100; 10 for idle/random).
+    #[arg(long, global = true)]
+    pub episodes: Option<u64>,
+    /// Seed of the agent (network, exploration) and of the first training reset.
     #[arg(long, global = true, default_value_t = 42)]
     pub seed: u64,
+    /// DQN hyperparameters (TOML, keys of DqnConfig); default: configs/dqn.toml.
+    #[arg(long, global = true, value_name = "FILE")]
+    pub dqn_config: Option<PathBuf>,
+    /// Override one DQN hyperparameter, e.g. `--dqn learning_rate=5e-4` (repeatable).
+    #[arg(long = "dqn", global = true, value_name = "KEY=VALUE")]
+    pub dqn_overrides: Vec<String>,
+    /// Save a checkpoint every N training steps (and at the end).
+    #[arg(long, global = true, default_value_t = 5_000)]
+    pub checkpoint_every: u64,
+    /// Continue training from the checkpoint in --out.
+    #[arg(long, global = true)]
+    pub resume: bool,
     /// Environment settings (TOML); default: configs/env.toml.
     #[arg(long, global = true, value_name = "FILE")]
     pub env_config: Option<PathBuf>,
@@ -72,6 +83,14 @@ pub struct Cli {
 
 #[derive(Debug, Subcommand)]
 pub enum Cmd {
+    /// Train the DQN on --net (no evaluation).
+    Train,
+    /// Evaluate a trained model (or idle/random) on --net or --eval-nets.
+    Eval {
+        /// A checkpoint directory or its model.safetensors.
+        #[arg(long)]
+        model: Option<PathBuf>,
+    },
     /// Network files: rebuild the committed .net.xml from their plain-XML sources.
     Nets {
         #[command(subcommand)]
@@ -104,6 +123,7 @@ pub enum NetsCmd {
 }
 
 pub fn main() -> ExitCode {
+    dqn::init_threads();
     let cli = Cli::parse();
     init_tracing(cli.quiet);
     match run(cli) {
@@ -134,7 +154,20 @@ fn find_sumo(cli: &Cli) -> Result<SumoInstall> {
 pub fn run(cli: Cli) -> Result<()> {
     let root = provision::project_root();
     match &cli.command {
-        None => main_job(&cli, &root),
+        None => main_job(&cli, &root, None, false),
+        Some(Cmd::Train) => main_job(&cli, &root, None, true),
+        Some(Cmd::Eval { model }) => {
+            if model.is_none() && cli.agent == AgentKind::Rl {
+                bail!("eval needs --model PATH for the rl agent (or --agent idle|random)");
+            }
+            let job = CliJob {
+                agent: cli.agent,
+                model: model.clone(),
+                steps: 0,
+            };
+            let spec = build_spec(&cli, &root, job)?;
+            run_spec(&cli, &root, spec, false)
+        }
         Some(Cmd::Sumo) => {
             let s = find_sumo(&cli)?;
             println!(
@@ -184,118 +217,152 @@ fn env_config(cli: &Cli, root: &Path) -> Result<EnvConfig> {
     Ok(cfg)
 }
 
-/// Everything a run was made with, written next to its results.
-#[derive(Serialize)]
-struct ResolvedConfig<'a> {
-    net: &'a str,
-    sumocfg: String,
-    ego_file: String,
-    agent: AgentKind,
-    episodes: u64,
-    seed: u64,
-    ego_start: StartKind,
-    backend: &'static str,
-    sumo_version: &'a str,
-    sumo_binary: String,
-    env: &'a EnvConfig,
-}
-
-#[derive(Serialize)]
-struct MetricsFile<'a> {
-    net: &'a str,
-    agent: AgentKind,
-    backend: &'static str,
-    sumo_version: &'a str,
-    traci_api: i32,
-    #[serde(flatten)]
-    metrics: &'a metrics::Metrics,
-}
-
-fn main_job(cli: &Cli, root: &Path) -> Result<()> {
-    let Some(net) = &cli.net else {
-        bail!(
-            "--net is required (one of: {}; or a path to a .sumocfg)",
-            scenario::available_nets(root).join(", ")
-        );
+/// DQN settings: `--dqn-config`, else `configs/dqn.toml`, else the defaults; then each
+/// `--dqn KEY=VALUE`; then `--seed`.
+fn dqn_config(cli: &Cli, root: &Path) -> Result<DqnConfig> {
+    let default_path = root.join("configs").join("dqn.toml");
+    let path = cli
+        .dqn_config
+        .clone()
+        .or_else(|| default_path.is_file().then_some(default_path));
+    let mut table: toml::Table = match &path {
+        Some(p) => {
+            let text =
+                std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
+            text.parse()
+                .with_context(|| format!("{}: not valid TOML", p.display()))?
+        }
+        None => toml::Table::new(),
     };
-    let scenario = Scenario::load(net, root)?;
-    let cfg = env_config(cli, root)?;
-    let sumo = find_sumo(cli)?;
-    let sim = TraciSim::for_scenario(&sumo, &scenario.sumocfg, cli.seed, cli.gui)?;
-    let info = crate::sim::Simulator::info(&sim).clone();
-    let mut env = Env::new(Box::new(sim), scenario.clone(), cfg.clone(), cli.ego_start)?;
-    let mut policy: Box<dyn Policy> = match cli.agent {
-        AgentKind::Idle => Box::new(IdlePolicy),
-        AgentKind::Random => Box::new(RandomPolicy::new(cli.seed)),
-    };
-    if !cli.quiet {
-        eprintln!(
-            "{} on {} ({} episodes, SUMO {} via {}, observation {:?})",
-            policy.name(),
-            scenario.name,
-            cli.episodes,
-            info.sumo_version,
-            info.backend,
-            cfg.observation.mode
-        );
+    for kv in &cli.dqn_overrides {
+        let Some((k, v)) = kv.split_once('=') else {
+            bail!("--dqn {kv:?}: expected KEY=VALUE, e.g. --dqn learning_rate=5e-4");
+        };
+        let value: toml::Value = format!("x = {v}")
+            .parse::<toml::Table>()
+            .ok()
+            .and_then(|mut t| t.remove("x"))
+            .unwrap_or_else(|| toml::Value::String(v.to_owned()));
+        table.insert(k.trim().to_owned(), value);
     }
-    let dir = out_dir(cli, root, &scenario.name, policy.name());
-    std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
-    let resolved = ResolvedConfig {
-        net,
-        sumocfg: scenario.sumocfg.display().to_string(),
-        ego_file: scenario.ego_file.display().to_string(),
-        agent: cli.agent,
-        episodes: cli.episodes,
+    table.insert("seed".into(), toml::Value::Integer(cli.seed as i64));
+    let where_ = path
+        .as_ref()
+        .map(|p| p.display().to_string())
+        .unwrap_or_else(|| "--dqn".into());
+    DqnConfig::deserialize(toml::Value::Table(table))
+        .with_context(|| format!("DQN settings ({where_} and --dqn flags)"))
+}
+
+struct CliJob {
+    agent: AgentKind,
+    model: Option<PathBuf>,
+    steps: u64,
+}
+
+fn main_job(cli: &Cli, root: &Path, model: Option<PathBuf>, train_only: bool) -> Result<()> {
+    let spec = build_spec(
+        cli,
+        root,
+        CliJob {
+            agent: cli.agent,
+            model,
+            steps: cli.steps,
+        },
+    )?;
+    run_spec(cli, root, spec, train_only)
+}
+
+fn build_spec(cli: &Cli, root: &Path, job: CliJob) -> Result<RunSpec> {
+    let (train_net, mut eval_nets) = if cli.paper {
+        (
+            Some("highway-fast".to_owned()),
+            vec![
+                "highway".to_owned(),
+                "highway-fast".to_owned(),
+                "merge".to_owned(),
+            ],
+        )
+    } else {
+        let Some(net) = cli.net.clone() else {
+            bail!(
+                "--net is required (one of: {}; or a path to a .sumocfg), or --paper",
+                scenario::available_nets(root).join(", ")
+            );
+        };
+        (Some(net.clone()), vec![net])
+    };
+    if !cli.eval_nets.is_empty() {
+        eval_nets = cli.eval_nets.clone();
+    }
+    // Fail on a bad net name before anything starts.
+    for n in train_net.iter().chain(&eval_nets) {
+        Scenario::load(n, root)?;
+    }
+    let env = env_config(cli, root)?;
+    let dqn = dqn_config(cli, root)?;
+    let label = train_net.as_deref().map(net_label).unwrap_or_default();
+    let out = out_dir(cli, root, &label, job.agent.name());
+    Ok(RunSpec {
+        agent: job.agent,
+        train_net: (job.agent == AgentKind::Rl && job.model.is_none())
+            .then_some(train_net)
+            .flatten(),
+        eval_nets,
+        steps: job.steps,
+        episodes: cli.episodes.unwrap_or(match job.agent {
+            AgentKind::Rl => 100,
+            AgentKind::Idle | AgentKind::Random => 10,
+        }),
         seed: cli.seed,
         ego_start: cli.ego_start,
-        backend: info.backend,
-        sumo_version: &info.sumo_version,
-        sumo_binary: sumo.sumo().display().to_string(),
-        env: &cfg,
-    };
-    let toml_text = toml::to_string_pretty(&resolved).context("serialising the resolved config")?;
-    crate::fsutil::write_atomic(&dir.join("config.toml"), toml_text.as_bytes())
-        .with_context(|| format!("writing {}", dir.join("config.toml").display()))?;
+        checkpoint_every: cli.checkpoint_every,
+        resume: cli.resume,
+        model: job.model,
+        out,
+        env,
+        dqn,
+        quiet: cli.quiet,
+        gui: cli.gui,
+    })
+}
 
-    let bar = eval::episode_bar(cli.episodes, &format!("eval {}", scenario.name), cli.quiet);
-    let logs = eval::run_episodes(&mut env, policy.as_mut(), 0, cli.episodes, &bar)?;
-    bar.finish_and_clear();
-    let m = metrics::compute(&logs);
-    eval::write_episodes_csv(&dir.join("episodes.csv"), &logs)
-        .with_context(|| format!("writing {}", dir.join("episodes.csv").display()))?;
-    let mf = MetricsFile {
-        net: &scenario.name,
-        agent: cli.agent,
-        backend: info.backend,
-        sumo_version: &info.sumo_version,
-        traci_api: info.api_version,
-        metrics: &m,
-    };
-    let json = serde_json::to_string_pretty(&mf).context("serialising metrics")?;
-    crate::fsutil::write_atomic(&dir.join("metrics.json"), json.as_bytes())
-        .with_context(|| format!("writing {}", dir.join("metrics.json").display()))?;
+fn net_label(net: &str) -> String {
+    Path::new(net)
+        .file_name()
+        .map(|n| n.to_string_lossy().trim_end_matches(".sumocfg").to_owned())
+        .unwrap_or_else(|| net.to_owned())
+}
+
+fn run_spec(cli: &Cli, root: &Path, spec: RunSpec, train_only: bool) -> Result<()> {
+    let sumo = find_sumo(cli)?;
+    if cli.resume && !spec.out.join(crate::agent::train::META_FILE).is_file() {
+        bail!(
+            "--resume: no checkpoint in {} (pass the run's --out DIR)",
+            spec.out.display()
+        );
+    }
+    if !cli.quiet {
+        eprintln!(
+            "{} agent{}, evaluating on {} ({} episodes each); SUMO {} at {}; results in {}",
+            spec.agent.name(),
+            spec.train_net
+                .as_deref()
+                .map(|n| format!(" trained {} steps on {n}", spec.steps))
+                .unwrap_or_default(),
+            spec.eval_nets.join(", "),
+            spec.episodes,
+            sumo.version,
+            sumo.sumo().display(),
+            spec.out.display()
+        );
+    }
+    let summary = run::execute(&sumo, root, &spec, train_only)?;
+    print!("{}", run::summary_table(&spec, &summary));
     println!(
-        "| net | agent | episodes | success rate | 95% CI | lane changes | speed score | mean speed |"
-    );
-    println!("|---|---|---:|---:|---|---:|---:|---:|");
-    println!(
-        "| {} | {} | {} | {:.2} | [{:.2}, {:.2}] | {:.2} | {:.2} | {:.2} m/s |",
-        scenario.name,
-        policy.name(),
-        m.episodes,
-        m.success_rate,
-        m.success_ci95[0],
-        m.success_ci95[1],
-        m.lane_changes_commanded,
-        m.speed_score,
-        m.mean_speed
-    );
-    println!(
-        "terminations: {:?}; SUMO {}; results in {}",
-        m.terminations,
-        info.sumo_version,
-        dir.display()
+        "SUMO {}; results in {}",
+        sumo.version,
+        summary.dir.display()
     );
     Ok(())
 }
@@ -357,6 +424,11 @@ fn bench(cli: &Cli, root: &Path, nets: &[String], runs: u64) -> Result<()> {
         sumo.version,
         sumo.sumo().display(),
         seeds.len()
+    );
+    let ups = crate::bench::dqn_updates_per_s(500)?;
+    println!(
+        "DQN gradient updates (batch 64, 4-256-256-5, candle on {} thread(s)): {ups:.0}/s",
+        std::env::var("RAYON_NUM_THREADS").unwrap_or_else(|_| "?".into())
     );
     for n in &names {
         let scenario = Scenario::load(n, root)?;

@@ -13,6 +13,7 @@ pub mod env;
 pub mod eval;
 pub mod fsutil;
 pub mod provision;
+pub mod run;
 pub mod scenario;
 pub mod sim;
 pub mod traci;

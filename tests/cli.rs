@@ -37,14 +37,12 @@ fn main_job_evaluates_and_records_the_sumo_version() {
     );
     let stdout = String::from_utf8_lossy(&out.stdout);
     assert!(
-        stdout.contains("success rate")
-            && stdout.contains("lane changes")
-            && stdout.contains("speed score"),
+        stdout.contains("| SR |") && stdout.contains("| LC |") && stdout.contains("| speed |"),
         "{stdout}"
     );
+    let eval_dir = out_dir.path().join("eval").join("highway");
     let m: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(out_dir.path().join("metrics.json")).unwrap())
-            .unwrap();
+        serde_json::from_slice(&std::fs::read(eval_dir.join("metrics.json")).unwrap()).unwrap();
     assert_eq!(m["sumo_version"], "1.28.0");
     assert_eq!(m["net"], "highway");
     assert_eq!(m["episodes"], 10, "the smoke path drives 10 episodes");
@@ -56,7 +54,7 @@ fn main_job_evaluates_and_records_the_sumo_version() {
         cfg.contains("sumo_version = \"1.28.0\"") && cfg.contains("[env.reward]"),
         "{cfg}"
     );
-    let csv = std::fs::read_to_string(out_dir.path().join("episodes.csv")).unwrap();
+    let csv = std::fs::read_to_string(eval_dir.join("episodes.csv")).unwrap();
     let header = csv.lines().next().unwrap();
     assert!(
         header.starts_with("episode,seed,step,time,speed,lane"),

@@ -1,6 +1,9 @@
 //! Agents: anything that maps an observation to one of the five meta-actions. The reference
 //! policies live here; the DQN and the LLM policies build on the same trait.
 
+pub mod dqn;
+pub mod train;
+
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 

@@ -1,0 +1,543 @@
+//! DQN on candle, in the spirit of CleanRL's single-file DQN: every hyperparameter is in
+//! [`DqnConfig`], and the whole algorithm (Q-network, target network, replay buffer,
+//! epsilon-greedy exploration, Huber TD loss, Adam, gradient clipping, hard target updates)
+//! is in this file. Defaults are the paper's, SB3's DQN defaults where the paper is silent.
+//!
+//! Determinism: network initialisation, exploration and replay sampling each draw from their
+//! own ChaCha8 stream seeded from `seed`, and candle runs on one CPU thread (see
+//! [`init_threads`]); the same seed and environment give the same weights.
+
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+
+use candle_core::{DType, Device, Tensor, Var};
+use candle_nn::{AdamW, Optimizer, ParamsAdamW};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+/// Observation size (speed + three TTCs) and number of meta-actions.
+pub const OBS_DIM: usize = 4;
+pub const N_ACTIONS: usize = 5;
+
+#[derive(Debug, thiserror::Error)]
+pub enum DqnError {
+    #[error("candle: {0}")]
+    Candle(#[from] candle_core::Error),
+    #[error("checkpoint {path}: {detail}")]
+    Checkpoint { path: PathBuf, detail: String },
+}
+
+pub type Result<T> = std::result::Result<T, DqnError>;
+
+/// Every hyperparameter of the agent. The paper's values, SB3's DQN defaults elsewhere.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct DqnConfig {
+    /// Hidden layer sizes of the Q-network MLP (ReLU).
+    pub hidden: Vec<usize>,
+    pub learning_rate: f64,
+    pub buffer_size: usize,
+    /// Environment steps before the first gradient step.
+    pub learning_starts: u64,
+    pub batch_size: usize,
+    pub gamma: f64,
+    /// Environment steps between training phases ...
+    pub train_freq: u64,
+    /// ... and gradient steps in each.
+    pub gradient_steps: u32,
+    /// Environment steps between hard target-network updates.
+    pub target_update_interval: u64,
+    /// Share of training over which epsilon decays linearly.
+    pub exploration_fraction: f64,
+    pub exploration_initial_eps: f64,
+    pub exploration_final_eps: f64,
+    /// Gradient clipping by global norm.
+    pub max_grad_norm: f64,
+    /// Huber loss threshold (SB3's smooth L1: 1).
+    pub huber_delta: f64,
+    pub adam_eps: f64,
+    pub seed: u64,
+}
+
+impl Default for DqnConfig {
+    fn default() -> Self {
+        DqnConfig {
+            hidden: vec![256, 256],
+            learning_rate: 1e-4,
+            buffer_size: 50_000,
+            learning_starts: 1_000,
+            batch_size: 64,
+            gamma: 0.98,
+            train_freq: 4,
+            gradient_steps: 4,
+            target_update_interval: 1_000,
+            exploration_fraction: 0.1,
+            exploration_initial_eps: 1.0,
+            exploration_final_eps: 0.05,
+            max_grad_norm: 10.0,
+            huber_delta: 1.0,
+            adam_eps: 1e-8,
+            seed: 42,
+        }
+    }
+}
+
+/// Pins candle's CPU thread pool. Its parallel matmul spins on a barrier; with as many
+/// threads as this machine's 2 cores, and SUMO on one of them, it stalls. One thread is also
+/// what makes training bit-for-bit deterministic. `RAYON_NUM_THREADS` set by the user wins.
+pub fn init_threads() {
+    if std::env::var_os("RAYON_NUM_THREADS").is_none() {
+        // SAFETY-free in edition 2021: called at start-up before any thread exists.
+        std::env::set_var("RAYON_NUM_THREADS", "1");
+    }
+}
+
+/// SB3's linear schedule: from `start` to `end` over the first `fraction` of training.
+pub fn epsilon(cfg: &DqnConfig, step: u64, total: u64) -> f64 {
+    let progress = if total == 0 {
+        1.0
+    } else {
+        step as f64 / total as f64
+    };
+    if cfg.exploration_fraction <= 0.0 || progress >= cfg.exploration_fraction {
+        return cfg.exploration_final_eps;
+    }
+    cfg.exploration_initial_eps
+        + (cfg.exploration_final_eps - cfg.exploration_initial_eps) * progress
+            / cfg.exploration_fraction
+}
+
+/// An MLP whose parameters are candle `Var`s, initialised like PyTorch's `nn.Linear`
+/// (uniform in ±1/sqrt(fan_in)) from a seeded generator.
+#[derive(Debug)]
+pub struct QNetwork {
+    layers: Vec<(Var, Var)>,
+}
+
+impl QNetwork {
+    pub fn new(sizes: &[usize], rng: &mut ChaCha8Rng, device: &Device) -> Result<Self> {
+        let mut layers = Vec::with_capacity(sizes.len() - 1);
+        for w in sizes.windows(2) {
+            let (fan_in, fan_out) = (w[0], w[1]);
+            let bound = 1.0 / (fan_in as f32).sqrt();
+            let mut draw = |n: usize| -> Vec<f32> {
+                (0..n).map(|_| rng.random_range(-bound..bound)).collect()
+            };
+            let weight = Tensor::from_vec(draw(fan_in * fan_out), (fan_out, fan_in), device)?;
+            let bias = Tensor::from_vec(draw(fan_out), fan_out, device)?;
+            layers.push((Var::from_tensor(&weight)?, Var::from_tensor(&bias)?));
+        }
+        Ok(QNetwork { layers })
+    }
+
+    pub fn forward(&self, x: &Tensor) -> Result<Tensor> {
+        let mut h = x.clone();
+        let last = self.layers.len() - 1;
+        for (i, (w, b)) in self.layers.iter().enumerate() {
+            h = h
+                .matmul(&w.as_tensor().t()?)?
+                .broadcast_add(b.as_tensor())?;
+            if i < last {
+                h = h.relu()?;
+            }
+        }
+        Ok(h)
+    }
+
+    pub fn vars(&self) -> Vec<Var> {
+        self.layers
+            .iter()
+            .flat_map(|(w, b)| [w.clone(), b.clone()])
+            .collect()
+    }
+
+    /// Copies `other`'s parameters into this network (hard target update).
+    pub fn copy_from(&self, other: &QNetwork) -> Result<()> {
+        for ((w, b), (ow, ob)) in self.layers.iter().zip(&other.layers) {
+            w.set(ow.as_tensor())?;
+            b.set(ob.as_tensor())?;
+        }
+        Ok(())
+    }
+
+    fn named(&self, prefix: &str) -> Vec<(String, Tensor)> {
+        let mut v = Vec::new();
+        for (i, (w, b)) in self.layers.iter().enumerate() {
+            v.push((format!("{prefix}.{i}.weight"), w.as_tensor().clone()));
+            v.push((format!("{prefix}.{i}.bias"), b.as_tensor().clone()));
+        }
+        v
+    }
+
+    fn load_named(&self, prefix: &str, t: &HashMap<String, Tensor>, path: &Path) -> Result<()> {
+        for (i, (w, b)) in self.layers.iter().enumerate() {
+            for (name, var) in [
+                (format!("{prefix}.{i}.weight"), w),
+                (format!("{prefix}.{i}.bias"), b),
+            ] {
+                let src = t.get(&name).ok_or_else(|| DqnError::Checkpoint {
+                    path: path.to_path_buf(),
+                    detail: format!("tensor {name} is missing"),
+                })?;
+                if src.dims() != var.dims() || src.dtype() != DType::F32 {
+                    return Err(DqnError::Checkpoint {
+                        path: path.to_path_buf(),
+                        detail: format!(
+                            "tensor {name} is {:?} {:?}, the network needs {:?} f32",
+                            src.dtype(),
+                            src.dims(),
+                            var.dims()
+                        ),
+                    });
+                }
+                var.set(src)?;
+            }
+        }
+        Ok(())
+    }
+
+    /// The greedy action for one observation.
+    pub fn greedy(&self, obs: &[f32; OBS_DIM], device: &Device) -> Result<usize> {
+        let x = Tensor::from_slice(obs, (1, OBS_DIM), device)?;
+        let q = self.forward(&x)?.squeeze(0)?.to_vec1::<f32>()?;
+        Ok(argmax(&q))
+    }
+
+    pub fn q_values(&self, obs: &[f32; OBS_DIM], device: &Device) -> Result<Vec<f32>> {
+        let x = Tensor::from_slice(obs, (1, OBS_DIM), device)?;
+        Ok(self.forward(&x)?.squeeze(0)?.to_vec1::<f32>()?)
+    }
+}
+
+/// Index of the largest value; the first one on ties (like `torch.argmax`).
+pub fn argmax(q: &[f32]) -> usize {
+    let mut best = 0;
+    for (i, v) in q.iter().enumerate() {
+        if *v > q[best] {
+            best = i;
+        }
+    }
+    best
+}
+
+/// A fixed-size ring of transitions in flat arrays: pushing allocates nothing.
+#[derive(Debug)]
+pub struct ReplayBuffer {
+    capacity: usize,
+    obs: Vec<[f32; OBS_DIM]>,
+    next_obs: Vec<[f32; OBS_DIM]>,
+    actions: Vec<u32>,
+    rewards: Vec<f32>,
+    /// 1.0 where the episode terminated (no bootstrapping); time limits are not terminal.
+    dones: Vec<f32>,
+    pos: usize,
+}
+
+/// A sampled minibatch, laid out for tensors.
+#[derive(Debug, Default)]
+pub struct Batch {
+    pub obs: Vec<f32>,
+    pub next_obs: Vec<f32>,
+    pub actions: Vec<u32>,
+    pub rewards: Vec<f32>,
+    pub dones: Vec<f32>,
+}
+
+impl ReplayBuffer {
+    pub fn new(capacity: usize) -> Self {
+        ReplayBuffer {
+            capacity: capacity.max(1),
+            obs: Vec::with_capacity(capacity),
+            next_obs: Vec::with_capacity(capacity),
+            actions: Vec::with_capacity(capacity),
+            rewards: Vec::with_capacity(capacity),
+            dones: Vec::with_capacity(capacity),
+            pos: 0,
+        }
+    }
+
+    pub fn len(&self) -> usize {
+        self.obs.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.obs.is_empty()
+    }
+
+    pub fn push(
+        &mut self,
+        obs: [f32; OBS_DIM],
+        action: usize,
+        reward: f32,
+        next: [f32; OBS_DIM],
+        terminal: bool,
+    ) {
+        let d = if terminal { 1.0 } else { 0.0 };
+        if self.obs.len() < self.capacity {
+            self.obs.push(obs);
+            self.next_obs.push(next);
+            self.actions.push(action as u32);
+            self.rewards.push(reward);
+            self.dones.push(d);
+        } else {
+            let i = self.pos;
+            self.obs[i] = obs;
+            self.next_obs[i] = next;
+            self.actions[i] = action as u32;
+            self.rewards[i] = reward;
+            self.dones[i] = d;
+        }
+        self.pos = (self.pos + 1) % self.capacity;
+    }
+
+    /// `n` transitions drawn uniformly with replacement (as SB3), into `out`.
+    pub fn sample_into(&self, n: usize, rng: &mut ChaCha8Rng, out: &mut Batch) {
+        out.obs.clear();
+        out.next_obs.clear();
+        out.actions.clear();
+        out.rewards.clear();
+        out.dones.clear();
+        if self.is_empty() {
+            return;
+        }
+        for _ in 0..n {
+            let i = rng.random_range(0..self.len());
+            out.obs.extend_from_slice(&self.obs[i]);
+            out.next_obs.extend_from_slice(&self.next_obs[i]);
+            out.actions.push(self.actions[i]);
+            out.rewards.push(self.rewards[i]);
+            out.dones.push(self.dones[i]);
+        }
+    }
+}
+
+/// The learner: online and target networks, optimiser, replay buffer, random streams.
+#[derive(Debug)]
+pub struct Dqn {
+    pub cfg: DqnConfig,
+    pub q: QNetwork,
+    pub target: QNetwork,
+    opt: AdamW,
+    pub buffer: ReplayBuffer,
+    explore_rng: ChaCha8Rng,
+    sample_rng: ChaCha8Rng,
+    batch: Batch,
+    pub device: Device,
+    /// Environment steps taken so far (survives checkpoints).
+    pub steps: u64,
+    pub gradient_steps_done: u64,
+}
+
+impl Dqn {
+    pub fn new(cfg: DqnConfig) -> Result<Self> {
+        let device = Device::Cpu;
+        let mut sizes = vec![OBS_DIM];
+        sizes.extend(&cfg.hidden);
+        sizes.push(N_ACTIONS);
+        let mut init = ChaCha8Rng::seed_from_u64(cfg.seed);
+        let q = QNetwork::new(&sizes, &mut init, &device)?;
+        let target = QNetwork::new(&sizes, &mut init, &device)?;
+        target.copy_from(&q)?;
+        let opt = AdamW::new(
+            q.vars(),
+            ParamsAdamW {
+                lr: cfg.learning_rate,
+                beta1: 0.9,
+                beta2: 0.999,
+                eps: cfg.adam_eps,
+                weight_decay: 0.0,
+            },
+        )?;
+        Ok(Dqn {
+            buffer: ReplayBuffer::new(cfg.buffer_size),
+            explore_rng: ChaCha8Rng::seed_from_u64(cfg.seed.wrapping_add(1)),
+            sample_rng: ChaCha8Rng::seed_from_u64(cfg.seed.wrapping_add(2)),
+            batch: Batch::default(),
+            q,
+            target,
+            opt,
+            device,
+            steps: 0,
+            gradient_steps_done: 0,
+            cfg,
+        })
+    }
+
+    /// Re-seeds the exploration and sampling streams for a run resumed at `self.steps`
+    /// (the replay buffer is not part of a checkpoint, as in SB3).
+    pub fn resume_streams(&mut self) {
+        let k = self.steps.wrapping_mul(0x9e37_79b9_7f4a_7c15);
+        self.explore_rng = ChaCha8Rng::seed_from_u64(self.cfg.seed.wrapping_add(1) ^ k);
+        self.sample_rng = ChaCha8Rng::seed_from_u64(self.cfg.seed.wrapping_add(2) ^ k);
+    }
+
+    /// Epsilon-greedy action at training step `step` of `total`.
+    pub fn act(&mut self, obs: &[f32; OBS_DIM], total: u64) -> Result<usize> {
+        let eps = epsilon(&self.cfg, self.steps, total);
+        if self.explore_rng.random::<f64>() < eps {
+            Ok(self.explore_rng.random_range(0..N_ACTIONS))
+        } else {
+            self.q.greedy(obs, &self.device)
+        }
+    }
+
+    /// One gradient step on a sampled minibatch; returns the loss.
+    pub fn train_step(&mut self) -> Result<f32> {
+        let n = self.cfg.batch_size;
+        self.buffer
+            .sample_into(n, &mut self.sample_rng, &mut self.batch);
+        let b = &self.batch;
+        let d = &self.device;
+        let obs = Tensor::from_slice(&b.obs, (n, OBS_DIM), d)?;
+        let next = Tensor::from_slice(&b.next_obs, (n, OBS_DIM), d)?;
+        let actions = Tensor::from_slice(&b.actions, (n, 1), d)?;
+        let rewards = Tensor::from_slice(&b.rewards, n, d)?;
+        let dones = Tensor::from_slice(&b.dones, n, d)?;
+        // y = r + gamma (1 - done) max_a' Q_target(s', a')
+        let next_q = self.target.forward(&next)?.max(1)?.detach();
+        let not_done = (1.0 - dones)?;
+        let y = (rewards + (next_q * not_done)?.affine(self.cfg.gamma, 0.0)?)?;
+        let q_sa = self.q.forward(&obs)?.gather(&actions, 1)?.squeeze(1)?;
+        let loss = candle_nn::loss::huber(&q_sa, &y, self.cfg.huber_delta)?;
+        let mut grads = loss.backward()?;
+        // Clip by global norm, as torch's clip_grad_norm_.
+        let vars = self.q.vars();
+        let mut sq = 0f32;
+        for v in &vars {
+            if let Some(g) = grads.get(v.as_tensor()) {
+                sq += g.sqr()?.sum_all()?.to_scalar::<f32>()?;
+            }
+        }
+        let norm = sq.sqrt();
+        let max = self.cfg.max_grad_norm as f32;
+        if norm > max {
+            let scale = f64::from(max / (norm + 1e-6));
+            for v in &vars {
+                if let Some(g) = grads.remove(v.as_tensor()) {
+                    grads.insert(v.as_tensor(), (g * scale)?);
+                }
+            }
+        }
+        self.opt.step(&grads)?;
+        self.gradient_steps_done += 1;
+        Ok(loss.to_scalar::<f32>()?)
+    }
+
+    /// SB3's per-step bookkeeping after an environment step: gradient steps every
+    /// `train_freq` steps once past `learning_starts`, hard target update every
+    /// `target_update_interval` steps. Returns the mean loss if it trained.
+    pub fn after_env_step(&mut self) -> Result<Option<f32>> {
+        self.steps += 1;
+        if self
+            .steps
+            .is_multiple_of(self.cfg.target_update_interval.max(1))
+        {
+            self.target.copy_from(&self.q)?;
+        }
+        if self.steps > self.cfg.learning_starts
+            && self.steps.is_multiple_of(self.cfg.train_freq.max(1))
+        {
+            let mut sum = 0.0;
+            for _ in 0..self.cfg.gradient_steps {
+                sum += self.train_step()?;
+            }
+            return Ok(Some(sum / self.cfg.gradient_steps.max(1) as f32));
+        }
+        Ok(None)
+    }
+
+    /// Writes the online and target networks to `path` (safetensors), atomically.
+    pub fn save_weights(&self, path: &Path) -> Result<()> {
+        let mut all: HashMap<String, Tensor> = HashMap::new();
+        all.extend(self.q.named("q"));
+        all.extend(self.target.named("target"));
+        let tmp = path.with_extension(format!("tmp-{}", std::process::id()));
+        candle_core::safetensors::save(&all, &tmp)?;
+        std::fs::rename(&tmp, path).map_err(|e| DqnError::Checkpoint {
+            path: path.to_path_buf(),
+            detail: format!("cannot move the new checkpoint into place: {e}"),
+        })
+    }
+
+    /// Loads weights saved by [`Dqn::save_weights`]; shapes must match this configuration.
+    pub fn load_weights(&mut self, path: &Path) -> Result<()> {
+        let t = candle_core::safetensors::load(path, &self.device).map_err(|e| {
+            DqnError::Checkpoint {
+                path: path.to_path_buf(),
+                detail: format!("not a readable safetensors file: {e}"),
+            }
+        })?;
+        self.q.load_named("q", &t, path)?;
+        if t.contains_key("target.0.weight") {
+            self.target.load_named("target", &t, path)?;
+        } else {
+            self.target.copy_from(&self.q)?;
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn epsilon_decays_linearly_over_the_first_tenth() {
+        let c = DqnConfig::default();
+        assert_eq!(epsilon(&c, 0, 20_000), 1.0);
+        assert!((epsilon(&c, 1_000, 20_000) - 0.525).abs() < 1e-12);
+        assert!((epsilon(&c, 2_000, 20_000) - 0.05).abs() < 1e-12);
+        assert_eq!(epsilon(&c, 15_000, 20_000), 0.05);
+    }
+
+    #[test]
+    fn replay_buffer_wraps_and_samples_what_was_pushed() {
+        let mut b = ReplayBuffer::new(3);
+        for i in 0..5 {
+            let f = i as f32;
+            b.push([f; 4], i % 5, f, [f + 1.0; 4], i == 4);
+        }
+        assert_eq!(b.len(), 3);
+        // Slots hold 3, 4 and 2 (the oldest, 0 and 1, were overwritten).
+        let mut rng = ChaCha8Rng::seed_from_u64(0);
+        let mut batch = Batch::default();
+        b.sample_into(200, &mut rng, &mut batch);
+        assert_eq!(batch.actions.len(), 200);
+        assert_eq!(batch.obs.len(), 800);
+        for k in 0..200 {
+            let r = batch.rewards[k];
+            assert!([2.0, 3.0, 4.0].contains(&r), "{r}");
+            assert_eq!(batch.obs[4 * k], r);
+            assert_eq!(batch.next_obs[4 * k], r + 1.0);
+            assert_eq!(batch.actions[k], r as u32);
+            assert_eq!(batch.dones[k], if r == 4.0 { 1.0 } else { 0.0 });
+        }
+        for r in [2.0, 3.0, 4.0] {
+            assert!(batch.rewards.contains(&r));
+        }
+    }
+
+    #[test]
+    fn initialisation_is_seeded() {
+        let a = Dqn::new(DqnConfig::default()).unwrap();
+        let b = Dqn::new(DqnConfig::default()).unwrap();
+        let c = Dqn::new(DqnConfig {
+            seed: 7,
+            ..DqnConfig::default()
+        })
+        .unwrap();
+        let o = [25.0, 10.0, 3.0, 1.0];
+        let qa = a.q.q_values(&o, &a.device).unwrap();
+        assert_eq!(qa, b.q.q_values(&o, &b.device).unwrap());
+        assert_ne!(qa, c.q.q_values(&o, &c.device).unwrap());
+        assert_eq!(qa, a.target.q_values(&o, &a.device).unwrap());
+        assert_eq!(qa.len(), N_ACTIONS);
+    }
+
+    #[test]
+    fn argmax_takes_the_first_of_ties() {
+        assert_eq!(argmax(&[1.0, 3.0, 3.0, 0.0]), 1);
+        assert_eq!(argmax(&[5.0]), 0);
+    }
+}

@@ -1,0 +1,354 @@
+//! One run of the study: optionally train an agent on one net, then evaluate it on one or more
+//! nets, writing everything into the run directory:
+//!
+//! ```text
+//! config.toml                 the fully resolved configuration (SUMO version included)
+//! model.safetensors, model.json   the trained Q-network and its metadata (rl)
+//! train.csv                   one row per training episode (rl)
+//! eval/<net>/episodes.csv     one row per evaluation step
+//! eval/<net>/metrics.json     the metrics of that net
+//! summary.md                  the table printed at the end
+//! ```
+
+use std::path::{Path, PathBuf};
+
+use indicatif::{ProgressBar, ProgressStyle};
+use serde::Serialize;
+
+use crate::agent::dqn::{Dqn, DqnConfig};
+use crate::agent::train::{self, CheckpointMeta, CheckpointPlan, DqnPolicy, EnvAdapter};
+use crate::agent::{IdlePolicy, Policy, RandomPolicy};
+use crate::env::{Env, EnvConfig, StartKind};
+use crate::eval::{self, metrics::Metrics};
+use crate::provision::SumoInstall;
+use crate::scenario::Scenario;
+use crate::sim::traci::TraciSim;
+
+#[derive(Debug, thiserror::Error)]
+pub enum RunError {
+    #[error(transparent)]
+    Scenario(#[from] crate::scenario::ScenarioError),
+    #[error(transparent)]
+    Sim(#[from] crate::sim::SimError),
+    #[error(transparent)]
+    Env(#[from] crate::env::EnvError),
+    #[error(transparent)]
+    Train(#[from] crate::agent::train::TrainError),
+    #[error(transparent)]
+    Dqn(#[from] crate::agent::dqn::DqnError),
+    #[error("writing {path}: {error}")]
+    Write {
+        path: PathBuf,
+        error: std::io::Error,
+    },
+    #[error("{0}")]
+    Usage(String),
+}
+
+pub type Result<T> = std::result::Result<T, RunError>;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum AgentKind {
+    /// DQN trained on the training net (the paper's RL-only agent).
+    Rl,
+    /// Always IDLE (keep lane, keep 25 m/s).
+    Idle,
+    /// Uniformly random meta-actions.
+    Random,
+}
+
+impl AgentKind {
+    pub fn name(self) -> &'static str {
+        match self {
+            AgentKind::Rl => "rl",
+            AgentKind::Idle => "idle",
+            AgentKind::Random => "random",
+        }
+    }
+}
+
+/// Everything a run is made of.
+#[derive(Debug, Clone, Serialize)]
+pub struct RunSpec {
+    pub agent: AgentKind,
+    /// Net the agent trains on (rl only).
+    pub train_net: Option<String>,
+    pub eval_nets: Vec<String>,
+    /// Training steps (rl).
+    pub steps: u64,
+    /// Evaluation episodes per net; episode i is seeded with i.
+    pub episodes: u64,
+    pub seed: u64,
+    pub ego_start: StartKind,
+    pub checkpoint_every: u64,
+    /// Continue training from the checkpoint in `out`.
+    pub resume: bool,
+    /// Evaluate this checkpoint instead of training.
+    pub model: Option<PathBuf>,
+    pub out: PathBuf,
+    pub env: EnvConfig,
+    pub dqn: DqnConfig,
+    #[serde(skip)]
+    pub quiet: bool,
+    #[serde(skip)]
+    pub gui: bool,
+}
+
+#[derive(Serialize)]
+struct Resolved<'a> {
+    sumo_version: &'a str,
+    sumo_binary: String,
+    backend: &'static str,
+    #[serde(flatten)]
+    spec: &'a RunSpec,
+}
+
+#[derive(Serialize)]
+struct MetricsFile<'a> {
+    net: &'a str,
+    agent: &'static str,
+    train_net: Option<&'a str>,
+    train_steps: Option<u64>,
+    seed: u64,
+    backend: &'static str,
+    sumo_version: &'a str,
+    traci_api: i32,
+    #[serde(flatten)]
+    metrics: &'a Metrics,
+}
+
+/// The outcome of a run: metrics per evaluation net.
+#[derive(Debug, Clone)]
+pub struct RunSummary {
+    pub dir: PathBuf,
+    pub train: Option<train::TrainLog>,
+    pub evals: Vec<(String, Metrics)>,
+}
+
+fn write(path: &Path, bytes: &[u8]) -> Result<()> {
+    if let Some(d) = path.parent() {
+        std::fs::create_dir_all(d).map_err(|error| RunError::Write {
+            path: d.to_path_buf(),
+            error,
+        })?;
+    }
+    crate::fsutil::write_atomic(path, bytes).map_err(|error| RunError::Write {
+        path: path.to_path_buf(),
+        error,
+    })
+}
+
+fn make_env(sumo: &SumoInstall, root: &Path, net: &str, spec: &RunSpec) -> Result<Env> {
+    let scenario = Scenario::load(net, root)?;
+    let sim = TraciSim::for_scenario(sumo, &scenario.sumocfg, spec.seed, spec.gui)?;
+    Ok(Env::new(
+        Box::new(sim),
+        scenario,
+        spec.env.clone(),
+        spec.ego_start,
+    )?)
+}
+
+fn steps_bar(total: u64, done: u64, quiet: bool) -> ProgressBar {
+    if quiet {
+        return ProgressBar::hidden();
+    }
+    let pb = ProgressBar::new(total);
+    pb.set_position(done);
+    pb.set_style(
+        ProgressStyle::with_template(
+            "train [{bar:30}] {pos}/{len} steps {per_sec} ETA {eta} {msg}",
+        )
+        .unwrap_or_else(|_| ProgressStyle::default_bar())
+        .progress_chars("=> "),
+    );
+    pb
+}
+
+/// Trains (or resumes) the DQN on `spec.train_net`; returns the learner and its log.
+fn train_rl(sumo: &SumoInstall, root: &Path, spec: &RunSpec) -> Result<(Dqn, train::TrainLog)> {
+    let net = spec
+        .train_net
+        .as_deref()
+        .ok_or_else(|| RunError::Usage("the rl agent needs a training net (--net)".into()))?;
+    let mut env = make_env(sumo, root, net, spec)?;
+    let (mut dqn, meta) = if spec.resume && spec.out.join(train::META_FILE).is_file() {
+        let (dqn, meta) = train::load_checkpoint(&spec.out, spec.env.observation.mode)?;
+        if dqn.cfg != spec.dqn {
+            return Err(RunError::Usage(format!(
+                "{} was trained with other DQN settings than this run's; resume with the same \
+                 configuration (theirs: {:?})",
+                spec.out.join(train::META_FILE).display(),
+                dqn.cfg
+            )));
+        }
+        (dqn, meta)
+    } else {
+        let dqn = Dqn::new(spec.dqn.clone())?;
+        let meta = CheckpointMeta {
+            format: train::CHECKPOINT_FORMAT,
+            config: spec.dqn.clone(),
+            steps: 0,
+            total_steps: spec.steps,
+            gradient_steps: 0,
+            episodes: 0,
+            obs_mode: spec.env.observation.mode,
+            train_net: env.scenario().name.clone(),
+        };
+        (dqn, meta)
+    };
+    let mut plan = CheckpointPlan {
+        dir: spec.out.clone(),
+        every: spec.checkpoint_every,
+        meta,
+    };
+    plan.meta.total_steps = spec.steps;
+    let bar = steps_bar(spec.steps, dqn.steps, spec.quiet);
+    let mut adapter = EnvAdapter::new(&mut env, spec.seed);
+    let log = train::train(&mut dqn, &mut adapter, spec.steps, Some(&mut plan), &bar)?;
+    bar.finish_and_clear();
+    train::write_train_csv(&spec.out.join("train.csv"), &log).map_err(|error| RunError::Write {
+        path: spec.out.join("train.csv"),
+        error,
+    })?;
+    Ok((dqn, log))
+}
+
+fn policy_for(spec: &RunSpec, trained: Option<Dqn>) -> Result<Box<dyn Policy>> {
+    Ok(match spec.agent {
+        AgentKind::Idle => Box::new(IdlePolicy),
+        AgentKind::Random => Box::new(RandomPolicy::new(spec.seed)),
+        AgentKind::Rl => {
+            let dqn = match (trained, &spec.model) {
+                (Some(d), _) => d,
+                (None, Some(m)) => train::load_checkpoint(m, spec.env.observation.mode)?.0,
+                (None, None) => {
+                    return Err(RunError::Usage(
+                        "nothing to evaluate: train first or pass --model".into(),
+                    ))
+                }
+            };
+            Box::new(DqnPolicy::from_dqn(dqn))
+        }
+    })
+}
+
+/// Runs `spec`: training if it is an rl run without `--model`, then evaluation on every net.
+pub fn execute(
+    sumo: &SumoInstall,
+    root: &Path,
+    spec: &RunSpec,
+    train_only: bool,
+) -> Result<RunSummary> {
+    std::fs::create_dir_all(&spec.out).map_err(|error| RunError::Write {
+        path: spec.out.clone(),
+        error,
+    })?;
+    let resolved = Resolved {
+        sumo_version: &sumo.version,
+        sumo_binary: sumo.sumo().display().to_string(),
+        backend: "traci",
+        spec,
+    };
+    let toml_text = toml::to_string_pretty(&resolved)
+        .map_err(|e| RunError::Usage(format!("cannot serialise the configuration: {e}")))?;
+    write(&spec.out.join("config.toml"), toml_text.as_bytes())?;
+
+    let (trained, log) = if spec.agent == AgentKind::Rl && spec.model.is_none() {
+        let (d, l) = train_rl(sumo, root, spec)?;
+        (Some(d), Some(l))
+    } else {
+        (None, None)
+    };
+    let mut summary = RunSummary {
+        dir: spec.out.clone(),
+        train: log,
+        evals: Vec::new(),
+    };
+    if train_only {
+        return Ok(summary);
+    }
+    let mut policy = policy_for(spec, trained)?;
+    for net in &spec.eval_nets {
+        let mut env = make_env(sumo, root, net, spec)?;
+        let info = env.sim_info().clone();
+        let name = env.scenario().name.clone();
+        let bar = eval::episode_bar(spec.episodes, &format!("eval {name}"), spec.quiet);
+        let logs = eval::run_episodes(&mut env, policy.as_mut(), 0, spec.episodes, &bar)?;
+        bar.finish_and_clear();
+        let m = eval::metrics::compute(&logs);
+        let dir = spec.out.join("eval").join(&name);
+        std::fs::create_dir_all(&dir).map_err(|error| RunError::Write {
+            path: dir.clone(),
+            error,
+        })?;
+        eval::write_episodes_csv(&dir.join("episodes.csv"), &logs).map_err(|error| {
+            RunError::Write {
+                path: dir.join("episodes.csv"),
+                error,
+            }
+        })?;
+        let mf = MetricsFile {
+            net: &name,
+            agent: spec.agent.name(),
+            train_net: spec
+                .train_net
+                .as_deref()
+                .filter(|_| spec.agent == AgentKind::Rl),
+            train_steps: (spec.agent == AgentKind::Rl).then_some(spec.steps),
+            seed: spec.seed,
+            backend: info.backend,
+            sumo_version: &info.sumo_version,
+            traci_api: info.api_version,
+            metrics: &m,
+        };
+        let json = serde_json::to_string_pretty(&mf)
+            .map_err(|e| RunError::Usage(format!("cannot serialise metrics: {e}")))?;
+        write(&dir.join("metrics.json"), json.as_bytes())?;
+        summary.evals.push((name, m));
+    }
+    write(
+        &spec.out.join("summary.md"),
+        summary_table(spec, &summary).as_bytes(),
+    )?;
+    Ok(summary)
+}
+
+/// The table printed at the end of a run (Markdown).
+pub fn summary_table(spec: &RunSpec, s: &RunSummary) -> String {
+    let mut out = String::new();
+    if let Some(l) = &s.train {
+        out.push_str(&format!(
+            "trained {} steps on {} in {:.0} s ({:.0} steps/s, {:.0} % in gradient updates), {} episodes\n\n",
+            l.steps,
+            spec.train_net.as_deref().unwrap_or("?"),
+            l.wall_s,
+            if l.wall_s > 0.0 { l.steps as f64 / l.wall_s } else { 0.0 },
+            if l.wall_s > 0.0 { 100.0 * l.learn_s / l.wall_s } else { 0.0 },
+            l.episodes.len()
+        ));
+    }
+    out.push_str("| eval net | agent | episodes | SR | 95% CI | LC | speed | speed (success) | mean speed | collisions |\n");
+    out.push_str("|---|---|---:|---:|---|---:|---:|---:|---:|---:|\n");
+    for (net, m) in &s.evals {
+        let c = &m.collisions_by_kind;
+        out.push_str(&format!(
+            "| {} | {} | {} | {:.2} | [{:.2}, {:.2}] | {:.2} | {:.2} | {} | {:.2} m/s | {} |\n",
+            net,
+            spec.agent.name(),
+            m.episodes,
+            m.success_rate,
+            m.success_ci95[0],
+            m.success_ci95[1],
+            m.lane_changes_commanded,
+            m.speed_score,
+            m.speed_score_success
+                .map(|v| format!("{v:.2}"))
+                .unwrap_or_else(|| "-".into()),
+            m.mean_speed,
+            c.rear_end + c.lane_change + c.other
+        ));
+    }
+    out
+}

@@ -1,0 +1,223 @@
+//! The DQN without SUMO: it learns a tiny deterministic MDP, its checkpoints round-trip, and a
+//! resumed run continues the step count.
+
+use indicatif::ProgressBar;
+use sumo_llm_rl::agent::dqn::{Dqn, DqnConfig, OBS_DIM};
+use sumo_llm_rl::agent::train::{
+    self, load_checkpoint, save_checkpoint, CheckpointMeta, CheckpointPlan, RlEnv, RlStep,
+};
+use sumo_llm_rl::env::ObsMode;
+
+/// A corridor of 5 cells: FASTER (3) moves right, SLOWER (4) left, the rest stay. Reaching the
+/// last cell pays 1 and ends the episode; 30 steps is the time limit. Optimal: always FASTER.
+struct Corridor {
+    pos: usize,
+    t: u32,
+}
+
+const CELLS: usize = 5;
+
+impl Corridor {
+    fn obs(&self) -> [f32; OBS_DIM] {
+        // One-hot of the first four cells (the goal cell ends the episode).
+        let mut o = [0.0; OBS_DIM];
+        if self.pos < OBS_DIM {
+            o[self.pos] = 1.0;
+        }
+        o
+    }
+}
+
+impl RlEnv for Corridor {
+    fn reset(&mut self) -> train::Result<[f32; OBS_DIM]> {
+        self.pos = 0;
+        self.t = 0;
+        Ok(self.obs())
+    }
+
+    fn step(&mut self, action: usize) -> train::Result<RlStep> {
+        self.t += 1;
+        match action {
+            3 => self.pos = (self.pos + 1).min(CELLS - 1),
+            4 => self.pos = self.pos.saturating_sub(1),
+            _ => {}
+        }
+        let goal = self.pos == CELLS - 1;
+        Ok(RlStep {
+            obs: self.obs(),
+            reward: if goal { 1.0 } else { 0.0 },
+            terminated: goal,
+            truncated: !goal && self.t >= 30,
+            termination: None,
+        })
+    }
+}
+
+fn cfg() -> DqnConfig {
+    DqnConfig {
+        learning_starts: 200,
+        target_update_interval: 200,
+        exploration_fraction: 0.3,
+        learning_rate: 1e-3,
+        ..DqnConfig::default()
+    }
+}
+
+#[test]
+fn dqn_finds_the_optimal_policy_of_a_tiny_mdp() {
+    sumo_llm_rl::agent::dqn::init_threads();
+    let mut dqn = Dqn::new(cfg()).unwrap();
+    let mut env = Corridor { pos: 0, t: 0 };
+    let log = train::train(&mut dqn, &mut env, 4_000, None, &ProgressBar::hidden()).unwrap();
+    assert_eq!(log.steps, 4_000);
+    for p in 0..CELLS - 1 {
+        let e = Corridor { pos: p, t: 0 };
+        let a = dqn.q.greedy(&e.obs(), &dqn.device).unwrap();
+        assert_eq!(
+            a,
+            3,
+            "cell {p}: Q = {:?}",
+            dqn.q.q_values(&e.obs(), &dqn.device).unwrap()
+        );
+    }
+    // The greedy policy walks straight to the goal: 4 steps.
+    let mut e = Corridor { pos: 0, t: 0 };
+    let mut o = e.reset().unwrap();
+    let mut steps = 0;
+    loop {
+        let s = e.step(dqn.q.greedy(&o, &dqn.device).unwrap()).unwrap();
+        steps += 1;
+        o = s.obs;
+        if s.terminated || s.truncated {
+            assert!(s.terminated, "reached the goal");
+            break;
+        }
+    }
+    assert_eq!(steps, 4);
+    assert!(log.episodes.len() > 100);
+}
+
+#[test]
+fn training_is_deterministic() {
+    let run = || {
+        let mut dqn = Dqn::new(cfg()).unwrap();
+        let mut env = Corridor { pos: 0, t: 0 };
+        train::train(&mut dqn, &mut env, 1_500, None, &ProgressBar::hidden()).unwrap();
+        dqn.q.q_values(&[0.0, 1.0, 0.0, 0.0], &dqn.device).unwrap()
+    };
+    assert_eq!(run(), run());
+}
+
+fn meta(steps: u64) -> CheckpointMeta {
+    CheckpointMeta {
+        format: train::CHECKPOINT_FORMAT,
+        config: cfg(),
+        steps,
+        total_steps: 3_000,
+        gradient_steps: 0,
+        episodes: 0,
+        obs_mode: ObsMode::Paper,
+        train_net: "corridor".into(),
+    }
+}
+
+#[test]
+fn checkpoints_round_trip_and_resume_continues_the_count() {
+    let d = tempfile::tempdir().unwrap();
+    let mut dqn = Dqn::new(cfg()).unwrap();
+    let mut env = Corridor { pos: 0, t: 0 };
+    let mut plan = CheckpointPlan {
+        dir: d.path().to_path_buf(),
+        every: 500,
+        meta: meta(0),
+    };
+    train::train(
+        &mut dqn,
+        &mut env,
+        1_200,
+        Some(&mut plan),
+        &ProgressBar::hidden(),
+    )
+    .unwrap();
+    let probe = [0.0, 0.0, 1.0, 0.0];
+    let q = dqn.q.q_values(&probe, &dqn.device).unwrap();
+    let (back, m) = load_checkpoint(d.path(), ObsMode::Paper).unwrap();
+    assert_eq!(m.steps, 1_200);
+    assert!(m.episodes > 0);
+    assert_eq!(
+        back.q.q_values(&probe, &back.device).unwrap(),
+        q,
+        "identical Q-values"
+    );
+    assert_eq!(
+        back.target.q_values(&probe, &back.device).unwrap(),
+        dqn.target.q_values(&probe, &dqn.device).unwrap()
+    );
+    // Resume: continues from 1200 to 2000.
+    let mut resumed = back;
+    let mut plan = CheckpointPlan {
+        dir: d.path().to_path_buf(),
+        every: 500,
+        meta: m,
+    };
+    let log = train::train(
+        &mut resumed,
+        &mut env,
+        2_000,
+        Some(&mut plan),
+        &ProgressBar::hidden(),
+    )
+    .unwrap();
+    assert_eq!(log.steps, 2_000);
+    assert_eq!(
+        load_checkpoint(d.path(), ObsMode::Paper).unwrap().1.steps,
+        2_000
+    );
+}
+
+#[test]
+fn corrupt_and_mismatched_checkpoints_are_clear_errors() {
+    let d = tempfile::tempdir().unwrap();
+    let dqn = Dqn::new(cfg()).unwrap();
+    save_checkpoint(d.path(), &dqn, &meta(10)).unwrap();
+    let e = load_checkpoint(d.path(), ObsMode::Exact)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("model.json") && e.contains("observation mode"),
+        "{e}"
+    );
+
+    std::fs::write(d.path().join("model.safetensors"), b"not a tensor file").unwrap();
+    let e = load_checkpoint(d.path(), ObsMode::Paper)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("model.safetensors") && e.contains("safetensors"),
+        "{e}"
+    );
+
+    // Weights of another architecture.
+    let other = Dqn::new(DqnConfig {
+        hidden: vec![8],
+        ..cfg()
+    })
+    .unwrap();
+    other
+        .save_weights(&d.path().join("model.safetensors"))
+        .unwrap();
+    let e = load_checkpoint(d.path(), ObsMode::Paper)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("q.0.weight") || e.contains("missing"), "{e}");
+
+    std::fs::write(d.path().join("model.json"), b"{\"format\": 9}").unwrap();
+    let e = load_checkpoint(d.path(), ObsMode::Paper)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("model.json"), "{e}");
+    let e = load_checkpoint(&d.path().join("nowhere"), ObsMode::Paper)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("model.json"), "{e}");
+}

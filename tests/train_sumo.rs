@@ -1,0 +1,180 @@
+//! The RL-only job end to end on real SUMO: a short `train` then `eval` on highway-fast writes
+//! every file with sane values, and the same seed twice gives identical metrics.
+
+mod common;
+
+use std::path::Path;
+use std::process::Command;
+
+fn bin() -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_sumo-llm-rl"));
+    c.arg("--sumo-home")
+        .arg(common::pinned().home.clone().unwrap())
+        .arg("--quiet");
+    c
+}
+
+fn train_and_eval(dir: &Path) -> serde_json::Value {
+    let out = bin()
+        .args([
+            "train",
+            "--net",
+            "highway-fast",
+            "--steps",
+            "2000",
+            "--checkpoint-every",
+            "1000",
+        ])
+        .arg("--out")
+        .arg(dir)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    for f in [
+        "model.safetensors",
+        "model.json",
+        "train.csv",
+        "config.toml",
+    ] {
+        assert!(dir.join(f).is_file(), "{f} missing");
+    }
+    let meta: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.join("model.json")).unwrap()).unwrap();
+    assert_eq!(meta["steps"], 2000);
+    assert_eq!(meta["obs_mode"], "paper");
+    assert_eq!(meta["config"]["gamma"], 0.98);
+    let train_csv = std::fs::read_to_string(dir.join("train.csv")).unwrap();
+    assert!(
+        train_csv.lines().count() > 20,
+        "many training episodes: {train_csv}"
+    );
+
+    let eval_dir = dir.join("evaluation");
+    let out = bin()
+        .args([
+            "eval",
+            "--net",
+            "highway-fast",
+            "--episodes",
+            "10",
+            "--model",
+        ])
+        .arg(dir)
+        .arg("--out")
+        .arg(&eval_dir)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let m: serde_json::Value = serde_json::from_slice(
+        &std::fs::read(eval_dir.join("eval/highway-fast/metrics.json")).unwrap(),
+    )
+    .unwrap();
+    assert_eq!(m["episodes"], 10);
+    let sr = m["success_rate"].as_f64().unwrap();
+    assert!((0.0..=1.0).contains(&sr));
+    let ci = m["success_ci95"].as_array().unwrap();
+    assert!(ci[0].as_f64().unwrap() <= sr && sr <= ci[1].as_f64().unwrap());
+    let speed = m["speed_score"].as_f64().unwrap();
+    assert!((0.0..=1.0).contains(&speed));
+    let ms = m["mean_speed"].as_f64().unwrap();
+    assert!((15.0..=33.4).contains(&ms), "{ms}");
+    assert!(m["mean_length"].as_f64().unwrap() >= 1.0);
+    assert!(m["mean_vehicles_nearby"].as_f64().unwrap() > 1.0);
+    let csv = std::fs::read_to_string(eval_dir.join("eval/highway-fast/episodes.csv")).unwrap();
+    assert!(csv.lines().count() > 10);
+    m
+}
+
+#[test]
+fn short_training_run_writes_everything_and_is_reproducible() {
+    let a = tempfile::tempdir().unwrap();
+    let b = tempfile::tempdir().unwrap();
+    let ma = train_and_eval(a.path());
+    let mb = train_and_eval(b.path());
+    assert_eq!(ma, mb, "same seed, same metrics");
+    assert_eq!(
+        std::fs::read(a.path().join("model.safetensors")).unwrap(),
+        std::fs::read(b.path().join("model.safetensors")).unwrap(),
+        "same seed, same weights"
+    );
+}
+
+#[test]
+fn resume_continues_from_the_checkpoint() {
+    let d = tempfile::tempdir().unwrap();
+    let out = bin()
+        .args([
+            "train",
+            "--net",
+            "highway-fast",
+            "--steps",
+            "600",
+            "--dqn",
+            "learning_starts=100",
+        ])
+        .arg("--out")
+        .arg(d.path())
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let out = bin()
+        .args([
+            "train",
+            "--net",
+            "highway-fast",
+            "--steps",
+            "900",
+            "--dqn",
+            "learning_starts=100",
+            "--resume",
+        ])
+        .arg("--out")
+        .arg(d.path())
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let meta: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(d.path().join("model.json")).unwrap()).unwrap();
+    assert_eq!(meta["steps"], 900);
+    // A different configuration is refused by name.
+    let out = bin()
+        .args([
+            "train",
+            "--net",
+            "highway-fast",
+            "--steps",
+            "1000",
+            "--dqn",
+            "gamma=0.9",
+            "--resume",
+        ])
+        .arg("--out")
+        .arg(d.path())
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("model.json"));
+    // A bad override names the key.
+    let out = bin()
+        .args(["train", "--net", "highway-fast", "--dqn", "gama=0.9"])
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("gama"));
+}
