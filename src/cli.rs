@@ -50,6 +50,10 @@ pub struct Cli {
     /// Save a checkpoint every N training steps (and at the end).
     #[arg(long, global = true, default_value_t = 5_000)]
     pub checkpoint_every: u64,
+    /// How training episodes start: `continue` the running traffic (default) or `seeded` fresh
+    /// warmed-up traffic per episode (highway-env's behaviour, slower).
+    #[arg(long, global = true, value_enum, default_value_t = crate::agent::train::TrainResets::Continue)]
+    pub train_resets: crate::agent::train::TrainResets,
     /// Continue training from the checkpoint in --out.
     #[arg(long, global = true)]
     pub resume: bool,
@@ -317,6 +321,7 @@ fn build_spec(cli: &Cli, root: &Path, job: CliJob) -> Result<RunSpec> {
         seed: cli.seed,
         ego_start: cli.ego_start,
         checkpoint_every: cli.checkpoint_every,
+        train_resets: cli.train_resets,
         resume: cli.resume,
         model: job.model,
         out,

@@ -82,6 +82,7 @@ pub struct RunSpec {
     pub seed: u64,
     pub ego_start: StartKind,
     pub checkpoint_every: u64,
+    pub train_resets: train::TrainResets,
     /// Continue training from the checkpoint in `out`.
     pub resume: bool,
     /// Evaluate this checkpoint instead of training.
@@ -205,7 +206,7 @@ fn train_rl(sumo: &SumoInstall, root: &Path, spec: &RunSpec) -> Result<(Dqn, tra
     };
     plan.meta.total_steps = spec.steps;
     let bar = steps_bar(spec.steps, dqn.steps, spec.quiet);
-    let mut adapter = EnvAdapter::new(&mut env, spec.seed);
+    let mut adapter = EnvAdapter::with_resets(&mut env, spec.seed, spec.train_resets);
     let log = train::train(&mut dqn, &mut adapter, spec.steps, Some(&mut plan), &bar)?;
     bar.finish_and_clear();
     train::write_train_csv(&spec.out.join("train.csv"), &log).map_err(|error| RunError::Write {

@@ -43,31 +43,50 @@ pub trait RlEnv {
     fn step(&mut self, action: usize) -> Result<RlStep>;
 }
 
-/// The driving environment for training: the first reset uses `seed`, later ones keep the
-/// traffic running and re-insert the ego (no warm-up per episode).
+/// How training episodes start.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "snake_case")]
+pub enum TrainResets {
+    /// Keep the traffic running and re-insert the ego (no warm-up per episode; default).
+    #[default]
+    Continue,
+    /// Fresh warmed-up traffic every episode, seeded seed + episode (like highway-env's
+    /// random placements; costs one warm-up per episode).
+    Seeded,
+}
+
+/// The driving environment for training: the first reset uses `seed`; later ones follow
+/// `resets`.
 pub struct EnvAdapter<'a> {
     pub env: &'a mut Env,
     pub seed: u64,
-    started: bool,
+    pub resets: TrainResets,
+    episodes: u64,
 }
 
 impl<'a> EnvAdapter<'a> {
     pub fn new(env: &'a mut Env, seed: u64) -> Self {
+        Self::with_resets(env, seed, TrainResets::Continue)
+    }
+
+    pub fn with_resets(env: &'a mut Env, seed: u64, resets: TrainResets) -> Self {
         EnvAdapter {
             env,
             seed,
-            started: false,
+            resets,
+            episodes: 0,
         }
     }
 }
 
 impl RlEnv for EnvAdapter<'_> {
     fn reset(&mut self) -> Result<[f32; OBS_DIM]> {
-        let info = if self.started {
-            self.env.reset_continue()?
-        } else {
-            self.started = true;
-            self.env.reset(self.seed)?
+        let k = self.episodes;
+        self.episodes += 1;
+        let info = match (k, self.resets) {
+            (0, _) => self.env.reset(self.seed)?,
+            (_, TrainResets::Continue) => self.env.reset_continue()?,
+            (_, TrainResets::Seeded) => self.env.reset(self.seed.wrapping_add(k))?,
         };
         Ok(info.observation.to_array())
     }
