@@ -12,6 +12,7 @@ pub mod cli;
 pub mod env;
 pub mod eval;
 pub mod fsutil;
+pub mod llm;
 pub mod provision;
 pub mod run;
 pub mod scenario;

@@ -2,6 +2,7 @@
 //! policies live here; the DQN and the LLM policies build on the same trait.
 
 pub mod dqn;
+pub mod shaping;
 pub mod train;
 
 use rand::{Rng, SeedableRng};

@@ -92,25 +92,53 @@ def check_model(path):
         fail(2, f"not a GGUF file (magic {magic!r}): {path}")
 
 
-def wait_healthy(base, timeout, stop):
-    """Poll GET /health until it answers {"status":"ok"}. Return True when it does."""
+def wait_ready(base, timeout):
+    """Wait until the server really serves. Return None when it does, or a reason.
+
+    Two checks:
+    1. GET /health answers 200 {"status":"ok"}, which means the model is loaded.
+    2. GET /slots answers 200. This request is a task that the server's main loop
+       has to process, so it proves the loop is running. That matters for
+       shutdown: ~Server calls terminate() and then joins the loop thread.
+       In xllamacpp 2026.10.11549, xlc.Server() returns just before the loop
+       starts. A terminate() in that window is lost (start_loop sets running=true
+       again), and the join hangs forever. Nothing may delete the server until
+       this check has passed.
+    """
     deadline = time.monotonic() + timeout
     last = None
-    while time.monotonic() < deadline and not stop.is_set():
-        try:
-            with urllib.request.urlopen(base + "/health", timeout=5) as r:
-                body = json.loads(r.read().decode("utf-8") or "{}")
-                if r.status == 200 and body.get("status") == "ok":
-                    return True
-                last = f"HTTP {r.status} {body}"
-        except urllib.error.HTTPError as e:  # 503 while loading
-            last = f"HTTP {e.code}"
-        except (urllib.error.URLError, OSError, ValueError) as e:
-            last = repr(e)
-        time.sleep(0.1)
-    if not stop.is_set():
-        err(f"/health did not report ok within {timeout:.0f}s (last: {last})")
-    return False
+    for path, ok in (("/health", lambda b: b.get("status") == "ok"), ("/slots", lambda b: True)):
+        while True:
+            if time.monotonic() >= deadline:
+                return f"GET {path} not ok within {timeout:.0f}s (last: {last})"
+            try:
+                with urllib.request.urlopen(base + path, timeout=10) as r:
+                    body = json.loads(r.read().decode("utf-8") or "null")
+                    if r.status == 200 and ok(body if isinstance(body, dict) else {}):
+                        break
+                    last = f"HTTP {r.status} {str(body)[:200]}"
+            except urllib.error.HTTPError as e:  # 503 while loading
+                last = f"HTTP {e.code}"
+            except (urllib.error.URLError, OSError, ValueError) as e:
+                last = repr(e)
+            time.sleep(0.05)
+    return None
+
+
+def shutdown(server_holder, code):
+    """Stop the server (by dropping the last reference, which runs ~Server) and exit.
+
+    A watchdog calls os._exit if the C++ shutdown hangs, so the process never
+    outlives its harness.
+    """
+    def watchdog():
+        time.sleep(30)
+        err("shutdown took more than 30s; exiting hard")
+        os._exit(code if code else 6)
+
+    threading.Thread(target=watchdog, daemon=True, name="shutdown-watchdog").start()
+    server_holder.clear()
+    return code
 
 
 def watch_stdin(stop):
@@ -156,41 +184,40 @@ def main(argv=None):
     p.cpuparams_batch.n_threads = args.threads
     p.hostnames = [args.host]
     p.port = args.port
+    p.endpoint_slots = True  # wait_ready() needs GET /slots
 
     t0 = time.monotonic()
     try:
         # Loads the model and starts the HTTP server in background threads.
         # Blocks until the model is loaded. Raises RuntimeError on failure.
-        server = xlc.Server(p)
+        server = [xlc.Server(p)]  # a list, so that shutdown() can drop the last reference
     except Exception as e:
         fail(4, f"server failed to start: {e} (llama.cpp's log above has details)")
 
+    base = server[0].listening_address or f"http://{args.host}:{args.port}"
+    # Run this even if a stop request has already come in (see wait_ready).
+    why_not = wait_ready(base, args.ready_timeout)
+    if why_not is not None:
+        err(f"error: server not ready: {why_not}")
+        # Deleting the server could hang here (see wait_ready), so don't.
+        sys.stderr.flush()
+        os._exit(5)
+    if stop.is_set():
+        err("stop requested before ready; shutting down")
+        return shutdown(server, 0)
+
+    err(f"ready in {time.monotonic() - t0:.2f}s at {base} (pid {os.getpid()})")
     try:
-        base = server.listening_address or f"http://{args.host}:{args.port}"
-        if stop.is_set():
-            err("stopping before ready")
-            return 0
-        if not wait_healthy(base, args.ready_timeout, stop):
-            if stop.is_set():
-                return 0
-            return 5
-        err(f"ready in {time.monotonic() - t0:.2f}s at {base} (pid {os.getpid()})")
-        try:
-            sys.stdout.write(f"READY {base}\n")
-            sys.stdout.flush()
-        except BrokenPipeError:
-            pass  # nobody reads stdout; keep serving
+        sys.stdout.write(f"READY {base}\n")
+        sys.stdout.flush()
+    except BrokenPipeError:
+        pass  # nobody reads stdout; keep serving
 
-        while not stop.wait(0.5):
-            pass
-        why = signal.Signals(got[0]).name if got else "stdin closed"
-        err(f"shutting down ({why})")
-        return 0
-    finally:
-        # Dropping the last reference runs ~Server, which stops the HTTP
-        # server and the inference loop and frees the model.
-        del server
-
+    while not stop.wait(0.5):
+        pass
+    why = signal.Signals(got[0]).name if got else "stdin closed"
+    err(f"shutting down ({why})")
+    return shutdown(server, 0)
 
 if __name__ == "__main__":
     sys.exit(main())

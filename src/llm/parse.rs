@@ -1,0 +1,148 @@
+//! Reading LLM answers, which are untrusted text: the policy accepts a single digit 0..4, the
+//! scorer a number clipped to 0..10. Anything else is a fallback (IDLE, score 0), exactly as
+//! the authors did, and is reported as such so runs can count it. qwen3-style `<think>` blocks
+//! are stripped first. No input makes these functions panic.
+
+/// A parsed answer, or the fallback with the reason.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Parsed<T> {
+    Ok(T),
+    Fallback { value: T, reason: String },
+}
+
+impl<T: Copy> Parsed<T> {
+    pub fn value(&self) -> T {
+        match self {
+            Parsed::Ok(v) | Parsed::Fallback { value: v, .. } => *v,
+        }
+    }
+
+    pub fn is_fallback(&self) -> bool {
+        matches!(self, Parsed::Fallback { .. })
+    }
+}
+
+/// Answers longer than this are not searched (a runaway generation is a fallback).
+pub const MAX_ANSWER_CHARS: usize = 4096;
+
+/// Removes `<think>...</think>` blocks (and an unterminated trailing one).
+pub fn strip_think(text: &str) -> String {
+    let mut out = String::new();
+    let mut rest = text;
+    loop {
+        match rest.find("<think>") {
+            None => {
+                out.push_str(rest);
+                break;
+            }
+            Some(i) => {
+                out.push_str(&rest[..i]);
+                match rest[i..].find("</think>") {
+                    Some(j) => rest = &rest[i + j + "</think>".len()..],
+                    None => break,
+                }
+            }
+        }
+    }
+    out
+}
+
+fn short(text: &str) -> String {
+    let t: String = text.chars().take(60).collect();
+    if text.chars().count() > 60 {
+        format!("{t:?}...")
+    } else {
+        format!("{t:?}")
+    }
+}
+
+/// The policy's answer: exactly one digit 0..4 (surrounding whitespace and a trailing period
+/// allowed); else IDLE (1).
+pub fn parse_action(text: &str) -> Parsed<usize> {
+    let fallback = |reason: String| Parsed::Fallback { value: 1, reason };
+    if text.chars().count() > MAX_ANSWER_CHARS {
+        return fallback(format!("answer of {} characters", text.chars().count()));
+    }
+    let t = strip_think(text);
+    let t = t.trim().trim_end_matches('.').trim();
+    match t.as_bytes() {
+        [d @ b'0'..=b'4'] => Parsed::Ok(usize::from(d - b'0')),
+        _ => fallback(format!("not a single digit 0-4: {}", short(t))),
+    }
+}
+
+/// The scorer's answer: the first number in the text ("8", "7.5", "Score: 8", "10/10"),
+/// clipped to 0..10; else 0.
+pub fn parse_score(text: &str) -> Parsed<f64> {
+    let fallback = |reason: String| Parsed::Fallback { value: 0.0, reason };
+    if text.chars().count() > MAX_ANSWER_CHARS {
+        return fallback(format!("answer of {} characters", text.chars().count()));
+    }
+    let t = strip_think(text);
+    let bytes = t.as_bytes();
+    let Some(start) = bytes.iter().position(u8::is_ascii_digit) else {
+        return fallback(format!("no number in {}", short(t.trim())));
+    };
+    let mut end = start;
+    let mut seen_dot = false;
+    while end < bytes.len() {
+        match bytes[end] {
+            b'0'..=b'9' => end += 1,
+            b'.' if !seen_dot && bytes.get(end + 1).is_some_and(u8::is_ascii_digit) => {
+                seen_dot = true;
+                end += 1;
+            }
+            _ => break,
+        }
+    }
+    match t[start..end].parse::<f64>() {
+        Ok(v) if v.is_finite() => Parsed::Ok(v.clamp(0.0, 10.0)),
+        _ => fallback(format!("unreadable number in {}", short(t.trim()))),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn scores() {
+        assert_eq!(parse_score("10"), Parsed::Ok(10.0));
+        assert_eq!(parse_score("7.5"), Parsed::Ok(7.5));
+        assert_eq!(parse_score("Score: 8"), Parsed::Ok(8.0));
+        assert_eq!(parse_score(" 9/10 "), Parsed::Ok(9.0));
+        assert_eq!(parse_score("42"), Parsed::Ok(10.0), "clipped");
+        assert_eq!(parse_score("<think>maybe 3</think>6"), Parsed::Ok(6.0));
+        assert_eq!(parse_score("8."), Parsed::Ok(8.0));
+        assert!(parse_score("").is_fallback());
+        assert_eq!(parse_score("").value(), 0.0);
+        assert!(parse_score("excellent").is_fallback());
+        assert!(parse_score(&"9".repeat(10_000)).is_fallback());
+        let long = format!("{}5", "x".repeat(4000));
+        assert_eq!(parse_score(&long), Parsed::Ok(5.0));
+        assert_eq!(
+            parse_score("99999999999999999999999999999999"),
+            Parsed::Ok(10.0)
+        );
+    }
+
+    #[test]
+    fn actions() {
+        assert_eq!(parse_action("3"), Parsed::Ok(3));
+        assert_eq!(parse_action(" 0.\n"), Parsed::Ok(0));
+        assert_eq!(parse_action("<think>\nhmm\n</think>\n\n4"), Parsed::Ok(4));
+        for bad in ["", "5", "12", "Action: 3", "three", "<think>unfinished"] {
+            let p = parse_action(bad);
+            assert!(p.is_fallback(), "{bad:?}");
+            assert_eq!(p.value(), 1, "falls back to IDLE");
+        }
+        assert!(parse_action(&"1".repeat(100_000)).is_fallback());
+    }
+
+    #[test]
+    fn think_blocks() {
+        assert_eq!(strip_think("a<think>b</think>c<think>d</think>e"), "ace");
+        assert_eq!(strip_think("a<think>never closed"), "a");
+        assert_eq!(strip_think("plain"), "plain");
+    }
+}
