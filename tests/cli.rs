@@ -2,15 +2,10 @@
 
 mod common;
 
-use std::process::Command;
-
-fn bin() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_sumo-llm-rl"))
-}
+use common::bin;
 
 fn pinned_home() -> String {
-    let s = common::pinned();
-    s.home.clone().unwrap().display().to_string()
+    common::pinned_home().display().to_string()
 }
 
 #[test]

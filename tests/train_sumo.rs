@@ -7,9 +7,9 @@ use std::path::Path;
 use std::process::Command;
 
 fn bin() -> Command {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_sumo-llm-rl"));
+    let mut c = common::bin();
     c.arg("--sumo-home")
-        .arg(common::pinned().home.clone().unwrap())
+        .arg(common::pinned_home())
         .arg("--quiet");
     c
 }

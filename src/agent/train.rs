@@ -321,12 +321,5 @@ impl Policy for DqnPolicy {
 
 /// Writes `train.csv`: one row per training episode.
 pub fn write_train_csv(path: &Path, log: &TrainLog) -> std::io::Result<()> {
-    let mut w = csv::Writer::from_writer(Vec::new());
-    for e in &log.episodes {
-        w.serialize(e).map_err(std::io::Error::other)?;
-    }
-    let bytes = w
-        .into_inner()
-        .map_err(|e| std::io::Error::other(e.to_string()))?;
-    crate::fsutil::write_atomic(path, &bytes)
+    crate::fsutil::write_csv(path, &log.episodes)
 }

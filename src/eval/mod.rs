@@ -74,14 +74,5 @@ pub fn episode_bar(n: u64, label: &str, quiet: bool) -> ProgressBar {
 
 /// Writes one row per step (`episodes.csv`), atomically.
 pub fn write_episodes_csv(path: &Path, logs: &[EpisodeLog]) -> std::io::Result<()> {
-    let mut w = csv::Writer::from_writer(Vec::new());
-    for e in logs {
-        for r in &e.steps {
-            w.serialize(r).map_err(std::io::Error::other)?;
-        }
-    }
-    let bytes = w
-        .into_inner()
-        .map_err(|e| std::io::Error::other(e.to_string()))?;
-    crate::fsutil::write_atomic(path, &bytes)
+    crate::fsutil::write_csv(path, logs.iter().flat_map(|e| e.steps.iter()))
 }

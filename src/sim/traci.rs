@@ -179,6 +179,18 @@ impl TraciSim {
     }
 }
 
+fn vehicle_set(var: u8, id: &str, value: Value) -> protocol::Request {
+    protocol::set(tc::CMD_SET_VEHICLE_VARIABLE, var, id, &value)
+}
+
+/// Speed mode and lane-change mode of a vehicle, in one message.
+fn modes(id: &str, speed_mode: i32, lane_change_mode: i32) -> [protocol::Request; 2] {
+    [
+        vehicle_set(tc::VAR_SPEEDSETMODE, id, Value::Int(speed_mode)),
+        vehicle_set(tc::VAR_LANECHANGE_MODE, id, Value::Int(lane_change_mode)),
+    ]
+}
+
 fn var<'a>(vars: &'a [VarResult], i: usize, what: &str) -> Result<&'a Value> {
     let r = vars
         .get(i)
@@ -417,27 +429,8 @@ impl Simulator for TraciSim {
     }
 
     fn hold_speed(&mut self, id: &str, speed: f64) -> Result<()> {
-        let reqs = [
-            protocol::set(
-                tc::CMD_SET_VEHICLE_VARIABLE,
-                tc::VAR_SPEEDSETMODE,
-                id,
-                &Value::Int(0),
-            ),
-            protocol::set(
-                tc::CMD_SET_VEHICLE_VARIABLE,
-                tc::VAR_LANECHANGE_MODE,
-                id,
-                &Value::Int(0),
-            ),
-            protocol::set(
-                tc::CMD_SET_VEHICLE_VARIABLE,
-                tc::VAR_SPEED,
-                id,
-                &Value::Double(speed),
-            ),
-        ];
-        self.batch(&reqs)?;
+        let [a, b] = modes(id, 0, 0);
+        self.batch(&[a, b, vehicle_set(tc::VAR_SPEED, id, Value::Double(speed))])?;
         Ok(())
     }
 
@@ -536,21 +529,7 @@ impl Simulator for TraciSim {
     }
 
     fn set_ego_modes(&mut self, speed_mode: i32, lane_change_mode: i32) -> Result<()> {
-        let reqs = [
-            protocol::set(
-                tc::CMD_SET_VEHICLE_VARIABLE,
-                tc::VAR_SPEEDSETMODE,
-                EGO_ID,
-                &Value::Int(speed_mode),
-            ),
-            protocol::set(
-                tc::CMD_SET_VEHICLE_VARIABLE,
-                tc::VAR_LANECHANGE_MODE,
-                EGO_ID,
-                &Value::Int(lane_change_mode),
-            ),
-        ];
-        self.batch(&reqs)?;
+        self.batch(&modes(EGO_ID, speed_mode, lane_change_mode))?;
         Ok(())
     }
 

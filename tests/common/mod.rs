@@ -13,6 +13,16 @@ use sumo_llm_rl::provision::{self, Origin, SumoInstall};
 use sumo_llm_rl::scenario::Scenario;
 use sumo_llm_rl::traci::{launch, Client, SumoProcess, VehicleSpec};
 
+/// The binary under test.
+pub fn bin() -> std::process::Command {
+    std::process::Command::new(env!("CARGO_BIN_EXE_sumo-llm-rl"))
+}
+
+/// The pinned SUMO's home, for `--sumo-home`.
+pub fn pinned_home() -> PathBuf {
+    pinned().home.clone().expect("the pinned SUMO has a home")
+}
+
 pub fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
 }

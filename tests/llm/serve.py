@@ -13,8 +13,12 @@ Usage::
 How a harness talks to it:
 
 * stdout gets exactly one line, ``READY http://127.0.0.1:N``, flushed, once
-  ``GET /health`` answers ``200 {"status":"ok"}`` (the model is loaded by then).
+  ``GET /health`` answers ``200 {"status":"ok"}`` (the model is loaded) and
+  ``GET /slots`` answers (the inference loop is running).
   Nothing else goes to stdout. llama.cpp's logs and this script's messages go to stderr.
+  By default llama.cpp logs only errors (``--log-verbosity 1``), so a harness
+  that pipes stderr and never reads it won't fill the pipe and stall the server.
+  Use ``--log-verbosity 3`` to get per-request timings.
 * ``--port 0`` picks a free port. The READY line shows the port it got.
 * The process runs until SIGTERM or SIGINT arrives, or until its stdin closes
   (EOF). Then it stops the server and exits 0. So a harness that holds the
@@ -24,7 +28,10 @@ How a harness talks to it:
 * If it fails before READY, it writes ``serve.py: error: ...`` to stderr and
   exits non-zero: 2 for a bad argument or a missing or unreadable model,
   3 if xllamacpp is not installed, 4 if the server failed to start (bad model
-  file, port in use, ...), 5 if /health did not answer in time.
+  file, port in use, ...), 5 if the server didn't become ready in
+  ``--ready-timeout`` seconds. A stop request that comes in before READY
+  still waits for readiness (see wait_ready) and then exits 0 without
+  printing READY.
 """
 
 import os
@@ -65,7 +72,12 @@ def parse_args(argv):
     ap.add_argument("--threads", type=int, default=1, help="CPU threads for generation and prompt processing (default 1)")
     ap.add_argument("--ctx", type=int, default=2048, help="context size in tokens (default 2048)")
     ap.add_argument("--parallel", type=int, default=1, help="number of server slots (default 1)")
-    ap.add_argument("--ready-timeout", type=float, default=120.0, help="seconds to wait for /health (default 120)")
+    ap.add_argument("--ready-timeout", type=float, default=120.0, help="seconds to wait for readiness after the model loads (default 120)")
+    ap.add_argument(
+        "--log-verbosity", type=int, default=1,
+        help="llama.cpp log threshold: 1 = errors only (default, ~0 bytes per good request), "
+        "3 = info (about 1 KB of stderr per request), 0 = nearly silent",
+    )
     ap.add_argument("--ignore-stdin", action="store_true", help="don't exit when stdin closes")
     args = ap.parse_args(argv)
     if not (0 <= args.port <= 65535):
@@ -185,6 +197,7 @@ def main(argv=None):
     p.hostnames = [args.host]
     p.port = args.port
     p.endpoint_slots = True  # wait_ready() needs GET /slots
+    p.verbosity = args.log_verbosity
 
     t0 = time.monotonic()
     try:
@@ -211,13 +224,15 @@ def main(argv=None):
         sys.stdout.write(f"READY {base}\n")
         sys.stdout.flush()
     except BrokenPipeError:
-        pass  # nobody reads stdout; keep serving
+        # Nobody reads stdout. Keep serving, and don't fail on the flush at exit.
+        sys.stdout = open(os.devnull, "w")
 
     while not stop.wait(0.5):
         pass
     why = signal.Signals(got[0]).name if got else "stdin closed"
     err(f"shutting down ({why})")
     return shutdown(server, 0)
+
 
 if __name__ == "__main__":
     sys.exit(main())
