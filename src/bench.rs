@@ -178,7 +178,11 @@ pub fn bench_net(
         let mut obs = info2.observation;
         let t = Instant::now();
         loop {
-            let out = env.step(policy.act(&obs))?;
+            let out = env.step(
+                policy
+                    .act(&obs)
+                    .map_err(|e| BenchError::Bare(e.to_string()))?,
+            )?;
             obs = out.observation;
             env_steps += substeps;
             if out.done.is_some() {

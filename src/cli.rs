@@ -47,6 +47,19 @@ pub struct Cli {
     /// Override one DQN hyperparameter, e.g. `--dqn learning_rate=5e-4` (repeatable).
     #[arg(long = "dqn", global = true, value_name = "KEY=VALUE")]
     pub dqn_overrides: Vec<String>,
+    /// The LLM of the llm agent: `ollama:MODEL[@URL]` (default URL http://127.0.0.1:11434) or
+    /// `openai:MODEL@URL` (API key from $SUMO_LLM_RL_API_KEY).
+    #[arg(long, global = true, value_name = "SPEC")]
+    pub llm: Option<String>,
+    /// How LLM answers are read: `text` (the paper's) or `logprobs`.
+    #[arg(long, global = true, value_enum, default_value_t = crate::agent::llm_policy::ReadMode::Text)]
+    pub llm_mode: crate::agent::llm_policy::ReadMode,
+    /// Seconds to wait for one LLM answer.
+    #[arg(long, global = true, default_value_t = 60.0)]
+    pub llm_timeout: f64,
+    /// Directory with the prompt templates action.txt and shaping.txt (default: prompts/).
+    #[arg(long, global = true, value_name = "DIR")]
+    pub prompts: Option<PathBuf>,
     /// Save a checkpoint every N training steps (and at the end).
     #[arg(long, global = true, default_value_t = 5_000)]
     pub checkpoint_every: u64,
@@ -315,7 +328,7 @@ fn build_spec(cli: &Cli, root: &Path, job: CliJob) -> Result<RunSpec> {
         eval_nets,
         steps: job.steps,
         episodes: cli.episodes.unwrap_or(match job.agent {
-            AgentKind::Rl => 100,
+            AgentKind::Rl | AgentKind::Llm => 100,
             AgentKind::Idle | AgentKind::Random => 10,
         }),
         seed: cli.seed,
@@ -327,6 +340,14 @@ fn build_spec(cli: &Cli, root: &Path, job: CliJob) -> Result<RunSpec> {
         out,
         env,
         dqn,
+        llm: cli.llm.as_deref().map(str::parse).transpose()?,
+        llm_mode: cli.llm_mode,
+        llm_decoding: crate::llm::client::Decoding {
+            seed: cli.seed,
+            ..Default::default()
+        },
+        llm_timeout_s: cli.llm_timeout,
+        prompts: cli.prompts.clone().unwrap_or_else(|| root.join("prompts")),
         quiet: cli.quiet,
         gui: cli.gui,
     })

@@ -33,6 +33,12 @@ pub enum RunError {
     #[error(transparent)]
     Env(#[from] crate::env::EnvError),
     #[error(transparent)]
+    Eval(#[from] crate::eval::EvalError),
+    #[error(transparent)]
+    Llm(#[from] crate::llm::client::LlmError),
+    #[error(transparent)]
+    Prompt(#[from] crate::llm::prompt::PromptError),
+    #[error(transparent)]
     Train(#[from] crate::agent::train::TrainError),
     #[error(transparent)]
     Dqn(#[from] crate::agent::dqn::DqnError),
@@ -56,6 +62,8 @@ pub enum AgentKind {
     Idle,
     /// Uniformly random meta-actions.
     Random,
+    /// The LLM picks the action from the paper's prompt (no training).
+    Llm,
 }
 
 impl AgentKind {
@@ -64,6 +72,7 @@ impl AgentKind {
             AgentKind::Rl => "rl",
             AgentKind::Idle => "idle",
             AgentKind::Random => "random",
+            AgentKind::Llm => "llm",
         }
     }
 }
@@ -90,6 +99,13 @@ pub struct RunSpec {
     pub out: PathBuf,
     pub env: EnvConfig,
     pub dqn: DqnConfig,
+    /// The LLM (llm agent): backend, model, URL.
+    pub llm: Option<crate::llm::client::LlmSpec>,
+    pub llm_mode: crate::agent::llm_policy::ReadMode,
+    pub llm_decoding: crate::llm::client::Decoding,
+    pub llm_timeout_s: f64,
+    /// Directory with action.txt and shaping.txt.
+    pub prompts: PathBuf,
     #[serde(skip)]
     pub quiet: bool,
     #[serde(skip)]
@@ -117,6 +133,9 @@ struct MetricsFile<'a> {
     traci_api: i32,
     #[serde(flatten)]
     metrics: &'a Metrics,
+    /// LLM calls, fallbacks and latency (llm agent).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    llm: Option<serde_json::Value>,
 }
 
 /// The outcome of a run: metrics per evaluation net.
@@ -232,6 +251,27 @@ fn policy_for(spec: &RunSpec, trained: Option<Dqn>) -> Result<Box<dyn Policy>> {
             };
             Box::new(DqnPolicy::from_dqn(dqn))
         }
+        AgentKind::Llm => {
+            let llm = spec.llm.clone().ok_or_else(|| {
+                RunError::Usage(
+                    "the llm agent needs --llm ollama:MODEL[@URL] or openai:MODEL@URL".into(),
+                )
+            })?;
+            let template = crate::llm::prompt::Template::load(
+                crate::llm::prompt::PromptKind::Action,
+                &spec.prompts,
+            )?;
+            let client = crate::llm::client::LlmClient::connect(
+                llm,
+                spec.llm_decoding.clone(),
+                std::time::Duration::from_secs_f64(spec.llm_timeout_s),
+            )?;
+            Box::new(crate::agent::llm_policy::LlmPolicy::new(
+                client,
+                template,
+                spec.llm_mode,
+            ))
+        }
     })
 }
 
@@ -303,6 +343,7 @@ pub fn execute(
             sumo_version: &info.sumo_version,
             traci_api: info.api_version,
             metrics: &m,
+            llm: policy.stats(),
         };
         let json = serde_json::to_string_pretty(&mf)
             .map_err(|e| RunError::Usage(format!("cannot serialise metrics: {e}")))?;

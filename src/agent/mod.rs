@@ -2,6 +2,7 @@
 //! policies live here; the DQN and the LLM policies build on the same trait.
 
 pub mod dqn;
+pub mod llm_policy;
 pub mod shaping;
 pub mod train;
 
@@ -10,11 +11,22 @@ use rand_chacha::ChaCha8Rng;
 
 use crate::env::{Action, Observation};
 
+/// Why an agent could not choose an action.
+#[derive(Debug, thiserror::Error)]
+pub enum AgentError {
+    #[error(transparent)]
+    Llm(#[from] crate::llm::client::LlmError),
+}
+
 pub trait Policy {
     fn name(&self) -> &str;
     /// Called at the start of every episode with its seed.
     fn begin_episode(&mut self, _seed: u64) {}
-    fn act(&mut self, obs: &Observation) -> Action;
+    fn act(&mut self, obs: &Observation) -> Result<Action, AgentError>;
+    /// Agent-specific statistics for `metrics.json` (LLM calls, fallbacks, latency).
+    fn stats(&self) -> Option<serde_json::Value> {
+        None
+    }
 }
 
 /// Always IDLE: keeps the lane and the initial 25 m/s target.
@@ -26,8 +38,8 @@ impl Policy for IdlePolicy {
         "idle"
     }
 
-    fn act(&mut self, _obs: &Observation) -> Action {
-        Action::Idle
+    fn act(&mut self, _obs: &Observation) -> Result<Action, AgentError> {
+        Ok(Action::Idle)
     }
 }
 
@@ -57,8 +69,8 @@ impl Policy for RandomPolicy {
             ChaCha8Rng::seed_from_u64(self.base_seed ^ seed.wrapping_mul(0x9e37_79b9_7f4a_7c15));
     }
 
-    fn act(&mut self, _obs: &Observation) -> Action {
-        Action::ALL[self.rng.random_range(0..Action::ALL.len())]
+    fn act(&mut self, _obs: &Observation) -> Result<Action, AgentError> {
+        Ok(Action::ALL[self.rng.random_range(0..Action::ALL.len())])
     }
 }
 
@@ -76,14 +88,14 @@ mod tests {
         let mut b = RandomPolicy::new(42);
         a.begin_episode(3);
         b.begin_episode(3);
-        let xs: Vec<Action> = (0..200).map(|_| a.act(&obs)).collect();
-        let ys: Vec<Action> = (0..200).map(|_| b.act(&obs)).collect();
+        let xs: Vec<Action> = (0..200).map(|_| a.act(&obs).unwrap()).collect();
+        let ys: Vec<Action> = (0..200).map(|_| b.act(&obs).unwrap()).collect();
         assert_eq!(xs, ys);
         for act in Action::ALL {
             assert!(xs.contains(&act), "{act:?} never drawn");
         }
         b.begin_episode(4);
-        let zs: Vec<Action> = (0..200).map(|_| b.act(&obs)).collect();
+        let zs: Vec<Action> = (0..200).map(|_| b.act(&obs).unwrap()).collect();
         assert_ne!(xs, zs);
     }
 }

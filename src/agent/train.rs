@@ -313,9 +313,10 @@ impl Policy for DqnPolicy {
         "rl"
     }
 
-    fn act(&mut self, obs: &Observation) -> Action {
+    fn act(&mut self, obs: &Observation) -> std::result::Result<Action, super::AgentError> {
+        // A forward pass over our own tensors cannot fail on valid shapes; IDLE if it did.
         let a = self.q.greedy(&obs.to_array(), &self.device).unwrap_or(1);
-        Action::from_index(a).unwrap_or(Action::Idle)
+        Ok(Action::from_index(a).unwrap_or(Action::Idle))
     }
 }
 

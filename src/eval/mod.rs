@@ -9,8 +9,16 @@ use indicatif::{ProgressBar, ProgressStyle};
 
 pub use metrics::{EpisodeLog, Metrics};
 
-use crate::agent::Policy;
+use crate::agent::{AgentError, Policy};
 use crate::env::{Env, EnvError};
+
+#[derive(Debug, thiserror::Error)]
+pub enum EvalError {
+    #[error(transparent)]
+    Env(#[from] EnvError),
+    #[error(transparent)]
+    Agent(#[from] AgentError),
+}
 
 /// Runs `episodes` episodes, episode `i` seeded with `first_seed + i`.
 pub fn run_episodes(
@@ -19,7 +27,7 @@ pub fn run_episodes(
     first_seed: u64,
     episodes: u64,
     progress: &ProgressBar,
-) -> Result<Vec<EpisodeLog>, EnvError> {
+) -> Result<Vec<EpisodeLog>, EvalError> {
     let mut logs = Vec::with_capacity(episodes as usize);
     let mut successes = 0;
     for i in 0..episodes {
@@ -29,7 +37,7 @@ pub fn run_episodes(
         let mut obs = info.observation;
         let mut steps = Vec::with_capacity(env.max_steps() as usize);
         let termination = loop {
-            let out = env.step(policy.act(&obs))?;
+            let out = env.step(policy.act(&obs)?)?;
             obs = out.observation;
             let mut rec = out.record;
             rec.episode = i;

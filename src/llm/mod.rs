@@ -2,5 +2,6 @@
 //! ([`parse`]). Backends (Ollama, OpenAI-compatible servers), the answer cache and concurrent
 //! scoring build on these.
 
+pub mod client;
 pub mod parse;
 pub mod prompt;

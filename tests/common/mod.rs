@@ -75,3 +75,5 @@ pub async fn client_with_ego(sumo: &SumoInstall, name: &str, seed: u64) -> (Sumo
     }
     panic!("{name}: the ego was not inserted within 600 steps");
 }
+
+pub mod llm;
