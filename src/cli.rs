@@ -57,6 +57,9 @@ pub struct Cli {
     /// Seconds to wait for one LLM answer.
     #[arg(long, global = true, default_value_t = 60.0)]
     pub llm_timeout: f64,
+    /// Shaping scheme of the shaped agent.
+    #[arg(long, global = true, value_enum, default_value_t = crate::agent::shaping::Scheme::Dense)]
+    pub scheme: crate::agent::shaping::Scheme,
     /// Directory with the prompt templates action.txt and shaping.txt (default: prompts/).
     #[arg(long, global = true, value_name = "DIR")]
     pub prompts: Option<PathBuf>,
@@ -174,8 +177,8 @@ pub fn run(cli: Cli) -> Result<()> {
         None => main_job(&cli, &root, None, false),
         Some(Cmd::Train) => main_job(&cli, &root, None, true),
         Some(Cmd::Eval { model }) => {
-            if model.is_none() && cli.agent == AgentKind::Rl {
-                bail!("eval needs --model PATH for the rl agent (or --agent idle|random)");
+            if model.is_none() && cli.agent.trains() {
+                bail!("eval needs --model PATH for a trained agent (or --agent idle|random|llm)");
             }
             let job = CliJob {
                 agent: cli.agent,
@@ -322,13 +325,13 @@ fn build_spec(cli: &Cli, root: &Path, job: CliJob) -> Result<RunSpec> {
     let out = out_dir(cli, root, &label, job.agent.name());
     Ok(RunSpec {
         agent: job.agent,
-        train_net: (job.agent == AgentKind::Rl && job.model.is_none())
+        train_net: (job.agent.trains() && job.model.is_none())
             .then_some(train_net)
             .flatten(),
         eval_nets,
         steps: job.steps,
         episodes: cli.episodes.unwrap_or(match job.agent {
-            AgentKind::Rl | AgentKind::Llm => 100,
+            AgentKind::Rl | AgentKind::Shaped | AgentKind::Llm => 100,
             AgentKind::Idle | AgentKind::Random => 10,
         }),
         seed: cli.seed,
@@ -348,6 +351,7 @@ fn build_spec(cli: &Cli, root: &Path, job: CliJob) -> Result<RunSpec> {
         },
         llm_timeout_s: cli.llm_timeout,
         prompts: cli.prompts.clone().unwrap_or_else(|| root.join("prompts")),
+        scheme: cli.scheme,
         quiet: cli.quiet,
         gui: cli.gui,
     })

@@ -64,6 +64,8 @@ pub enum AgentKind {
     Random,
     /// The LLM picks the action from the paper's prompt (no training).
     Llm,
+    /// DQN trained with rewards shaped by an LLM's score of each transition (hybrid).
+    Shaped,
 }
 
 impl AgentKind {
@@ -73,7 +75,13 @@ impl AgentKind {
             AgentKind::Idle => "idle",
             AgentKind::Random => "random",
             AgentKind::Llm => "llm",
+            AgentKind::Shaped => "shaped",
         }
+    }
+
+    /// Whether this agent trains a DQN.
+    pub fn trains(self) -> bool {
+        matches!(self, AgentKind::Rl | AgentKind::Shaped)
     }
 }
 
@@ -106,6 +114,8 @@ pub struct RunSpec {
     pub llm_timeout_s: f64,
     /// Directory with action.txt and shaping.txt.
     pub prompts: PathBuf,
+    /// Shaping scheme (shaped agent).
+    pub scheme: crate::agent::shaping::Scheme,
     #[serde(skip)]
     pub quiet: bool,
     #[serde(skip)]
@@ -191,7 +201,7 @@ fn train_rl(sumo: &SumoInstall, root: &Path, spec: &RunSpec) -> Result<(Dqn, tra
     let net = spec
         .train_net
         .as_deref()
-        .ok_or_else(|| RunError::Usage("the rl agent needs a training net (--net)".into()))?;
+        .ok_or_else(|| RunError::Usage("a trained agent needs a training net (--net)".into()))?;
     let mut env = make_env(sumo, root, net, spec)?;
     let (mut dqn, meta) = if spec.resume && spec.out.join(train::META_FILE).is_file() {
         let (dqn, meta) = train::load_checkpoint(&spec.out, spec.env.observation.mode)?;
@@ -226,7 +236,33 @@ fn train_rl(sumo: &SumoInstall, root: &Path, spec: &RunSpec) -> Result<(Dqn, tra
     plan.meta.total_steps = spec.steps;
     let bar = steps_bar(spec.steps, dqn.steps, spec.quiet);
     let mut adapter = EnvAdapter::with_resets(&mut env, spec.seed, spec.train_resets);
-    let log = train::train(&mut dqn, &mut adapter, spec.steps, Some(&mut plan), &bar)?;
+    let log = if spec.agent == AgentKind::Shaped {
+        let mut scorer = crate::agent::llm_scorer::LlmScorer::new(
+            llm_client(spec)?,
+            crate::llm::prompt::Template::load(
+                crate::llm::prompt::PromptKind::Shaping,
+                &spec.prompts,
+            )?,
+            spec.llm_mode,
+        );
+        let mut shaped = train::ShapedEnv::new(&mut adapter, &mut scorer, spec.scheme);
+        let log = train::train(&mut dqn, &mut shaped, spec.steps, Some(&mut plan), &bar)?;
+        let waited_s = scorer.stats.total_ms() / 1e3;
+        let json = serde_json::json!({
+            "llm": scorer.stats,
+            "scheme": spec.scheme,
+            "train_wall_s": log.wall_s,
+            "llm_wait_s": waited_s,
+            "llm_wait_share": if log.wall_s > 0.0 { waited_s / log.wall_s } else { 0.0 },
+        });
+        write(
+            &spec.out.join("train-llm.json"),
+            json.to_string().as_bytes(),
+        )?;
+        log
+    } else {
+        train::train(&mut dqn, &mut adapter, spec.steps, Some(&mut plan), &bar)?
+    };
     bar.finish_and_clear();
     train::write_train_csv(&spec.out.join("train.csv"), &log).map_err(|error| RunError::Write {
         path: spec.out.join("train.csv"),
@@ -235,11 +271,25 @@ fn train_rl(sumo: &SumoInstall, root: &Path, spec: &RunSpec) -> Result<(Dqn, tra
     Ok((dqn, log))
 }
 
+fn llm_client(spec: &RunSpec) -> Result<crate::llm::client::LlmClient> {
+    let llm = spec.llm.clone().ok_or_else(|| {
+        RunError::Usage(format!(
+            "the {} agent needs --llm ollama:MODEL[@URL] or openai:MODEL@URL",
+            spec.agent.name()
+        ))
+    })?;
+    Ok(crate::llm::client::LlmClient::connect(
+        llm,
+        spec.llm_decoding.clone(),
+        std::time::Duration::from_secs_f64(spec.llm_timeout_s),
+    )?)
+}
+
 fn policy_for(spec: &RunSpec, trained: Option<Dqn>) -> Result<Box<dyn Policy>> {
     Ok(match spec.agent {
         AgentKind::Idle => Box::new(IdlePolicy),
         AgentKind::Random => Box::new(RandomPolicy::new(spec.seed)),
-        AgentKind::Rl => {
+        AgentKind::Rl | AgentKind::Shaped => {
             let dqn = match (trained, &spec.model) {
                 (Some(d), _) => d,
                 (None, Some(m)) => train::load_checkpoint(m, spec.env.observation.mode)?.0,
@@ -252,22 +302,12 @@ fn policy_for(spec: &RunSpec, trained: Option<Dqn>) -> Result<Box<dyn Policy>> {
             Box::new(DqnPolicy::from_dqn(dqn))
         }
         AgentKind::Llm => {
-            let llm = spec.llm.clone().ok_or_else(|| {
-                RunError::Usage(
-                    "the llm agent needs --llm ollama:MODEL[@URL] or openai:MODEL@URL".into(),
-                )
-            })?;
             let template = crate::llm::prompt::Template::load(
                 crate::llm::prompt::PromptKind::Action,
                 &spec.prompts,
             )?;
-            let client = crate::llm::client::LlmClient::connect(
-                llm,
-                spec.llm_decoding.clone(),
-                std::time::Duration::from_secs_f64(spec.llm_timeout_s),
-            )?;
             Box::new(crate::agent::llm_policy::LlmPolicy::new(
-                client,
+                llm_client(spec)?,
                 template,
                 spec.llm_mode,
             ))
@@ -296,7 +336,7 @@ pub fn execute(
         .map_err(|e| RunError::Usage(format!("cannot serialise the configuration: {e}")))?;
     write(&spec.out.join("config.toml"), toml_text.as_bytes())?;
 
-    let (trained, log) = if spec.agent == AgentKind::Rl && spec.model.is_none() {
+    let (trained, log) = if spec.agent.trains() && spec.model.is_none() {
         let (d, l) = train_rl(sumo, root, spec)?;
         (Some(d), Some(l))
     } else {
@@ -333,11 +373,8 @@ pub fn execute(
         let mf = MetricsFile {
             net: &name,
             agent: spec.agent.name(),
-            train_net: spec
-                .train_net
-                .as_deref()
-                .filter(|_| spec.agent == AgentKind::Rl),
-            train_steps: (spec.agent == AgentKind::Rl).then_some(spec.steps),
+            train_net: spec.train_net.as_deref().filter(|_| spec.agent.trains()),
+            train_steps: spec.agent.trains().then_some(spec.steps),
             seed: spec.seed,
             backend: info.backend,
             sumo_version: &info.sumo_version,

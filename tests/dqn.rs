@@ -49,6 +49,7 @@ impl RlEnv for Corridor {
             terminated: goal,
             truncated: !goal && self.t >= 30,
             termination: None,
+            env_reward: if goal { 1.0 } else { 0.0 },
         })
     }
 }

@@ -251,3 +251,61 @@ fn server_faults_are_errors_not_hangs_or_panics() {
         .to_string();
     assert!(e.contains("127.0.0.1:9"), "{e}");
 }
+
+#[test]
+fn shaped_training_for_each_scheme_is_deterministic() {
+    let server = common::llm::start();
+    let model = client_for(&server).spec.model.clone();
+    let dirs = tempfile::tempdir().unwrap();
+    let train = |scheme: &str, name: &str| {
+        let dir = dirs.path().join(name);
+        let out = common::bin()
+            .args([
+                "train",
+                "--agent",
+                "shaped",
+                "--scheme",
+                scheme,
+                "--net",
+                "highway-fast",
+            ])
+            .args(["--steps", "25", "--dqn", "learning_starts=10", "--quiet"])
+            .arg("--llm")
+            .arg(format!("openai:{model}@{}", server.url))
+            .arg("--sumo-home")
+            .arg(common::pinned_home())
+            .arg("--out")
+            .arg(&dir)
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        dir
+    };
+    for scheme in ["dense", "averaged", "centered"] {
+        let dir = train(scheme, scheme);
+        let j: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(dir.join("train-llm.json")).unwrap()).unwrap();
+        let calls = j["llm"]["calls"].as_u64().unwrap();
+        // One score per transition that does not end an episode.
+        let csv = std::fs::read_to_string(dir.join("train.csv")).unwrap();
+        let ended = csv.lines().count() as u64 - 1;
+        assert!(
+            calls <= 25 && calls + ended >= 24,
+            "{calls} calls, {ended} episodes"
+        );
+        assert!(j["llm"]["fallbacks"].as_u64().unwrap() <= calls);
+        let share = j["llm_wait_share"].as_f64().unwrap();
+        assert!((0.0..=1.0).contains(&share), "{share}");
+        assert!(dir.join("model.safetensors").is_file());
+    }
+    // Temperature 0 and a fixed seed: the same run twice gives the same weights.
+    let again = train("dense", "dense-again");
+    assert_eq!(
+        std::fs::read(dirs.path().join("dense/model.safetensors")).unwrap(),
+        std::fs::read(again.join("model.safetensors")).unwrap()
+    );
+}

@@ -34,6 +34,11 @@ pub struct LlmStats {
 }
 
 impl LlmStats {
+    /// Total time spent waiting for answers, milliseconds.
+    pub fn total_ms(&self) -> f64 {
+        self.latencies_ms.iter().sum()
+    }
+
     pub fn record(&mut self, ms: f64) {
         self.calls += 1;
         self.latencies_ms.push(ms);

@@ -3,6 +3,7 @@
 
 pub mod dqn;
 pub mod llm_policy;
+pub mod llm_scorer;
 pub mod shaping;
 pub mod train;
 

@@ -35,6 +35,8 @@ pub struct RlStep {
     /// The episode was cut by its time limit (bootstraps, as SB3 handles timeouts).
     pub truncated: bool,
     pub termination: Option<Termination>,
+    /// The environment's own reward (differs from `reward` when it is shaped).
+    pub env_reward: f64,
 }
 
 /// What the training loop needs from an environment.
@@ -101,7 +103,62 @@ impl RlEnv for EnvAdapter<'_> {
             terminated: out.done.is_some_and(|d| d != Termination::TimeLimit),
             truncated: out.done == Some(Termination::TimeLimit),
             termination: out.done,
+            env_reward: out.reward,
         })
+    }
+}
+
+fn observation_of(o: &[f32; OBS_DIM]) -> Observation {
+    Observation {
+        speed: f64::from(o[0]),
+        ttc: [f64::from(o[1]), f64::from(o[2]), f64::from(o[3])],
+    }
+}
+
+/// An environment whose rewards are shaped by an LLM's score of every transition that does
+/// not end the episode (the paper's hybrid agents). The deployed policy is a plain DQN.
+pub struct ShapedEnv<'a> {
+    pub inner: &'a mut dyn RlEnv,
+    pub scorer: &'a mut super::llm_scorer::LlmScorer,
+    pub scheme: super::shaping::Scheme,
+    prev: Option<[f32; OBS_DIM]>,
+}
+
+impl<'a> ShapedEnv<'a> {
+    pub fn new(
+        inner: &'a mut dyn RlEnv,
+        scorer: &'a mut super::llm_scorer::LlmScorer,
+        scheme: super::shaping::Scheme,
+    ) -> Self {
+        ShapedEnv {
+            inner,
+            scorer,
+            scheme,
+            prev: None,
+        }
+    }
+}
+
+impl RlEnv for ShapedEnv<'_> {
+    fn reset(&mut self) -> Result<[f32; OBS_DIM]> {
+        let o = self.inner.reset()?;
+        self.prev = Some(o);
+        Ok(o)
+    }
+
+    fn step(&mut self, action: usize) -> Result<RlStep> {
+        let mut s = self.inner.step(action)?;
+        let before = self.prev.replace(s.obs);
+        if !(s.terminated || s.truncated) {
+            if let (Some(b), Some(a)) = (before, Action::from_index(action)) {
+                let score = self
+                    .scorer
+                    .score(&observation_of(&b), a, &observation_of(&s.obs))
+                    .map_err(|e| TrainError::Other(e.to_string()))?;
+                s.reward = self.scheme.shape(s.env_reward, score);
+            }
+        }
+        Ok(s)
     }
 }
 
@@ -194,7 +251,10 @@ pub struct TrainEpisode {
     pub episode: u64,
     pub end_step: u64,
     pub length: u32,
+    /// The return the learner saw (shaped for hybrid agents) ...
     pub episode_return: f64,
+    /// ... and the environment's.
+    pub env_return: f64,
     pub termination: Option<Termination>,
 }
 
@@ -229,6 +289,7 @@ pub fn train(
     let mut log = TrainLog::default();
     let mut obs: Option<[f32; OBS_DIM]> = None;
     let mut ep_return = 0.0;
+    let mut env_return = 0.0;
     let mut ep_len = 0u32;
     let mut episodes = checkpoints.as_ref().map_or(0, |c| c.meta.episodes);
     let mut checkpoints = checkpoints;
@@ -242,6 +303,7 @@ pub fn train(
         let s = env.step(a)?;
         dqn.buffer.push(o, a, s.reward as f32, s.obs, s.terminated);
         ep_return += s.reward;
+        env_return += s.env_reward;
         ep_len += 1;
         let t = Instant::now();
         if let Some(l) = dqn.after_env_step()? {
@@ -255,6 +317,7 @@ pub fn train(
                 end_step: dqn.steps,
                 length: ep_len,
                 episode_return: ep_return,
+                env_return,
                 termination: s.termination,
             });
             episodes += 1;
@@ -268,6 +331,7 @@ pub fn train(
                 super::dqn::epsilon(&dqn.cfg, dqn.steps, total)
             ));
             ep_return = 0.0;
+            env_return = 0.0;
             ep_len = 0;
             obs = None;
         } else {
