@@ -57,6 +57,9 @@ pub struct Cli {
     /// Seconds to wait for one LLM answer.
     #[arg(long, global = true, default_value_t = 60.0)]
     pub llm_timeout: f64,
+    /// The LLM answer cache (SQLite, safe to share between runs); default `<out>/llm-cache.sqlite`.
+    #[arg(long, global = true, value_name = "FILE")]
+    pub llm_cache: Option<PathBuf>,
     /// Shaping scheme of the shaped agent.
     #[arg(long, global = true, value_enum, default_value_t = crate::agent::shaping::Scheme::Dense)]
     pub scheme: crate::agent::shaping::Scheme,
@@ -352,6 +355,7 @@ fn build_spec(cli: &Cli, root: &Path, job: CliJob) -> Result<RunSpec> {
         llm_timeout_s: cli.llm_timeout,
         prompts: cli.prompts.clone().unwrap_or_else(|| root.join("prompts")),
         scheme: cli.scheme,
+        llm_cache: cli.llm_cache.clone(),
         quiet: cli.quiet,
         gui: cli.gui,
     })

@@ -114,6 +114,8 @@ pub struct RunSpec {
     pub llm_timeout_s: f64,
     /// Directory with action.txt and shaping.txt.
     pub prompts: PathBuf,
+    /// The LLM answer cache (SQLite); default `<out>/llm-cache.sqlite`.
+    pub llm_cache: Option<PathBuf>,
     /// Shaping scheme (shaped agent).
     pub scheme: crate::agent::shaping::Scheme,
     #[serde(skip)]
@@ -238,7 +240,7 @@ fn train_rl(sumo: &SumoInstall, root: &Path, spec: &RunSpec) -> Result<(Dqn, tra
     let mut adapter = EnvAdapter::with_resets(&mut env, spec.seed, spec.train_resets);
     let log = if spec.agent == AgentKind::Shaped {
         let mut scorer = crate::agent::llm_scorer::LlmScorer::new(
-            llm_client(spec)?,
+            cached_llm(spec)?,
             crate::llm::prompt::Template::load(
                 crate::llm::prompt::PromptKind::Shaping,
                 &spec.prompts,
@@ -247,9 +249,9 @@ fn train_rl(sumo: &SumoInstall, root: &Path, spec: &RunSpec) -> Result<(Dqn, tra
         );
         let mut shaped = train::ShapedEnv::new(&mut adapter, &mut scorer, spec.scheme);
         let log = train::train(&mut dqn, &mut shaped, spec.steps, Some(&mut plan), &bar)?;
-        let waited_s = scorer.stats.total_ms() / 1e3;
+        let waited_s = scorer.llm.stats.total_ms() / 1e3;
         let json = serde_json::json!({
-            "llm": scorer.stats,
+            "llm": scorer.llm.stats,
             "scheme": spec.scheme,
             "train_wall_s": log.wall_s,
             "llm_wait_s": waited_s,
@@ -269,6 +271,20 @@ fn train_rl(sumo: &SumoInstall, root: &Path, spec: &RunSpec) -> Result<(Dqn, tra
         error,
     })?;
     Ok((dqn, log))
+}
+
+/// The LLM client with its cache (`--llm-cache`, default `<out>/llm-cache.sqlite`).
+fn cached_llm(spec: &RunSpec) -> Result<crate::llm::cached::CachedLlm> {
+    let path = spec
+        .llm_cache
+        .clone()
+        .unwrap_or_else(|| spec.out.join("llm-cache.sqlite"));
+    let cache =
+        crate::llm::cache::AnswerCache::open(&path).map_err(|e| RunError::Usage(e.to_string()))?;
+    Ok(crate::llm::cached::CachedLlm::new(
+        llm_client(spec)?,
+        Some(cache),
+    ))
 }
 
 fn llm_client(spec: &RunSpec) -> Result<crate::llm::client::LlmClient> {
@@ -307,7 +323,7 @@ fn policy_for(spec: &RunSpec, trained: Option<Dqn>) -> Result<Box<dyn Policy>> {
                 &spec.prompts,
             )?;
             Box::new(crate::agent::llm_policy::LlmPolicy::new(
-                llm_client(spec)?,
+                cached_llm(spec)?,
                 template,
                 spec.llm_mode,
             ))

@@ -89,11 +89,12 @@ fn a_missing_model_is_refused_with_what_is_there() {
 }
 
 #[test]
-fn the_llm_only_agent_drives_and_counts_its_calls() {
+fn the_llm_only_agent_drives_counts_its_calls_and_hits_its_cache() {
     let server = common::llm::start();
     let model = client_for(&server).spec.model.clone();
     let out_dir = tempfile::tempdir().unwrap();
-    for mode in ["text", "logprobs"] {
+    let cache = out_dir.path().join("shared-cache.sqlite");
+    let eval = |mode: &str, name: &str| -> serde_json::Value {
         let out = common::bin()
             .args([
                 "eval",
@@ -108,10 +109,12 @@ fn the_llm_only_agent_drives_and_counts_its_calls() {
             .arg("--llm")
             .arg(format!("openai:{model}@{}", server.url))
             .args(["--llm-mode", mode])
+            .arg("--llm-cache")
+            .arg(&cache)
             .arg("--sumo-home")
             .arg(common::pinned_home())
             .arg("--out")
-            .arg(out_dir.path().join(mode))
+            .arg(out_dir.path().join(name))
             .output()
             .unwrap();
         assert!(
@@ -119,26 +122,46 @@ fn the_llm_only_agent_drives_and_counts_its_calls() {
             "{}",
             String::from_utf8_lossy(&out.stderr)
         );
-        let m: serde_json::Value = serde_json::from_slice(
+        serde_json::from_slice(
             &std::fs::read(
                 out_dir
                     .path()
-                    .join(mode)
+                    .join(name)
                     .join("eval/highway-fast/metrics.json"),
             )
             .unwrap(),
         )
-        .unwrap();
+        .unwrap()
+    };
+    for mode in ["text", "logprobs"] {
+        let m = eval(mode, mode);
         assert_eq!(m["episodes"], 2);
         let steps = m["mean_length"].as_f64().unwrap() * 2.0;
-        let calls = m["llm"]["calls"].as_f64().unwrap();
-        assert_eq!(calls, steps, "{mode}: one call per step");
-        let fallbacks = m["llm"]["fallbacks"].as_f64().unwrap();
-        assert!(fallbacks <= calls);
+        let llm = &m["llm"];
+        assert_eq!(
+            llm["requests"].as_f64().unwrap(),
+            steps,
+            "{mode}: one request per step"
+        );
+        let calls = llm["calls"].as_f64().unwrap();
+        assert!(calls >= 1.0 && calls <= steps);
+        assert!(llm["fallbacks"].as_f64().unwrap() <= steps);
         if mode == "logprobs" {
-            assert_eq!(fallbacks, 0.0, "no parse failures with logprobs");
+            assert_eq!(llm["fallbacks"], 0, "no parse failures with logprobs");
         }
-        assert!(m["llm"]["latency_p50_ms"].as_f64().unwrap() > 0.0);
+        assert!(llm["latency_p50_ms"].as_f64().unwrap() > 0.0);
+        // The same evaluation again: every answer comes from the cache, same results.
+        let again = eval(mode, &format!("{mode}-again"));
+        assert_eq!(again["llm"]["calls"], 0, "{mode}: all cached");
+        assert_eq!(again["llm"]["cache_hit_rate"], 1.0);
+        for k in [
+            "success_rate",
+            "lane_changes_commanded",
+            "speed_score",
+            "mean_return",
+        ] {
+            assert_eq!(again[k], m[k], "{mode}: {k}");
+        }
     }
 }
 
@@ -289,7 +312,7 @@ fn shaped_training_for_each_scheme_is_deterministic() {
         let dir = train(scheme, scheme);
         let j: serde_json::Value =
             serde_json::from_slice(&std::fs::read(dir.join("train-llm.json")).unwrap()).unwrap();
-        let calls = j["llm"]["calls"].as_u64().unwrap();
+        let calls = j["llm"]["requests"].as_u64().unwrap();
         // One score per transition that does not end an episode.
         let csv = std::fs::read_to_string(dir.join("train.csv")).unwrap();
         let ended = csv.lines().count() as u64 - 1;

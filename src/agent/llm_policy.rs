@@ -5,7 +5,7 @@ use serde::Serialize;
 
 use super::{AgentError, Policy};
 use crate::env::{Action, Observation};
-use crate::llm::client::LlmClient;
+use crate::llm::cached::CachedLlm;
 use crate::llm::parse::{parse_action, Parsed};
 use crate::llm::prompt::{action_prompt, Template};
 
@@ -22,48 +22,20 @@ pub enum ReadMode {
     Logprobs,
 }
 
-/// Calls, fallbacks and latencies, reported in `metrics.json`.
-#[derive(Debug, Clone, Default, PartialEq, Serialize)]
-pub struct LlmStats {
-    pub calls: u64,
-    pub fallbacks: u64,
-    pub latency_p50_ms: f64,
-    pub latency_p95_ms: f64,
-    #[serde(skip)]
-    latencies_ms: Vec<f64>,
-}
-
-impl LlmStats {
-    /// Total time spent waiting for answers, milliseconds.
-    pub fn total_ms(&self) -> f64 {
-        self.latencies_ms.iter().sum()
-    }
-
-    pub fn record(&mut self, ms: f64) {
-        self.calls += 1;
-        self.latencies_ms.push(ms);
-        let mut v = self.latencies_ms.clone();
-        v.sort_by(f64::total_cmp);
-        let q = |p: f64| v[((v.len() - 1) as f64 * p).round() as usize];
-        self.latency_p50_ms = q(0.5);
-        self.latency_p95_ms = q(0.95);
-    }
-}
+pub use crate::llm::cached::LlmStats;
 
 pub struct LlmPolicy {
-    client: LlmClient,
+    llm: CachedLlm,
     template: Template,
     mode: ReadMode,
-    pub stats: LlmStats,
 }
 
 impl LlmPolicy {
-    pub fn new(client: LlmClient, template: Template, mode: ReadMode) -> Self {
+    pub fn new(llm: CachedLlm, template: Template, mode: ReadMode) -> Self {
         LlmPolicy {
-            client,
+            llm,
             template,
             mode,
-            stats: LlmStats::default(),
         }
     }
 }
@@ -79,18 +51,16 @@ impl Policy for LlmPolicy {
         let prompt = action_prompt(&self.template, obs);
         let index = match self.mode {
             ReadMode::Text => {
-                let a = self.client.complete(&prompt)?;
-                self.stats.record(a.latency.as_secs_f64() * 1e3);
-                let p = parse_action(&a.text);
+                let text = self.llm.text(&prompt)?;
+                let p = parse_action(&text);
                 if let Parsed::Fallback { reason, .. } = &p {
                     tracing::debug!(%reason, "LLM answer fell back to IDLE");
-                    self.stats.fallbacks += 1;
+                    self.llm.stats.fallbacks += 1;
                 }
                 p.value()
             }
             ReadMode::Logprobs => {
-                let (p, latency) = self.client.first_token_distribution(&prompt, &DIGITS)?;
-                self.stats.record(latency.as_secs_f64() * 1e3);
+                let p = self.llm.distribution(&prompt, &DIGITS)?;
                 crate::agent::dqn::argmax(&p.iter().map(|x| *x as f32).collect::<Vec<_>>())
             }
         };
@@ -98,6 +68,6 @@ impl Policy for LlmPolicy {
     }
 
     fn stats(&self) -> Option<serde_json::Value> {
-        serde_json::to_value(&self.stats).ok()
+        serde_json::to_value(&self.llm.stats).ok()
     }
 }

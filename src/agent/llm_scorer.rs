@@ -2,28 +2,26 @@
 //! with a score 0..10, read as text (the paper's: a number, clipped; 0 when unreadable) or as
 //! the expected score under the token log-probabilities.
 
-use super::llm_policy::{LlmStats, ReadMode};
+use super::llm_policy::ReadMode;
 use crate::env::{Action, Observation};
-use crate::llm::client::{LlmClient, LlmError};
+use crate::llm::cached::{CachedError, CachedLlm};
 use crate::llm::parse::{parse_score, Parsed};
 use crate::llm::prompt::{shaping_prompt, Template};
 
 const DIGITS: [&str; 10] = ["0", "1", "2", "3", "4", "5", "6", "7", "8", "9"];
 
 pub struct LlmScorer {
-    client: LlmClient,
+    pub llm: CachedLlm,
     template: Template,
     mode: ReadMode,
-    pub stats: LlmStats,
 }
 
 impl LlmScorer {
-    pub fn new(client: LlmClient, template: Template, mode: ReadMode) -> Self {
+    pub fn new(llm: CachedLlm, template: Template, mode: ReadMode) -> Self {
         LlmScorer {
-            client,
+            llm,
             template,
             mode,
-            stats: LlmStats::default(),
         }
     }
 
@@ -33,16 +31,15 @@ impl LlmScorer {
         before: &Observation,
         action: Action,
         after: &Observation,
-    ) -> Result<f64, LlmError> {
+    ) -> Result<f64, CachedError> {
         let prompt = shaping_prompt(&self.template, before, action, after);
         match self.mode {
             ReadMode::Text => {
-                let a = self.client.complete(&prompt)?;
-                self.stats.record(a.latency.as_secs_f64() * 1e3);
-                let p = parse_score(&a.text);
+                let text = self.llm.text(&prompt)?;
+                let p = parse_score(&text);
                 if let Parsed::Fallback { reason, .. } = &p {
                     tracing::debug!(%reason, "LLM score fell back to 0");
-                    self.stats.fallbacks += 1;
+                    self.llm.stats.fallbacks += 1;
                 }
                 Ok(p.value())
             }
@@ -50,8 +47,7 @@ impl LlmScorer {
                 // The expected first digit. "10" is two tokens ("1", "0"); the first-token
                 // distribution cannot tell "1" from "10", so a "1" counts as 1. The expectation
                 // is smooth in the model's beliefs, which is the point of this mode.
-                let (p, latency) = self.client.first_token_distribution(&prompt, &DIGITS)?;
-                self.stats.record(latency.as_secs_f64() * 1e3);
+                let p = self.llm.distribution(&prompt, &DIGITS)?;
                 Ok(p.iter().enumerate().map(|(d, q)| d as f64 * q).sum())
             }
         }

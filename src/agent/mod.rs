@@ -17,6 +17,8 @@ use crate::env::{Action, Observation};
 pub enum AgentError {
     #[error(transparent)]
     Llm(#[from] crate::llm::client::LlmError),
+    #[error(transparent)]
+    Cached(#[from] crate::llm::cached::CachedError),
 }
 
 pub trait Policy {
