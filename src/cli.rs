@@ -168,6 +168,15 @@ fn init_tracing(quiet: bool) {
         .try_init();
 }
 
+fn print_sumo(s: &SumoInstall) {
+    println!(
+        "sumo {} ({:?}) at {}",
+        s.version,
+        s.origin,
+        s.sumo().display()
+    );
+}
+
 fn find_sumo(cli: &Cli) -> Result<SumoInstall> {
     Discovery::from_env(cli.sumo_home.clone(), !cli.no_provision)
         .find()
@@ -192,23 +201,11 @@ pub fn run(cli: Cli) -> Result<()> {
             run_spec(&cli, &root, spec, false)
         }
         Some(Cmd::Sumo) => {
-            let s = find_sumo(&cli)?;
-            println!(
-                "sumo {} ({:?}) at {}",
-                s.version,
-                s.origin,
-                s.sumo().display()
-            );
+            print_sumo(&find_sumo(&cli)?);
             Ok(())
         }
         Some(Cmd::Provision) => {
-            let s = provision::pinned(&root).context("provisioning the pinned SUMO")?;
-            println!(
-                "sumo {} ({:?}) at {}",
-                s.version,
-                s.origin,
-                s.sumo().display()
-            );
+            print_sumo(&provision::pinned(&root).context("provisioning the pinned SUMO")?);
             Ok(())
         }
         Some(Cmd::Nets {
