@@ -251,7 +251,7 @@ fn train_rl(sumo: &SumoInstall, root: &Path, spec: &RunSpec) -> Result<(Dqn, tra
         let log = train::train(&mut dqn, &mut shaped, spec.steps, Some(&mut plan), &bar)?;
         let waited_s = scorer.llm.stats.total_ms() / 1e3;
         let json = serde_json::json!({
-            "llm": scorer.llm.stats,
+            "llm": scorer.llm.stats.report(),
             "scheme": spec.scheme,
             "train_wall_s": log.wall_s,
             "llm_wait_s": waited_s,

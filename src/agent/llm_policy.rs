@@ -68,6 +68,6 @@ impl Policy for LlmPolicy {
     }
 
     fn stats(&self) -> Option<serde_json::Value> {
-        serde_json::to_value(&self.llm.stats).ok()
+        serde_json::to_value(self.llm.stats.report()).ok()
     }
 }

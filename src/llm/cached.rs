@@ -39,11 +39,21 @@ impl LlmStats {
     fn record_call(&mut self, ms: f64) {
         self.calls += 1;
         self.latencies_ms.push(ms);
+    }
+
+    /// These statistics with the latency percentiles filled in, for reports. Computed here
+    /// rather than per call: sorting the whole history on every call grows quadratically over
+    /// a training run.
+    pub fn report(&self) -> LlmStats {
+        let mut out = self.clone();
         let mut v = self.latencies_ms.clone();
         v.sort_by(f64::total_cmp);
-        let q = |p: f64| v[((v.len() - 1) as f64 * p).round() as usize];
-        self.latency_p50_ms = q(0.5);
-        self.latency_p95_ms = q(0.95);
+        if !v.is_empty() {
+            let q = |p: f64| v[((v.len() - 1) as f64 * p).round() as usize];
+            out.latency_p50_ms = q(0.5);
+            out.latency_p95_ms = q(0.95);
+        }
+        out
     }
 
     fn record_request(&mut self, hit: bool) {
