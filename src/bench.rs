@@ -319,3 +319,123 @@ pub fn dqn_updates_per_s(n: u32) -> Result<f64, BenchError> {
     }
     Ok(f64::from(n) / t.elapsed().as_secs_f64())
 }
+
+/// One configuration of the LLM-shaped training benchmark.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct LlmBenchRow {
+    pub setup: String,
+    pub steps: u64,
+    pub wall_s: f64,
+    pub requests: u64,
+    pub calls: u64,
+    /// Time training was blocked waiting for answers.
+    pub wait_s: f64,
+}
+
+/// Shaped training against RL-only training for `steps` policy steps on `scenario`, with the
+/// LLM `client`: sequential and concurrent scoring, without a cache, with a fresh cache and
+/// with the cache the previous run filled.
+pub fn bench_llm(
+    sumo: &SumoInstall,
+    scenario: &Scenario,
+    prompts: &std::path::Path,
+    client: crate::llm::client::LlmClient,
+    mode: crate::agent::llm_policy::ReadMode,
+    steps: u64,
+) -> Result<Vec<LlmBenchRow>, BenchError> {
+    use crate::agent::dqn::{Dqn, DqnConfig};
+    use crate::agent::llm_scorer::LlmScorer;
+    use crate::agent::shaping::{LlmShaper, Scheme};
+    use crate::agent::train::{self, EnvAdapter, Shaper};
+    use crate::llm::cached::{CachedLlm, OnLlmError};
+    use crate::llm::prompt::{PromptKind, Template};
+
+    let other = |e: &dyn std::fmt::Display| BenchError::Bare(e.to_string());
+    let template = Template::load(PromptKind::Shaping, prompts).map_err(|e| other(&e))?;
+    let sim = TraciSim::for_scenario(sumo, &scenario.sumocfg, 0, false)?;
+    let mut env = Env::new(
+        Box::new(sim),
+        scenario.clone(),
+        EnvConfig::default(),
+        StartKind::default(),
+    )?;
+    // The first reset of a seed warms the traffic up; keep it out of every timing.
+    env.reset(0)?;
+    let cache_dir = tempfile::tempdir().map_err(|e| other(&e))?;
+    let cache_path = cache_dir.path().join("bench-cache.sqlite");
+    let cfg = DqnConfig {
+        learning_starts: 64,
+        ..Default::default()
+    };
+    let mut rows = Vec::new();
+    // (label, concurrency, cache); None concurrency = RL-only.
+    let setups: [(&str, Option<usize>, bool); 5] = [
+        ("RL-only (no LLM)", None, false),
+        ("shaped, no cache, sequential", Some(0), false),
+        ("shaped, no cache, 4 in flight", Some(4), false),
+        ("shaped, fresh cache, 4 in flight", Some(4), true),
+        ("shaped, cache of the previous run, 4 in flight", Some(4), true),
+    ];
+    for (label, concurrency, cached) in setups {
+        let mut dqn = Dqn::new(cfg.clone()).map_err(|e| other(&e))?;
+        let mut adapter = EnvAdapter::new(&mut env, 0);
+        let bar = indicatif::ProgressBar::hidden();
+        let t = Instant::now();
+        let (requests, calls, wait_s) = match concurrency {
+            None => {
+                train::train(&mut dqn, &mut adapter, steps, None, &bar).map_err(|e| other(&e))?;
+                (0, 0, 0.0)
+            }
+            Some(n) => {
+                let cache = if cached {
+                    Some(crate::llm::cache::AnswerCache::open(&cache_path).map_err(|e| other(&e))?)
+                } else {
+                    None
+                };
+                let llm = CachedLlm::new(client.clone(), cache).with_workers(n);
+                let mut scorer = LlmScorer::new(llm, template.clone(), mode, OnLlmError::Stop);
+                let mut shaper = LlmShaper::new(&mut scorer, Scheme::Dense, n);
+                train::train_shaped(
+                    &mut dqn,
+                    &mut adapter,
+                    Some(&mut shaper as &mut dyn Shaper),
+                    steps,
+                    None,
+                    &bar,
+                )
+                .map_err(|e| other(&e))?;
+                let s = scorer.llm.stats.report();
+                (s.requests, s.calls, s.wait_s)
+            }
+        };
+        rows.push(LlmBenchRow {
+            setup: label.to_owned(),
+            steps,
+            wall_s: t.elapsed().as_secs_f64(),
+            requests,
+            calls,
+            wait_s,
+        });
+    }
+    Ok(rows)
+}
+
+/// The LLM benchmark as a Markdown table, wall time relative to the RL-only run.
+pub fn format_llm_table(net: &str, model: &str, rows: &[LlmBenchRow]) -> String {
+    let base = rows.first().map(|r| r.wall_s).unwrap_or(0.0);
+    let mut out = format!(
+        "\n### shaped training on {net} with {model}\n\n\
+         | setup | policy steps | wall s | x RL-only | LLM requests | LLM calls | calls per step | waiting for the LLM |\n\
+         |---|---:|---:|---:|---:|---:|---:|---:|\n"
+    );
+    for r in rows {
+        let ratio = if base > 0.0 { r.wall_s / base } else { 0.0 };
+        let per_step = r.calls as f64 / r.steps.max(1) as f64;
+        let share = if r.wall_s > 0.0 { 100.0 * r.wait_s / r.wall_s } else { 0.0 };
+        out.push_str(&format!(
+            "| {} | {} | {:.1} | {:.2} | {} | {} | {:.3} | {:.1} s ({:.0} %) |\n",
+            r.setup, r.steps, r.wall_s, ratio, r.requests, r.calls, per_step, r.wait_s, share
+        ));
+    }
+    out
+}

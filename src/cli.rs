@@ -57,6 +57,25 @@ pub struct Cli {
     /// Seconds to wait for one LLM answer.
     #[arg(long, global = true, default_value_t = 60.0)]
     pub llm_timeout: f64,
+    /// LLM scoring requests in flight while training goes on (shaped agent). A transition
+    /// enters the replay buffer this many steps after it happened, whatever the latencies,
+    /// so results stay deterministic. 0 scores each step before the next (the paper's;
+    /// --paper's default). Default 4.
+    #[arg(long, global = true, value_name = "N")]
+    pub llm_concurrency: Option<usize>,
+    /// Retries of an LLM request after a connection error, a timeout, HTTP 429 or 5xx
+    /// (exponential backoff from 0.5 s).
+    #[arg(long, global = true, default_value_t = 3)]
+    pub llm_retries: u32,
+    /// When an LLM request still fails after its retries: `stop` the run (training saves its
+    /// checkpoint first; resume with --resume) or use the `fallback` answer (IDLE, score 0),
+    /// counted in the metrics.
+    #[arg(long, global = true, value_enum, default_value_t = crate::llm::cached::OnLlmError::Stop)]
+    pub on_llm_error: crate::llm::cached::OnLlmError,
+    /// Constrain the LLM's answers: `none` (the paper's), `json-schema` (an integer in range;
+    /// Ollama and OpenAI-compatible servers) or `grammar` (GBNF; llama.cpp server).
+    #[arg(long, global = true, value_enum, default_value_t = crate::llm::client::Constraint::None)]
+    pub llm_constraint: crate::llm::client::Constraint,
     /// The LLM answer cache (SQLite, safe to share between runs); default `<out>/llm-cache.sqlite`.
     #[arg(long, global = true, value_name = "FILE")]
     pub llm_cache: Option<PathBuf>,
@@ -127,6 +146,52 @@ pub enum Cmd {
         /// Seeds (runs) per measurement.
         #[arg(long, default_value_t = 3)]
         runs: u64,
+        /// Policy steps of each training in the LLM benchmark (which runs when --llm is
+        /// given: shaped training against RL-only, with and without the cache).
+        #[arg(long, default_value_t = 300)]
+        llm_steps: u64,
+    },
+    /// Run a grid of cells from a sweep file (e.g. configs/paper.toml) headless, in
+    /// parallel and resumably; the same command continues a killed sweep.
+    Sweep {
+        /// The sweep file.
+        config: PathBuf,
+        /// Cells running at once (default: the number of cores).
+        #[arg(long)]
+        jobs: Option<usize>,
+        /// Run only the K-th of N disjoint parts of the grid, e.g. 2/4.
+        #[arg(long, value_name = "K/N")]
+        shard: Option<String>,
+        /// Replace the URL of every LLM in the grid (e.g. another host's Ollama).
+        #[arg(long, value_name = "URL")]
+        llm_url: Option<String>,
+        /// List the cells and exit.
+        #[arg(long)]
+        dry_run: bool,
+        /// Write an sbatch job-array script (one task per shard) instead of running.
+        #[arg(long, value_name = "FILE")]
+        emit_slurm: Option<PathBuf>,
+        /// Shards (array tasks) of the Slurm script.
+        #[arg(long, default_value_t = 4)]
+        shards: usize,
+        /// CPUs per array task (also its --jobs).
+        #[arg(long, default_value_t = 2)]
+        slurm_cpus: usize,
+        /// Memory per array task.
+        #[arg(long, default_value = "8G")]
+        slurm_mem: String,
+        /// Time limit per array task.
+        #[arg(long, default_value = "24:00:00")]
+        slurm_time: String,
+        #[arg(long)]
+        slurm_partition: Option<String>,
+    },
+    /// Turn sweep results (one or more directories, e.g. Slurm shards) into the paper's
+    /// tables (Markdown, LaTeX), figures (SVG, PNG) and a CSV.
+    Report {
+        /// Sweep output directories.
+        #[arg(required = true)]
+        dirs: Vec<PathBuf>,
     },
     /// Print where SUMO was found and its version.
     Sumo,
@@ -200,6 +265,44 @@ pub fn run(cli: Cli) -> Result<()> {
             let spec = build_spec(&cli, &root, job)?;
             run_spec(&cli, &root, spec, false)
         }
+        Some(Cmd::Sweep {
+            config,
+            jobs,
+            shard,
+            llm_url,
+            dry_run,
+            emit_slurm,
+            shards,
+            slurm_cpus,
+            slurm_mem,
+            slurm_time,
+            slurm_partition,
+        }) => {
+            let slurm = emit_slurm.as_ref().map(|file| {
+                (
+                    file.clone(),
+                    crate::sweep::slurm::SlurmOptions {
+                        shards: *shards,
+                        cpus: *slurm_cpus,
+                        mem: slurm_mem.clone(),
+                        time: slurm_time.clone(),
+                        partition: slurm_partition.clone(),
+                        job_name: String::new(),
+                    },
+                )
+            });
+            sweep(
+                &cli,
+                &root,
+                config,
+                *jobs,
+                shard.as_deref(),
+                llm_url.as_deref(),
+                *dry_run,
+                slurm,
+            )
+        }
+        Some(Cmd::Report { dirs }) => report(&cli, dirs),
         Some(Cmd::Sumo) => {
             print_sumo(&find_sumo(&cli)?);
             Ok(())
@@ -211,7 +314,11 @@ pub fn run(cli: Cli) -> Result<()> {
         Some(Cmd::Nets {
             action: NetsCmd::Build { check },
         }) => nets_build(&cli, &root, *check),
-        Some(Cmd::Bench { nets, runs }) => bench(&cli, &root, nets, *runs),
+        Some(Cmd::Bench {
+            nets,
+            runs,
+            llm_steps,
+        }) => bench(&cli, &root, nets, *runs, *llm_steps),
     }
 }
 
@@ -347,8 +454,14 @@ fn build_spec(cli: &Cli, root: &Path, job: CliJob) -> Result<RunSpec> {
         llm_mode: cli.llm_mode,
         llm_decoding: crate::llm::client::Decoding {
             seed: cli.seed,
+            constraint: cli.llm_constraint,
             ..Default::default()
         },
+        llm_concurrency: cli
+            .llm_concurrency
+            .unwrap_or(if cli.paper { 0 } else { 4 }),
+        llm_retries: cli.llm_retries,
+        on_llm_error: cli.on_llm_error,
         llm_timeout_s: cli.llm_timeout,
         prompts: cli.prompts.clone().unwrap_or_else(|| root.join("prompts")),
         scheme: cli.scheme,
@@ -388,7 +501,29 @@ fn run_spec(cli: &Cli, root: &Path, spec: RunSpec, train_only: bool) -> Result<(
             spec.out.display()
         );
     }
-    let summary = run::execute(&sumo, root, &spec, train_only)?;
+    let summary = match run::execute(&sumo, root, &spec, train_only) {
+        Ok(s) => s,
+        Err(run::RunError::Train(crate::agent::train::TrainError::Shaper {
+            detail,
+            steps,
+            checkpoint: Some(dir),
+        })) => {
+            let args: Vec<String> = std::env::args().skip(1).collect();
+            let mut again = args.join(" ");
+            if !args.iter().any(|a| a == "--resume") {
+                again.push_str(" --resume");
+            }
+            if !args.iter().any(|a| a == "--out" || a.starts_with("--out=")) {
+                again.push_str(&format!(" --out {}", dir.display()));
+            }
+            bail!(
+                "{detail}\nstopped at step {steps}; the checkpoint and the LLM cache are saved \
+                 in {}.\nResume with: sumo-llm-rl {again}",
+                dir.display()
+            );
+        }
+        Err(e) => return Err(e.into()),
+    };
     print!("{}", run::summary_table(&spec, &summary));
     println!(
         "SUMO {}; results in {}",
@@ -442,7 +577,7 @@ fn nets_build(cli: &Cli, root: &Path, check: bool) -> Result<()> {
     Ok(())
 }
 
-fn bench(cli: &Cli, root: &Path, nets: &[String], runs: u64) -> Result<()> {
+fn bench(cli: &Cli, root: &Path, nets: &[String], runs: u64, llm_steps: u64) -> Result<()> {
     let sumo = find_sumo(cli)?;
     let names: Vec<String> = if nets.is_empty() {
         scenario::available_nets(root)
@@ -461,10 +596,168 @@ fn bench(cli: &Cli, root: &Path, nets: &[String], runs: u64) -> Result<()> {
         "DQN gradient updates (batch 64, 4-256-256-5, candle on {} thread(s)): {ups:.0}/s",
         std::env::var("RAYON_NUM_THREADS").unwrap_or_else(|_| "?".into())
     );
+    if let Some(llm) = &cli.llm {
+        // With an LLM, only the LLM benchmark runs (the SUMO rows are measured without it).
+        let spec: crate::llm::client::LlmSpec = llm.parse()?;
+        let model = spec.model.clone();
+        let mut client = crate::llm::client::LlmClient::connect(
+            spec,
+            crate::llm::client::Decoding {
+                constraint: cli.llm_constraint,
+                ..Default::default()
+            },
+            std::time::Duration::from_secs_f64(cli.llm_timeout),
+        )?;
+        client.retry.retries = cli.llm_retries;
+        let prompts = cli.prompts.clone().unwrap_or_else(|| root.join("prompts"));
+        let net = names
+            .first()
+            .cloned()
+            .unwrap_or_else(|| "highway-fast".into());
+        let net = if nets.is_empty() { "highway-fast".into() } else { net };
+        let scenario = Scenario::load(&net, root)?;
+        let rows = crate::bench::bench_llm(
+            &sumo,
+            &scenario,
+            &prompts,
+            client,
+            cli.llm_mode,
+            llm_steps,
+        )?;
+        println!("{}", crate::bench::format_llm_table(&net, &model, &rows));
+        return Ok(());
+    }
     for n in &names {
         let scenario = Scenario::load(n, root)?;
         let (rows, costs) = crate::bench::bench_net(&sumo, &scenario, &seeds)?;
         println!("{}", crate::bench::format_table(&rows, Some(&costs)));
     }
     Ok(())
+}
+
+fn absolute(p: &Path) -> PathBuf {
+    std::path::absolute(p).unwrap_or_else(|_| p.to_path_buf())
+}
+
+#[allow(clippy::too_many_arguments)]
+fn sweep(
+    cli: &Cli,
+    root: &Path,
+    config: &Path,
+    jobs: Option<usize>,
+    shard: Option<&str>,
+    llm_url: Option<&str>,
+    dry_run: bool,
+    slurm: Option<(PathBuf, crate::sweep::slurm::SlurmOptions)>,
+) -> Result<()> {
+    use crate::sweep::{grid, runner};
+    let mut file = grid::SweepFile::load(config)?;
+    if let Some(u) = llm_url {
+        file.set_llm_url(u);
+    }
+    let mut cells = file.cells(config)?;
+    let total = cells.len();
+    let out = cli.out.clone().unwrap_or_else(|| {
+        file.sweep
+            .out
+            .clone()
+            .map(|o| if o.is_absolute() { o } else { root.join(o) })
+            .unwrap_or_else(|| root.join("runs").join(&file.sweep.name))
+    });
+    let exe = std::env::current_exe().context("locating our own binary")?;
+    if let Some((script_path, mut o)) = slurm {
+        o.job_name = format!("sumo-llm-rl-{}", file.sweep.name);
+        let mut extra = Vec::new();
+        if let Some(u) = llm_url {
+            extra.extend(["--llm-url".to_string(), u.to_owned()]);
+        }
+        if let Some(h) = &cli.sumo_home {
+            extra.extend(["--sumo-home".to_string(), absolute(h).display().to_string()]);
+        }
+        let text = crate::sweep::slurm::script(
+            &absolute(&exe),
+            &absolute(root),
+            &absolute(config),
+            &absolute(&out),
+            &extra,
+            &o,
+        );
+        std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
+        crate::fsutil::write_atomic(&script_path, text.as_bytes())
+            .with_context(|| format!("writing {}", script_path.display()))?;
+        println!(
+            "wrote {} ({} cells in {} array tasks); submit with: sbatch {}\nthen: {} report {}/shard-*",
+            script_path.display(),
+            total,
+            o.shards,
+            script_path.display(),
+            exe.display(),
+            out.display()
+        );
+        return Ok(());
+    }
+    let mut lock_name = "sweep.lock".to_string();
+    if let Some(s) = shard {
+        let (k, n) = grid::parse_shard(s).map_err(anyhow::Error::msg)?;
+        cells = grid::shard(cells, k, n);
+        lock_name = format!("sweep-{k}-of-{n}.lock");
+    }
+    if dry_run {
+        for c in &cells {
+            let state = if runner::is_done(&out, c) { "done" } else { "todo" };
+            println!("{state}\t{}", c.name);
+        }
+        println!("{} of {} cells; results in {}", cells.len(), total, out.display());
+        return Ok(());
+    }
+    let sumo = find_sumo(cli)?;
+    let mut common_args = Vec::new();
+    if let Some(h) = &sumo.home {
+        common_args.extend(["--sumo-home".to_string(), absolute(h).display().to_string()]);
+    }
+    common_args.push("--no-provision".into());
+    let jobs = jobs.unwrap_or_else(|| {
+        std::thread::available_parallelism()
+            .map(|n| n.get())
+            .unwrap_or(1)
+    });
+    if !cli.quiet {
+        eprintln!(
+            "sweep {}: {} cells ({} in the grid), {jobs} at a time; SUMO {}; results in {}",
+            file.sweep.name,
+            cells.len(),
+            total,
+            sumo.version,
+            out.display()
+        );
+    }
+    let opts = runner::RunOptions {
+        exe,
+        out: out.clone(),
+        jobs,
+        common_args,
+        llm_cache: out.join("llm-cache.sqlite"),
+        lock_name,
+        quiet: cli.quiet,
+    };
+    let outcomes = runner::run(&cells, &opts)?;
+    let json = serde_json::to_string_pretty(&outcomes).unwrap_or_default();
+    let summary_name = match shard {
+        Some(s) => format!("sweep-summary-{}.json", s.replace('/', "-of-")),
+        None => "sweep-summary.json".into(),
+    };
+    crate::fsutil::write_atomic(&out.join(summary_name), json.as_bytes())
+        .with_context(|| format!("writing the summary in {}", out.display()))?;
+    print!("{}", crate::sweep::summary(&outcomes));
+    let failed = outcomes.iter().filter(|o| o.status == "failed").count();
+    if failed > 0 {
+        bail!("{failed} of {} cells failed (see above); rerun the same command to retry them", outcomes.len());
+    }
+    println!("results in {}; tables and figures: sumo-llm-rl report {}", out.display(), out.display());
+    Ok(())
+}
+
+fn report(_cli: &Cli, dirs: &[PathBuf]) -> Result<()> {
+    let _ = dirs;
+    bail!("report: not built yet")
 }

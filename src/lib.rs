@@ -3,7 +3,7 @@
 //! Reinforcement Learning for Decentralized Autonomous Driving" on SUMO networks.
 //!
 //! Layers, each depending only on those below it:
-//! `cli` -> `bench` / `eval` -> `agent` -> `env` -> `sim` -> `traci` (wire codec, connection,
+//! `cli` -> `sweep` / `bench` / `eval` -> `agent` -> `env` -> `sim` -> `traci` (wire codec, connection,
 //! launcher), with `scenario`, `provision` (finding and installing SUMO) and `fsutil` below.
 
 pub mod agent;
@@ -17,4 +17,5 @@ pub mod provision;
 pub mod run;
 pub mod scenario;
 pub mod sim;
+pub mod sweep;
 pub mod traci;

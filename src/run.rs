@@ -112,6 +112,10 @@ pub struct RunSpec {
     pub llm_mode: crate::agent::llm_policy::ReadMode,
     pub llm_decoding: crate::llm::client::Decoding,
     pub llm_timeout_s: f64,
+    /// Scoring requests in flight during training (0: sequential, the paper's).
+    pub llm_concurrency: usize,
+    pub llm_retries: u32,
+    pub on_llm_error: crate::llm::cached::OnLlmError,
     /// Directory with action.txt and shaping.txt.
     pub prompts: PathBuf,
     /// The LLM answer cache (SQLite); default `<out>/llm-cache.sqlite`.
@@ -240,28 +244,46 @@ fn train_rl(sumo: &SumoInstall, root: &Path, spec: &RunSpec) -> Result<(Dqn, tra
     let mut adapter = EnvAdapter::with_resets(&mut env, spec.seed, spec.train_resets);
     let log = if spec.agent == AgentKind::Shaped {
         let mut scorer = crate::agent::llm_scorer::LlmScorer::new(
-            cached_llm(spec)?,
+            cached_llm(spec)?.with_workers(spec.llm_concurrency),
             crate::llm::prompt::Template::load(
                 crate::llm::prompt::PromptKind::Shaping,
                 &spec.prompts,
             )?,
             spec.llm_mode,
+            spec.on_llm_error,
         );
-        let mut shaped = train::ShapedEnv::new(&mut adapter, &mut scorer, spec.scheme);
-        let log = train::train(&mut dqn, &mut shaped, spec.steps, Some(&mut plan), &bar)?;
-        let waited_s = scorer.llm.stats.total_ms() / 1e3;
+        let started = std::time::Instant::now();
+        let mut shaper =
+            crate::agent::shaping::LlmShaper::new(&mut scorer, spec.scheme, spec.llm_concurrency);
+        let result = train::train_shaped(
+            &mut dqn,
+            &mut adapter,
+            Some(&mut shaper),
+            spec.steps,
+            Some(&mut plan),
+            &bar,
+        );
+        // Written whether training finished or stopped: what was spent is worth knowing.
+        let wall_s = result
+            .as_ref()
+            .map_or(started.elapsed().as_secs_f64(), |l| l.wall_s);
+        let stats = scorer.llm.stats.report();
         let json = serde_json::json!({
-            "llm": scorer.llm.stats.report(),
+            "llm": stats,
             "scheme": spec.scheme,
-            "train_wall_s": log.wall_s,
-            "llm_wait_s": waited_s,
-            "llm_wait_share": if log.wall_s > 0.0 { waited_s / log.wall_s } else { 0.0 },
+            "concurrency": spec.llm_concurrency,
+            "finished": result.is_ok(),
+            "train_steps": dqn.steps,
+            "train_wall_s": wall_s,
+            "llm_calls_per_step": if dqn.steps > 0 { stats.calls as f64 / dqn.steps as f64 } else { 0.0 },
+            "llm_wait_s": stats.wait_s,
+            "llm_wait_share": if wall_s > 0.0 { stats.wait_s / wall_s } else { 0.0 },
         });
         write(
             &spec.out.join("train-llm.json"),
             json.to_string().as_bytes(),
         )?;
-        log
+        result?
     } else {
         train::train(&mut dqn, &mut adapter, spec.steps, Some(&mut plan), &bar)?
     };
@@ -294,11 +316,13 @@ fn llm_client(spec: &RunSpec) -> Result<crate::llm::client::LlmClient> {
             spec.agent.name()
         ))
     })?;
-    Ok(crate::llm::client::LlmClient::connect(
+    let mut c = crate::llm::client::LlmClient::connect(
         llm,
         spec.llm_decoding.clone(),
         std::time::Duration::from_secs_f64(spec.llm_timeout_s),
-    )?)
+    )?;
+    c.retry.retries = spec.llm_retries;
+    Ok(c)
 }
 
 fn policy_for(spec: &RunSpec, trained: Option<Dqn>) -> Result<Box<dyn Policy>> {
@@ -326,6 +350,7 @@ fn policy_for(spec: &RunSpec, trained: Option<Dqn>) -> Result<Box<dyn Policy>> {
                 cached_llm(spec)?,
                 template,
                 spec.llm_mode,
+                spec.on_llm_error,
             ))
         }
     })

@@ -13,8 +13,10 @@ use std::net::TcpListener;
 use std::time::Duration;
 
 use sumo_llm_rl::env::Observation;
-use sumo_llm_rl::llm::client::{Decoding, LlmClient, LlmError, LlmSpec};
-use sumo_llm_rl::llm::parse::parse_action;
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+use sumo_llm_rl::llm::client::{AnswerSet, Constraint, Decoding, LlmClient, LlmError, LlmSpec};
+use sumo_llm_rl::llm::parse::{parse_action, parse_score};
 use sumo_llm_rl::llm::prompt::{action_prompt, PromptKind, Template};
 
 fn template() -> Template {
@@ -45,26 +47,84 @@ fn openai_backend_text_and_logprobs_with_the_real_model() {
     let server = common::llm::start();
     let c = client_for(&server);
     let prompt = action_prompt(&template(), &obs());
-    let a = c.complete(&prompt).unwrap();
-    let b = c.complete(&prompt).unwrap();
+    let a = c.complete(&prompt, AnswerSet::ACTION).unwrap();
+    let b = c.complete(&prompt, AnswerSet::ACTION).unwrap();
     assert_eq!(
-        a.text, b.text,
+        a.value, b.value,
         "temperature 0 and a fixed seed are deterministic"
     );
-    let parsed = parse_action(&a.text);
+    assert_eq!(a.retries, 0);
+    let parsed = parse_action(&a.value);
     assert!((0..5).contains(&parsed.value()));
 
-    let (p, _) = c
-        .first_token_distribution(&prompt, &["0", "1", "2", "3", "4"])
-        .unwrap();
+    let p = c.distribution(&prompt, AnswerSet::ACTION).unwrap().value;
     assert_eq!(p.len(), 5);
     assert!((p.iter().sum::<f64>() - 1.0).abs() < 1e-9, "{p:?}");
     assert!(p.iter().all(|x| (0.0..=1.0).contains(x)));
-    let (q, _) = c
-        .first_token_distribution(&prompt, &["0", "1", "2", "3", "4"])
-        .unwrap();
+    let q = c.distribution(&prompt, AnswerSet::ACTION).unwrap().value;
     for (x, y) in p.iter().zip(&q) {
         assert!((x - y).abs() < 1e-4, "{p:?} vs {q:?}");
+    }
+
+    // Scores 0..10: "10" is two tokens, its mass split off the "1" by a second request.
+    let shaping = Template::load(PromptKind::Shaping, &common::root().join("prompts")).unwrap();
+    let sp = sumo_llm_rl::llm::prompt::shaping_prompt(
+        &shaping,
+        &obs(),
+        sumo_llm_rl::env::Action::Faster,
+        &obs(),
+    );
+    let s = c.distribution(&sp, AnswerSet::SCORE).unwrap().value;
+    assert_eq!(s.len(), 11);
+    assert!((s.iter().sum::<f64>() - 1.0).abs() < 1e-9, "{s:?}");
+    assert!(s[10] > 0.0, "the model gives \"10\" some probability: {s:?}");
+}
+
+#[test]
+fn grammar_and_json_schema_constraints_give_valid_answers() {
+    let server = common::llm::start();
+    let base = client_for(&server);
+    let shaping = Template::load(PromptKind::Shaping, &common::root().join("prompts")).unwrap();
+    let observations = [
+        obs(),
+        Observation {
+            speed: 30.0,
+            ttc: [10.0, 0.5, 2.0],
+        },
+        Observation {
+            speed: 21.0,
+            ttc: [1.0, 1.0, 1.0],
+        },
+    ];
+    for constraint in [Constraint::Grammar, Constraint::JsonSchema] {
+        let c = LlmClient::connect(
+            base.spec.clone(),
+            Decoding {
+                constraint,
+                ..Default::default()
+            },
+            Duration::from_secs(60),
+        )
+        .unwrap();
+        for o in &observations {
+            // Unconstrained, this model rarely answers with a bare digit (see
+            // tests/llm/NOTES.md); constrained, every answer parses.
+            let a = c
+                .complete(&action_prompt(&template(), o), AnswerSet::ACTION)
+                .unwrap();
+            let p = parse_action(&a.value);
+            assert!(!p.is_fallback(), "{constraint:?}: {:?} -> {p:?}", a.value);
+            let sp = sumo_llm_rl::llm::prompt::shaping_prompt(
+                &shaping,
+                o,
+                sumo_llm_rl::env::Action::Idle,
+                o,
+            );
+            let a = c.complete(&sp, AnswerSet::SCORE).unwrap();
+            let p = parse_score(&a.value);
+            assert!(!p.is_fallback(), "{constraint:?}: {:?} -> {p:?}", a.value);
+            assert!((0.0..=10.0).contains(&p.value()));
+        }
     }
 }
 
@@ -165,12 +225,13 @@ fn the_llm_only_agent_drives_counts_its_calls_and_hits_its_cache() {
     }
 }
 
-/// A one-shot HTTP server on loopback answering every request with `respond(path, body)`.
+/// A one-shot HTTP server on loopback answering every request with `respond(path, body)`:
+/// `Some((status, body))`, `Some((0, body))` to cut the body short, `None` to hang.
 fn fake_server(respond: fn(&str, &str) -> Option<(u16, String)>) -> String {
     let l = TcpListener::bind("127.0.0.1:0").unwrap();
     let url = format!("http://{}", l.local_addr().unwrap());
     std::thread::spawn(move || {
-        for s in l.incoming().take(16) {
+        for s in l.incoming().take(10_000) {
             let Ok(mut s) = s else { continue };
             let mut buf = vec![0u8; 65536];
             let n = s.read(&mut buf).unwrap_or(0);
@@ -178,6 +239,15 @@ fn fake_server(respond: fn(&str, &str) -> Option<(u16, String)>) -> String {
             let path = req.split_whitespace().nth(1).unwrap_or("").to_owned();
             let body = req.split("\r\n\r\n").nth(1).unwrap_or("").to_owned();
             match respond(&path, &body) {
+                // Cut: promise a body and close the connection halfway through it.
+                Some((0, text)) => {
+                    let _ = write!(
+                        s,
+                        "HTTP/1.1 200 OK\r\nContent-Type: application/json\r\nContent-Length: {}\r\n\r\n{}",
+                        text.len() * 2,
+                        text
+                    );
+                }
                 Some((code, text)) => {
                     let _ = write!(
                         s,
@@ -207,6 +277,14 @@ fn ollama_api_shapes_on_a_local_server() {
                 && v["think"] == false
                 && v["options"]["temperature"] == 0.0
                 && v["options"]["seed"] == 42;
+            // --llm-constraint json-schema sends Ollama's `format` schema; none sends nothing.
+            let schema_ok = match v["prompt"].as_str() {
+                Some("constrained") => {
+                    v["format"]["type"] == "integer" && v["format"]["maximum"] == 4
+                }
+                _ => v.get("format").is_none(),
+            };
+            let ok = ok && schema_ok;
             Some((
                 200,
                 format!(
@@ -219,8 +297,26 @@ fn ollama_api_shapes_on_a_local_server() {
     });
     let spec: LlmSpec = format!("ollama:qwen3:14b@{url}").parse().unwrap();
     let c = LlmClient::connect(spec, Decoding::default(), Duration::from_secs(5)).unwrap();
-    let a = c.complete("prompt").unwrap();
-    assert_eq!(parse_action(&a.text).value(), 3, "{}", a.text);
+    let a = c.complete("prompt", AnswerSet::ACTION).unwrap();
+    assert_eq!(parse_action(&a.value).value(), 3, "{}", a.value);
+    let json = Decoding {
+        constraint: Constraint::JsonSchema,
+        ..Default::default()
+    };
+    let spec: LlmSpec = format!("ollama:qwen3:14b@{url}").parse().unwrap();
+    let c = LlmClient::connect(spec.clone(), json, Duration::from_secs(5)).unwrap();
+    let a = c.complete("constrained", AnswerSet::ACTION).unwrap();
+    assert_eq!(parse_action(&a.value).value(), 3, "{}", a.value);
+    // GBNF is llama.cpp's; Ollama is refused at start with what to use instead.
+    let grammar = Decoding {
+        constraint: Constraint::Grammar,
+        ..Default::default()
+    };
+    let e = LlmClient::connect(spec, grammar, Duration::from_secs(5))
+        .err()
+        .unwrap()
+        .to_string();
+    assert!(e.contains("json-schema"), "{e}");
 
     let spec: LlmSpec = format!("ollama:llama3@{url}").parse().unwrap();
     let e = LlmClient::connect(spec, Decoding::default(), Duration::from_secs(5))
@@ -251,16 +347,30 @@ fn server_faults_are_errors_not_hangs_or_panics() {
         "/api/tags" => Some((200, TAGS.into())),
         _ => None,
     });
+    let cut = fake_server(|p, _| {
+        Some(match p {
+            "/api/tags" => (200, TAGS.into()),
+            _ => (0, "{\"response\":\"3\",\"done\":true}".into()),
+        })
+    });
     let connect = |url: &str, t: u64| {
         let spec: LlmSpec = format!("ollama:qwen3:14b@{url}").parse().unwrap();
-        LlmClient::connect(spec, Decoding::default(), Duration::from_secs(t)).unwrap()
+        let mut c = LlmClient::connect(spec, Decoding::default(), Duration::from_secs(t)).unwrap();
+        c.retry.retries = 0;
+        c
     };
-    let e = connect(&err500, 5).complete("p").unwrap_err();
+    let a = AnswerSet::ACTION;
+    let e = connect(&err500, 5).complete("p", a).unwrap_err();
     assert!(matches!(e, LlmError::Status { status: 500, .. }), "{e}");
-    let e = connect(&garbage, 5).complete("p").unwrap_err();
+    assert!(e.is_transient());
+    let e = connect(&garbage, 5).complete("p", a).unwrap_err();
     assert!(matches!(e, LlmError::Malformed { .. }), "{e}");
+    assert!(!e.is_transient(), "a garbage answer is not retried");
+    let e = connect(&cut, 5).complete("p", a).unwrap_err();
+    assert!(matches!(e, LlmError::Unreachable { .. }), "{e}");
+    assert!(e.is_transient(), "a body cut short is retried");
     let t = std::time::Instant::now();
-    let e = connect(&hang, 1).complete("p").unwrap_err();
+    let e = connect(&hang, 1).complete("p", a).unwrap_err();
     assert!(
         matches!(e, LlmError::Timeout { .. } | LlmError::Unreachable { .. }),
         "{e}"
@@ -273,6 +383,154 @@ fn server_faults_are_errors_not_hangs_or_panics() {
         .unwrap()
         .to_string();
     assert!(e.contains("127.0.0.1:9"), "{e}");
+}
+
+static FLAKY_CALLS: AtomicUsize = AtomicUsize::new(0);
+
+#[test]
+fn transient_failures_are_retried_with_backoff() {
+    // Fails twice with 503, then answers: the client retries and reports it.
+    let url = fake_server(|p, _| {
+        Some(match p {
+            "/api/tags" => (200, TAGS.into()),
+            _ if FLAKY_CALLS.fetch_add(1, Ordering::SeqCst) < 2 => (503, "{}".into()),
+            _ => (200, r#"{"response":"2","done":true}"#.into()),
+        })
+    });
+    let spec: LlmSpec = format!("ollama:qwen3:14b@{url}").parse().unwrap();
+    let mut c = LlmClient::connect(spec, Decoding::default(), Duration::from_secs(5)).unwrap();
+    c.retry.backoff = Duration::from_millis(50);
+    let a = c.complete("p", AnswerSet::ACTION).unwrap();
+    assert_eq!((a.value.as_str(), a.retries), ("2", 2));
+    // Backoff doubles: 50 + 100 ms at least.
+    assert!(a.latency >= Duration::from_millis(150), "{:?}", a.latency);
+    // Retries run out: the last error comes back.
+    FLAKY_CALLS.store(0, Ordering::SeqCst);
+    c.retry.retries = 1;
+    let e = c.complete("p", AnswerSet::ACTION).unwrap_err();
+    assert!(matches!(e, LlmError::Status { status: 503, .. }), "{e}");
+}
+
+const MODELS: &str = r#"{"data":[{"id":"m"}]}"#;
+const SEVEN: &str = r#"{"choices":[{"message":{"role":"assistant","content":"7"}}]}"#;
+static DYING_CALLS: AtomicUsize = AtomicUsize::new(0);
+
+fn shaped_cmd(llm: &str, steps: &str, out: &std::path::Path) -> std::process::Command {
+    let mut cmd = common::bin();
+    cmd.args(["train", "--agent", "shaped", "--net", "highway-fast"])
+        .args(["--steps", steps, "--dqn", "learning_starts=10", "--quiet"])
+        .args(["--llm", llm])
+        .arg("--sumo-home")
+        .arg(common::pinned_home())
+        .arg("--out")
+        .arg(out);
+    cmd
+}
+
+#[test]
+fn an_llm_that_dies_stops_training_with_a_checkpoint_and_the_run_resumes() {
+    // A server that scores ten transitions and then fails for good (a fault the real
+    // server cannot produce on demand).
+    let url = fake_server(|p, _| {
+        Some(match p {
+            "/v1/models" => (200, MODELS.into()),
+            _ if DYING_CALLS.fetch_add(1, Ordering::SeqCst) < 10 => (200, SEVEN.into()),
+            _ => (500, r#"{"error":"out of memory"}"#.into()),
+        })
+    });
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("run");
+    let r = shaped_cmd(&format!("openai:m@{url}"), "40", &out)
+        .args(["--llm-concurrency", "0", "--llm-retries", "1"])
+        .output()
+        .unwrap();
+    assert!(!r.status.success());
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert!(
+        err.contains("HTTP 500") && err.contains("Resume with:") && err.contains("--resume"),
+        "{err}"
+    );
+    let meta: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("model.json")).unwrap()).unwrap();
+    let stopped_at = meta["steps"].as_u64().unwrap();
+    assert!((10..40).contains(&stopped_at), "{meta}");
+    assert!(out.join("model.safetensors").is_file());
+    let j: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("train-llm.json")).unwrap()).unwrap();
+    assert_eq!(j["finished"], false);
+    assert_eq!(j["llm"]["errors"], 1);
+    // The ten answers are in the cache.
+    let cache = sumo_llm_rl::llm::cache::AnswerCache::open(&out.join("llm-cache.sqlite")).unwrap();
+    assert_eq!(cache.len().unwrap(), 10);
+    drop(cache);
+
+    // Resuming against a working server finishes the run.
+    let server = common::llm::start();
+    let model = client_for(&server).spec.model.clone();
+    let r = shaped_cmd(&format!("openai:{model}@{}", server.url), "40", &out)
+        .arg("--resume")
+        .output()
+        .unwrap();
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let meta: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("model.json")).unwrap()).unwrap();
+    assert_eq!(meta["steps"], 40);
+}
+
+static DEAD_CALLS: AtomicUsize = AtomicUsize::new(0);
+
+#[test]
+fn on_llm_error_fallback_trains_on_and_counts_the_fallbacks() {
+    let url = fake_server(|p, _| {
+        Some(match p {
+            "/v1/models" => (200, MODELS.into()),
+            _ if DEAD_CALLS.fetch_add(1, Ordering::SeqCst) < 5 => (200, SEVEN.into()),
+            _ => (503, "{}".into()),
+        })
+    });
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("run");
+    let r = shaped_cmd(&format!("openai:m@{url}"), "20", &out)
+        .args(["--on-llm-error", "fallback", "--llm-retries", "0"])
+        .output()
+        .unwrap();
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let j: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("train-llm.json")).unwrap()).unwrap();
+    let llm = &j["llm"];
+    let n = |k: &str| llm[k].as_u64().unwrap();
+    let errors = n("errors");
+    // Every request was answered by the cache, by the server, or failed and fell back.
+    assert_eq!(n("requests"), n("cache_hits") + n("calls") + errors, "{llm}");
+    assert!(errors >= 5, "{llm}");
+    assert_eq!(llm["fallbacks"], errors, "{llm}");
+    assert_eq!(llm["calls"], 5, "{llm}");
+    assert_eq!(j["finished"], true);
+}
+
+#[test]
+fn concurrent_scoring_gives_every_transition_its_own_score_in_order() {
+    // Before learning starts the trajectory does not depend on the replay buffer, so the
+    // shaped episode returns must be the same whether scores arrive at once or 4 steps late.
+    let server = common::llm::start();
+    let model = client_for(&server).spec.model.clone();
+    let dir = tempfile::tempdir().unwrap();
+    let llm = format!("openai:{model}@{}", server.url);
+    let run = |n: &str| {
+        let out = dir.path().join(format!("c{n}"));
+        let r = shaped_cmd(&llm, "30", &out)
+            .args(["--llm-concurrency", n, "--dqn", "learning_starts=1000"])
+            .output()
+            .unwrap();
+        assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+        let j: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(out.join("train-llm.json")).unwrap()).unwrap();
+        assert_eq!(j["concurrency"], n.parse::<u64>().unwrap());
+        std::fs::read_to_string(out.join("train.csv")).unwrap()
+    };
+    let sequential = run("0");
+    assert!(sequential.lines().count() > 1, "{sequential}");
+    assert_eq!(sequential, run("4"));
 }
 
 #[test]

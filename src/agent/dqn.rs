@@ -26,6 +26,8 @@ pub enum DqnError {
     Candle(#[from] candle_core::Error),
     #[error("checkpoint {path}: {detail}")]
     Checkpoint { path: PathBuf, detail: String },
+    #[error("a gradient step needs at least one transition in the replay buffer")]
+    EmptyBuffer,
 }
 
 pub type Result<T> = std::result::Result<T, DqnError>;
@@ -385,6 +387,9 @@ impl Dqn {
     /// One gradient step on a sampled minibatch; returns the loss.
     pub fn train_step(&mut self) -> Result<f32> {
         let n = self.cfg.batch_size;
+        if self.buffer.is_empty() {
+            return Err(DqnError::EmptyBuffer);
+        }
         self.buffer
             .sample_into(n, &mut self.sample_rng, &mut self.batch);
         let b = &self.batch;
@@ -435,8 +440,11 @@ impl Dqn {
         {
             self.target.copy_from(&self.q)?;
         }
+        // The buffer can be empty past learning_starts: right after a resume (it is not
+        // checkpointed) while the first transitions still wait for their LLM scores.
         if self.steps > self.cfg.learning_starts
             && self.steps.is_multiple_of(self.cfg.train_freq.max(1))
+            && !self.buffer.is_empty()
         {
             let mut sum = 0.0;
             for _ in 0..self.cfg.gradient_steps {

@@ -5,7 +5,8 @@ use serde::Serialize;
 
 use super::{AgentError, Policy};
 use crate::env::{Action, Observation};
-use crate::llm::cached::CachedLlm;
+use crate::llm::cached::{CachedError, CachedLlm, OnLlmError, Query, Reply};
+use crate::llm::client::AnswerSet;
 use crate::llm::parse::{parse_action, Parsed};
 use crate::llm::prompt::{action_prompt, Template};
 
@@ -28,19 +29,19 @@ pub struct LlmPolicy {
     llm: CachedLlm,
     template: Template,
     mode: ReadMode,
+    on_error: OnLlmError,
 }
 
 impl LlmPolicy {
-    pub fn new(llm: CachedLlm, template: Template, mode: ReadMode) -> Self {
+    pub fn new(llm: CachedLlm, template: Template, mode: ReadMode, on_error: OnLlmError) -> Self {
         LlmPolicy {
             llm,
             template,
             mode,
+            on_error,
         }
     }
 }
-
-const DIGITS: [&str; 5] = ["0", "1", "2", "3", "4"];
 
 impl Policy for LlmPolicy {
     fn name(&self) -> &str {
@@ -49,9 +50,22 @@ impl Policy for LlmPolicy {
 
     fn act(&mut self, obs: &Observation) -> Result<Action, AgentError> {
         let prompt = action_prompt(&self.template, obs);
-        let index = match self.mode {
-            ReadMode::Text => {
-                let text = self.llm.text(&prompt)?;
+        let answers = AnswerSet::ACTION;
+        let t = self.llm.begin(match self.mode {
+            ReadMode::Text => Query::Text { prompt, answers },
+            ReadMode::Logprobs => Query::Distribution { prompt, answers },
+        })?;
+        let reply = match self.llm.finish(t) {
+            Ok(r) => r,
+            Err(CachedError::Llm(e)) if self.on_error == OnLlmError::Fallback => {
+                tracing::warn!(error = %e, "LLM action failed; using IDLE");
+                self.llm.stats.fallbacks += 1;
+                return Ok(Action::Idle);
+            }
+            Err(e) => return Err(e.into()),
+        };
+        let index = match reply {
+            Reply::Text(text) => {
                 let p = parse_action(&text);
                 if let Parsed::Fallback { reason, .. } = &p {
                     tracing::debug!(%reason, "LLM answer fell back to IDLE");
@@ -59,12 +73,15 @@ impl Policy for LlmPolicy {
                 }
                 p.value()
             }
-            ReadMode::Logprobs => {
-                let p = self.llm.distribution(&prompt, &DIGITS)?;
+            Reply::Distribution(p) => {
                 crate::agent::dqn::argmax(&p.iter().map(|x| *x as f32).collect::<Vec<_>>())
             }
         };
         Ok(Action::from_index(index).unwrap_or(Action::Idle))
+    }
+
+    fn progress(&self) -> Option<String> {
+        Some(self.llm.stats.progress())
     }
 
     fn stats(&self) -> Option<serde_json::Value> {

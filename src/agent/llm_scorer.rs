@@ -1,55 +1,80 @@
 //! The LLM scorer of the hybrid agents: the paper's shaping prompt for a transition, answered
 //! with a score 0..10, read as text (the paper's: a number, clipped; 0 when unreadable) or as
-//! the expected score under the token log-probabilities.
+//! the expected score under the token log-probabilities of the answers 0..10.
 
 use super::llm_policy::ReadMode;
 use crate::env::{Action, Observation};
-use crate::llm::cached::{CachedError, CachedLlm};
+use crate::llm::cached::{CachedError, CachedLlm, OnLlmError, Query, Reply, Ticket};
+use crate::llm::client::AnswerSet;
 use crate::llm::parse::{parse_score, Parsed};
 use crate::llm::prompt::{shaping_prompt, Template};
-
-const DIGITS: [&str; 10] = ["0", "1", "2", "3", "4", "5", "6", "7", "8", "9"];
 
 pub struct LlmScorer {
     pub llm: CachedLlm,
     template: Template,
     mode: ReadMode,
+    on_error: OnLlmError,
 }
 
 impl LlmScorer {
-    pub fn new(llm: CachedLlm, template: Template, mode: ReadMode) -> Self {
+    pub fn new(llm: CachedLlm, template: Template, mode: ReadMode, on_error: OnLlmError) -> Self {
         LlmScorer {
             llm,
             template,
             mode,
+            on_error,
         }
     }
 
-    /// The score of taking `action` from `before` to `after`, in 0..10.
+    /// Starts scoring `action` from `before` to `after`.
+    pub fn begin(
+        &mut self,
+        before: &Observation,
+        action: Action,
+        after: &Observation,
+    ) -> Result<Ticket, CachedError> {
+        let prompt = shaping_prompt(&self.template, before, action, after);
+        let answers = AnswerSet::SCORE;
+        self.llm.begin(match self.mode {
+            ReadMode::Text => Query::Text { prompt, answers },
+            ReadMode::Logprobs => Query::Distribution { prompt, answers },
+        })
+    }
+
+    /// The score of a begun transition, in 0..10.
+    pub fn finish(&mut self, ticket: Ticket) -> Result<f64, CachedError> {
+        let reply = match self.llm.finish(ticket) {
+            Ok(r) => r,
+            Err(CachedError::Llm(e)) if self.on_error == OnLlmError::Fallback => {
+                tracing::warn!(error = %e, "LLM score failed; using 0");
+                self.llm.stats.fallbacks += 1;
+                return Ok(0.0);
+            }
+            Err(e) => return Err(e),
+        };
+        Ok(match reply {
+            Reply::Text(text) => {
+                let p = parse_score(&text);
+                if let Parsed::Fallback { reason, .. } = &p {
+                    tracing::debug!(%reason, "LLM score fell back to 0");
+                    self.llm.stats.fallbacks += 1;
+                }
+                p.value()
+            }
+            // The expectation is smooth in the model's beliefs, which is the point of this
+            // mode.
+            Reply::Distribution(p) => p.iter().enumerate().map(|(s, q)| s as f64 * q).sum(),
+        })
+    }
+
+    /// The score of taking `action` from `before` to `after`, in 0..10 (blocking).
     pub fn score(
         &mut self,
         before: &Observation,
         action: Action,
         after: &Observation,
     ) -> Result<f64, CachedError> {
-        let prompt = shaping_prompt(&self.template, before, action, after);
-        match self.mode {
-            ReadMode::Text => {
-                let text = self.llm.text(&prompt)?;
-                let p = parse_score(&text);
-                if let Parsed::Fallback { reason, .. } = &p {
-                    tracing::debug!(%reason, "LLM score fell back to 0");
-                    self.llm.stats.fallbacks += 1;
-                }
-                Ok(p.value())
-            }
-            ReadMode::Logprobs => {
-                // The expected first digit. "10" is two tokens ("1", "0"); the first-token
-                // distribution cannot tell "1" from "10", so a "1" counts as 1. The expectation
-                // is smooth in the model's beliefs, which is the point of this mode.
-                let p = self.llm.distribution(&prompt, &DIGITS)?;
-                Ok(p.iter().enumerate().map(|(d, q)| d as f64 * q).sum())
-            }
-        }
+        let t = self.begin(before, action, after)?;
+        self.finish(t)
     }
 }

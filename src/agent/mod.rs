@@ -26,6 +26,10 @@ pub trait Policy {
     /// Called at the start of every episode with its seed.
     fn begin_episode(&mut self, _seed: u64) {}
     fn act(&mut self, obs: &Observation) -> Result<Action, AgentError>;
+    /// A short status for the progress bar (LLM calls and cache use).
+    fn progress(&self) -> Option<String> {
+        None
+    }
     /// Agent-specific statistics for `metrics.json` (LLM calls, fallbacks, latency).
     fn stats(&self) -> Option<serde_json::Value> {
         None

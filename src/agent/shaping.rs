@@ -1,7 +1,16 @@
 //! The authors' three reward-shaping schemes, combining the environment reward `r` in [0, 1]
-//! with an LLM score `s` in 0..10. Applied only on non-terminal steps.
+//! with an LLM score `s` in 0..10, applied only on non-terminal steps; and the shaper that
+//! scores transitions with an LLM while the simulation keeps going.
+
+use std::collections::VecDeque;
 
 use serde::{Deserialize, Serialize};
+
+use super::dqn::OBS_DIM;
+use super::llm_scorer::LlmScorer;
+use super::train::{Shaper, TrainError, Transition};
+use crate::env::{Action, Observation};
+use crate::llm::cached::Ticket;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "snake_case")]
@@ -30,6 +39,80 @@ impl Scheme {
         } else {
             self.shape(r, s)
         }
+    }
+}
+
+fn observation_of(o: &[f32; OBS_DIM]) -> Observation {
+    Observation {
+        speed: f64::from(o[0]),
+        ttc: [f64::from(o[1]), f64::from(o[2]), f64::from(o[3])],
+    }
+}
+
+/// Shapes rewards with an LLM's scores. Each transition's scoring request starts when the
+/// transition happens; the transition is released `lag` transitions later (waiting for its
+/// score if it is not there yet), so up to `lag` requests overlap with the simulation and the
+/// replay buffer sees the same transitions at the same step whatever the latencies. `lag` 0
+/// scores every transition before the next step (the paper's behaviour).
+pub struct LlmShaper<'a> {
+    pub scorer: &'a mut LlmScorer,
+    pub scheme: Scheme,
+    lag: usize,
+    pending: VecDeque<(Transition, Option<Ticket>)>,
+}
+
+impl<'a> LlmShaper<'a> {
+    pub fn new(scorer: &'a mut LlmScorer, scheme: Scheme, lag: usize) -> Self {
+        LlmShaper {
+            scorer,
+            scheme,
+            lag,
+            pending: VecDeque::with_capacity(lag + 1),
+        }
+    }
+
+    fn release_oldest(&mut self, ready: &mut Vec<Transition>) -> Result<(), TrainError> {
+        let Some((mut t, ticket)) = self.pending.pop_front() else {
+            return Ok(());
+        };
+        if let Some(ticket) = ticket {
+            let score = self
+                .scorer
+                .finish(ticket)
+                .map_err(|e| TrainError::Other(format!("LLM scoring: {e}")))?;
+            t.step.reward = self.scheme.shape(t.step.env_reward, score);
+        }
+        ready.push(t);
+        Ok(())
+    }
+}
+
+impl Shaper for LlmShaper<'_> {
+    fn push(&mut self, t: Transition, ready: &mut Vec<Transition>) -> Result<(), TrainError> {
+        let ticket = match Action::from_index(t.action) {
+            Some(a) if !(t.step.terminated || t.step.truncated) => Some(
+                self.scorer
+                    .begin(&observation_of(&t.obs), a, &observation_of(&t.step.obs))
+                    .map_err(|e| TrainError::Other(format!("LLM scoring: {e}")))?,
+            ),
+            _ => None,
+        };
+        self.pending.push_back((t, ticket));
+        while self.pending.len() > self.lag {
+            self.release_oldest(ready)?;
+        }
+        Ok(())
+    }
+
+    fn flush(&mut self, ready: &mut Vec<Transition>) -> Result<(), TrainError> {
+        while !self.pending.is_empty() {
+            self.release_oldest(ready)?;
+        }
+        Ok(())
+    }
+
+    fn progress(&self) -> String {
+        self.scorer.llm.stats.progress()
     }
 }
 

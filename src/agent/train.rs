@@ -19,6 +19,13 @@ pub enum TrainError {
     Dqn(#[from] DqnError),
     #[error("{path}: {detail}")]
     Checkpoint { path: PathBuf, detail: String },
+    /// The reward shaper failed (the LLM, after its retries); the checkpoint was saved.
+    #[error("{detail}; stopped at step {steps}{}", checkpoint.as_ref().map(|d| format!(", checkpoint saved in {}", d.display())).unwrap_or_default())]
+    Shaper {
+        detail: String,
+        steps: u64,
+        checkpoint: Option<PathBuf>,
+    },
     #[error("{0}")]
     Other(String),
 }
@@ -108,57 +115,29 @@ impl RlEnv for EnvAdapter<'_> {
     }
 }
 
-fn observation_of(o: &[f32; OBS_DIM]) -> Observation {
-    Observation {
-        speed: f64::from(o[0]),
-        ttc: [f64::from(o[1]), f64::from(o[2]), f64::from(o[3])],
-    }
+/// One transition on its way to the replay buffer.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Transition {
+    pub obs: [f32; OBS_DIM],
+    pub action: usize,
+    /// The step's outcome; a shaper rewrites `step.reward`.
+    pub step: RlStep,
+    /// The learner's step count after this transition (for the episode log).
+    pub end_step: u64,
 }
 
-/// An environment whose rewards are shaped by an LLM's score of every transition that does
-/// not end the episode (the paper's hybrid agents). The deployed policy is a plain DQN.
-pub struct ShapedEnv<'a> {
-    pub inner: &'a mut dyn RlEnv,
-    pub scorer: &'a mut super::llm_scorer::LlmScorer,
-    pub scheme: super::shaping::Scheme,
-    prev: Option<[f32; OBS_DIM]>,
-}
-
-impl<'a> ShapedEnv<'a> {
-    pub fn new(
-        inner: &'a mut dyn RlEnv,
-        scorer: &'a mut super::llm_scorer::LlmScorer,
-        scheme: super::shaping::Scheme,
-    ) -> Self {
-        ShapedEnv {
-            inner,
-            scorer,
-            scheme,
-            prev: None,
-        }
-    }
-}
-
-impl RlEnv for ShapedEnv<'_> {
-    fn reset(&mut self) -> Result<[f32; OBS_DIM]> {
-        let o = self.inner.reset()?;
-        self.prev = Some(o);
-        Ok(o)
-    }
-
-    fn step(&mut self, action: usize) -> Result<RlStep> {
-        let mut s = self.inner.step(action)?;
-        let before = self.prev.replace(s.obs);
-        if !(s.terminated || s.truncated) {
-            if let (Some(b), Some(a)) = (before, Action::from_index(action)) {
-                let score = self
-                    .scorer
-                    .score(&observation_of(&b), a, &observation_of(&s.obs))
-                    .map_err(|e| TrainError::Other(e.to_string()))?;
-                s.reward = self.scheme.shape(s.env_reward, score);
-            }
-        }
-        Ok(s)
+/// Rewrites rewards before transitions enter the replay buffer, possibly later than they
+/// happened (an LLM's score may still be on its way). It must hand transitions back in the
+/// order it got them and after a delay that depends only on that order, so training stays
+/// deterministic whatever the latencies.
+pub trait Shaper {
+    /// Takes the next transition; appends to `ready` those whose reward is final.
+    fn push(&mut self, t: Transition, ready: &mut Vec<Transition>) -> Result<()>;
+    /// Appends everything still pending.
+    fn flush(&mut self, ready: &mut Vec<Transition>) -> Result<()>;
+    /// A short status for the progress bar.
+    fn progress(&self) -> String {
+        String::new()
     }
 }
 
@@ -285,15 +264,127 @@ pub fn train(
     checkpoints: Option<&mut CheckpointPlan>,
     progress: &ProgressBar,
 ) -> Result<TrainLog> {
+    train_shaped(dqn, env, None, total, checkpoints, progress)
+}
+
+/// Per-episode bookkeeping of the transitions as they enter the buffer.
+#[derive(Default)]
+struct EpisodeTally {
+    ret: f64,
+    env_ret: f64,
+    len: u32,
+    episodes: u64,
+    recent: std::collections::VecDeque<f64>,
+}
+
+impl EpisodeTally {
+    /// Counts `t`; returns the finished episode when `t` ends one.
+    fn add(&mut self, t: &Transition) -> Option<TrainEpisode> {
+        self.ret += t.step.reward;
+        self.env_ret += t.step.env_reward;
+        self.len += 1;
+        if !(t.step.terminated || t.step.truncated) {
+            return None;
+        }
+        let ep = TrainEpisode {
+            episode: self.episodes,
+            end_step: t.end_step,
+            length: self.len,
+            episode_return: self.ret,
+            env_return: self.env_ret,
+            termination: t.step.termination,
+        };
+        self.episodes += 1;
+        self.recent.push_back(self.ret);
+        if self.recent.len() > 20 {
+            self.recent.pop_front();
+        }
+        (self.ret, self.env_ret, self.len) = (0.0, 0.0, 0);
+        Some(ep)
+    }
+
+    fn mean_recent(&self) -> f64 {
+        self.recent.iter().sum::<f64>() / self.recent.len().max(1) as f64
+    }
+}
+
+/// Moves released transitions into the replay buffer and the episode log.
+fn release(
+    dqn: &mut Dqn,
+    ready: &mut Vec<Transition>,
+    log: &mut TrainLog,
+    tally: &mut EpisodeTally,
+    progress: &ProgressBar,
+    total: u64,
+) {
+    for t in ready.drain(..) {
+        dqn.buffer.push(
+            t.obs,
+            t.action,
+            t.step.reward as f32,
+            t.step.obs,
+            t.step.terminated,
+        );
+        if let Some(ep) = tally.add(&t) {
+            log.episodes.push(ep);
+            progress.set_message(format!(
+                "episodes {}, mean return (20) {:.2}, eps {:.3}",
+                tally.episodes,
+                tally.mean_recent(),
+                super::dqn::epsilon(&dqn.cfg, dqn.steps, total)
+            ));
+        }
+    }
+}
+
+/// Saves the checkpoint after a shaper failure and wraps the error with where it is.
+fn stopped(
+    dqn: &Dqn,
+    plan: Option<&mut CheckpointPlan>,
+    started: u64,
+    e: TrainError,
+) -> TrainError {
+    let checkpoint = plan.and_then(|plan| {
+        plan.meta.steps = dqn.steps;
+        plan.meta.gradient_steps = dqn.gradient_steps_done;
+        plan.meta.episodes = started;
+        match save_checkpoint(&plan.dir, dqn, &plan.meta) {
+            Ok(()) => Some(plan.dir.clone()),
+            Err(err) => {
+                tracing::error!(error = %err, "could not save the checkpoint");
+                None
+            }
+        }
+    });
+    TrainError::Shaper {
+        detail: e.to_string(),
+        steps: dqn.steps,
+        checkpoint,
+    }
+}
+
+/// [`train`] with rewards rewritten by `shaper`. Transitions enter the replay buffer when the
+/// shaper releases them. If the shaper fails, the checkpoint is saved before the error
+/// returns, so the run can be resumed.
+pub fn train_shaped(
+    dqn: &mut Dqn,
+    env: &mut dyn RlEnv,
+    mut shaper: Option<&mut dyn Shaper>,
+    total: u64,
+    checkpoints: Option<&mut CheckpointPlan>,
+    progress: &ProgressBar,
+) -> Result<TrainLog> {
     let start = Instant::now();
     let mut log = TrainLog::default();
     let mut obs: Option<[f32; OBS_DIM]> = None;
-    let mut ep_return = 0.0;
-    let mut env_return = 0.0;
-    let mut ep_len = 0u32;
-    let mut episodes = checkpoints.as_ref().map_or(0, |c| c.meta.episodes);
+    let mut tally = EpisodeTally {
+        episodes: checkpoints.as_ref().map_or(0, |c| c.meta.episodes),
+        ..Default::default()
+    };
+    // Episodes started (the environment's view; the tally counts released ones).
+    let mut started = tally.episodes;
     let mut checkpoints = checkpoints;
-    let mut recent: std::collections::VecDeque<f64> = std::collections::VecDeque::new();
+    let mut ready: Vec<Transition> = Vec::with_capacity(8);
     while dqn.steps < total {
         let o = match obs {
             Some(o) => o,
@@ -301,55 +392,61 @@ pub fn train(
         };
         let a = dqn.act(&o, total)?;
         let s = env.step(a)?;
-        dqn.buffer.push(o, a, s.reward as f32, s.obs, s.terminated);
-        ep_return += s.reward;
-        env_return += s.env_reward;
-        ep_len += 1;
+        let done = s.terminated || s.truncated;
+        obs = (!done).then_some(s.obs);
+        let t = Transition {
+            obs: o,
+            action: a,
+            step: s,
+            end_step: dqn.steps + 1,
+        };
+        match shaper.as_deref_mut() {
+            Some(sh) => {
+                if let Err(e) = sh.push(t, &mut ready) {
+                    return Err(stopped(dqn, checkpoints.as_deref_mut(), started, e));
+                }
+            }
+            None => ready.push(t),
+        }
+        release(dqn, &mut ready, &mut log, &mut tally, progress, total);
         let t = Instant::now();
         if let Some(l) = dqn.after_env_step()? {
             log.last_loss = Some(l);
             log.learn_s += t.elapsed().as_secs_f64();
         }
         progress.inc(1);
-        if s.terminated || s.truncated {
-            log.episodes.push(TrainEpisode {
-                episode: episodes,
-                end_step: dqn.steps,
-                length: ep_len,
-                episode_return: ep_return,
-                env_return,
-                termination: s.termination,
-            });
-            episodes += 1;
-            recent.push_back(ep_return);
-            if recent.len() > 20 {
-                recent.pop_front();
+        if done {
+            started += 1;
+            if let Some(sh) = shaper.as_deref() {
+                let p = sh.progress();
+                if !p.is_empty() {
+                    progress.set_message(format!(
+                        "episodes {}, mean return (20) {:.2}, {p}",
+                        tally.episodes,
+                        tally.mean_recent()
+                    ));
+                }
             }
-            let mean: f64 = recent.iter().sum::<f64>() / recent.len() as f64;
-            progress.set_message(format!(
-                "episodes {episodes}, mean return (20) {mean:.2}, eps {:.3}",
-                super::dqn::epsilon(&dqn.cfg, dqn.steps, total)
-            ));
-            ep_return = 0.0;
-            env_return = 0.0;
-            ep_len = 0;
-            obs = None;
-        } else {
-            obs = Some(s.obs);
         }
         if let Some(plan) = checkpoints.as_deref_mut() {
             if plan.every > 0 && dqn.steps.is_multiple_of(plan.every) && dqn.steps < total {
                 plan.meta.steps = dqn.steps;
                 plan.meta.gradient_steps = dqn.gradient_steps_done;
-                plan.meta.episodes = episodes;
+                plan.meta.episodes = started;
                 save_checkpoint(&plan.dir, dqn, &plan.meta)?;
             }
         }
     }
+    if let Some(sh) = shaper.as_deref_mut() {
+        if let Err(e) = sh.flush(&mut ready) {
+            return Err(stopped(dqn, checkpoints.as_deref_mut(), started, e));
+        }
+        release(dqn, &mut ready, &mut log, &mut tally, progress, total);
+    }
     if let Some(plan) = checkpoints {
         plan.meta.steps = dqn.steps;
         plan.meta.gradient_steps = dqn.gradient_steps_done;
-        plan.meta.episodes = episodes;
+        plan.meta.episodes = started;
         save_checkpoint(&plan.dir, dqn, &plan.meta)?;
     }
     log.steps = dqn.steps;

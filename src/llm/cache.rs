@@ -89,6 +89,21 @@ impl AnswerCache {
             })
     }
 
+    /// The number of answers stored.
+    pub fn len(&self) -> Result<u64, CacheError> {
+        self.conn
+            .query_row("SELECT COUNT(*) FROM answers", [], |r| r.get::<_, i64>(0))
+            .map(|n| n.max(0) as u64)
+            .map_err(|error| CacheError {
+                path: self.path.clone(),
+                error,
+            })
+    }
+
+    pub fn is_empty(&self) -> Result<bool, CacheError> {
+        Ok(self.len()? == 0)
+    }
+
     pub fn hit_rate(&self) -> f64 {
         let n = self.hits + self.misses;
         if n == 0 {

@@ -103,6 +103,47 @@ impl FromStr for LlmSpec {
     }
 }
 
+/// How the server is made to produce a valid answer, where it can.
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize, clap::ValueEnum,
+)]
+#[serde(rename_all = "kebab-case")]
+pub enum Constraint {
+    /// Free text, parsed afterwards (the paper's).
+    #[default]
+    None,
+    /// A JSON schema for an integer in the answer's range: `response_format` on
+    /// OpenAI-compatible servers, `format` on Ollama.
+    JsonSchema,
+    /// A GBNF grammar (llama.cpp's server only, `openai:` backend).
+    Grammar,
+}
+
+/// The answers a prompt allows: the integers `0..=max` (4 for actions, 10 for scores).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct AnswerSet {
+    pub max: u32,
+}
+
+impl AnswerSet {
+    pub const ACTION: AnswerSet = AnswerSet { max: 4 };
+    pub const SCORE: AnswerSet = AnswerSet { max: 10 };
+
+    /// GBNF for one of the answers ("10" is the only two-digit one we need).
+    pub fn grammar(self) -> String {
+        if self.max <= 9 {
+            format!("root ::= [0-{}]", self.max)
+        } else {
+            let tens: Vec<String> = (10..=self.max).map(|n| format!("\"{n}\"")).collect();
+            format!("root ::= [0-9] | {}", tens.join(" | "))
+        }
+    }
+
+    pub fn json_schema(self) -> Value {
+        json!({"type": "integer", "minimum": 0, "maximum": self.max})
+    }
+}
+
 /// Decoding settings: deterministic by default.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -110,6 +151,7 @@ pub struct Decoding {
     pub temperature: f64,
     pub seed: u64,
     pub max_tokens: u32,
+    pub constraint: Constraint,
 }
 
 impl Default for Decoding {
@@ -118,20 +160,55 @@ impl Default for Decoding {
             temperature: 0.0,
             seed: 42,
             max_tokens: 8,
+            constraint: Constraint::None,
         }
     }
 }
 
-/// One answer with its latency.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Answer {
-    pub text: String,
-    pub latency: Duration,
+/// Retries of one request after a connection error, a timeout, HTTP 429 or 5xx, with
+/// exponential backoff (`backoff`, doubling, at most 30 s between tries).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Retry {
+    pub retries: u32,
+    pub backoff: Duration,
 }
 
+impl Default for Retry {
+    fn default() -> Self {
+        Retry {
+            retries: 3,
+            backoff: Duration::from_millis(500),
+        }
+    }
+}
+
+impl LlmError {
+    /// Whether trying again may help (the server was down, slow or overloaded), as opposed to
+    /// an answer that will not change (a 4xx, a malformed body).
+    pub fn is_transient(&self) -> bool {
+        match self {
+            LlmError::Unreachable { .. } | LlmError::Timeout { .. } => true,
+            LlmError::Status { status, .. } => *status == 429 || *status >= 500,
+            _ => false,
+        }
+    }
+}
+
+/// One answer with its latency (all attempts included) and the number of retries it took.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Answer<T = String> {
+    pub value: T,
+    pub latency: Duration,
+    pub retries: u32,
+}
+
+/// A client for one model on one server. Cheap to clone: clones share the connection pool,
+/// so concurrent scorers each hold one.
+#[derive(Clone)]
 pub struct LlmClient {
     pub spec: LlmSpec,
     pub decoding: Decoding,
+    pub retry: Retry,
     http: reqwest::blocking::Client,
     timeout: Duration,
     api_key: Option<String>,
@@ -157,18 +234,30 @@ impl LlmClient {
                 url: spec.url.clone(),
                 detail: e.to_string(),
             })?;
+        if spec.backend == Backend::Ollama && decoding.constraint == Constraint::Grammar {
+            return Err(LlmError::Spec {
+                spec: format!("ollama:{}@{}", spec.model, spec.url),
+                detail: "Ollama takes no GBNF grammar; use --llm-constraint json-schema".into(),
+            });
+        }
         let c = LlmClient {
             api_key: std::env::var(API_KEY_ENV).ok().filter(|k| !k.is_empty()),
             spec,
             decoding,
+            retry: Retry::default(),
             http,
             timeout,
         };
         let available = c.models()?;
-        if !available
-            .iter()
-            .any(|m| *m == c.spec.model || m.starts_with(&format!("{}:", c.spec.model)))
-        {
+        // Ollama tags ("qwen3" serves "qwen3:latest"); llama.cpp names models by file path.
+        let served = |m: &String| {
+            *m == c.spec.model
+                || m.starts_with(&format!("{}:", c.spec.model))
+                || std::path::Path::new(m)
+                    .file_name()
+                    .is_some_and(|f| f.to_string_lossy() == c.spec.model)
+        };
+        if !available.iter().any(served) {
             return Err(LlmError::MissingModel {
                 model: c.spec.model.clone(),
                 url: c.spec.url.clone(),
@@ -201,9 +290,10 @@ impl LlmClient {
             }
         })?;
         let status = resp.status();
-        let bytes = resp.bytes().map_err(|e| LlmError::Malformed {
+        // A body cut short is a connection problem (worth a retry), not a bad answer.
+        let bytes = resp.bytes().map_err(|e| LlmError::Unreachable {
             url: self.spec.url.clone(),
-            detail: format!("reading the body: {e}"),
+            detail: format!("the connection broke while reading the answer: {e}"),
         })?;
         if bytes.len() > MAX_BODY_BYTES {
             return Err(LlmError::Malformed {
@@ -249,13 +339,45 @@ impl LlmClient {
             .collect())
     }
 
-    /// The model's text answer to `prompt`; qwen3-style thinking is switched off.
-    pub fn complete(&self, prompt: &str) -> Result<Answer> {
-        let d = &self.decoding;
+    /// Runs `f` until it succeeds, fails for good, or the retries are spent.
+    fn retrying<T>(&self, mut f: impl FnMut() -> Result<T>) -> Result<Answer<T>> {
         let t = Instant::now();
-        let text = match self.spec.backend {
+        let mut retries = 0;
+        loop {
+            match f() {
+                Ok(value) => {
+                    return Ok(Answer {
+                        value,
+                        latency: t.elapsed(),
+                        retries,
+                    })
+                }
+                Err(e) if e.is_transient() && retries < self.retry.retries => {
+                    let wait = self
+                        .retry
+                        .backoff
+                        .saturating_mul(1 << retries.min(16))
+                        .min(Duration::from_secs(30));
+                    tracing::warn!(error = %e, retry = retries + 1, ?wait, "LLM request failed; retrying");
+                    std::thread::sleep(wait);
+                    retries += 1;
+                }
+                Err(e) => return Err(e),
+            }
+        }
+    }
+
+    /// The model's text answer to `prompt`, constrained to `answers` if the decoding says so;
+    /// qwen3-style thinking is switched off.
+    pub fn complete(&self, prompt: &str, answers: AnswerSet) -> Result<Answer> {
+        self.retrying(|| self.complete_once(prompt, answers))
+    }
+
+    fn complete_once(&self, prompt: &str, answers: AnswerSet) -> Result<String> {
+        let d = &self.decoding;
+        Ok(match self.spec.backend {
             Backend::Ollama => {
-                let body = json!({
+                let mut body = json!({
                     "model": self.spec.model,
                     "prompt": prompt,
                     "stream": false,
@@ -266,6 +388,9 @@ impl LlmClient {
                         "num_predict": d.max_tokens,
                     },
                 });
+                if d.constraint == Constraint::JsonSchema {
+                    body["format"] = answers.json_schema();
+                }
                 let v = self.send(
                     self.http
                         .post(format!("{}/api/generate", self.spec.url))
@@ -277,24 +402,32 @@ impl LlmClient {
                     .to_owned()
             }
             Backend::OpenAi => {
-                let v = self.chat(prompt, d.max_tokens, None)?;
+                let v = self.chat(prompt, None, d.max_tokens, None, answers)?;
                 v.pointer("/choices/0/message/content")
                     .and_then(Value::as_str)
                     .ok_or_else(|| self.malformed("no choices[0].message.content"))?
                     .to_owned()
             }
-        };
-        Ok(Answer {
-            text,
-            latency: t.elapsed(),
         })
     }
 
-    fn chat(&self, prompt: &str, max_tokens: u32, top_logprobs: Option<u32>) -> Result<Value> {
+    fn chat(
+        &self,
+        prompt: &str,
+        prefill: Option<&str>,
+        max_tokens: u32,
+        top_logprobs: Option<u32>,
+        answers: AnswerSet,
+    ) -> Result<Value> {
         let d = &self.decoding;
+        let mut messages = vec![json!({"role": "user", "content": prompt})];
+        if let Some(p) = prefill {
+            // llama.cpp and vLLM continue a final assistant message instead of answering anew.
+            messages.push(json!({"role": "assistant", "content": p}));
+        }
         let mut body = json!({
             "model": self.spec.model,
-            "messages": [{"role": "user", "content": prompt}],
+            "messages": messages,
             "temperature": d.temperature,
             "seed": d.seed,
             "max_tokens": max_tokens,
@@ -304,6 +437,20 @@ impl LlmClient {
             body["logprobs"] = json!(true);
             body["top_logprobs"] = json!(n);
         }
+        // A constraint would forbid the continuation a prefill asks about; logprobs are the
+        // raw distribution either way.
+        if prefill.is_none() {
+            match d.constraint {
+                Constraint::None => {}
+                Constraint::Grammar => body["grammar"] = json!(answers.grammar()),
+                Constraint::JsonSchema => {
+                    body["response_format"] = json!({
+                        "type": "json_schema",
+                        "json_schema": {"name": "answer", "schema": answers.json_schema()},
+                    })
+                }
+            }
+        }
         self.send(
             self.http
                 .post(format!("{}/v1/chat/completions", self.spec.url))
@@ -311,51 +458,119 @@ impl LlmClient {
         )
     }
 
-    /// Probabilities of the single-token answers `choices` ("0".."4") for the first generated
-    /// token, renormalised over them (OpenAI-compatible servers with logprobs).
-    pub fn first_token_distribution(
+    /// The first generated token's alternatives, `(token, logprob)`, most likely first.
+    fn first_tokens(
         &self,
         prompt: &str,
-        choices: &[&str],
-    ) -> Result<(Vec<f64>, Duration)> {
+        prefill: Option<&str>,
+        answers: AnswerSet,
+    ) -> Result<Vec<(String, f64)>> {
         if self.spec.backend != Backend::OpenAi {
             return Err(self.malformed("logprobs mode needs an openai: backend"));
         }
-        let t = Instant::now();
         // Small models put many other tokens first; ask for enough alternatives.
-        let v = self.chat(prompt, 1, Some(100))?;
+        let v = self.chat(prompt, prefill, 1, Some(100), answers)?;
         let top = v
             .pointer("/choices/0/logprobs/content/0/top_logprobs")
             .and_then(Value::as_array)
             .ok_or_else(|| self.malformed("no choices[0].logprobs.content[0].top_logprobs"))?;
-        let mut p = vec![0.0; choices.len()];
-        for entry in top {
-            let (Some(tok), Some(lp)) = (
-                entry.get("token").and_then(Value::as_str),
-                entry.get("logprob").and_then(Value::as_f64),
-            ) else {
-                continue;
-            };
-            if let Some(k) = choices.iter().position(|c| *c == tok.trim()) {
-                if lp.is_finite() {
-                    p[k] += lp.exp();
+        Ok(top
+            .iter()
+            .filter_map(|e| {
+                let tok = e.get("token").and_then(Value::as_str)?;
+                let lp = e.get("logprob").and_then(Value::as_f64)?;
+                lp.is_finite().then(|| (tok.to_owned(), lp))
+            })
+            .collect())
+    }
+
+    /// The probability of each answer `0..=answers.max`, renormalised over the answers.
+    ///
+    /// Digits are single tokens, so one request gives every one-digit answer. A "1" may be
+    /// the start of "10": a second request continues an assistant message "1" and splits the
+    /// "1" mass by the odds of "0" against anything that ends the number (other digits would
+    /// make 11..19, which are not answers, and are left out).
+    pub fn distribution(&self, prompt: &str, answers: AnswerSet) -> Result<Answer<Vec<f64>>> {
+        self.retrying(|| self.distribution_once(prompt, answers))
+    }
+
+    fn distribution_once(&self, prompt: &str, answers: AnswerSet) -> Result<Vec<f64>> {
+        let digits = answers.max.min(9) as usize;
+        let top = self.first_tokens(prompt, None, answers)?;
+        let mut p = vec![0.0; answers.max as usize + 1];
+        for (tok, lp) in &top {
+            if let [d @ b'0'..=b'9'] = tok.trim().as_bytes() {
+                let d = usize::from(d - b'0');
+                if d <= digits {
+                    p[d] += lp.exp();
                 }
             }
         }
         let sum: f64 = p.iter().sum();
         if sum <= 0.0 {
             return Err(self.malformed(format!(
-                "none of {choices:?} among the top {} first tokens",
+                "none of the answers 0..{} among the top {} first tokens",
+                answers.max,
                 top.len()
             )));
         }
-        Ok((p.into_iter().map(|x| x / sum).collect(), t.elapsed()))
+        p.iter_mut().for_each(|x| *x /= sum);
+        // Only 10 is a two-digit answer we use; it is worth a request only when "1" matters.
+        if answers.max >= 10 && p[1] > 1e-4 {
+            let next = self.first_tokens(prompt, Some("1"), answers)?;
+            let (mut zero, mut end) = (0.0, 0.0);
+            for (tok, lp) in &next {
+                match tok.as_str() {
+                    "0" => zero += lp.exp(),
+                    t if t.starts_with(|c: char| c.is_ascii_digit()) => {}
+                    _ => end += lp.exp(),
+                }
+            }
+            if zero + end > 0.0 {
+                let q = zero / (zero + end);
+                p[10] = p[1] * q;
+                p[1] *= 1.0 - q;
+            }
+        }
+        Ok(p)
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn answer_constraints() {
+        assert_eq!(AnswerSet::ACTION.grammar(), "root ::= [0-4]");
+        assert_eq!(AnswerSet::SCORE.grammar(), r#"root ::= [0-9] | "10""#);
+        let j = AnswerSet::SCORE.json_schema();
+        assert_eq!((j["minimum"].as_u64(), j["maximum"].as_u64()), (Some(0), Some(10)));
+        // The constraint is part of the decoding, hence of every cache key.
+        let d = Decoding {
+            constraint: Constraint::Grammar,
+            ..Default::default()
+        };
+        assert!(serde_json::to_string(&d).unwrap().contains("grammar"));
+    }
+
+    #[test]
+    fn which_errors_are_retried() {
+        let url = String::from("http://x");
+        let status = |status| LlmError::Status {
+            url: url.clone(),
+            status,
+            body: String::new(),
+        };
+        assert!(status(500).is_transient() && status(503).is_transient());
+        assert!(status(429).is_transient());
+        assert!(!status(400).is_transient() && !status(404).is_transient());
+        assert!(!LlmError::Malformed {
+            url: url.clone(),
+            detail: String::new()
+        }
+        .is_transient());
+    }
 
     #[test]
     fn specs() {

@@ -1,0 +1,395 @@
+//! Running a sweep's cells: each cell is our own binary in child processes (one SUMO, port and
+//! output directory each; processes because libsumo allows one simulation per process), `--jobs`
+//! at a time. Everything is resumable from the files: a phase whose result exists is skipped,
+//! an interrupted training continues from its checkpoint, and a finished result is never
+//! written again.
+//!
+//! ```text
+//! <out>/sweep.lock            held while a sweep runs here (one sweep per directory)
+//! <out>/journal.jsonl         one line per cell event: started, finished, failed, skipped
+//! <out>/cells/<name>/cell.json    what the cell is (the report reads it)
+//!                    train/       the training run (checkpoint, train.csv, config.toml)
+//!                    runs/<net>/  the evaluation run of each net
+//!                    eval/<net>/  metrics.json + episodes.csv, copied when the run finished
+//!                    log.txt      every child's output
+//!                    failed.json  the last failure (removed when the cell is retried)
+//!                    done.json    written last: the cell is finished
+//! ```
+
+use std::collections::VecDeque;
+use std::io::Write;
+use std::os::unix::process::CommandExt;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::sync::{Arc, Mutex};
+use std::time::Instant;
+
+use indicatif::{ProgressBar, ProgressStyle};
+use serde::Serialize;
+
+use super::grid::Cell;
+
+#[derive(Debug, thiserror::Error)]
+pub enum SweepError {
+    #[error("{path}: {error}")]
+    Io {
+        path: PathBuf,
+        error: std::io::Error,
+    },
+    #[error("{0}")]
+    Busy(String),
+    #[error("{path}: this directory holds a different cell {name:?} than the sweep file describes now ({detail}); use another --out or remove the cell")]
+    Changed {
+        path: PathBuf,
+        name: String,
+        detail: String,
+    },
+}
+
+fn io(path: &Path) -> impl FnOnce(std::io::Error) -> SweepError + '_ {
+    move |error| SweepError::Io {
+        path: path.to_path_buf(),
+        error,
+    }
+}
+
+/// How cells are run.
+#[derive(Debug, Clone)]
+pub struct RunOptions {
+    /// Our binary.
+    pub exe: PathBuf,
+    pub out: PathBuf,
+    pub jobs: usize,
+    /// Flags every child gets first (`--sumo-home ...`).
+    pub common_args: Vec<String>,
+    /// Shared LLM answer cache.
+    pub llm_cache: PathBuf,
+    /// The lock file's name (one per shard, so shards may share a directory).
+    pub lock_name: String,
+    pub quiet: bool,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct CellOutcome {
+    pub name: String,
+    /// "finished", "skipped" (finished before) or "failed".
+    pub status: &'static str,
+    pub detail: Option<String>,
+    pub log: PathBuf,
+    pub wall_s: f64,
+}
+
+/// An exclusive lock on a file, released when dropped (flock: released by the kernel when the
+/// process dies, however it dies).
+struct Lock {
+    _file: std::fs::File,
+}
+
+fn lock(path: &Path) -> Result<Lock, SweepError> {
+    let file = std::fs::OpenOptions::new()
+        .create(true)
+        .truncate(false)
+        .write(true)
+        .open(path)
+        .map_err(io(path))?;
+    use std::os::fd::AsRawFd;
+    // SAFETY: flock on a descriptor we own; no memory is shared with the kernel.
+    let r = unsafe { libc::flock(file.as_raw_fd(), libc::LOCK_EX | libc::LOCK_NB) };
+    if r != 0 {
+        return Err(SweepError::Busy(format!(
+            "another sweep is running in {} (it holds {}); wait for it or use another --out",
+            path.parent().unwrap_or(Path::new(".")).display(),
+            path.display()
+        )));
+    }
+    Ok(Lock { _file: file })
+}
+
+fn journal(out: &Path, cell: &str, event: &str, detail: Option<&str>) {
+    let line = serde_json::json!({
+        "time": chrono::Local::now().to_rfc3339(),
+        "cell": cell,
+        "event": event,
+        "detail": detail,
+    });
+    let path = out.join("journal.jsonl");
+    // One short append per event: concurrent workers' lines do not interleave.
+    if let Ok(mut f) = std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(&path)
+    {
+        let _ = f.write_all(format!("{line}\n").as_bytes());
+    }
+}
+
+/// The directory of a cell.
+pub fn cell_dir(out: &Path, cell: &Cell) -> PathBuf {
+    out.join("cells").join(&cell.name)
+}
+
+/// Whether a cell has finished (its `done.json` exists).
+pub fn is_done(out: &Path, cell: &Cell) -> bool {
+    cell_dir(out, cell).join("done.json").is_file()
+}
+
+/// Runs `cells`, skipping finished ones; returns one outcome per cell.
+pub fn run(cells: &[Cell], opts: &RunOptions) -> Result<Vec<CellOutcome>, SweepError> {
+    std::fs::create_dir_all(&opts.out).map_err(io(&opts.out))?;
+    let _lock = lock(&opts.out.join(&opts.lock_name))?;
+    // Check every cell against what is on disk before starting anything.
+    for c in cells {
+        prepare(&opts.out, c)?;
+    }
+    let bar = if opts.quiet {
+        ProgressBar::hidden()
+    } else {
+        let b = ProgressBar::new(cells.len() as u64);
+        b.set_style(
+            ProgressStyle::with_template(
+                "sweep [{bar:30}] {pos}/{len} cells {elapsed_precise} ETA {eta} {msg}",
+            )
+            .unwrap_or_else(|_| ProgressStyle::default_bar())
+            .progress_chars("=> "),
+        );
+        b
+    };
+    let queue: Arc<Mutex<VecDeque<Cell>>> = Arc::new(Mutex::new(cells.iter().cloned().collect()));
+    let outcomes: Arc<Mutex<Vec<CellOutcome>>> = Arc::new(Mutex::new(Vec::new()));
+    let running: Arc<Mutex<Vec<String>>> = Arc::new(Mutex::new(Vec::new()));
+    let failed = Arc::new(Mutex::new(0usize));
+    let status = |running: &Mutex<Vec<String>>, failed: &Mutex<usize>| {
+        let r = running.lock().map(|r| r.join(", ")).unwrap_or_default();
+        let f = failed.lock().map(|f| *f).unwrap_or(0);
+        format!("failed {f}; running: {r}")
+    };
+    std::thread::scope(|s| {
+        for _ in 0..opts.jobs.max(1) {
+            s.spawn(|| loop {
+                let Some(cell) = queue.lock().ok().and_then(|mut q| q.pop_front()) else {
+                    return;
+                };
+                if let Ok(mut r) = running.lock() {
+                    r.push(cell.name.clone());
+                }
+                bar.set_message(status(&running, &failed));
+                let o = run_cell(&cell, opts);
+                if o.status == "failed" {
+                    if let Ok(mut f) = failed.lock() {
+                        *f += 1;
+                    }
+                    bar.println(format!(
+                        "cell {} failed: {} (log: {})",
+                        o.name,
+                        o.detail.as_deref().unwrap_or("?"),
+                        o.log.display()
+                    ));
+                }
+                if let Ok(mut r) = running.lock() {
+                    r.retain(|n| *n != cell.name);
+                }
+                bar.inc(1);
+                bar.set_message(status(&running, &failed));
+                if let Ok(mut v) = outcomes.lock() {
+                    v.push(o);
+                }
+            });
+        }
+    });
+    bar.finish_and_clear();
+    let mut v = std::mem::take(&mut *outcomes.lock().map_err(|_| SweepError::Busy("a sweep worker panicked".into()))?);
+    v.sort_by(|a, b| a.name.cmp(&b.name));
+    Ok(v)
+}
+
+/// Creates the cell's directory and `cell.json`, or checks the existing one describes the
+/// same cell.
+fn prepare(out: &Path, cell: &Cell) -> Result<(), SweepError> {
+    let dir = cell_dir(out, cell);
+    std::fs::create_dir_all(&dir).map_err(io(&dir))?;
+    let path = dir.join("cell.json");
+    let json = serde_json::to_string_pretty(cell).unwrap_or_default();
+    match std::fs::read_to_string(&path) {
+        Ok(old) => {
+            let old_cell: Option<Cell> = serde_json::from_str(&old).ok();
+            if old_cell.as_ref() != Some(cell) {
+                return Err(SweepError::Changed {
+                    path,
+                    name: cell.name.clone(),
+                    detail: "cell.json differs".into(),
+                });
+            }
+            Ok(())
+        }
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+            crate::fsutil::write_atomic(&path, json.as_bytes()).map_err(io(&path))
+        }
+        Err(e) => Err(SweepError::Io { path, error: e }),
+    }
+}
+
+fn run_cell(cell: &Cell, opts: &RunOptions) -> CellOutcome {
+    let dir = cell_dir(&opts.out, cell);
+    let log = dir.join("log.txt");
+    let t = Instant::now();
+    let outcome = |status, detail: Option<String>| CellOutcome {
+        name: cell.name.clone(),
+        status,
+        detail,
+        log: log.clone(),
+        wall_s: t.elapsed().as_secs_f64(),
+    };
+    if is_done(&opts.out, cell) {
+        journal(&opts.out, &cell.name, "skipped", None);
+        return outcome("skipped", None);
+    }
+    let _ = std::fs::remove_file(dir.join("failed.json"));
+    journal(&opts.out, &cell.name, "started", None);
+    match run_phases(cell, opts, &dir, &log) {
+        Ok(()) => {
+            let done = serde_json::json!({
+                "finished": chrono::Local::now().to_rfc3339(),
+                "wall_s": t.elapsed().as_secs_f64(),
+            });
+            let p = dir.join("done.json");
+            match crate::fsutil::write_atomic(&p, done.to_string().as_bytes()) {
+                Ok(()) => {
+                    journal(&opts.out, &cell.name, "finished", None);
+                    outcome("finished", None)
+                }
+                Err(e) => outcome("failed", Some(format!("writing {}: {e}", p.display()))),
+            }
+        }
+        Err(detail) => {
+            let tail = log_tail(&log, 20);
+            let f = serde_json::json!({
+                "failed": chrono::Local::now().to_rfc3339(),
+                "detail": detail,
+                "log_tail": tail,
+            });
+            let _ = crate::fsutil::write_atomic(
+                &dir.join("failed.json"),
+                serde_json::to_string_pretty(&f).unwrap_or_default().as_bytes(),
+            );
+            journal(&opts.out, &cell.name, "failed", Some(&detail));
+            outcome("failed", Some(detail))
+        }
+    }
+}
+
+fn log_tail(log: &Path, n: usize) -> Vec<String> {
+    let text = std::fs::read_to_string(log).unwrap_or_default();
+    let lines: Vec<&str> = text.lines().collect();
+    lines[lines.len().saturating_sub(n)..]
+        .iter()
+        .map(|s| s.to_string())
+        .collect()
+}
+
+/// The training phase's state: finished when its checkpoint has all steps and train.csv.
+fn training_finished(train: &Path, steps: u64) -> bool {
+    let Ok((_, meta)) = crate::agent::train::read_meta(train) else {
+        return false;
+    };
+    meta.steps >= steps && train.join("train.csv").is_file()
+}
+
+fn run_phases(cell: &Cell, opts: &RunOptions, dir: &Path, log: &Path) -> Result<(), String> {
+    let train = dir.join("train");
+    let mut base: Vec<String> = opts.common_args.clone();
+    base.extend(["--agent".into(), cell.agent.clone()]);
+    base.extend(["--seed".into(), cell.seed.to_string()]);
+    if let Some(l) = &cell.llm {
+        base.extend(["--llm".into(), l.clone()]);
+        base.extend(["--llm-cache".into(), opts.llm_cache.display().to_string()]);
+    }
+    if let Some(s) = cell.scheme {
+        base.push("--scheme".into());
+        base.push(format!("{s:?}").to_lowercase());
+    }
+    base.push("--quiet".into());
+    if let (Some(steps), Some(net)) = (cell.train_steps, &cell.train_net) {
+        if !training_finished(&train, steps) {
+            let mut args = vec!["train".to_string()];
+            args.extend(base.iter().cloned());
+            args.extend(["--net".into(), net.clone(), "--steps".into(), steps.to_string()]);
+            args.extend(["--out".into(), train.display().to_string()]);
+            if train.join(crate::agent::train::META_FILE).is_file() {
+                args.push("--resume".into());
+            }
+            args.extend(cell.args.iter().cloned());
+            child(opts, &args, log, "train")?;
+        }
+    }
+    for net in &cell.eval_nets {
+        let final_dir = dir.join("eval").join(net);
+        if final_dir.join("metrics.json").is_file() {
+            continue;
+        }
+        let run_dir = dir.join("runs").join(net);
+        let mut args = vec!["eval".to_string()];
+        args.extend(base.iter().cloned());
+        args.extend(["--net".into(), net.clone()]);
+        args.extend(["--episodes".into(), cell.episodes.to_string()]);
+        if cell.trains() {
+            args.extend(["--model".into(), train.display().to_string()]);
+        }
+        args.extend(["--out".into(), run_dir.display().to_string()]);
+        args.extend(cell.args.iter().cloned());
+        child(opts, &args, log, &format!("eval {net}"))?;
+        // The run names its eval directory after the scenario; copy metrics last, so a
+        // metrics.json in eval/ always has its episodes.csv beside it.
+        let produced = std::fs::read_dir(run_dir.join("eval"))
+            .ok()
+            .and_then(|mut d| d.find_map(|e| e.ok()).map(|e| e.path()))
+            .ok_or_else(|| format!("eval {net}: no results in {}", run_dir.display()))?;
+        std::fs::create_dir_all(&final_dir).map_err(|e| e.to_string())?;
+        for f in ["episodes.csv", "metrics.json"] {
+            let bytes = std::fs::read(produced.join(f))
+                .map_err(|e| format!("reading {}: {e}", produced.join(f).display()))?;
+            crate::fsutil::write_atomic(&final_dir.join(f), &bytes)
+                .map_err(|e| format!("writing {}: {e}", final_dir.join(f).display()))?;
+        }
+    }
+    Ok(())
+}
+
+/// Runs our binary with `args`, appending its output to `log`; dies with this process.
+fn child(opts: &RunOptions, args: &[String], log: &Path, phase: &str) -> Result<(), String> {
+    let mut f = std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(log)
+        .map_err(|e| format!("opening {}: {e}", log.display()))?;
+    let _ = writeln!(
+        f,
+        "== {} {phase}: {} {}",
+        chrono::Local::now().to_rfc3339(),
+        opts.exe.display(),
+        args.join(" ")
+    );
+    let err = f.try_clone().map_err(|e| e.to_string())?;
+    let mut cmd = Command::new(&opts.exe);
+    cmd.args(args)
+        .stdin(Stdio::null())
+        .stdout(Stdio::from(f))
+        .stderr(Stdio::from(err));
+    // SAFETY: prctl is async-signal-safe. The child gets SIGKILL when the thread that
+    // spawned it dies, which here is a worker that waits for it: a killed sweep leaves no
+    // orphan writing into a cell a restarted sweep is about to redo.
+    unsafe {
+        cmd.pre_exec(|| {
+            libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGKILL);
+            Ok(())
+        });
+    }
+    let status = cmd
+        .status()
+        .map_err(|e| format!("{phase}: cannot start {}: {e}", opts.exe.display()))?;
+    if status.success() {
+        Ok(())
+    } else {
+        let last = log_tail(log, 3).join(" | ");
+        Err(format!("{phase} exited with {status}: {last}"))
+    }
+}
