@@ -14,6 +14,7 @@ pub mod eval;
 pub mod fsutil;
 pub mod llm;
 pub mod provision;
+pub mod report;
 pub mod run;
 pub mod scenario;
 pub mod sim;

@@ -1,0 +1,515 @@
+//! The report's figures (safety-efficiency trade-off, shaping schemes, RL over training
+//! steps), each drawn once per backend as SVG and PNG with the bundled DejaVu Sans font.
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::error::Error;
+use std::path::{Path, PathBuf};
+use std::sync::Once;
+
+use plotters::coord::types::RangedCoordf64;
+use plotters::coord::Shift;
+use plotters::prelude::*;
+
+use super::aggregate::{net_order, scheme_order, Configuration, NetSummary};
+use super::read::Family;
+use super::tables::{net_label, steps_label};
+use super::ReportError;
+
+type DrawResult = Result<(), Box<dyn Error + Send + Sync>>;
+type Chart<'a, DB> = ChartContext<'a, DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
+
+/// The figures, by file stem.
+#[derive(Debug, Clone, Copy)]
+pub enum Figure {
+    Tradeoff,
+    Schemes,
+    RlSteps,
+}
+
+impl Figure {
+    pub const ALL: [Figure; 3] = [Figure::Tradeoff, Figure::Schemes, Figure::RlSteps];
+
+    fn stem(self) -> &'static str {
+        match self {
+            Figure::Tradeoff => "fig_tradeoff",
+            Figure::Schemes => "fig_schemes",
+            Figure::RlSteps => "fig_rl_steps",
+        }
+    }
+
+    fn size(self) -> (u32, u32) {
+        match self {
+            Figure::Tradeoff => (900, 650),
+            Figure::Schemes => (1500, 520),
+            Figure::RlSteps => (1200, 520),
+        }
+    }
+
+    fn draw<DB: DrawingBackend>(
+        self,
+        root: &DrawingArea<DB, Shift>,
+        c: &[Configuration],
+    ) -> DrawResult
+    where
+        DB::ErrorType: 'static,
+    {
+        root.fill(&WHITE)?;
+        match self {
+            Figure::Tradeoff => tradeoff(root, c)?,
+            Figure::Schemes => schemes(root, c)?,
+            Figure::RlSteps => rl_steps(root, c)?,
+        }
+        root.present()?;
+        Ok(())
+    }
+}
+
+/// Writes every figure as `<stem>.svg` and `<stem>.png` in `out`; returns the paths.
+pub fn write_figures(out: &Path, configs: &[Configuration]) -> Result<Vec<PathBuf>, ReportError> {
+    register_fonts();
+    let mut written = Vec::new();
+    for fig in Figure::ALL {
+        let svg_path = out.join(format!("{}.svg", fig.stem()));
+        let plot_err = |path: &Path, e: Box<dyn Error + Send + Sync>| ReportError::Plot {
+            path: path.to_path_buf(),
+            message: e.to_string(),
+        };
+        let mut svg = String::new();
+        {
+            let root = SVGBackend::with_string(&mut svg, fig.size()).into_drawing_area();
+            fig.draw(&root, configs)
+                .map_err(|e| plot_err(&svg_path, e))?;
+        }
+        crate::fsutil::write_atomic(&svg_path, svg.as_bytes()).map_err(|source| {
+            ReportError::Io {
+                path: svg_path.clone(),
+                source,
+            }
+        })?;
+        written.push(svg_path);
+
+        // The bitmap backend picks the encoder from the extension, so the temporary file
+        // keeps `.png`; the rename makes the write atomic like the others.
+        let png_path = out.join(format!("{}.png", fig.stem()));
+        let tmp = out.join(format!(".{}.tmp-{}.png", fig.stem(), std::process::id()));
+        let drawn = {
+            let root = BitMapBackend::new(&tmp, fig.size()).into_drawing_area();
+            fig.draw(&root, configs)
+        };
+        if let Err(e) = drawn {
+            let _ = std::fs::remove_file(&tmp);
+            return Err(plot_err(&png_path, e));
+        }
+        std::fs::rename(&tmp, &png_path).map_err(|source| {
+            let _ = std::fs::remove_file(&tmp);
+            ReportError::Io {
+                path: png_path.clone(),
+                source,
+            }
+        })?;
+        written.push(png_path);
+    }
+    Ok(written)
+}
+
+/// Without font-kit plotters knows no fonts; the bitmap backend needs one to draw text and
+/// both backends need one to lay out labels.
+fn register_fonts() {
+    static ONCE: Once = Once::new();
+    ONCE.call_once(|| {
+        // The bytes are the crate's bundled TTFs, so parsing cannot fail in practice; if it
+        // did, text would fail to draw and that error is reported per figure.
+        let _ = plotters::style::register_font(
+            "sans-serif",
+            FontStyle::Normal,
+            dejavu::sans::regular(),
+        );
+        let _ = plotters::style::register_font("sans-serif", FontStyle::Bold, dejavu::sans::bold());
+    });
+}
+
+fn family_colour(f: Family) -> RGBColor {
+    match f {
+        Family::Rl => RGBColor(31, 119, 180),
+        Family::Llm => RGBColor(255, 127, 14),
+        Family::Hybrid => RGBColor(44, 160, 44),
+        Family::Baseline => RGBColor(127, 127, 127),
+    }
+}
+
+/// A qualitative palette for models and eval nets (tab10 without the family colours' reuse
+/// mattering, since each figure uses one scheme of colouring).
+fn palette(i: usize) -> RGBColor {
+    const P: [RGBColor; 8] = [
+        RGBColor(31, 119, 180),
+        RGBColor(214, 39, 40),
+        RGBColor(44, 160, 44),
+        RGBColor(148, 103, 189),
+        RGBColor(255, 127, 14),
+        RGBColor(140, 86, 75),
+        RGBColor(227, 119, 194),
+        RGBColor(23, 190, 207),
+    ];
+    P[i % P.len()]
+}
+
+fn title_font() -> TextStyle<'static> {
+    ("sans-serif", 24).into_font().style(FontStyle::Bold).into()
+}
+
+fn chart<'a, DB: DrawingBackend>(
+    area: &'a DrawingArea<DB, Shift>,
+    caption: &str,
+    x: std::ops::Range<f64>,
+    y: std::ops::Range<f64>,
+) -> Result<Chart<'a, DB>, Box<dyn Error + Send + Sync>>
+where
+    DB::ErrorType: 'static,
+{
+    let mut b = ChartBuilder::on(area);
+    if !caption.is_empty() {
+        b.caption(caption, ("sans-serif", 22));
+    }
+    Ok(b.margin(15)
+        .x_label_area_size(55)
+        .y_label_area_size(70)
+        .build_cartesian_2d(x, y)?)
+}
+
+fn legend<'a, DB: DrawingBackend + 'a>(
+    chart: &mut Chart<'a, DB>,
+    pos: SeriesLabelPosition,
+) -> DrawResult
+where
+    DB::ErrorType: 'static,
+{
+    chart
+        .configure_series_labels()
+        .position(pos)
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .label_font(("sans-serif", 17))
+        .draw()?;
+    Ok(())
+}
+
+/// Whole numbers on a percent axis, one decimal on the small ones.
+fn axis_fmt(y_max: f64) -> impl Fn(&f64) -> String {
+    move |y: &f64| {
+        if y_max > 20.0 {
+            format!("{y:.0}")
+        } else {
+            format!("{y:.1}")
+        }
+    }
+}
+
+/// A message in the middle of an otherwise empty panel.
+fn no_data<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, text: &str) -> DrawResult
+where
+    DB::ErrorType: 'static,
+{
+    let (w, h) = area.dim_in_pixel();
+    let style = TextStyle::from(("sans-serif", 22).into_font()).pos(
+        plotters::style::text_anchor::Pos::new(
+            plotters::style::text_anchor::HPos::Center,
+            plotters::style::text_anchor::VPos::Center,
+        ),
+    );
+    area.draw_text(text, &style, (w as i32 / 2, h as i32 / 2))?;
+    Ok(())
+}
+
+/// Safety against efficiency: success rate over speed score, a point per configuration and
+/// eval net, coloured and shaped by family.
+fn tradeoff<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    configs: &[Configuration],
+) -> DrawResult
+where
+    DB::ErrorType: 'static,
+{
+    let area = root.titled("Safety-efficiency trade-off", title_font())?;
+    let mut ch = chart(&area, "", -0.02..1.02, 0.0..102.0)?;
+    ch.configure_mesh()
+        .x_desc("Speed score")
+        .y_desc("Success rate (%)")
+        .y_label_formatter(&|y| format!("{y:.0}"))
+        .label_style(("sans-serif", 17))
+        .axis_desc_style(("sans-serif", 19))
+        .draw()?;
+    let families = [Family::Rl, Family::Llm, Family::Hybrid, Family::Baseline];
+    let mut any = false;
+    for f in families {
+        let pts: Vec<(f64, f64)> = configs
+            .iter()
+            .filter(|c| c.key.family == f)
+            .flat_map(|c| c.nets.iter().map(|n| (n.speed.mean, n.sr.mean)))
+            .collect();
+        if pts.is_empty() {
+            continue;
+        }
+        any = true;
+        let col = family_colour(f);
+        let label = match f {
+            Family::Rl => "RL-only",
+            Family::Llm => "LLM-only",
+            Family::Hybrid => "Hybrid RL+LLM",
+            Family::Baseline => "Baseline",
+        };
+        let style = col.filled();
+        match f {
+            Family::Rl => ch
+                .draw_series(pts.iter().map(|p| Circle::new(*p, 7, style)))?
+                .label(label)
+                .legend(move |(x, y)| Circle::new((x, y), 7, style)),
+            Family::Llm => ch
+                .draw_series(pts.iter().map(|p| TriangleMarker::new(*p, 9, style)))?
+                .label(label)
+                .legend(move |(x, y)| TriangleMarker::new((x, y), 9, style)),
+            Family::Hybrid => ch
+                .draw_series(
+                    pts.iter()
+                        .map(|p| EmptyElement::at(*p) + Rectangle::new([(-6, -6), (6, 6)], style)),
+                )?
+                .label(label)
+                .legend(move |(x, y)| Rectangle::new([(x - 6, y - 6), (x + 6, y + 6)], style)),
+            Family::Baseline => {
+                let s = col.stroke_width(3);
+                ch.draw_series(pts.iter().map(|p| Cross::new(*p, 7, s)))?
+                    .label(label)
+                    .legend(move |(x, y)| Cross::new((x, y), 7, s))
+            }
+        };
+    }
+    if any {
+        legend(&mut ch, SeriesLabelPosition::LowerLeft)?;
+    } else {
+        no_data(&area, "no results")?;
+    }
+    Ok(())
+}
+
+/// Per shaping scheme and model: every (steps, eval net) value as a small ring and their mean
+/// as a bar, one panel each for SR, LC and speed.
+fn schemes<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    configs: &[Configuration],
+) -> DrawResult
+where
+    DB::ErrorType: 'static,
+{
+    let area = root.titled("Hybrid RL+LLM by shaping scheme", title_font())?;
+    let hy: Vec<&Configuration> = configs
+        .iter()
+        .filter(|c| c.key.family == Family::Hybrid)
+        .collect();
+    if hy.is_empty() {
+        no_data(&area, "no hybrid results")?;
+        return Ok(());
+    }
+    let scheme_of = |c: &Configuration| c.key.scheme.clone().unwrap_or_else(|| "none".into());
+    let mut schemes: Vec<String> = hy
+        .iter()
+        .map(|c| scheme_of(c))
+        .collect::<BTreeSet<_>>()
+        .into_iter()
+        .collect();
+    schemes.sort_by(|a, b| scheme_order(a, b));
+    let models: Vec<String> = hy
+        .iter()
+        .map(|c| c.llm_display())
+        .collect::<BTreeSet<_>>()
+        .into_iter()
+        .collect();
+    let lc_max = hy
+        .iter()
+        .flat_map(|c| c.nets.iter().map(|n| n.lc.mean))
+        .fold(1.0_f64, f64::max);
+    type Metric = fn(&NetSummary) -> f64;
+    let panels: [(&str, Metric, f64); 3] = [
+        ("Success rate (%)", |n| n.sr.mean, 102.0),
+        ("Lane changes per episode", |n| n.lc.mean, lc_max * 1.1),
+        ("Speed score", |n| n.speed.mean, 1.02),
+    ];
+    let n = schemes.len() as f64;
+    let slot = 0.8 / models.len() as f64;
+    let names = schemes.clone();
+    let fmt = move |x: &f64| {
+        let i = x.round();
+        if (x - i).abs() < 1e-6 && i >= 0.0 {
+            names.get(i as usize).cloned().unwrap_or_default()
+        } else {
+            String::new()
+        }
+    };
+    for (pi, (area, (name, metric, y_max))) in
+        area.split_evenly((1, 3)).iter().zip(panels).enumerate()
+    {
+        let y_fmt = axis_fmt(y_max);
+        let mut ch = chart(area, name, -0.5..n - 0.5, 0.0..y_max)?;
+        ch.configure_mesh()
+            .disable_x_mesh()
+            .x_labels(schemes.len())
+            .x_label_formatter(&fmt)
+            .x_desc("Shaping scheme")
+            .y_desc(name)
+            .y_label_formatter(&y_fmt)
+            .label_style(("sans-serif", 17))
+            .axis_desc_style(("sans-serif", 18))
+            .draw()?;
+        for (mi, model) in models.iter().enumerate() {
+            let col = palette(mi);
+            let off = (mi as f64 - (models.len() as f64 - 1.0) / 2.0) * slot;
+            let mut rings = Vec::new();
+            let mut bars = Vec::new();
+            for (si, scheme) in schemes.iter().enumerate() {
+                let vals: Vec<f64> = hy
+                    .iter()
+                    .filter(|c| &c.llm_display() == model && &scheme_of(c) == scheme)
+                    .flat_map(|c| c.nets.iter().map(metric))
+                    .collect();
+                if vals.is_empty() {
+                    continue;
+                }
+                let x = si as f64 + off;
+                let mean = vals.iter().sum::<f64>() / vals.len() as f64;
+                bars.push(Rectangle::new(
+                    [(x - slot * 0.4, 0.0), (x + slot * 0.4, mean)],
+                    col.mix(0.45).filled(),
+                ));
+                rings.extend(
+                    vals.into_iter()
+                        .map(|v| Circle::new((x, v), 5, col.stroke_width(2))),
+                );
+            }
+            ch.draw_series(bars)?
+                .label(model.as_str())
+                .legend(move |(x, y)| {
+                    Rectangle::new([(x - 7, y - 7), (x + 7, y + 7)], col.filled())
+                });
+            ch.draw_series(rings)?;
+        }
+        if pi == 0 {
+            legend(&mut ch, SeriesLabelPosition::UpperMiddle)?;
+        }
+    }
+    Ok(())
+}
+
+/// RL-only over training steps: success rate and speed score per eval net, with the spread
+/// across seeds as a vertical bar where there are several and the paper's value as a ring.
+fn rl_steps<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    configs: &[Configuration],
+) -> DrawResult
+where
+    DB::ErrorType: 'static,
+{
+    let area = root.titled("RL-only over training steps", title_font())?;
+    // (eval net, train net) -> [(steps, summary)]
+    type Points<'a> = Vec<(f64, &'a NetSummary)>;
+    let mut series: BTreeMap<(String, Option<String>), Points> = BTreeMap::new();
+    for c in configs.iter().filter(|c| c.key.family == Family::Rl) {
+        let Some(steps) = c.key.train_steps else {
+            continue;
+        };
+        for n in &c.nets {
+            series
+                .entry((n.net.clone(), c.key.train_net.clone()))
+                .or_default()
+                .push((steps as f64, n));
+        }
+    }
+    if series.is_empty() {
+        no_data(&area, "no RL-only results")?;
+        return Ok(());
+    }
+    let mut keys: Vec<(String, Option<String>)> = series.keys().cloned().collect();
+    keys.sort_by(|a, b| net_order(&a.0, &b.0).then_with(|| a.1.cmp(&b.1)));
+    let several_train = keys.iter().map(|k| &k.1).collect::<BTreeSet<_>>().len() > 1;
+    let (lo, hi) = series
+        .values()
+        .flatten()
+        .fold((f64::MAX, f64::MIN), |(lo, hi), (s, _)| {
+            (lo.min(*s), hi.max(*s))
+        });
+    // Pad so that points at the ends are not on the axes, and one step count still has a range.
+    let pad = ((hi - lo) * 0.1).max(hi * 0.1).max(1.0);
+    let fmt = |x: &f64| steps_label(Some(x.round().max(0.0) as u64));
+    // (ours, spread across seeds, the paper's)
+    type Metric = fn(&NetSummary) -> (f64, Option<f64>, Option<f64>);
+    let panels: [(&str, Metric, f64); 2] = [
+        (
+            "Success rate (%)",
+            |n| (n.sr.mean, n.sr.std, n.paper.sr),
+            102.0,
+        ),
+        (
+            "Speed score",
+            |n| (n.speed.mean, n.speed.std, n.paper.speed),
+            1.02,
+        ),
+    ];
+    for (pi, (area, (name, metric, y_max))) in
+        area.split_evenly((1, 2)).iter().zip(panels).enumerate()
+    {
+        let y_fmt = axis_fmt(y_max);
+        let mut ch = chart(area, name, (lo - pad).max(0.0)..hi + pad, 0.0..y_max)?;
+        ch.configure_mesh()
+            .x_labels(6)
+            .x_label_formatter(&fmt)
+            .x_desc("Training steps")
+            .y_desc(name)
+            .y_label_formatter(&y_fmt)
+            .label_style(("sans-serif", 17))
+            .axis_desc_style(("sans-serif", 18))
+            .draw()?;
+        let mut any_paper = false;
+        for (i, key) in keys.iter().enumerate() {
+            let Some(points) = series.get(key) else {
+                continue;
+            };
+            let mut points = points.clone();
+            points.sort_by(|a, b| a.0.total_cmp(&b.0));
+            let col = palette(i);
+            let label = match (&key.1, several_train) {
+                (Some(t), true) => format!("{} (trained on {t})", net_label(&key.0)),
+                _ => net_label(&key.0),
+            };
+            let xy: Vec<(f64, f64)> = points.iter().map(|(s, n)| (*s, metric(n).0)).collect();
+            ch.draw_series(LineSeries::new(xy.clone(), col.stroke_width(3)))?
+                .label(label)
+                .legend(move |(x, y)| {
+                    PathElement::new(vec![(x - 12, y), (x + 12, y)], col.stroke_width(3))
+                });
+            ch.draw_series(xy.iter().map(|p| Circle::new(*p, 6, col.filled())))?;
+            ch.draw_series(points.iter().filter_map(|(s, n)| {
+                let (m, std, _) = metric(n);
+                std.map(|sd| {
+                    PathElement::new(vec![(*s, m - sd), (*s, m + sd)], col.stroke_width(2))
+                })
+            }))?;
+            let paper: Vec<(f64, f64)> = points
+                .iter()
+                .filter_map(|(s, n)| metric(n).2.map(|p| (*s, p)))
+                .collect();
+            any_paper |= !paper.is_empty();
+            ch.draw_series(
+                paper
+                    .iter()
+                    .map(|p| Circle::new(*p, 8, col.stroke_width(2))),
+            )?;
+        }
+        // One legend entry for all the paper's markers, after the nets.
+        if any_paper {
+            ch.draw_series(std::iter::empty::<Circle<(f64, f64), i32>>())?
+                .label("paper")
+                .legend(|(x, y)| Circle::new((x, y), 7, BLACK.stroke_width(2)));
+        }
+        if pi == 0 {
+            legend(&mut ch, SeriesLabelPosition::LowerRight)?;
+        }
+    }
+    Ok(())
+}
