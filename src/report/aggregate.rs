@@ -220,8 +220,9 @@ mod tests {
         let (lo, hi) = wilson(79, 100);
         assert!((lo - 0.7002).abs() < 1e-4, "{lo}");
         assert!((hi - 0.8583).abs() < 1e-4, "{hi}");
-        assert_eq!(wilson(0, 10).0, 0.0);
-        assert_eq!(wilson(10, 10).1, 1.0);
+        // All or no successes: the interval reaches the bound.
+        assert!(wilson(0, 10).0.abs() < 1e-12);
+        assert!((1.0 - wilson(10, 10).1).abs() < 1e-12);
     }
 
     #[test]
