@@ -118,7 +118,9 @@ pub fn bench_net(
     sumo: &SumoInstall,
     scenario: &Scenario,
     seeds: &[u64],
+    backend: crate::sim::Backend,
 ) -> Result<(Vec<BenchRow>, ResetCosts), BenchError> {
+    let tcp = backend == crate::sim::Backend::Traci;
     let warm = scenario.ego.episode.warmup_s;
     let dur = scenario.ego.episode.duration_s;
     let substeps = u64::from(scenario.substeps_per_second());
@@ -130,26 +132,23 @@ pub fn bench_net(
         seconds,
     };
 
+    // Bare SUMO and the bare client once, with the TraCI rows.
     let mut bare_s = 0.0;
-    for &seed in seeds {
-        let full = bare_run(sumo, scenario, seed, warm + dur)?;
-        let base = bare_run(sumo, scenario, seed, warm)?;
-        bare_s += (full - base).max(0.0);
-    }
-
     let mut step_s = 0.0;
-    for &seed in seeds {
-        step_s += client_stepping(sumo, scenario, seed, steps_per_run)?;
+    if tcp {
+        for &seed in seeds {
+            let full = bare_run(sumo, scenario, seed, warm + dur)?;
+            let base = bare_run(sumo, scenario, seed, warm)?;
+            bare_s += (full - base).max(0.0);
+        }
+        for &seed in seeds {
+            step_s += client_stepping(sumo, scenario, seed, steps_per_run)?;
+        }
     }
 
-    // The environment on the TraCI backend: subscriptions only, then random actions.
-    let sim = TraciSim::for_scenario(sumo, &scenario.sumocfg, seeds[0], false)?;
-    let mut env = Env::new(
-        Box::new(sim),
-        scenario.clone(),
-        EnvConfig::default(),
-        StartKind::Main,
-    )?;
+    // The environment on the backend: subscriptions only, then random actions.
+    let sim = crate::sim::start(backend, sumo, &scenario.sumocfg, seeds[0], false)?;
+    let mut env = Env::new(sim, scenario.clone(), EnvConfig::default(), StartKind::Main)?;
     let mut policy = RandomPolicy::new(42);
     let (mut sub_s, mut sub_steps) = (0.0, 0u64);
     let (mut env_s, mut env_steps) = (0.0, 0u64);
@@ -219,33 +218,46 @@ pub fn bench_net(
         None,
         &indicatif::ProgressBar::hidden(),
     )
-    .map_err(|e| BenchError::Bare(e.to_string()))?;
+    .map_err(|e| BenchError::Bare(format!("training on {}: {e}", env_name(backend))))?;
     let train_s = t.elapsed().as_secs_f64();
 
     let total = steps_per_run * seeds.len() as u64;
-    Ok((
-        vec![
-            row("bare sumo (no client)", total, bare_s),
-            row("TraCI client, stepping only", total, step_s),
-            row(
-                "TraCI backend, ego + context + simulation subscriptions",
-                sub_steps,
-                sub_s,
-            ),
-            row("env, random actions, resets excluded", env_steps, env_s),
-            row(
-                "env, random actions, resets included (one first reset per episode)",
-                env_steps,
-                total_s,
-            ),
-            row(
-                "DQN training end to end (env + 4 gradient steps per 4 env steps)",
-                train_steps * substeps,
-                train_s,
-            ),
-        ],
-        costs,
-    ))
+    let b = if tcp { "TraCI" } else { "libsumo" };
+    let mut rows = Vec::new();
+    if tcp {
+        rows.push(row("bare sumo (no client)", total, bare_s));
+        rows.push(row("TraCI client, stepping only", total, step_s));
+    }
+    rows.extend([
+        row(
+            &format!("{b} backend, ego + context + simulation subscriptions"),
+            sub_steps,
+            sub_s,
+        ),
+        row(
+            &format!("env ({b}), random actions, resets excluded"),
+            env_steps,
+            env_s,
+        ),
+        row(
+            &format!("env ({b}), random actions, resets included (one first reset per episode)"),
+            env_steps,
+            total_s,
+        ),
+        row(
+            &format!("DQN training end to end ({b}; env + 4 gradient steps per 4 env steps)"),
+            train_steps * substeps,
+            train_s,
+        ),
+    ]);
+    Ok((rows, costs))
+}
+
+fn env_name(b: crate::sim::Backend) -> &'static str {
+    match b {
+        crate::sim::Backend::Traci => "traci",
+        crate::sim::Backend::Libsumo => "libsumo",
+    }
 }
 
 /// Formats one net's rows as a Markdown table with the ratio to bare SUMO.
@@ -257,9 +269,9 @@ pub fn format_table(rows: &[BenchRow], costs: Option<&ResetCosts>) -> String {
     let mut out = String::new();
     if let Some(first) = rows.first() {
         out.push_str(&format!("\n### {}\n\n", first.net));
+        out.push_str("| measurement | SUMO steps | seconds | steps/s | x bare sumo |\n");
+        out.push_str("|---|---:|---:|---:|---:|\n");
     }
-    out.push_str("| measurement | SUMO steps | seconds | steps/s | x bare sumo |\n");
-    out.push_str("|---|---:|---:|---:|---:|\n");
     for r in rows {
         let ratio = match bare {
             Some(b) if b.is_finite() && b > 0.0 => format!("{:.2}", r.steps_per_s() / b),
@@ -374,7 +386,11 @@ pub fn bench_llm(
         ("shaped, no cache, sequential", Some(0), false),
         ("shaped, no cache, 4 in flight", Some(4), false),
         ("shaped, fresh cache, 4 in flight", Some(4), true),
-        ("shaped, cache of the previous run, 4 in flight", Some(4), true),
+        (
+            "shaped, cache of the previous run, 4 in flight",
+            Some(4),
+            true,
+        ),
     ];
     for (label, concurrency, cached) in setups {
         let mut dqn = Dqn::new(cfg.clone()).map_err(|e| other(&e))?;
@@ -431,7 +447,11 @@ pub fn format_llm_table(net: &str, model: &str, rows: &[LlmBenchRow]) -> String 
     for r in rows {
         let ratio = if base > 0.0 { r.wall_s / base } else { 0.0 };
         let per_step = r.calls as f64 / r.steps.max(1) as f64;
-        let share = if r.wall_s > 0.0 { 100.0 * r.wait_s / r.wall_s } else { 0.0 };
+        let share = if r.wall_s > 0.0 {
+            100.0 * r.wait_s / r.wall_s
+        } else {
+            0.0
+        };
         out.push_str(&format!(
             "| {} | {} | {:.1} | {:.2} | {} | {} | {:.3} | {:.1} s ({:.0} %) |\n",
             r.setup, r.steps, r.wall_s, ratio, r.requests, r.calls, per_step, r.wait_s, share

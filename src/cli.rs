@@ -47,6 +47,10 @@ pub struct Cli {
     /// Override one DQN hyperparameter, e.g. `--dqn learning_rate=5e-4` (repeatable).
     #[arg(long = "dqn", global = true, value_name = "KEY=VALUE")]
     pub dqn_overrides: Vec<String>,
+    /// The simulator backend: `traci` (SUMO as a child over TCP; default) or `libsumo` (SUMO
+    /// in this process; needs a build with `--features libsumo`).
+    #[arg(long, global = true, value_enum, default_value_t = crate::sim::Backend::Traci)]
+    pub backend: crate::sim::Backend,
     /// The LLM of the llm agent: `ollama:MODEL[@URL]` (default URL http://127.0.0.1:11434) or
     /// `openai:MODEL@URL` (API key from $SUMO_LLM_RL_API_KEY).
     #[arg(long, global = true, value_name = "SPEC")]
@@ -450,6 +454,7 @@ fn build_spec(cli: &Cli, root: &Path, job: CliJob) -> Result<RunSpec> {
         out,
         env,
         dqn,
+        backend: cli.backend,
         llm: cli.llm.as_deref().map(str::parse).transpose()?,
         llm_mode: cli.llm_mode,
         llm_decoding: crate::llm::client::Decoding {
@@ -457,9 +462,7 @@ fn build_spec(cli: &Cli, root: &Path, job: CliJob) -> Result<RunSpec> {
             constraint: cli.llm_constraint,
             ..Default::default()
         },
-        llm_concurrency: cli
-            .llm_concurrency
-            .unwrap_or(if cli.paper { 0 } else { 4 }),
+        llm_concurrency: cli.llm_concurrency.unwrap_or(if cli.paper { 0 } else { 4 }),
         llm_retries: cli.llm_retries,
         on_llm_error: cli.on_llm_error,
         llm_timeout_s: cli.llm_timeout,
@@ -614,23 +617,53 @@ fn bench(cli: &Cli, root: &Path, nets: &[String], runs: u64, llm_steps: u64) -> 
             .first()
             .cloned()
             .unwrap_or_else(|| "highway-fast".into());
-        let net = if nets.is_empty() { "highway-fast".into() } else { net };
+        let net = if nets.is_empty() {
+            "highway-fast".into()
+        } else {
+            net
+        };
         let scenario = Scenario::load(&net, root)?;
-        let rows = crate::bench::bench_llm(
-            &sumo,
-            &scenario,
-            &prompts,
-            client,
-            cli.llm_mode,
-            llm_steps,
-        )?;
+        let rows =
+            crate::bench::bench_llm(&sumo, &scenario, &prompts, client, cli.llm_mode, llm_steps)?;
         println!("{}", crate::bench::format_llm_table(&net, &model, &rows));
+        return Ok(());
+    }
+    if cfg!(feature = "libsumo") && names.len() > 1 {
+        // libsumo runs one scenario per process: one child per net.
+        let exe = std::env::current_exe().context("locating our own binary")?;
+        for n in &names {
+            let mut cmd = std::process::Command::new(&exe);
+            cmd.args(["bench", "--nets", n, "--runs", &runs.to_string()]);
+            if let Some(h) = &cli.sumo_home {
+                cmd.arg("--sumo-home").arg(h);
+            }
+            let status = cmd.status().context("running the bench of one net")?;
+            if !status.success() {
+                bail!("bench of {n} failed ({status})");
+            }
+        }
         return Ok(());
     }
     for n in &names {
         let scenario = Scenario::load(n, root)?;
-        let (rows, costs) = crate::bench::bench_net(&sumo, &scenario, &seeds)?;
-        println!("{}", crate::bench::format_table(&rows, Some(&costs)));
+        let (mut rows, costs) =
+            crate::bench::bench_net(&sumo, &scenario, &seeds, crate::sim::Backend::Traci)?;
+        // libsumo in a build that has it: the same rows in process, against the same bare SUMO.
+        let mut lib_costs = None;
+        if cfg!(feature = "libsumo") {
+            let (lib, mut c) =
+                crate::bench::bench_net(&sumo, &scenario, &seeds, crate::sim::Backend::Libsumo)?;
+            rows.extend(lib);
+            c.episode_sim = costs.episode_sim;
+            lib_costs = Some(c);
+        }
+        print!("{}", crate::bench::format_table(&rows, Some(&costs)));
+        if let Some(c) = lib_costs {
+            let t = crate::bench::format_table(&[], Some(&c));
+            println!("libsumo {}", t.trim_start());
+        } else {
+            println!();
+        }
     }
     Ok(())
 }
@@ -704,10 +737,19 @@ fn sweep(
     }
     if dry_run {
         for c in &cells {
-            let state = if runner::is_done(&out, c) { "done" } else { "todo" };
+            let state = if runner::is_done(&out, c) {
+                "done"
+            } else {
+                "todo"
+            };
             println!("{state}\t{}", c.name);
         }
-        println!("{} of {} cells; results in {}", cells.len(), total, out.display());
+        println!(
+            "{} of {} cells; results in {}",
+            cells.len(),
+            total,
+            out.display()
+        );
         return Ok(());
     }
     let sumo = find_sumo(cli)?;
@@ -751,13 +793,48 @@ fn sweep(
     print!("{}", crate::sweep::summary(&outcomes));
     let failed = outcomes.iter().filter(|o| o.status == "failed").count();
     if failed > 0 {
-        bail!("{failed} of {} cells failed (see above); rerun the same command to retry them", outcomes.len());
+        bail!(
+            "{failed} of {} cells failed (see above); rerun the same command to retry them",
+            outcomes.len()
+        );
     }
-    println!("results in {}; tables and figures: sumo-llm-rl report {}", out.display(), out.display());
+    if shard.is_none() {
+        let dir = out.join("report");
+        let r = crate::report::report(std::slice::from_ref(&out), &dir)?;
+        println!(
+            "report: {} configurations, tables and figures in {}",
+            r.configurations,
+            dir.display()
+        );
+    } else {
+        println!(
+            "shard results in {}; merge the shards with: sumo-llm-rl report DIR...",
+            out.display()
+        );
+    }
     Ok(())
 }
 
-fn report(_cli: &Cli, dirs: &[PathBuf]) -> Result<()> {
-    let _ = dirs;
-    bail!("report: not built yet")
+fn report(cli: &Cli, dirs: &[PathBuf]) -> Result<()> {
+    // One directory: its report/ folder; several (shards): a report/ beside the first.
+    let out = cli.out.clone().unwrap_or_else(|| match dirs {
+        [one] => one.join("report"),
+        _ => dirs[0]
+            .parent()
+            .map(|p| p.join("report"))
+            .unwrap_or_else(|| PathBuf::from("report")),
+    });
+    let s = crate::report::report(dirs, &out)?;
+    println!(
+        "{} cells read ({} unfinished skipped), {} configurations; {} files in {}",
+        s.cells_read,
+        s.cells_unfinished,
+        s.configurations,
+        s.files_written.len(),
+        out.display()
+    );
+    for f in &s.files_written {
+        println!("  {}", f.display());
+    }
+    Ok(())
 }

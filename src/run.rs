@@ -22,7 +22,6 @@ use crate::env::{Env, EnvConfig, StartKind};
 use crate::eval::{self, metrics::Metrics};
 use crate::provision::SumoInstall;
 use crate::scenario::Scenario;
-use crate::sim::traci::TraciSim;
 
 #[derive(Debug, thiserror::Error)]
 pub enum RunError {
@@ -89,6 +88,8 @@ impl AgentKind {
 #[derive(Debug, Clone, Serialize)]
 pub struct RunSpec {
     pub agent: AgentKind,
+    /// The simulator implementation.
+    pub backend: crate::sim::Backend,
     /// Net the agent trains on (rl only).
     pub train_net: Option<String>,
     pub eval_nets: Vec<String>,
@@ -132,7 +133,6 @@ pub struct RunSpec {
 struct Resolved<'a> {
     sumo_version: &'a str,
     sumo_binary: String,
-    backend: &'static str,
     #[serde(flatten)]
     spec: &'a RunSpec,
 }
@@ -177,13 +177,8 @@ fn write(path: &Path, bytes: &[u8]) -> Result<()> {
 
 fn make_env(sumo: &SumoInstall, root: &Path, net: &str, spec: &RunSpec) -> Result<Env> {
     let scenario = Scenario::load(net, root)?;
-    let sim = TraciSim::for_scenario(sumo, &scenario.sumocfg, spec.seed, spec.gui)?;
-    Ok(Env::new(
-        Box::new(sim),
-        scenario,
-        spec.env.clone(),
-        spec.ego_start,
-    )?)
+    let sim = crate::sim::start(spec.backend, sumo, &scenario.sumocfg, spec.seed, spec.gui)?;
+    Ok(Env::new(sim, scenario, spec.env.clone(), spec.ego_start)?)
 }
 
 fn steps_bar(total: u64, done: u64, quiet: bool) -> ProgressBar {
@@ -370,7 +365,6 @@ pub fn execute(
     let resolved = Resolved {
         sumo_version: &sumo.version,
         sumo_binary: sumo.sumo().display().to_string(),
-        backend: "traci",
         spec,
     };
     let toml_text = toml::to_string_pretty(&resolved)

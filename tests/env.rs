@@ -9,7 +9,6 @@ use std::path::PathBuf;
 use sumo_llm_rl::env::reward::{self, RewardInput};
 use sumo_llm_rl::env::{Action, Env, EnvConfig, ObsMode, StartKind, StepRecord, Termination};
 use sumo_llm_rl::scenario::Scenario;
-use sumo_llm_rl::sim::traci::TraciSim;
 use sumo_llm_rl::sim::{VehicleInsert, VehicleState, EGO_ID};
 
 /// An empty 3-lane road (the highway-fast network, no traffic) for scripted scenes.
@@ -45,9 +44,11 @@ fn scene(depart_lane: u32) -> (tempfile::TempDir, Scenario) {
     (d, s)
 }
 
+/// The environment on the backend under test (`SUMO_LLM_RL_BACKEND`, default traci).
 fn env_on(s: Scenario, cfg: EnvConfig, start: StartKind) -> Env {
-    let sim = TraciSim::for_scenario(common::sumo(), &s.sumocfg, 1, false).unwrap();
-    Env::new(Box::new(sim), s, cfg, start).unwrap()
+    let sim =
+        sumo_llm_rl::sim::start(common::backend(), common::sumo(), &s.sumocfg, 1, false).unwrap();
+    Env::new(sim, s, cfg, start).unwrap()
 }
 
 fn exact() -> EnvConfig {
@@ -92,8 +93,10 @@ fn state(env: &mut Env, id: &str) -> VehicleState {
 
 #[test]
 fn ttc_for_leader_side_leader_side_follower_in_both_modes() {
+    // One scene for both modes (libsumo runs one scenario per process).
+    let (_d, scene1) = scene(1);
     for mode in [ObsMode::Exact, ObsMode::Paper] {
-        let (_d, s) = scene(1);
+        let s = scene1.clone();
         let mut cfg = EnvConfig::default();
         cfg.observation.mode = mode;
         let mut env = env_on(s, cfg, StartKind::Main);
@@ -322,10 +325,15 @@ fn same_seed_same_records_different_seed_different_traffic() {
     // Same process, the seed's state loaded again.
     let b = run(&mut env, 5, &actions);
     assert_eq!(a, b);
-    // A fresh SUMO process gives the same too.
+    // A fresh SUMO gives the same too. (libsumo: one at a time per process, and a later
+    // simulation in the same process is not fresh: SUMO's vehicle numbering, which picks
+    // per-vehicle random streams, survives reloads; tests/libsumo.rs compares fresh processes.)
+    drop(env);
     let mut env2 = env_on(s, EnvConfig::default(), StartKind::Main);
     let c = run(&mut env2, 5, &actions);
-    assert_eq!(a, c);
+    if common::backend() == sumo_llm_rl::sim::Backend::Traci {
+        assert_eq!(a, c);
+    }
     let d = run(&mut env2, 6, &actions);
     assert_ne!(
         a.iter().map(|r| r.nearby).collect::<Vec<_>>(),

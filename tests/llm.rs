@@ -12,8 +12,8 @@ use std::io::{Read, Write};
 use std::net::TcpListener;
 use std::time::Duration;
 
-use sumo_llm_rl::env::Observation;
 use std::sync::atomic::{AtomicUsize, Ordering};
+use sumo_llm_rl::env::Observation;
 
 use sumo_llm_rl::llm::client::{AnswerSet, Constraint, Decoding, LlmClient, LlmError, LlmSpec};
 use sumo_llm_rl::llm::parse::{parse_action, parse_score};
@@ -77,7 +77,10 @@ fn openai_backend_text_and_logprobs_with_the_real_model() {
     let s = c.distribution(&sp, AnswerSet::SCORE).unwrap().value;
     assert_eq!(s.len(), 11);
     assert!((s.iter().sum::<f64>() - 1.0).abs() < 1e-9, "{s:?}");
-    assert!(s[10] > 0.0, "the model gives \"10\" some probability: {s:?}");
+    assert!(
+        s[10] > 0.0,
+        "the model gives \"10\" some probability: {s:?}"
+    );
 }
 
 #[test]
@@ -501,7 +504,11 @@ fn on_llm_error_fallback_trains_on_and_counts_the_fallbacks() {
     let n = |k: &str| llm[k].as_u64().unwrap();
     let errors = n("errors");
     // Every request was answered by the cache, by the server, or failed and fell back.
-    assert_eq!(n("requests"), n("cache_hits") + n("calls") + errors, "{llm}");
+    assert_eq!(
+        n("requests"),
+        n("cache_hits") + n("calls") + errors,
+        "{llm}"
+    );
     assert!(errors >= 5, "{llm}");
     assert_eq!(llm["fallbacks"], errors, "{llm}");
     assert_eq!(llm["calls"], 5, "{llm}");

@@ -184,10 +184,9 @@ llms = ["openai:m@http://127.0.0.1:9"]
     );
     assert!(stderr.contains("1 of 2 cells failed"), "{stderr}");
     assert!(out.join("cells/baseline-idle-s42/done.json").is_file());
-    let failed: serde_json::Value = serde_json::from_slice(
-        &std::fs::read(out.join("cells/llm-m-s42/failed.json")).unwrap(),
-    )
-    .unwrap();
+    let failed: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("cells/llm-m-s42/failed.json")).unwrap())
+            .unwrap();
     assert!(
         failed["detail"].as_str().unwrap().contains("127.0.0.1:9"),
         "{failed}"
@@ -217,7 +216,10 @@ fn a_second_sweep_on_the_same_directory_is_refused_and_changed_cells_are_caught(
     let r = sweep_cmd(&changed, &out).output().unwrap();
     assert!(!r.status.success());
     let e = String::from_utf8_lossy(&r.stderr);
-    assert!(e.contains("cell.json") && e.contains("baseline-idle-s42"), "{e}");
+    assert!(
+        e.contains("cell.json") && e.contains("baseline-idle-s42"),
+        "{e}"
+    );
 }
 
 #[test]

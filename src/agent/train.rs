@@ -437,7 +437,7 @@ pub fn train_shaped(
             }
         }
     }
-    if let Some(sh) = shaper.as_deref_mut() {
+    if let Some(sh) = shaper {
         if let Err(e) = sh.flush(&mut ready) {
             return Err(stopped(dqn, checkpoints.as_deref_mut(), started, e));
         }

@@ -197,7 +197,8 @@ impl Env {
     /// Removes the ego unless SUMO already did (collision, arrival).
     fn remove_ego_if_present(&mut self) -> Result<()> {
         match self.sim.remove_vehicle(EGO_ID) {
-            Err(SimError::Traci(crate::traci::TraciError::Sumo { .. })) | Ok(()) => Ok(()),
+            Err(e) if e.is_refused() => Ok(()),
+            Ok(()) => Ok(()),
             Err(e) => Err(e.into()),
         }
     }

@@ -58,7 +58,10 @@ pub fn run_episodes(
             termination,
         });
         progress.inc(1);
-        let extra = policy.progress().map(|p| format!(", {p}")).unwrap_or_default();
+        let extra = policy
+            .progress()
+            .map(|p| format!(", {p}"))
+            .unwrap_or_default();
         progress.set_message(format!("success {successes}/{}{extra}", i + 1));
     }
     Ok(logs)

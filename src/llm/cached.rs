@@ -203,7 +203,10 @@ enum TicketKind {
         first: bool,
     },
     /// Without workers: the call happens in `finish`.
-    Deferred { key: String, query: Query },
+    Deferred {
+        key: String,
+        query: Query,
+    },
 }
 
 type Job = (u64, Query);
@@ -329,7 +332,11 @@ impl CachedLlm {
         };
         // A duplicate finds its answer in the cache once the original finished; without a
         // cache it would have to ask again, so it is sent like any other request.
-        let joined = self.cache.is_some().then(|| pool.in_flight.get(&key)).flatten();
+        let joined = self
+            .cache
+            .is_some()
+            .then(|| pool.in_flight.get(&key))
+            .flatten();
         if let Some(&id) = joined {
             self.stats.record_request(true);
             return Ok(Ticket(TicketKind::Sent {

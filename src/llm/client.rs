@@ -105,7 +105,15 @@ impl FromStr for LlmSpec {
 
 /// How the server is made to produce a valid answer, where it can.
 #[derive(
-    Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize, clap::ValueEnum,
+    Debug,
+    Clone,
+    Copy,
+    PartialEq,
+    Eq,
+    Default,
+    serde::Serialize,
+    serde::Deserialize,
+    clap::ValueEnum,
 )]
 #[serde(rename_all = "kebab-case")]
 pub enum Constraint {
@@ -545,7 +553,10 @@ mod tests {
         assert_eq!(AnswerSet::ACTION.grammar(), "root ::= [0-4]");
         assert_eq!(AnswerSet::SCORE.grammar(), r#"root ::= [0-9] | "10""#);
         let j = AnswerSet::SCORE.json_schema();
-        assert_eq!((j["minimum"].as_u64(), j["maximum"].as_u64()), (Some(0), Some(10)));
+        assert_eq!(
+            (j["minimum"].as_u64(), j["maximum"].as_u64()),
+            (Some(0), Some(10))
+        );
         // The constraint is part of the decoding, hence of every cache key.
         let d = Decoding {
             constraint: Constraint::Grammar,

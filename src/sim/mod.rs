@@ -1,7 +1,10 @@
 //! The simulator backend seen by the environment: the [`Simulator`] trait with the few calls an
-//! episode needs, and the plain data it returns. The TraCI client is the first implementation
-//! ([`traci::TraciSim`]); the environment never builds protocol bytes itself.
+//! episode needs, and the plain data it returns. Implementations: our TraCI client
+//! ([`traci::TraciSim`], the default) and libsumo in-process (`libsumo::LibsumoSim`, cargo
+//! feature `libsumo`); the environment never builds protocol bytes itself.
 
+#[cfg(feature = "libsumo")]
+pub mod libsumo;
 pub mod traci;
 
 use std::path::Path;
@@ -24,11 +27,25 @@ pub enum SimError {
     },
     #[error("SUMO sent an unexpected subscription result: {0}")]
     Subscription(String),
+    /// SUMO refused a command (an unknown vehicle, an impossible lane): its own message.
+    #[error("SUMO refused: {0}")]
+    Refused(String),
     #[error("{0}")]
     Other(String),
 }
 
 pub type Result<T> = std::result::Result<T, SimError>;
+
+impl SimError {
+    /// SUMO answered that it cannot do what was asked, and the simulation goes on (as
+    /// opposed to a broken connection or a dead simulator).
+    pub fn is_refused(&self) -> bool {
+        matches!(
+            self,
+            SimError::Refused(_) | SimError::Traci(crate::traci::TraciError::Sumo { .. })
+        )
+    }
+}
 
 /// What the backend says about itself, recorded next to results.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -115,6 +132,52 @@ pub struct VehicleInsert {
     pub lane: u32,
     pub pos: f64,
     pub speed: f64,
+}
+
+/// Which simulator implementation runs a scenario.
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, serde::Deserialize, clap::ValueEnum,
+)]
+#[serde(rename_all = "snake_case")]
+pub enum Backend {
+    /// SUMO as a child process over our TraCI client (TCP).
+    #[default]
+    Traci,
+    /// SUMO inside this process through libsumo (builds with `--features libsumo`).
+    Libsumo,
+}
+
+/// Starts `backend` on a scenario.
+pub fn start(
+    backend: Backend,
+    sumo: &crate::provision::SumoInstall,
+    sumocfg: &Path,
+    seed: u64,
+    gui: bool,
+) -> Result<Box<dyn Simulator>> {
+    match backend {
+        Backend::Traci => Ok(Box::new(traci::TraciSim::for_scenario(
+            sumo, sumocfg, seed, gui,
+        )?)),
+        #[cfg(feature = "libsumo")]
+        Backend::Libsumo => {
+            if gui {
+                return Err(SimError::Other(
+                    "--gui needs the traci backend (libsumo has no GUI)".into(),
+                ));
+            }
+            Ok(Box::new(libsumo::LibsumoSim::for_scenario(
+                sumo, sumocfg, seed,
+            )?))
+        }
+        #[cfg(not(feature = "libsumo"))]
+        Backend::Libsumo => Err(SimError::Other(
+            "this build has no libsumo backend: rebuild with `cargo build --release --features \
+             libsumo` (needs Python 3 with its shared library, libpython3.x) and provision the \
+             pinned libsumo (`cargo run --release -- provision`)"
+                .into(),
+        )),
+    }
 }
 
 /// The calls an episode needs. Implementations: TraCI over TCP, libsumo in-process.

@@ -204,6 +204,14 @@ fn llm_label(file: &SweepFile, spec: &str) -> String {
     model.rsplit_once('@').map_or(model, |(m, _)| m).to_owned()
 }
 
+/// The lists a group is crossed over: agents, LLMs, schemes, training steps.
+type Axes = (
+    Vec<String>,
+    Vec<Option<String>>,
+    Vec<Option<Scheme>>,
+    Vec<Option<u64>>,
+);
+
 impl SweepFile {
     pub fn load(path: &Path) -> Result<SweepFile, GridError> {
         let text = std::fs::read_to_string(path).map_err(|e| GridError::File {
@@ -265,50 +273,65 @@ impl SweepFile {
             if seeds.is_empty() {
                 return Err(bad("no seeds"));
             }
-            let (agents, llms, schemes, steps): (Vec<String>, Vec<Option<String>>, Vec<Option<Scheme>>, Vec<Option<u64>>) =
-                match g.family {
-                    Family::Rl => {
-                        if !g.llms.is_empty() || !g.schemes.is_empty() || !g.agents.is_empty() {
-                            return Err(bad("rl groups take steps only (no llms, schemes, agents)"));
-                        }
-                        (vec!["rl".into()], vec![None], vec![None], opt_steps(&g.steps).ok_or_else(|| bad("rl needs steps = [...]"))?)
+            let (agents, llms, schemes, steps): Axes = match g.family {
+                Family::Rl => {
+                    if !g.llms.is_empty() || !g.schemes.is_empty() || !g.agents.is_empty() {
+                        return Err(bad("rl groups take steps only (no llms, schemes, agents)"));
                     }
-                    Family::Llm => {
-                        if g.llms.is_empty() {
-                            return Err(bad("llm needs llms = [...]"));
-                        }
-                        if !g.schemes.is_empty() || !g.steps.is_empty() || !g.agents.is_empty() {
-                            return Err(bad("llm groups take llms only (no schemes, steps, agents)"));
-                        }
-                        (vec!["llm".into()], g.llms.iter().cloned().map(Some).collect(), vec![None], vec![None])
+                    (
+                        vec!["rl".into()],
+                        vec![None],
+                        vec![None],
+                        opt_steps(&g.steps).ok_or_else(|| bad("rl needs steps = [...]"))?,
+                    )
+                }
+                Family::Llm => {
+                    if g.llms.is_empty() {
+                        return Err(bad("llm needs llms = [...]"));
                     }
-                    Family::Hybrid => {
-                        if g.llms.is_empty() || g.schemes.is_empty() {
-                            return Err(bad("hybrid needs llms = [...] and schemes = [...]"));
-                        }
-                        if !g.agents.is_empty() {
-                            return Err(bad("hybrid groups take no agents"));
-                        }
-                        (
-                            vec!["shaped".into()],
-                            g.llms.iter().cloned().map(Some).collect(),
-                            g.schemes.iter().copied().map(Some).collect(),
-                            opt_steps(&g.steps).ok_or_else(|| bad("hybrid needs steps = [...]"))?,
-                        )
+                    if !g.schemes.is_empty() || !g.steps.is_empty() || !g.agents.is_empty() {
+                        return Err(bad("llm groups take llms only (no schemes, steps, agents)"));
                     }
-                    Family::Baseline => {
-                        if g.agents.is_empty() {
-                            return Err(bad("baseline needs agents = [\"idle\", \"random\"]"));
-                        }
-                        if let Some(a) = g.agents.iter().find(|a| !matches!(a.as_str(), "idle" | "random")) {
-                            return Err(bad(&format!("unknown baseline agent {a:?} (idle or random)")));
-                        }
-                        if !g.llms.is_empty() || !g.schemes.is_empty() || !g.steps.is_empty() {
-                            return Err(bad("baseline groups take agents only"));
-                        }
-                        (g.agents.clone(), vec![None], vec![None], vec![None])
+                    (
+                        vec!["llm".into()],
+                        g.llms.iter().cloned().map(Some).collect(),
+                        vec![None],
+                        vec![None],
+                    )
+                }
+                Family::Hybrid => {
+                    if g.llms.is_empty() || g.schemes.is_empty() {
+                        return Err(bad("hybrid needs llms = [...] and schemes = [...]"));
                     }
-                };
+                    if !g.agents.is_empty() {
+                        return Err(bad("hybrid groups take no agents"));
+                    }
+                    (
+                        vec!["shaped".into()],
+                        g.llms.iter().cloned().map(Some).collect(),
+                        g.schemes.iter().copied().map(Some).collect(),
+                        opt_steps(&g.steps).ok_or_else(|| bad("hybrid needs steps = [...]"))?,
+                    )
+                }
+                Family::Baseline => {
+                    if g.agents.is_empty() {
+                        return Err(bad("baseline needs agents = [\"idle\", \"random\"]"));
+                    }
+                    if let Some(a) = g
+                        .agents
+                        .iter()
+                        .find(|a| !matches!(a.as_str(), "idle" | "random"))
+                    {
+                        return Err(bad(&format!(
+                            "unknown baseline agent {a:?} (idle or random)"
+                        )));
+                    }
+                    if !g.llms.is_empty() || !g.schemes.is_empty() || !g.steps.is_empty() {
+                        return Err(bad("baseline groups take agents only"));
+                    }
+                    (g.agents.clone(), vec![None], vec![None], vec![None])
+                }
+            };
             for agent in &agents {
                 for llm in &llms {
                     for scheme in &schemes {
@@ -492,8 +515,14 @@ speed = 0.83
         assert_eq!(c.len(), 4 + 4 + 1);
         let names: Vec<&str> = c.iter().map(|c| c.name.as_str()).collect();
         assert!(names.contains(&"rl-20k-s1"), "{names:?}");
-        assert!(names.contains(&"hybrid-qwen3-14b-dense-20k-s42"), "{names:?}");
-        assert!(names.contains(&"hybrid-gemma3_12b-centered-20k-s42"), "{names:?}");
+        assert!(
+            names.contains(&"hybrid-qwen3-14b-dense-20k-s42"),
+            "{names:?}"
+        );
+        assert!(
+            names.contains(&"hybrid-gemma3_12b-centered-20k-s42"),
+            "{names:?}"
+        );
         assert!(names.contains(&"baseline-idle-s42"), "{names:?}");
         let rl = c.iter().find(|c| c.name == "rl-20k-s1").unwrap();
         assert_eq!(rl.paper["highway"].sr, 63.0);

@@ -197,7 +197,11 @@ pub fn run(cells: &[Cell], opts: &RunOptions) -> Result<Vec<CellOutcome>, SweepE
         }
     });
     bar.finish_and_clear();
-    let mut v = std::mem::take(&mut *outcomes.lock().map_err(|_| SweepError::Busy("a sweep worker panicked".into()))?);
+    let mut v = std::mem::take(
+        &mut *outcomes
+            .lock()
+            .map_err(|_| SweepError::Busy("a sweep worker panicked".into()))?,
+    );
     v.sort_by(|a, b| a.name.cmp(&b.name));
     Ok(v)
 }
@@ -269,7 +273,9 @@ fn run_cell(cell: &Cell, opts: &RunOptions) -> CellOutcome {
             });
             let _ = crate::fsutil::write_atomic(
                 &dir.join("failed.json"),
-                serde_json::to_string_pretty(&f).unwrap_or_default().as_bytes(),
+                serde_json::to_string_pretty(&f)
+                    .unwrap_or_default()
+                    .as_bytes(),
             );
             journal(&opts.out, &cell.name, "failed", Some(&detail));
             outcome("failed", Some(detail))
@@ -312,7 +318,12 @@ fn run_phases(cell: &Cell, opts: &RunOptions, dir: &Path, log: &Path) -> Result<
         if !training_finished(&train, steps) {
             let mut args = vec!["train".to_string()];
             args.extend(base.iter().cloned());
-            args.extend(["--net".into(), net.clone(), "--steps".into(), steps.to_string()]);
+            args.extend([
+                "--net".into(),
+                net.clone(),
+                "--steps".into(),
+                steps.to_string(),
+            ]);
             args.extend(["--out".into(), train.display().to_string()]);
             if train.join(crate::agent::train::META_FILE).is_file() {
                 args.push("--resume".into());

@@ -23,6 +23,17 @@ pub fn pinned_home() -> PathBuf {
     pinned().home.clone().expect("the pinned SUMO has a home")
 }
 
+/// The backend the environment tests run on: `SUMO_LLM_RL_BACKEND=libsumo` (with
+/// `--features libsumo`; run with `--test-threads 1`, libsumo being one simulation per
+/// process) or traci (default).
+pub fn backend() -> sumo_llm_rl::sim::Backend {
+    match std::env::var("SUMO_LLM_RL_BACKEND").as_deref() {
+        Ok("libsumo") => sumo_llm_rl::sim::Backend::Libsumo,
+        Ok("traci") | Ok("") | Err(_) => sumo_llm_rl::sim::Backend::Traci,
+        Ok(other) => panic!("SUMO_LLM_RL_BACKEND={other:?}: expected traci or libsumo"),
+    }
+}
+
 pub fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
 }

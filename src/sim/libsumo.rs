@@ -1,0 +1,581 @@
+//! The libsumo backend: SUMO inside this process, through the `libsumo` Python module of the
+//! provisioned `.venv` (pyo3), with no sockets. It mirrors the TraCI backend call for call:
+//! the same launch arguments, the same subscriptions, the same reload-with-`--load-state`
+//! for exact state restores, so the same seed and actions give the same records on both.
+//!
+//! libsumo runs one simulation per process; a second `LibsumoSim` while one is alive is an
+//! error (sweeps run cells as processes).
+
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+
+use pyo3::prelude::*;
+use pyo3::types::{PyDict, PyList};
+
+use super::{
+    Collision, EgoState, Frame, Occupant, Result, SimError, SimInfo, Simulator, VehicleInsert,
+    VehicleState, EGO_ID,
+};
+use crate::provision::SumoInstall;
+use crate::traci::constants as tc;
+use crate::traci::LaunchOptions;
+
+static IN_USE: AtomicBool = AtomicBool::new(false);
+/// SUMO has been started in this process. A closed libsumo simulation started again does not
+/// reproduce a fresh process (continued traffic diverged in tests), while `load` does, so
+/// SUMO stays up once started and later simulations reload it.
+static STARTED: AtomicBool = AtomicBool::new(false);
+/// The scenario SUMO was started on. Another scenario in the same process is refused: after a
+/// reload onto a different network, vehicle numbering and insertion behaved differently from a
+/// fresh SUMO in tests, and results must not depend on what ran before.
+static SCENARIO: std::sync::Mutex<Option<PathBuf>> = std::sync::Mutex::new(None);
+
+const EGO_VARS: [u8; 8] = [
+    tc::VAR_SPEED,
+    tc::VAR_POSITION,
+    tc::VAR_ANGLE,
+    tc::VAR_LENGTH,
+    tc::VAR_LANE_INDEX,
+    tc::VAR_ROAD_ID,
+    tc::VAR_LANEPOSITION,
+    tc::VAR_LANEPOSITION_LAT,
+];
+const CONTEXT_VARS: [u8; 7] = [
+    tc::VAR_SPEED,
+    tc::VAR_POSITION,
+    tc::VAR_ANGLE,
+    tc::VAR_LENGTH,
+    tc::VAR_LANE_INDEX,
+    tc::VAR_ROAD_ID,
+    tc::VAR_ALLOWED_SPEED,
+];
+
+fn py_err(what: &str) -> impl FnOnce(PyErr) -> SimError + '_ {
+    move |e| SimError::Other(format!("libsumo {what}: {e}"))
+}
+
+/// Where the pinned `libsumo` module is: the site-packages next to SUMO's home in `.venv`.
+fn site_packages(sumo: &SumoInstall) -> Option<PathBuf> {
+    let home = sumo.home.as_ref()?;
+    let sp = home.parent()?;
+    sp.join("libsumo").is_dir().then(|| sp.to_path_buf())
+}
+
+pub struct LibsumoSim {
+    module: Py<PyModule>,
+    opts: LaunchOptions,
+    info: SimInfo,
+    time: f64,
+    state_seeds: std::collections::HashMap<PathBuf, u64>,
+    watching: Option<f64>,
+}
+
+impl LibsumoSim {
+    /// Starts SUMO in this process on a scenario.
+    pub fn for_scenario(sumo: &SumoInstall, sumocfg: &Path, seed: u64) -> Result<LibsumoSim> {
+        let mut opts = super::traci::launch_options(sumo, sumocfg, false);
+        opts.seed = seed;
+        Self::start(sumo, opts)
+    }
+
+    pub fn start(sumo: &SumoInstall, opts: LaunchOptions) -> Result<LibsumoSim> {
+        if IN_USE.swap(true, Ordering::SeqCst) {
+            return Err(SimError::Other(
+                "libsumo runs one simulation per process and one is running; use the traci \
+                 backend or another process"
+                    .into(),
+            ));
+        }
+        match Self::start_inner(sumo, opts) {
+            Ok(s) => Ok(s),
+            Err(e) => {
+                IN_USE.store(false, Ordering::SeqCst);
+                Err(e)
+            }
+        }
+    }
+
+    fn start_inner(sumo: &SumoInstall, opts: LaunchOptions) -> Result<LibsumoSim> {
+        {
+            let mut first = SCENARIO.lock().unwrap_or_else(|e| e.into_inner());
+            match first.as_ref() {
+                Some(p) if *p != opts.config => {
+                    return Err(SimError::Other(format!(
+                        "libsumo runs one scenario per process and this one ran {}; run {} in \
+                         another process (the sweep runs every training and evaluation in its \
+                         own) or use --backend traci",
+                        p.display(),
+                        opts.config.display()
+                    )))
+                }
+                Some(_) => {}
+                None => *first = Some(opts.config.clone()),
+            }
+        }
+        if let Some(home) = &sumo.home {
+            // SUMO reads it for its schemas and data; this process is the simulator now.
+            std::env::set_var("SUMO_HOME", home);
+        }
+        let site = site_packages(sumo);
+        Python::with_gil(|py| -> Result<LibsumoSim> {
+            if let Some(sp) = &site {
+                let sys = py.import("sys").map_err(py_err("importing sys"))?;
+                let path = sys.getattr("path").map_err(py_err("sys.path"))?;
+                path.call_method1("insert", (0, sp.display().to_string()))
+                    .map_err(py_err("sys.path.insert"))?;
+            }
+            let m = py.import("libsumo").map_err(|e| {
+                SimError::Other(format!(
+                    "cannot import the libsumo Python module ({e}); install it with \
+                     `cargo run --release -- provision` (libsumo=={} into .venv) or \
+                     `pip install libsumo=={}` for this Python ({})",
+                    crate::provision::PINNED_VERSION,
+                    crate::provision::PINNED_VERSION,
+                    py.version()
+                ))
+            })?;
+            let mut args = vec![opts.binary.display().to_string()];
+            args.extend(opts.args());
+            // In this process SUMO's warnings (every collision) would land between progress
+            // bars; its errors still show.
+            args.extend(["--no-warnings".into(), "true".into()]);
+            if STARTED.load(Ordering::SeqCst) {
+                m.call_method1("load", (args[1..].to_vec(),))
+                    .map_err(py_err("load"))?;
+            } else {
+                m.call_method1("start", (args,)).map_err(py_err("start"))?;
+                STARTED.store(true, Ordering::SeqCst);
+            }
+            let (api, _version): (i32, String) = m
+                .call_method0("getVersion")
+                .and_then(|v| v.extract())
+                .map_err(py_err("getVersion"))?;
+            let step_length: f64 = m
+                .getattr("simulation")
+                .and_then(|s| s.call_method0("getDeltaT"))
+                .and_then(|v| v.extract())
+                .map_err(py_err("getDeltaT"))?;
+            Ok(LibsumoSim {
+                module: m.unbind(),
+                info: SimInfo {
+                    backend: "libsumo",
+                    sumo_version: sumo.version.clone(),
+                    api_version: api,
+                    step_length,
+                },
+                opts,
+                time: 0.0,
+                state_seeds: std::collections::HashMap::new(),
+                watching: None,
+            })
+        })
+    }
+
+    /// Calls `domain.function(*args)` (`domain` "" for the module itself).
+    fn call<'py, A>(
+        &self,
+        py: Python<'py>,
+        domain: &str,
+        function: &str,
+        args: A,
+    ) -> Result<Bound<'py, PyAny>>
+    where
+        A: pyo3::call::PyCallArgs<'py>,
+    {
+        let m = self.module.bind(py);
+        let target = if domain.is_empty() {
+            m.clone().into_any()
+        } else {
+            m.getattr(domain)
+                .map_err(|e| SimError::Other(format!("libsumo {domain}: {e}")))?
+        };
+        target.call_method1(function, args).map_err(|e| {
+            // SUMO's own refusals come as TraCIException, like TraCI's error status.
+            let refused = e
+                .get_type(py)
+                .name()
+                .is_ok_and(|n| n.to_string_lossy() == "TraCIException");
+            let msg = format!("libsumo {domain}.{function}: {e}");
+            if refused {
+                SimError::Refused(msg)
+            } else {
+                SimError::Other(msg)
+            }
+        })
+    }
+
+    fn refresh_time(&mut self) -> Result<()> {
+        self.time = Python::with_gil(|py| -> Result<f64> {
+            self.call(py, "simulation", "getTime", ())?
+                .extract()
+                .map_err(py_err("getTime"))
+        })?;
+        Ok(())
+    }
+
+    fn reload(&mut self, extra: &[String]) -> Result<()> {
+        let mut args = self.opts.args();
+        args.extend(["--no-warnings".into(), "true".into()]);
+        args.extend(extra.iter().cloned());
+        Python::with_gil(|py| self.call(py, "", "load", (args,)).map(|_| ()))?;
+        self.watching = None;
+        self.refresh_time()
+    }
+}
+
+impl Drop for LibsumoSim {
+    fn drop(&mut self) {
+        // SUMO stays loaded (see STARTED); the next simulation reloads it. It ends with the
+        // process.
+        IN_USE.store(false, Ordering::SeqCst);
+    }
+}
+
+fn f64_of(d: &Bound<'_, PyDict>, var: u8, who: &str) -> Result<f64> {
+    d.get_item(var)
+        .ok()
+        .flatten()
+        .and_then(|v| v.extract::<f64>().ok())
+        .ok_or_else(|| SimError::Subscription(format!("{who}: variable 0x{var:02x}")))
+}
+
+fn i32_of(d: &Bound<'_, PyDict>, var: u8, who: &str) -> Result<i32> {
+    d.get_item(var)
+        .ok()
+        .flatten()
+        .and_then(|v| v.extract::<i32>().ok())
+        .ok_or_else(|| SimError::Subscription(format!("{who}: variable 0x{var:02x}")))
+}
+
+fn str_of(d: &Bound<'_, PyDict>, var: u8, who: &str) -> Result<String> {
+    d.get_item(var)
+        .ok()
+        .flatten()
+        .and_then(|v| v.extract::<String>().ok())
+        .ok_or_else(|| SimError::Subscription(format!("{who}: variable 0x{var:02x}")))
+}
+
+fn pos_of(d: &Bound<'_, PyDict>, who: &str) -> Result<(f64, f64)> {
+    d.get_item(tc::VAR_POSITION)
+        .ok()
+        .flatten()
+        .and_then(|v| v.extract::<(f64, f64)>().ok())
+        .ok_or_else(|| SimError::Subscription(format!("{who}: position")))
+}
+
+fn ego_of(d: &Bound<'_, PyDict>) -> Result<EgoState> {
+    let (x, y) = pos_of(d, "ego")?;
+    Ok(EgoState {
+        speed: f64_of(d, tc::VAR_SPEED, "ego")?,
+        x,
+        y,
+        angle: f64_of(d, tc::VAR_ANGLE, "ego")?,
+        length: f64_of(d, tc::VAR_LENGTH, "ego")?,
+        lane: i32_of(d, tc::VAR_LANE_INDEX, "ego")?,
+        road: str_of(d, tc::VAR_ROAD_ID, "ego")?,
+        lane_pos: f64_of(d, tc::VAR_LANEPOSITION, "ego")?,
+        lane_pos_lat: f64_of(d, tc::VAR_LANEPOSITION_LAT, "ego")?,
+    })
+}
+
+fn neighbour_of(id: String, d: &Bound<'_, PyDict>) -> Result<VehicleState> {
+    let (x, y) = pos_of(d, &id)?;
+    Ok(VehicleState {
+        speed: f64_of(d, tc::VAR_SPEED, &id)?,
+        x,
+        y,
+        angle: f64_of(d, tc::VAR_ANGLE, &id)?,
+        length: f64_of(d, tc::VAR_LENGTH, &id)?,
+        lane: i32_of(d, tc::VAR_LANE_INDEX, &id)?,
+        road: str_of(d, tc::VAR_ROAD_ID, &id)?,
+        allowed_speed: f64_of(d, tc::VAR_ALLOWED_SPEED, &id)?,
+        id,
+    })
+}
+
+impl LibsumoSim {
+    /// The frame from the subscriptions and the simulation's step lists.
+    fn frame(&self, py: Python<'_>) -> Result<Frame> {
+        let time: f64 = self
+            .call(py, "simulation", "getTime", ())?
+            .extract()
+            .map_err(py_err("getTime"))?;
+        let list = |f: &str| -> Result<Vec<String>> {
+            self.call(py, "simulation", f, ())?
+                .extract()
+                .map_err(|e| SimError::Other(format!("libsumo simulation.{f}: {e}")))
+        };
+        let mut frame = Frame {
+            time,
+            teleported: list("getStartingTeleportIDList")?,
+            arrived: list("getArrivedIDList")?,
+            departed: list("getDepartedIDList")?,
+            ..Frame::default()
+        };
+        let collisions = self.call(py, "simulation", "getCollisions", ())?;
+        for c in collisions.try_iter().map_err(py_err("getCollisions"))? {
+            let c = c.map_err(py_err("getCollisions"))?;
+            let get = |a: &str| -> Result<String> {
+                c.getattr(a)
+                    .and_then(|v| v.extract())
+                    .map_err(|e| SimError::Other(format!("libsumo collision.{a}: {e}")))
+            };
+            frame.collisions.push(Collision {
+                collider: get("collider")?,
+                victim: get("victim")?,
+                kind: get("type")?,
+                lane: get("lane")?,
+            });
+        }
+        // Once the ego has left, SUMO has dropped its subscriptions and reports nothing.
+        let ego = self.call(py, "vehicle", "getSubscriptionResults", (EGO_ID,));
+        if let (Some(_), Ok(ego)) = (self.watching, ego) {
+            let ego = ego
+                .downcast::<PyDict>()
+                .map_err(|e| SimError::Subscription(format!("ego: {e}")))?;
+            if ego.is_empty() {
+                return Ok(frame);
+            }
+            frame.ego = Some(ego_of(ego)?);
+            let ctx = self.call(py, "vehicle", "getContextSubscriptionResults", (EGO_ID,))?;
+            let ctx = ctx
+                .downcast::<PyDict>()
+                .map_err(|e| SimError::Subscription(format!("context: {e}")))?;
+            frame.neighbours.reserve(ctx.len());
+            for (id, vars) in ctx.iter() {
+                let id: String = id.extract().map_err(py_err("context id"))?;
+                if id == EGO_ID {
+                    continue;
+                }
+                let vars = vars
+                    .downcast::<PyDict>()
+                    .map_err(|e| SimError::Subscription(format!("{id}: {e}")))?;
+                frame.neighbours.push(neighbour_of(id, vars)?);
+            }
+        }
+        Ok(frame)
+    }
+}
+
+impl Simulator for LibsumoSim {
+    fn info(&self) -> &SimInfo {
+        &self.info
+    }
+
+    fn time(&self) -> f64 {
+        self.time
+    }
+
+    fn restart(&mut self, seed: u64) -> Result<()> {
+        self.opts.seed = seed;
+        self.reload(&[])
+    }
+
+    fn run_until(&mut self, t: f64) -> Result<()> {
+        Python::with_gil(|py| self.call(py, "", "simulationStep", (t,)).map(|_| ()))?;
+        self.refresh_time()
+    }
+
+    fn save_state(&mut self, path: &Path) -> Result<()> {
+        let p = path.display().to_string();
+        Python::with_gil(|py| self.call(py, "simulation", "saveState", (p,)).map(|_| ()))?;
+        self.state_seeds.insert(path.to_path_buf(), self.opts.seed);
+        Ok(())
+    }
+
+    fn load_state(&mut self, path: &Path) -> Result<()> {
+        // As over TraCI: loadState alone does not restore the random number generators.
+        if let Some(seed) = self.state_seeds.get(path) {
+            self.opts.seed = *seed;
+        }
+        self.reload(&["--load-state".into(), path.display().to_string()])
+    }
+
+    fn lane_occupants(&mut self, lane_id: &str) -> Result<Vec<Occupant>> {
+        Python::with_gil(|py| {
+            let ids: Vec<String> = self
+                .call(py, "lane", "getLastStepVehicleIDs", (lane_id,))?
+                .extract()
+                .map_err(py_err("lane.getLastStepVehicleIDs"))?;
+            ids.into_iter()
+                .map(|id| {
+                    let get = |f: &str| -> Result<f64> {
+                        self.call(py, "vehicle", f, (id.as_str(),))?
+                            .extract()
+                            .map_err(|e| SimError::Other(format!("libsumo vehicle.{f}: {e}")))
+                    };
+                    Ok(Occupant {
+                        pos: get("getLanePosition")?,
+                        length: get("getLength")?,
+                        speed: get("getSpeed")?,
+                        id,
+                    })
+                })
+                .collect()
+        })
+    }
+
+    fn add_vehicle(&mut self, spec: &VehicleInsert) -> Result<()> {
+        let route_id = format!("route_{}", spec.id);
+        Python::with_gil(|py| {
+            let routes: Vec<String> = self
+                .call(py, "route", "getIDList", ())?
+                .extract()
+                .map_err(py_err("route.getIDList"))?;
+            if !routes.contains(&route_id) {
+                self.call(py, "route", "add", (route_id.as_str(), spec.route.clone()))?;
+            }
+            let kwargs = PyDict::new(py);
+            let set = |k: &str, v: String| kwargs.set_item(k, v).map_err(py_err("vehicle.add"));
+            set("routeID", route_id.clone())?;
+            set("typeID", spec.vtype.clone())?;
+            set("depart", "now".into())?;
+            set("departLane", spec.lane.to_string())?;
+            set("departPos", format!("{}", spec.pos))?;
+            set("departSpeed", format!("{}", spec.speed))?;
+            let vehicle = self
+                .module
+                .bind(py)
+                .getattr("vehicle")
+                .map_err(py_err("vehicle"))?;
+            vehicle
+                .call_method("add", (spec.id.as_str(),), Some(&kwargs))
+                .map_err(py_err("vehicle.add"))?;
+            Ok(())
+        })
+    }
+
+    fn hold_speed(&mut self, id: &str, speed: f64) -> Result<()> {
+        Python::with_gil(|py| {
+            self.call(py, "vehicle", "setSpeedMode", (id, 0))?;
+            self.call(py, "vehicle", "setLaneChangeMode", (id, 0))?;
+            self.call(py, "vehicle", "setSpeed", (id, speed))?;
+            Ok(())
+        })
+    }
+
+    fn vehicle_state(&mut self, id: &str) -> Result<Option<VehicleState>> {
+        Python::with_gil(|py| {
+            let ids: Vec<String> = self
+                .call(py, "vehicle", "getIDList", ())?
+                .extract()
+                .map_err(py_err("vehicle.getIDList"))?;
+            if !ids.iter().any(|v| v == id) {
+                return Ok(None);
+            }
+            let num = |f: &str| -> Result<f64> {
+                self.call(py, "vehicle", f, (id,))?
+                    .extract()
+                    .map_err(|e| SimError::Other(format!("libsumo vehicle.{f}: {e}")))
+            };
+            let (x, y): (f64, f64) = self
+                .call(py, "vehicle", "getPosition", (id,))?
+                .extract()
+                .map_err(py_err("vehicle.getPosition"))?;
+            Ok(Some(VehicleState {
+                id: id.to_owned(),
+                speed: num("getSpeed")?,
+                x,
+                y,
+                angle: num("getAngle")?,
+                length: num("getLength")?,
+                lane: self
+                    .call(py, "vehicle", "getLaneIndex", (id,))?
+                    .extract()
+                    .map_err(py_err("vehicle.getLaneIndex"))?,
+                road: self
+                    .call(py, "vehicle", "getRoadID", (id,))?
+                    .extract()
+                    .map_err(py_err("vehicle.getRoadID"))?,
+                allowed_speed: num("getAllowedSpeed")?,
+            }))
+        })
+    }
+
+    fn remove_vehicle(&mut self, id: &str) -> Result<()> {
+        Python::with_gil(|py| {
+            if let (EGO_ID, Some(range)) = (id, self.watching) {
+                // As over TraCI: drop the ego's subscriptions before removing it.
+                let _ = self.call(
+                    py,
+                    "vehicle",
+                    "unsubscribeContext",
+                    (EGO_ID, tc::CMD_GET_VEHICLE_VARIABLE, range),
+                );
+                let _ = self.call(py, "vehicle", "unsubscribe", (EGO_ID,));
+            }
+            self.call(py, "vehicle", "remove", (id,)).map(|_| ())
+        })?;
+        if id == EGO_ID {
+            self.watching = None;
+        }
+        Ok(())
+    }
+
+    fn watch_ego(&mut self, range: f64) -> Result<Frame> {
+        Python::with_gil(|py| -> Result<()> {
+            let ego = PyList::new(py, EGO_VARS.iter().map(|v| i32::from(*v)))
+                .map_err(py_err("subscribe"))?;
+            let ctx = PyList::new(py, CONTEXT_VARS.iter().map(|v| i32::from(*v)))
+                .map_err(py_err("subscribeContext"))?;
+            self.call(py, "vehicle", "subscribe", (EGO_ID, ego))?;
+            self.call(
+                py,
+                "vehicle",
+                "subscribeContext",
+                (EGO_ID, i32::from(tc::CMD_GET_VEHICLE_VARIABLE), range, ctx),
+            )?;
+            Ok(())
+        })?;
+        self.watching = Some(range);
+        let mut f = Python::with_gil(|py| self.frame(py))?;
+        // The step lists belong to the step that happened before the subscription.
+        f.collisions.clear();
+        f.teleported.clear();
+        f.arrived.clear();
+        f.departed.clear();
+        f.time = self.time;
+        Ok(f)
+    }
+
+    fn set_ego_modes(&mut self, speed_mode: i32, lane_change_mode: i32) -> Result<()> {
+        Python::with_gil(|py| {
+            self.call(py, "vehicle", "setSpeedMode", (EGO_ID, speed_mode))?;
+            self.call(
+                py,
+                "vehicle",
+                "setLaneChangeMode",
+                (EGO_ID, lane_change_mode),
+            )?;
+            Ok(())
+        })
+    }
+
+    fn set_ego_speed(&mut self, speed: f64) -> Result<()> {
+        Python::with_gil(|py| {
+            self.call(py, "vehicle", "setSpeed", (EGO_ID, speed))
+                .map(|_| ())
+        })
+    }
+
+    fn change_ego_lane(&mut self, lane: u8, duration: f64) -> Result<()> {
+        Python::with_gil(|py| {
+            self.call(
+                py,
+                "vehicle",
+                "changeLane",
+                (EGO_ID, i32::from(lane), duration),
+            )
+            .map(|_| ())
+        })
+    }
+
+    fn step(&mut self) -> Result<Frame> {
+        let f = Python::with_gil(|py| -> Result<Frame> {
+            self.call(py, "", "simulationStep", (0.0,))?;
+            self.frame(py)
+        })?;
+        self.time = f.time;
+        Ok(f)
+    }
+}

@@ -1,0 +1,155 @@
+//! The libsumo backend (`--features libsumo`) against the TraCI backend: the same seed and the
+//! same actions give identical per-step records, resets from saved states and continued resets
+//! included, for the first simulation of a process. (SUMO numbers vehicles with a counter that
+//! survives reloads within a process and picks per-vehicle random streams by that number, so
+//! a later libsumo simulation in the same process differs from a fresh TraCI child; the
+//! sweep runs every training and evaluation in its own process.) The rest of the environment tests run on libsumo with
+//! `SUMO_LLM_RL_BACKEND=libsumo cargo test --features libsumo --test env -- --test-threads 1`
+//! (`.ci/run` does).
+#![cfg(feature = "libsumo")]
+
+mod common;
+
+use sumo_llm_rl::env::{Action, Env, EnvConfig, StartKind, StepRecord};
+use sumo_llm_rl::sim::Backend;
+
+/// libsumo is one simulation per process: the tests here take turns.
+static ONE: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+fn records(backend: Backend, net: &str) -> (Vec<StepRecord>, &'static str) {
+    let s = common::scenario(net);
+    let sim = sumo_llm_rl::sim::start(backend, common::pinned(), &s.sumocfg, 1, false).unwrap();
+    let name = sim.info().backend;
+    let mut env = Env::new(sim, s, EnvConfig::default(), StartKind::Main).unwrap();
+    let actions = [
+        Action::Faster,
+        Action::Idle,
+        Action::LaneLeft,
+        Action::Faster,
+        Action::LaneRight,
+        Action::Slower,
+        Action::Idle,
+    ];
+    let mut out = Vec::new();
+    // Two seeded episodes (the second of seed 4 from its saved state) and a continued one.
+    for (k, seed) in [Some(4), Some(9), Some(4), None].into_iter().enumerate() {
+        match seed {
+            Some(s) => env.reset(s).unwrap(),
+            None => env.reset_continue().unwrap(),
+        };
+        for a in actions.iter().cycle().skip(k).take(25) {
+            let o = env.step(*a).unwrap();
+            out.push(o.record);
+            if o.done.is_some() {
+                break;
+            }
+        }
+    }
+    (out, name)
+}
+
+#[test]
+fn libsumo_and_traci_give_identical_records() {
+    let _one = ONE.lock().unwrap_or_else(|e| e.into_inner());
+    for net in ["highway-fast"] {
+        let (lib, name) = records(Backend::Libsumo, net);
+        assert_eq!(name, "libsumo");
+        let (tcp, name) = records(Backend::Traci, net);
+        assert_eq!(name, "traci");
+        assert!(lib.len() > 40, "{net}: {} steps", lib.len());
+        assert_eq!(lib.len(), tcp.len(), "{net}");
+        for (i, (a, b)) in lib.iter().zip(&tcp).enumerate() {
+            assert_eq!(a, b, "{net}: step {i} differs");
+        }
+    }
+}
+
+#[test]
+fn a_second_libsumo_simulation_in_one_process_is_refused() {
+    let _one = ONE.lock().unwrap_or_else(|e| e.into_inner());
+    let s = common::scenario("highway-fast");
+    let first = sumo_llm_rl::sim::start(Backend::Libsumo, common::pinned(), &s.sumocfg, 1, false);
+    let second = sumo_llm_rl::sim::start(Backend::Libsumo, common::pinned(), &s.sumocfg, 1, false);
+    let e = second.err().map(|e| e.to_string()).unwrap_or_default();
+    assert!(first.is_ok(), "{:?}", first.err().map(|e| e.to_string()));
+    assert!(e.contains("one simulation per process"), "{e}");
+    // Once the first is gone, a new one starts.
+    drop(first);
+    assert!(
+        sumo_llm_rl::sim::start(Backend::Libsumo, common::pinned(), &s.sumocfg, 2, false).is_ok()
+    );
+    // Another scenario in the same process is refused, naming both.
+    let other = common::scenario("merge");
+    let e = sumo_llm_rl::sim::start(Backend::Libsumo, common::pinned(), &other.sumocfg, 1, false)
+        .err()
+        .map(|e| e.to_string())
+        .unwrap_or_default();
+    assert!(
+        e.contains("one scenario per process") && e.contains("merge"),
+        "{e}"
+    );
+}
+
+fn run_bin(args: &[&str], backend: &str, out: &std::path::Path) {
+    let r = common::bin()
+        .args(args)
+        .args(["--backend", backend, "--quiet"])
+        .arg("--sumo-home")
+        .arg(common::pinned_home())
+        .arg("--out")
+        .arg(out)
+        .output()
+        .unwrap();
+    assert!(
+        r.status.success(),
+        "{backend}: {}",
+        String::from_utf8_lossy(&r.stderr)
+    );
+}
+
+#[test]
+fn training_and_evaluation_match_across_backends_in_fresh_processes() {
+    let d = tempfile::tempdir().unwrap();
+    let train = [
+        "train",
+        "--net",
+        "merge",
+        "--steps",
+        "400",
+        "--dqn",
+        "learning_starts=100",
+        "--checkpoint-every",
+        "0",
+    ];
+    let eval = [
+        "eval",
+        "--agent",
+        "random",
+        "--net",
+        "highway-fast",
+        "--episodes",
+        "3",
+    ];
+    for b in ["libsumo", "traci"] {
+        run_bin(&train, b, &d.path().join(format!("train-{b}")));
+        run_bin(&eval, b, &d.path().join(format!("eval-{b}")));
+    }
+    let read = |p: &str| std::fs::read(d.path().join(p)).unwrap();
+    // Continued resets over 400 steps, exploration and learning: the same episodes and the
+    // same weights.
+    assert_eq!(
+        read("train-libsumo/train.csv"),
+        read("train-traci/train.csv")
+    );
+    assert_eq!(
+        read("train-libsumo/model.safetensors"),
+        read("train-traci/model.safetensors")
+    );
+    assert_eq!(
+        read("eval-libsumo/eval/highway-fast/episodes.csv"),
+        read("eval-traci/eval/highway-fast/episodes.csv")
+    );
+    let m: serde_json::Value =
+        serde_json::from_slice(&read("eval-libsumo/eval/highway-fast/metrics.json")).unwrap();
+    assert_eq!(m["backend"], "libsumo");
+}

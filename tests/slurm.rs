@@ -1,0 +1,299 @@
+//! The Slurm round trip for real (opt-in; `.ci/run` runs it with `--ignored`): installs
+//! Debian's Slurm and munge if they are missing, starts a single-node cluster on this machine
+//! (munged, slurmctld, slurmd; private sockets, ports and state under a temporary directory),
+//! submits the job-array script `sweep --emit-slurm` writes for configs/smoke.toml with two
+//! shards against the test LLM, waits for both array tasks, and checks the merged report.
+//! Needs root (the daemons and apt).
+
+mod common;
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+/// Daemons that die with the test.
+struct Cluster {
+    dir: tempfile::TempDir,
+    children: Vec<Child>,
+    munge_pid: PathBuf,
+}
+
+impl Drop for Cluster {
+    fn drop(&mut self) {
+        for c in &mut self.children {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+        if let Ok(pid) = std::fs::read_to_string(&self.munge_pid) {
+            let _ = Command::new("kill").arg(pid.trim()).status();
+        }
+    }
+}
+
+impl Cluster {
+    fn conf(&self) -> PathBuf {
+        self.dir.path().join("slurm.conf")
+    }
+
+    fn cmd(&self, program: &str) -> Command {
+        let mut c = Command::new(program);
+        c.env("SLURM_CONF", self.conf());
+        c
+    }
+}
+
+fn have(program: &str) -> bool {
+    Command::new("sh")
+        .args(["-c", &format!("command -v {program}")])
+        .stdout(Stdio::null())
+        .status()
+        .is_ok_and(|s| s.success())
+}
+
+fn install_slurm() {
+    if have("sbatch") && have("slurmctld") && have("slurmd") && have("munged") {
+        return;
+    }
+    let ok = Command::new("apt-get")
+        .args([
+            "install",
+            "-y",
+            "--no-install-recommends",
+            "slurmctld",
+            "slurmd",
+            "slurm-client",
+            "munge",
+        ])
+        .env("DEBIAN_FRONTEND", "noninteractive")
+        .status()
+        .is_ok_and(|s| s.success());
+    assert!(
+        ok,
+        "apt-get install slurmctld slurmd slurm-client munge failed (root needed)"
+    );
+}
+
+fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
+}
+
+fn start_cluster() -> Cluster {
+    install_slurm();
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    for sub in ["state", "spool", "munge"] {
+        std::fs::create_dir_all(d.join(sub)).unwrap();
+    }
+    let host = String::from_utf8(Command::new("hostname").arg("-s").output().unwrap().stdout)
+        .unwrap()
+        .trim()
+        .to_owned();
+    let socket = d.join("munge/munge.socket");
+    let munge_pid = d.join("munge/munged.pid");
+    let key = Path::new("/etc/munge/munge.key");
+    if !key.is_file() {
+        let ok = Command::new("mungekey")
+            .arg("--create")
+            .status()
+            .is_ok_and(|s| s.success());
+        assert!(ok, "no munge key and mungekey --create failed");
+    }
+    let ok = Command::new("munged")
+        .arg("--force")
+        .arg("-S")
+        .arg(&socket)
+        .arg(format!("--pid-file={}", munge_pid.display()))
+        .arg(format!(
+            "--log-file={}",
+            d.join("munge/munged.log").display()
+        ))
+        .arg(format!("--seed-file={}", d.join("munge/seed").display()))
+        .status()
+        .is_ok_and(|s| s.success());
+    assert!(ok, "munged did not start");
+    let conf = format!(
+        "ClusterName=sumotest\n\
+         SlurmctldHost={host}\n\
+         SlurmUser=root\n\
+         SlurmdUser=root\n\
+         SlurmctldPort={ctld}\n\
+         SlurmdPort={slurmd}\n\
+         AuthType=auth/munge\n\
+         AuthInfo=socket={socket}\n\
+         StateSaveLocation={d}/state\n\
+         SlurmdSpoolDir={d}/spool\n\
+         SlurmctldPidFile={d}/slurmctld.pid\n\
+         SlurmdPidFile={d}/slurmd.pid\n\
+         ProctrackType=proctrack/linuxproc\n\
+         TaskPlugin=task/none\n\
+         ReturnToService=2\n\
+         SchedulerType=sched/backfill\n\
+         SelectType=select/cons_tres\n\
+         SelectTypeParameters=CR_CPU\n\
+         MpiDefault=none\n\
+         JobAcctGatherType=jobacct_gather/none\n\
+         AccountingStorageType=accounting_storage/none\n\
+         SlurmctldLogFile={d}/slurmctld.log\n\
+         SlurmdLogFile={d}/slurmd.log\n\
+         NodeName={host} CPUs=2 RealMemory=4000 State=UNKNOWN\n\
+         PartitionName=debug Nodes={host} Default=YES MaxTime=INFINITE State=UP\n",
+        ctld = free_port(),
+        slurmd = free_port(),
+        socket = socket.display(),
+        d = d.display(),
+    );
+    std::fs::write(d.join("slurm.conf"), conf).unwrap();
+    let mut cluster = Cluster {
+        dir,
+        children: Vec::new(),
+        munge_pid,
+    };
+    let ctld = cluster
+        .cmd("slurmctld")
+        .args(["-D", "-i"])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    cluster.children.push(ctld);
+    let slurmd = cluster
+        .cmd("slurmd")
+        .args(["-D", "-N", &host])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    cluster.children.push(slurmd);
+    let t = Instant::now();
+    loop {
+        let out = cluster.cmd("sinfo").args(["-h", "-o", "%t"]).output();
+        if let Ok(o) = out {
+            if String::from_utf8_lossy(&o.stdout).trim() == "idle" {
+                break;
+            }
+        }
+        assert!(
+            t.elapsed() < Duration::from_secs(60),
+            "the node did not come up; see {}",
+            cluster.dir.path().display()
+        );
+        std::thread::sleep(Duration::from_millis(250));
+    }
+    cluster
+}
+
+#[test]
+#[ignore = "starts a Slurm cluster (root, apt); .ci/run runs it with --ignored"]
+fn the_emitted_job_array_runs_the_smoke_grid_and_the_shards_merge() {
+    let cluster = start_cluster();
+    let server = common::llm::start();
+    let work = tempfile::tempdir().unwrap();
+    let out = work.path().join("out");
+    let script = work.path().join("smoke.sbatch");
+    let r = common::bin()
+        .args([
+            "sweep",
+            "configs/smoke.toml",
+            "--shards",
+            "2",
+            "--slurm-cpus",
+            "1",
+        ])
+        .args(["--slurm-mem", "1G", "--slurm-time", "00:30:00"])
+        .arg("--emit-slurm")
+        .arg(&script)
+        .arg("--out")
+        .arg(&out)
+        .arg("--llm-url")
+        .arg(&server.url)
+        .arg("--sumo-home")
+        .arg(common::pinned_home())
+        .current_dir(common::root())
+        .output()
+        .unwrap();
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+
+    // Submitted as is; --wait returns when every array task has ended.
+    let mut job = cluster
+        .cmd("sbatch")
+        .arg("--wait")
+        .arg(&script)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let t = Instant::now();
+    let status = loop {
+        if let Some(s) = job.try_wait().unwrap() {
+            break s;
+        }
+        assert!(
+            t.elapsed() < Duration::from_secs(1200),
+            "the job array did not finish in 20 minutes"
+        );
+        std::thread::sleep(Duration::from_secs(1));
+    };
+    let logs: Vec<String> = std::fs::read_dir(&out)
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .filter(|e| e.file_name().to_string_lossy().starts_with("slurm-"))
+        .map(|e| std::fs::read_to_string(e.path()).unwrap_or_default())
+        .collect();
+    assert!(
+        status.success(),
+        "sbatch --wait: {status}\n{}",
+        logs.join("\n---\n")
+    );
+    assert_eq!(logs.len(), 2, "one output file per array task");
+
+    // The shards split the grid: together they hold each of the 7 cells once.
+    let mut cells: Vec<String> = Vec::new();
+    for k in 1..=2 {
+        let dir = out.join(format!("shard-{k}")).join("cells");
+        for e in std::fs::read_dir(&dir).unwrap() {
+            let e = e.unwrap();
+            assert!(
+                e.path().join("done.json").is_file(),
+                "{}",
+                e.path().display()
+            );
+            cells.push(e.file_name().to_string_lossy().into_owned());
+        }
+    }
+    cells.sort();
+    let n = cells.len();
+    cells.dedup();
+    assert_eq!((n, cells.len()), (7, 7), "{cells:?}");
+
+    let report = work.path().join("report");
+    let r = common::bin()
+        .arg("report")
+        .arg(out.join("shard-1"))
+        .arg(out.join("shard-2"))
+        .arg("--out")
+        .arg(&report)
+        .output()
+        .unwrap();
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let tables = std::fs::read_to_string(report.join("tables.md")).unwrap();
+    assert!(tables.contains("7 finished cells"), "{tables}");
+    assert!(tables.contains("SmolLM2-135M"), "{tables}");
+    for f in [
+        "table_rl.tex",
+        "table_llm.tex",
+        "table_hybrid.tex",
+        "results.csv",
+        "fig_tradeoff.png",
+        "fig_schemes.svg",
+        "fig_rl_steps.png",
+    ] {
+        assert!(report.join(f).is_file(), "{f}");
+    }
+    let csv = std::fs::read_to_string(report.join("results.csv")).unwrap();
+    // One row per (cell, eval net): 7 cells x 2 nets, plus the header.
+    assert_eq!(csv.lines().count(), 1 + 14, "{csv}");
+}
