@@ -1,9 +1,9 @@
 //! The libsumo backend (`--features libsumo`) against the TraCI backend: the same seed and the
 //! same actions give identical per-step records, resets from saved states and continued resets
-//! included, for the first simulation of a process. (SUMO numbers vehicles with a counter that
-//! survives reloads within a process and picks per-vehicle random streams by that number, so
-//! a later libsumo simulation in the same process differs from a fresh TraCI child; the
-//! sweep runs every training and evaluation in its own process.) The rest of the environment tests run on libsumo with
+//! included, for the first simulation of a process. (Some of SUMO's global state survives
+//! reloads within a process, so a later libsumo simulation in the same process can differ from
+//! a fresh TraCI child while staying deterministic; the sweep runs every training and
+//! evaluation in its own process.) The rest of the environment tests run on libsumo with
 //! `SUMO_LLM_RL_BACKEND=libsumo cargo test --features libsumo --test env -- --test-threads 1`
 //! (`.ci/run` does).
 #![cfg(feature = "libsumo")]
@@ -12,9 +12,6 @@ mod common;
 
 use sumo_llm_rl::env::{Action, Env, EnvConfig, StartKind, StepRecord};
 use sumo_llm_rl::sim::Backend;
-
-/// libsumo is one simulation per process: the tests here take turns.
-static ONE: std::sync::Mutex<()> = std::sync::Mutex::new(());
 
 fn records(backend: Backend, net: &str) -> (Vec<StepRecord>, &'static str) {
     let s = common::scenario(net);
@@ -49,8 +46,9 @@ fn records(backend: Backend, net: &str) -> (Vec<StepRecord>, &'static str) {
 }
 
 #[test]
-fn libsumo_and_traci_give_identical_records() {
-    let _one = ONE.lock().unwrap_or_else(|e| e.into_inner());
+fn libsumo_matches_traci_and_runs_one_simulation_and_scenario_per_process() {
+    // Everything in-process happens in this one test, in this order: the records must come
+    // from the first libsumo simulation of the process.
     for net in ["highway-fast"] {
         let (lib, name) = records(Backend::Libsumo, net);
         assert_eq!(name, "libsumo");
@@ -62,11 +60,7 @@ fn libsumo_and_traci_give_identical_records() {
             assert_eq!(a, b, "{net}: step {i} differs");
         }
     }
-}
 
-#[test]
-fn a_second_libsumo_simulation_in_one_process_is_refused() {
-    let _one = ONE.lock().unwrap_or_else(|e| e.into_inner());
     let s = common::scenario("highway-fast");
     let first = sumo_llm_rl::sim::start(Backend::Libsumo, common::pinned(), &s.sumocfg, 1, false);
     let second = sumo_llm_rl::sim::start(Backend::Libsumo, common::pinned(), &s.sumocfg, 1, false);

@@ -417,10 +417,11 @@ impl Env {
     }
 
     fn step_inner(&mut self, ep: &mut EpisodeState, action: Action) -> Result<StepOutcome> {
-        let speeds = self.cfg.actions.target_speeds.clone();
-        let new_idx = actions::next_speed_index(&speeds, ep.target_idx, ep.ego.speed, action);
+        let speeds = &self.cfg.actions.target_speeds;
+        let new_idx = actions::next_speed_index(speeds, ep.target_idx, ep.ego.speed, action);
         if new_idx != ep.target_idx {
-            self.sim.set_ego_speed(speeds[new_idx])?;
+            let target = speeds[new_idx];
+            self.sim.set_ego_speed(target)?;
             ep.target_idx = new_idx;
         }
         let target_lane = if ep.ego.road.starts_with(':') {
@@ -477,7 +478,7 @@ impl Env {
         }
         if let Some(f) = last {
             if let Some(e) = f.ego {
-                ep.lanes = self.lanes_of(&e.road, &ep.ego.road.clone());
+                ep.lanes = self.lanes_of(&e.road, &ep.ego.road);
                 ep.ego = e;
             }
             ep.neighbours = f.neighbours;

@@ -328,7 +328,12 @@ where
         .fold(1.0_f64, f64::max);
     type Metric = fn(&NetSummary) -> f64;
     let panels: [(&str, Metric, f64); 3] = [
-        ("Success rate (%)", |n| n.sr.mean, 102.0),
+        // Headroom above 100 % for the legend, so it never hides a point at the top.
+        (
+            "Success rate (%)",
+            |n| n.sr.mean,
+            108.0 + 6.0 * models.len() as f64,
+        ),
         ("Lane changes per episode", |n| n.lc.mean, lc_max * 1.1),
         ("Speed score", |n| n.speed.mean, 1.02),
     ];
@@ -346,7 +351,15 @@ where
     for (pi, (area, (name, metric, y_max))) in
         area.split_evenly((1, 3)).iter().zip(panels).enumerate()
     {
-        let y_fmt = axis_fmt(y_max);
+        let base_fmt = axis_fmt(y_max);
+        let y_fmt = move |v: &f64| {
+            // No tick labels in the SR panel's legend headroom.
+            if pi == 0 && *v > 100.0 + 1e-9 {
+                String::new()
+            } else {
+                base_fmt(v)
+            }
+        };
         let mut ch = chart(area, name, -0.5..n - 0.5, 0.0..y_max)?;
         ch.configure_mesh()
             .disable_x_mesh()
@@ -454,7 +467,15 @@ where
     for (pi, (area, (name, metric, y_max))) in
         area.split_evenly((1, 2)).iter().zip(panels).enumerate()
     {
-        let y_fmt = axis_fmt(y_max);
+        let base_fmt = axis_fmt(y_max);
+        let y_fmt = move |v: &f64| {
+            // No tick labels in the SR panel's legend headroom.
+            if pi == 0 && *v > 100.0 + 1e-9 {
+                String::new()
+            } else {
+                base_fmt(v)
+            }
+        };
         let mut ch = chart(area, name, (lo - pad).max(0.0)..hi + pad, 0.0..y_max)?;
         ch.configure_mesh()
             .x_labels(6)

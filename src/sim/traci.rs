@@ -87,6 +87,9 @@ pub struct TraciSim {
     state_seeds: std::collections::HashMap<std::path::PathBuf, u64>,
     /// The range of the ego's context subscription while it is active (see `remove_vehicle`).
     watching: Option<f64>,
+    /// Routes known to exist since the last (re)load, so insertion attempts do not ask SUMO
+    /// for the route list every time.
+    routes: std::collections::HashSet<String>,
 }
 
 impl TraciSim {
@@ -123,6 +126,7 @@ impl TraciSim {
             time: 0.0,
             state_seeds: std::collections::HashMap::new(),
             watching: None,
+            routes: std::collections::HashSet::new(),
         };
         sim.info.step_length = call!(sim, |c| c.delta_t());
         sim.subscribe_simulation()?;
@@ -327,6 +331,7 @@ impl Simulator for TraciSim {
         let args = self.opts.args();
         call!(self, |c| c.load(&args));
         self.watching = None;
+        self.routes.clear();
         self.subscribe_simulation()?;
         self.refresh_time()
     }
@@ -356,6 +361,7 @@ impl Simulator for TraciSim {
         args.push(path.display().to_string());
         call!(self, |c| c.load(&args));
         self.watching = None;
+        self.routes.clear();
         self.subscribe_simulation()?;
         self.refresh_time()
     }
@@ -409,12 +415,15 @@ impl Simulator for TraciSim {
 
     fn add_vehicle(&mut self, spec: &VehicleInsert) -> Result<()> {
         let route_id = format!("route_{}", spec.id);
-        let exists = call!(self, |c| c.route_ids())
-            .iter()
-            .any(|r| *r == route_id);
         // A route id cannot be redefined; a vehicle's route is the same every episode.
-        if !exists {
-            call!(self, |c| c.route_add(&route_id, &spec.route));
+        if !self.routes.contains(&route_id) {
+            let exists = call!(self, |c| c.route_ids())
+                .iter()
+                .any(|r| *r == route_id);
+            if !exists {
+                call!(self, |c| c.route_add(&route_id, &spec.route));
+            }
+            self.routes.insert(route_id.clone());
         }
         let v = VehicleSpec {
             route: route_id,
