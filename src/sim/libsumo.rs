@@ -30,25 +30,7 @@ static STARTED: AtomicBool = AtomicBool::new(false);
 /// fresh SUMO in tests, and results must not depend on what ran before.
 static SCENARIO: std::sync::Mutex<Option<PathBuf>> = std::sync::Mutex::new(None);
 
-const EGO_VARS: [u8; 8] = [
-    tc::VAR_SPEED,
-    tc::VAR_POSITION,
-    tc::VAR_ANGLE,
-    tc::VAR_LENGTH,
-    tc::VAR_LANE_INDEX,
-    tc::VAR_ROAD_ID,
-    tc::VAR_LANEPOSITION,
-    tc::VAR_LANEPOSITION_LAT,
-];
-const CONTEXT_VARS: [u8; 7] = [
-    tc::VAR_SPEED,
-    tc::VAR_POSITION,
-    tc::VAR_ANGLE,
-    tc::VAR_LENGTH,
-    tc::VAR_LANE_INDEX,
-    tc::VAR_ROAD_ID,
-    tc::VAR_ALLOWED_SPEED,
-];
+use super::traci::{CONTEXT_VARS, EGO_VARS};
 
 fn py_err(what: &str) -> impl FnOnce(PyErr) -> SimError + '_ {
     move |e| SimError::Other(format!("libsumo {what}: {e}"))
@@ -231,27 +213,12 @@ impl Drop for LibsumoSim {
     }
 }
 
-fn f64_of(d: &Bound<'_, PyDict>, var: u8, who: &str) -> Result<f64> {
+/// Variable `var` of a subscription result.
+fn var_of<'py, T: FromPyObject<'py>>(d: &Bound<'py, PyDict>, var: u8, who: &str) -> Result<T> {
     d.get_item(var)
         .ok()
         .flatten()
-        .and_then(|v| v.extract::<f64>().ok())
-        .ok_or_else(|| SimError::Subscription(format!("{who}: variable 0x{var:02x}")))
-}
-
-fn i32_of(d: &Bound<'_, PyDict>, var: u8, who: &str) -> Result<i32> {
-    d.get_item(var)
-        .ok()
-        .flatten()
-        .and_then(|v| v.extract::<i32>().ok())
-        .ok_or_else(|| SimError::Subscription(format!("{who}: variable 0x{var:02x}")))
-}
-
-fn str_of(d: &Bound<'_, PyDict>, var: u8, who: &str) -> Result<String> {
-    d.get_item(var)
-        .ok()
-        .flatten()
-        .and_then(|v| v.extract::<String>().ok())
+        .and_then(|v| v.extract::<T>().ok())
         .ok_or_else(|| SimError::Subscription(format!("{who}: variable 0x{var:02x}")))
 }
 
@@ -266,29 +233,29 @@ fn pos_of(d: &Bound<'_, PyDict>, who: &str) -> Result<(f64, f64)> {
 fn ego_of(d: &Bound<'_, PyDict>) -> Result<EgoState> {
     let (x, y) = pos_of(d, "ego")?;
     Ok(EgoState {
-        speed: f64_of(d, tc::VAR_SPEED, "ego")?,
+        speed: var_of::<f64>(d, tc::VAR_SPEED, "ego")?,
         x,
         y,
-        angle: f64_of(d, tc::VAR_ANGLE, "ego")?,
-        length: f64_of(d, tc::VAR_LENGTH, "ego")?,
-        lane: i32_of(d, tc::VAR_LANE_INDEX, "ego")?,
-        road: str_of(d, tc::VAR_ROAD_ID, "ego")?,
-        lane_pos: f64_of(d, tc::VAR_LANEPOSITION, "ego")?,
-        lane_pos_lat: f64_of(d, tc::VAR_LANEPOSITION_LAT, "ego")?,
+        angle: var_of::<f64>(d, tc::VAR_ANGLE, "ego")?,
+        length: var_of::<f64>(d, tc::VAR_LENGTH, "ego")?,
+        lane: var_of::<i32>(d, tc::VAR_LANE_INDEX, "ego")?,
+        road: var_of::<String>(d, tc::VAR_ROAD_ID, "ego")?,
+        lane_pos: var_of::<f64>(d, tc::VAR_LANEPOSITION, "ego")?,
+        lane_pos_lat: var_of::<f64>(d, tc::VAR_LANEPOSITION_LAT, "ego")?,
     })
 }
 
 fn neighbour_of(id: String, d: &Bound<'_, PyDict>) -> Result<VehicleState> {
     let (x, y) = pos_of(d, &id)?;
     Ok(VehicleState {
-        speed: f64_of(d, tc::VAR_SPEED, &id)?,
+        speed: var_of::<f64>(d, tc::VAR_SPEED, &id)?,
         x,
         y,
-        angle: f64_of(d, tc::VAR_ANGLE, &id)?,
-        length: f64_of(d, tc::VAR_LENGTH, &id)?,
-        lane: i32_of(d, tc::VAR_LANE_INDEX, &id)?,
-        road: str_of(d, tc::VAR_ROAD_ID, &id)?,
-        allowed_speed: f64_of(d, tc::VAR_ALLOWED_SPEED, &id)?,
+        angle: var_of::<f64>(d, tc::VAR_ANGLE, &id)?,
+        length: var_of::<f64>(d, tc::VAR_LENGTH, &id)?,
+        lane: var_of::<i32>(d, tc::VAR_LANE_INDEX, &id)?,
+        road: var_of::<String>(d, tc::VAR_ROAD_ID, &id)?,
+        allowed_speed: var_of::<f64>(d, tc::VAR_ALLOWED_SPEED, &id)?,
         id,
     })
 }

@@ -19,8 +19,9 @@ use crate::traci::{
     launch, Client, LaunchOptions, SubscriptionResponse, SumoProcess, Value, VarResult,
 };
 
-/// Ego variables, in the order [`parse_ego`] reads them.
-const EGO_VARS: [u8; 8] = [
+/// Ego variables, in the order [`parse_ego`] reads them (the libsumo backend subscribes the
+/// same).
+pub(crate) const EGO_VARS: [u8; 8] = [
     tc::VAR_SPEED,
     tc::VAR_POSITION,
     tc::VAR_ANGLE,
@@ -31,7 +32,7 @@ const EGO_VARS: [u8; 8] = [
     tc::VAR_LANEPOSITION_LAT,
 ];
 /// Neighbour variables, in the order [`parse_neighbour`] reads them.
-const CONTEXT_VARS: [u8; 7] = [
+pub(crate) const CONTEXT_VARS: [u8; 7] = [
     tc::VAR_SPEED,
     tc::VAR_POSITION,
     tc::VAR_ANGLE,
