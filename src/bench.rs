@@ -56,6 +56,9 @@ pub enum BenchError {
     Sim(#[from] SimError),
     #[error("bare sumo run failed: {0}")]
     Bare(String),
+    /// Anything else a measurement ran into (the agent, the learner, the LLM).
+    #[error("{0}")]
+    Run(String),
 }
 
 fn bare_run(
@@ -94,7 +97,7 @@ fn client_stepping(
     let rt = tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()
-        .map_err(|e| BenchError::Bare(e.to_string()))?;
+        .map_err(|e| BenchError::Run(e.to_string()))?;
     rt.block_on(async {
         let mut opts = launch_options(sumo, &scenario.sumocfg, false);
         opts.seed = seed;
@@ -180,7 +183,7 @@ pub fn bench_net(
             let out = env.step(
                 policy
                     .act(&obs)
-                    .map_err(|e| BenchError::Bare(e.to_string()))?,
+                    .map_err(|e| BenchError::Run(e.to_string()))?,
             )?;
             obs = out.observation;
             env_steps += substeps;
@@ -208,7 +211,7 @@ pub fn bench_net(
         learning_starts: 64,
         ..Default::default()
     };
-    let mut dqn = crate::agent::dqn::Dqn::new(cfg).map_err(|e| BenchError::Bare(e.to_string()))?;
+    let mut dqn = crate::agent::dqn::Dqn::new(cfg).map_err(|e| BenchError::Run(e.to_string()))?;
     let mut adapter = crate::agent::train::EnvAdapter::new(&mut env, seeds[0]);
     let t = Instant::now();
     crate::agent::train::train(
@@ -218,7 +221,7 @@ pub fn bench_net(
         None,
         &indicatif::ProgressBar::hidden(),
     )
-    .map_err(|e| BenchError::Bare(format!("training on {}: {e}", env_name(backend))))?;
+    .map_err(|e| BenchError::Run(format!("training on {}: {e}", backend.name())))?;
     let train_s = t.elapsed().as_secs_f64();
 
     let total = steps_per_run * seeds.len() as u64;
@@ -251,13 +254,6 @@ pub fn bench_net(
         ),
     ]);
     Ok((rows, costs))
-}
-
-fn env_name(b: crate::sim::Backend) -> &'static str {
-    match b {
-        crate::sim::Backend::Traci => "traci",
-        crate::sim::Backend::Libsumo => "libsumo",
-    }
 }
 
 /// Formats one net's rows as a Markdown table with the ratio to bare SUMO.
@@ -313,7 +309,7 @@ pub fn format_table(rows: &[BenchRow], costs: Option<&ResetCosts>) -> String {
 /// DQN gradient updates per second (batch 64, the paper's network), without SUMO.
 pub fn dqn_updates_per_s(n: u32) -> Result<f64, BenchError> {
     use crate::agent::dqn::{Dqn, DqnConfig};
-    let mut dqn = Dqn::new(DqnConfig::default()).map_err(|e| BenchError::Bare(e.to_string()))?;
+    let mut dqn = Dqn::new(DqnConfig::default()).map_err(|e| BenchError::Run(e.to_string()))?;
     for i in 0..2_000u32 {
         let f = i as f32;
         dqn.buffer.push(
@@ -327,7 +323,7 @@ pub fn dqn_updates_per_s(n: u32) -> Result<f64, BenchError> {
     let t = Instant::now();
     for _ in 0..n {
         dqn.train_step()
-            .map_err(|e| BenchError::Bare(e.to_string()))?;
+            .map_err(|e| BenchError::Run(e.to_string()))?;
     }
     Ok(f64::from(n) / t.elapsed().as_secs_f64())
 }
@@ -362,7 +358,7 @@ pub fn bench_llm(
     use crate::llm::cached::{CachedLlm, OnLlmError};
     use crate::llm::prompt::{PromptKind, Template};
 
-    let other = |e: &dyn std::fmt::Display| BenchError::Bare(e.to_string());
+    let other = |e: &dyn std::fmt::Display| BenchError::Run(e.to_string());
     let template = Template::load(PromptKind::Shaping, prompts).map_err(|e| other(&e))?;
     let sim = TraciSim::for_scenario(sumo, &scenario.sumocfg, 0, false)?;
     let mut env = Env::new(

@@ -255,6 +255,16 @@ pub struct CheckpointPlan {
     pub meta: CheckpointMeta,
 }
 
+impl CheckpointPlan {
+    /// Saves `dqn` with the metadata brought up to date (`episodes` started so far).
+    fn save(&mut self, dqn: &Dqn, episodes: u64) -> Result<()> {
+        self.meta.steps = dqn.steps;
+        self.meta.gradient_steps = dqn.gradient_steps_done;
+        self.meta.episodes = episodes;
+        save_checkpoint(&self.dir, dqn, &self.meta)
+    }
+}
+
 /// Trains until `dqn.steps == total`, SB3 order: act, step, store, bookkeeping (target
 /// update, gradient steps), reset on episode end.
 pub fn train(
@@ -344,16 +354,11 @@ fn stopped(
     started: u64,
     e: TrainError,
 ) -> TrainError {
-    let checkpoint = plan.and_then(|plan| {
-        plan.meta.steps = dqn.steps;
-        plan.meta.gradient_steps = dqn.gradient_steps_done;
-        plan.meta.episodes = started;
-        match save_checkpoint(&plan.dir, dqn, &plan.meta) {
-            Ok(()) => Some(plan.dir.clone()),
-            Err(err) => {
-                tracing::error!(error = %err, "could not save the checkpoint");
-                None
-            }
+    let checkpoint = plan.and_then(|plan| match plan.save(dqn, started) {
+        Ok(()) => Some(plan.dir.clone()),
+        Err(err) => {
+            tracing::error!(error = %err, "could not save the checkpoint");
+            None
         }
     });
     TrainError::Shaper {
@@ -430,10 +435,7 @@ pub fn train_shaped(
         }
         if let Some(plan) = checkpoints.as_deref_mut() {
             if plan.every > 0 && dqn.steps.is_multiple_of(plan.every) && dqn.steps < total {
-                plan.meta.steps = dqn.steps;
-                plan.meta.gradient_steps = dqn.gradient_steps_done;
-                plan.meta.episodes = started;
-                save_checkpoint(&plan.dir, dqn, &plan.meta)?;
+                plan.save(dqn, started)?;
             }
         }
     }
@@ -444,10 +446,7 @@ pub fn train_shaped(
         release(dqn, &mut ready, &mut log, &mut tally, progress, total);
     }
     if let Some(plan) = checkpoints {
-        plan.meta.steps = dqn.steps;
-        plan.meta.gradient_steps = dqn.gradient_steps_done;
-        plan.meta.episodes = started;
-        save_checkpoint(&plan.dir, dqn, &plan.meta)?;
+        plan.save(dqn, started)?;
     }
     log.steps = dqn.steps;
     log.wall_s = start.elapsed().as_secs_f64();

@@ -25,8 +25,6 @@ pub enum CachedError {
     Cache(#[from] CacheError),
     #[error("the LLM workers stopped unexpectedly")]
     WorkersGone,
-    #[error("the LLM answer has the wrong kind for its request")]
-    WrongKind,
 }
 
 /// What to do when a request still fails after its retries.
@@ -414,33 +412,5 @@ impl CachedLlm {
             c.put(&key, &encode(&a.value))?;
         }
         Ok(a.value)
-    }
-
-    /// The text answer to `prompt` (blocking).
-    pub fn text(&mut self, prompt: &str, answers: AnswerSet) -> Result<String, CachedError> {
-        let t = self.begin(Query::Text {
-            prompt: prompt.to_owned(),
-            answers,
-        })?;
-        match self.finish(t)? {
-            Reply::Text(s) => Ok(s),
-            Reply::Distribution(_) => Err(CachedError::WrongKind),
-        }
-    }
-
-    /// The probabilities of the answers `0..=answers.max` (blocking).
-    pub fn distribution(
-        &mut self,
-        prompt: &str,
-        answers: AnswerSet,
-    ) -> Result<Vec<f64>, CachedError> {
-        let t = self.begin(Query::Distribution {
-            prompt: prompt.to_owned(),
-            answers,
-        })?;
-        match self.finish(t)? {
-            Reply::Distribution(p) => Ok(p),
-            Reply::Text(_) => Err(CachedError::WrongKind),
-        }
     }
 }

@@ -140,7 +140,7 @@ impl LibsumoSim {
             Ok(LibsumoSim {
                 module: m.unbind(),
                 info: SimInfo {
-                    backend: "libsumo",
+                    backend: super::Backend::Libsumo.name(),
                     sumo_version: sumo.version.clone(),
                     api_version: api,
                     step_length,

@@ -147,6 +147,15 @@ pub enum Backend {
     Libsumo,
 }
 
+impl Backend {
+    pub fn name(self) -> &'static str {
+        match self {
+            Backend::Traci => "traci",
+            Backend::Libsumo => "libsumo",
+        }
+    }
+}
+
 /// Starts `backend` on a scenario.
 pub fn start(
     backend: Backend,

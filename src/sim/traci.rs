@@ -115,7 +115,7 @@ impl TraciSim {
         let (process, client) = rt.block_on(launch(&opts))?;
         let mut sim = TraciSim {
             info: SimInfo {
-                backend: "traci",
+                backend: super::Backend::Traci.name(),
                 sumo_version: sumo.version.clone(),
                 api_version: client.version().api,
                 step_length: 0.0,

@@ -21,7 +21,7 @@ use std::io::Write;
 use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
-use std::sync::{Arc, Mutex};
+use std::sync::Mutex;
 use std::time::Instant;
 
 use indicatif::{ProgressBar, ProgressStyle};
@@ -154,10 +154,11 @@ pub fn run(cells: &[Cell], opts: &RunOptions) -> Result<Vec<CellOutcome>, SweepE
         );
         b
     };
-    let queue: Arc<Mutex<VecDeque<Cell>>> = Arc::new(Mutex::new(cells.iter().cloned().collect()));
-    let outcomes: Arc<Mutex<Vec<CellOutcome>>> = Arc::new(Mutex::new(Vec::new()));
-    let running: Arc<Mutex<Vec<String>>> = Arc::new(Mutex::new(Vec::new()));
-    let failed = Arc::new(Mutex::new(0usize));
+    // Scoped threads borrow these directly.
+    let queue: Mutex<VecDeque<Cell>> = Mutex::new(cells.iter().cloned().collect());
+    let outcomes: Mutex<Vec<CellOutcome>> = Mutex::new(Vec::new());
+    let running: Mutex<Vec<String>> = Mutex::new(Vec::new());
+    let failed = Mutex::new(0usize);
     let status = |running: &Mutex<Vec<String>>, failed: &Mutex<usize>| {
         let r = running.lock().map(|r| r.join(", ")).unwrap_or_default();
         let f = failed.lock().map(|f| *f).unwrap_or(0);
@@ -197,11 +198,9 @@ pub fn run(cells: &[Cell], opts: &RunOptions) -> Result<Vec<CellOutcome>, SweepE
         }
     });
     bar.finish_and_clear();
-    let mut v = std::mem::take(
-        &mut *outcomes
-            .lock()
-            .map_err(|_| SweepError::Busy("a sweep worker panicked".into()))?,
-    );
+    let mut v = outcomes
+        .into_inner()
+        .map_err(|_| SweepError::Busy("a sweep worker panicked".into()))?;
     v.sort_by(|a, b| a.name.cmp(&b.name));
     Ok(v)
 }
