@@ -15,25 +15,6 @@ use crate::provision::SumoInstall;
 use crate::scenario::Scenario;
 use crate::sim::traci::{launch_options, TraciSim};
 use crate::sim::SimError;
-use crate::traci::launch;
-
-#[derive(Debug, Clone, serde::Serialize)]
-pub struct BenchRow {
-    pub net: String,
-    pub measurement: String,
-    pub steps: u64,
-    pub seconds: f64,
-}
-
-impl BenchRow {
-    pub fn steps_per_s(&self) -> f64 {
-        if self.seconds > 0.0 {
-            self.steps as f64 / self.seconds
-        } else {
-            f64::INFINITY
-        }
-    }
-}
 
 /// Times of the environment's resets, seconds each.
 #[derive(Debug, Clone, Default, serde::Serialize)]
@@ -88,201 +69,229 @@ fn bare_run(
     Ok(t.elapsed().as_secs_f64())
 }
 
-fn client_stepping(
-    sumo: &SumoInstall,
-    scenario: &Scenario,
-    seed: u64,
-    steps: u64,
-) -> Result<f64, BenchError> {
-    let rt = tokio::runtime::Builder::new_current_thread()
-        .enable_all()
-        .build()
-        .map_err(|e| BenchError::Run(e.to_string()))?;
-    rt.block_on(async {
-        let mut opts = launch_options(sumo, &scenario.sumocfg, false);
-        opts.seed = seed;
-        let (proc, mut c) = launch(&opts).await.map_err(SimError::from)?;
-        c.simulation_step(scenario.ego.episode.warmup_s)
-            .await
-            .map_err(SimError::from)?;
-        let t = Instant::now();
-        for _ in 0..steps {
-            c.simulation_step(0.0).await.map_err(SimError::from)?;
-        }
-        let s = t.elapsed().as_secs_f64();
-        let _ = c.close().await;
-        proc.shutdown(std::time::Duration::from_secs(2));
-        Ok(s)
-    })
+/// The best (fastest) of repeated timings: this kind of machine slows down by up to 2x
+/// from one run to the next, and the noise only ever adds time.
+#[derive(Debug, Clone, Copy, Default, serde::Serialize)]
+pub struct Best {
+    pub steps: u64,
+    pub seconds: f64,
 }
 
-/// Runs every measurement of one net over `seeds`.
+impl Best {
+    fn add(&mut self, steps: u64, seconds: f64) {
+        if steps > 0 && (self.steps == 0 || seconds / (steps as f64) < self.per_step()) {
+            *self = Best { steps, seconds };
+        }
+    }
+
+    fn per_step(&self) -> f64 {
+        self.seconds / self.steps.max(1) as f64
+    }
+
+    pub fn steps_per_s(&self) -> f64 {
+        if self.seconds > 0.0 {
+            self.steps as f64 / self.seconds
+        } else {
+            0.0
+        }
+    }
+}
+
+/// One backend's rows of a net.
+#[derive(Debug, Clone, Default, serde::Serialize)]
+pub struct BackendBench {
+    pub backend: String,
+    /// The environment with random actions, resets excluded; SUMO steps.
+    pub env: Best,
+    /// DQN training end to end (env, acting, replay, gradient steps, continued resets).
+    pub train: Best,
+    pub resets: ResetCosts,
+}
+
+/// Everything measured on one net.
+#[derive(Debug, Clone, Default, serde::Serialize)]
+pub struct NetBench {
+    pub net: String,
+    /// SUMO steps per policy step.
+    pub substeps: u32,
+    pub bare: Best,
+    pub updates_per_s: f64,
+    pub backends: Vec<BackendBench>,
+}
+
+/// Policy steps (1 s each) of each end-to-end training measurement. Bare SUMO and the
+/// environment cover the same simulated interval, from the end of the warm-up: traffic grows
+/// denser over a scenario's first minutes, and SUMO's step cost with it, so every rate is
+/// taken over the same stretch of traffic.
+const TRAIN_STEPS: u64 = 500;
+
+/// Runs every measurement of one net `reps` times, interleaved (bare SUMO, then each backend),
+/// and keeps the best of each.
 pub fn bench_net(
     sumo: &SumoInstall,
     scenario: &Scenario,
-    seeds: &[u64],
-    backend: crate::sim::Backend,
-) -> Result<(Vec<BenchRow>, ResetCosts), BenchError> {
-    let tcp = backend == crate::sim::Backend::Traci;
+    reps: u64,
+    backends: &[crate::sim::Backend],
+) -> Result<NetBench, BenchError> {
     let warm = scenario.ego.episode.warmup_s;
-    let dur = scenario.ego.episode.duration_s;
-    let substeps = u64::from(scenario.substeps_per_second());
-    let steps_per_run = (dur / scenario.step_length).round() as u64;
-    let row = |m: &str, steps: u64, seconds: f64| BenchRow {
+    let span = TRAIN_STEPS as f64;
+    let dt = scenario.step_length;
+    let mut out = NetBench {
         net: scenario.name.clone(),
-        measurement: m.to_owned(),
-        steps,
-        seconds,
+        substeps: scenario.substeps_per_second(),
+        updates_per_s: dqn_updates_per_s(300)?,
+        ..NetBench::default()
     };
-
-    // Bare SUMO and the bare client once, with the TraCI rows.
-    let mut bare_s = 0.0;
-    let mut step_s = 0.0;
-    if tcp {
-        for &seed in seeds {
-            let full = bare_run(sumo, scenario, seed, warm + dur)?;
-            let base = bare_run(sumo, scenario, seed, warm)?;
-            bare_s += (full - base).max(0.0);
-        }
-        for &seed in seeds {
-            step_s += client_stepping(sumo, scenario, seed, steps_per_run)?;
-        }
+    let mut envs = Vec::new();
+    for &b in backends {
+        let sim = crate::sim::start(b, sumo, &scenario.sumocfg, 0, false)?;
+        envs.push(Env::new(
+            sim,
+            scenario.clone(),
+            EnvConfig::default(),
+            StartKind::Main,
+        )?);
+        out.backends.push(BackendBench {
+            backend: b.name().to_owned(),
+            ..BackendBench::default()
+        });
     }
-
-    // The environment on the backend: subscriptions only, then random actions.
-    let sim = crate::sim::start(backend, sumo, &scenario.sumocfg, seeds[0], false)?;
-    let mut env = Env::new(sim, scenario.clone(), EnvConfig::default(), StartKind::Main)?;
-    let mut policy = RandomPolicy::new(42);
-    let (mut sub_s, mut sub_steps) = (0.0, 0u64);
-    let (mut env_s, mut env_steps) = (0.0, 0u64);
-    let mut costs = ResetCosts::default();
-    let mut total_s = 0.0;
-    for &seed in seeds {
-        let t = Instant::now();
-        let info = env.reset(seed)?;
-        costs.first += t.elapsed().as_secs_f64();
-        total_s += t.elapsed().as_secs_f64();
-        let t = Instant::now();
-        for _ in 0..steps_per_run {
-            let f = env.sim_mut().step()?;
-            sub_steps += 1;
-            if f.ego.is_none() {
-                break;
-            }
-        }
-        sub_s += t.elapsed().as_secs_f64();
-
-        let t = Instant::now();
-        let info2 = env.reset(seed)?;
-        costs.cached += t.elapsed().as_secs_f64();
-        debug_assert_eq!(info.inserted_pos, info2.inserted_pos);
-        policy.begin_episode(seed);
-        let mut obs = info2.observation;
-        let t = Instant::now();
-        loop {
-            let out = env.step(
-                policy
+    let mut bare_full = Best::default();
+    let mut bare_base = Best::default();
+    let mut first = vec![f64::INFINITY; envs.len()];
+    let mut cached = vec![f64::INFINITY; envs.len()];
+    let mut continued = vec![f64::INFINITY; envs.len()];
+    let sim_steps = (span / dt).round() as u64;
+    for rep in 0..reps.max(1) {
+        let seed = rep;
+        bare_full.add(1, bare_run(sumo, scenario, seed, warm + span)?);
+        bare_base.add(1, bare_run(sumo, scenario, seed, warm)?);
+        for (k, env) in envs.iter_mut().enumerate() {
+            let b = &mut out.backends[k];
+            let t = Instant::now();
+            env.reset(seed)?;
+            first[k] = first[k].min(t.elapsed().as_secs_f64());
+            let t = Instant::now();
+            let info = env.reset(seed)?;
+            cached[k] = cached[k].min(t.elapsed().as_secs_f64());
+            let mut policy = RandomPolicy::new(seed);
+            policy.begin_episode(seed);
+            let mut obs = info.observation;
+            let (mut steps, mut secs) = (0u64, 0.0);
+            let (mut cont_s, mut conts) = (0.0, 0u32);
+            while env.sim_mut().time() < warm + span {
+                let a = policy
                     .act(&obs)
-                    .map_err(|e| BenchError::Run(e.to_string()))?,
-            )?;
-            obs = out.observation;
-            env_steps += substeps;
-            if out.done.is_some() {
-                break;
+                    .map_err(|e| BenchError::Run(e.to_string()))?;
+                let before = env.sim_mut().time();
+                let t = Instant::now();
+                let o = env.step(a)?;
+                secs += t.elapsed().as_secs_f64();
+                steps += ((env.sim_mut().time() - before) / dt).round() as u64;
+                obs = o.observation;
+                if o.done.is_some() {
+                    let t = Instant::now();
+                    obs = env.reset_continue()?.observation;
+                    cont_s += t.elapsed().as_secs_f64();
+                    conts += 1;
+                }
             }
+            b.env.add(steps, secs);
+            if conts > 0 {
+                continued[k] = continued[k].min(cont_s / f64::from(conts));
+            }
+
+            // End-to-end DQN training: the paper's hyperparameters, learning from the start so
+            // that every 4 environment steps carry 4 gradient steps, as in the bulk of a run.
+            let cfg = crate::agent::dqn::DqnConfig {
+                learning_starts: 64,
+                ..Default::default()
+            };
+            let mut dqn =
+                crate::agent::dqn::Dqn::new(cfg).map_err(|e| BenchError::Run(e.to_string()))?;
+            let mut adapter = crate::agent::train::EnvAdapter::new(env, seed);
+            let t = Instant::now();
+            crate::agent::train::train(
+                &mut dqn,
+                &mut adapter,
+                TRAIN_STEPS,
+                None,
+                &indicatif::ProgressBar::hidden(),
+            )
+            .map_err(|e| BenchError::Run(format!("training on {}: {e}", b.backend)))?;
+            let secs = t.elapsed().as_secs_f64();
+            // From the seed's saved state at the end of the warm-up (the first reset).
+            let steps = ((env.sim_mut().time() - warm) / dt).round().max(0.0) as u64;
+            b.train.add(steps, secs);
         }
-        env_s += t.elapsed().as_secs_f64();
-        total_s += t.elapsed().as_secs_f64();
-
-        let t = Instant::now();
-        env.reset_continue()?;
-        costs.continued += t.elapsed().as_secs_f64();
     }
-    let n = seeds.len() as f64;
-    costs.first /= n;
-    costs.cached /= n;
-    costs.continued /= n;
-    costs.episode_sim = bare_s / n;
-
-    // End-to-end DQN training: the paper's hyperparameters, learning from the start so that
-    // every 4 environment steps carry 4 gradient steps, as in the bulk of a real run.
-    let train_steps = 1_000u64;
-    let cfg = crate::agent::dqn::DqnConfig {
-        learning_starts: 64,
-        ..Default::default()
+    out.bare = Best {
+        steps: sim_steps,
+        seconds: (bare_full.seconds - bare_base.seconds).max(1e-9),
     };
-    let mut dqn = crate::agent::dqn::Dqn::new(cfg).map_err(|e| BenchError::Run(e.to_string()))?;
-    let mut adapter = crate::agent::train::EnvAdapter::new(&mut env, seeds[0]);
-    let t = Instant::now();
-    crate::agent::train::train(
-        &mut dqn,
-        &mut adapter,
-        train_steps,
-        None,
-        &indicatif::ProgressBar::hidden(),
-    )
-    .map_err(|e| BenchError::Run(format!("training on {}: {e}", backend.name())))?;
-    let train_s = t.elapsed().as_secs_f64();
-
-    let total = steps_per_run * seeds.len() as u64;
-    let b = if tcp { "TraCI" } else { "libsumo" };
-    let mut rows = Vec::new();
-    if tcp {
-        rows.push(row("bare sumo (no client)", total, bare_s));
-        rows.push(row("TraCI client, stepping only", total, step_s));
+    let episode_sim = out.bare.seconds * scenario.ego.episode.duration_s / span;
+    for (k, b) in out.backends.iter_mut().enumerate() {
+        b.resets = ResetCosts {
+            first: first[k],
+            cached: cached[k],
+            continued: if continued[k].is_finite() {
+                continued[k]
+            } else {
+                0.0
+            },
+            episode_sim,
+        };
     }
-    rows.extend([
-        row(
-            &format!("{b} backend, ego + context + simulation subscriptions"),
-            sub_steps,
-            sub_s,
-        ),
-        row(
-            &format!("env ({b}), random actions, resets excluded"),
-            env_steps,
-            env_s,
-        ),
-        row(
-            &format!("env ({b}), random actions, resets included (one first reset per episode)"),
-            env_steps,
-            total_s,
-        ),
-        row(
-            &format!("DQN training end to end ({b}; env + 4 gradient steps per 4 env steps)"),
-            train_steps * substeps,
-            train_s,
-        ),
-    ]);
-    Ok((rows, costs))
+    Ok(out)
 }
 
-/// Formats one net's rows as a Markdown table with the ratio to bare SUMO.
-pub fn format_table(rows: &[BenchRow], costs: Option<&ResetCosts>) -> String {
-    let bare = rows
-        .iter()
-        .find(|r| r.measurement.starts_with("bare"))
-        .map(BenchRow::steps_per_s);
-    let mut out = String::new();
-    if let Some(first) = rows.first() {
-        out.push_str(&format!("\n### {}\n\n", first.net));
-        out.push_str("| measurement | SUMO steps | seconds | steps/s | x bare sumo |\n");
-        out.push_str("|---|---:|---:|---:|---:|\n");
-    }
-    for r in rows {
-        let ratio = match bare {
-            Some(b) if b.is_finite() && b > 0.0 => format!("{:.2}", r.steps_per_s() / b),
-            _ => "-".into(),
-        };
+/// One net's measurements as a Markdown table, rates as SUMO steps per second and as a ratio
+/// to bare SUMO, then the resets.
+pub fn format_table(b: &NetBench) -> String {
+    let bare = b.bare.steps_per_s();
+    let ratio = |r: f64| {
+        if bare > 0.0 {
+            format!("{:.2}", r / bare)
+        } else {
+            "-".into()
+        }
+    };
+    let mut out = format!(
+        "\n### {}\n\n| measurement | SUMO steps/s | x bare sumo |\n|---|---:|---:|\n",
+        b.net
+    );
+    out.push_str(&format!(
+        "| bare sumo (no client), {} steps | {:.0} | 1.00 |\n",
+        b.bare.steps, bare
+    ));
+    for be in &b.backends {
         out.push_str(&format!(
-            "| {} | {} | {:.3} | {:.0} | {} |\n",
-            r.measurement,
-            r.steps,
-            r.seconds,
-            r.steps_per_s(),
-            ratio
+            "| env ({}), random actions, resets excluded | {:.0} | {} |\n",
+            be.backend,
+            be.env.steps_per_s(),
+            ratio(be.env.steps_per_s())
         ));
     }
-    if let Some(c) = costs {
+    // One gradient step per policy step (4 every 4 environment steps).
+    let ups = b.updates_per_s * f64::from(b.substeps);
+    out.push_str(&format!(
+        "| DQN gradient updates alone: {:.0}/s, one per policy step of {} SUMO steps | {:.0} | {} |\n",
+        b.updates_per_s,
+        b.substeps,
+        ups,
+        ratio(ups)
+    ));
+    for be in &b.backends {
+        out.push_str(&format!(
+            "| DQN training end to end ({}) | {:.0} | {} |\n",
+            be.backend,
+            be.train.steps_per_s(),
+            ratio(be.train.steps_per_s())
+        ));
+    }
+    out.push('\n');
+    for be in &b.backends {
+        let c = &be.resets;
         let pct = |x: f64| {
             if c.episode_sim > 0.0 {
                 format!("{:.0} %", 100.0 * x / c.episode_sim)
@@ -291,16 +300,15 @@ pub fn format_table(rows: &[BenchRow], costs: Option<&ResetCosts>) -> String {
             }
         };
         out.push_str(&format!(
-            "\nreset: first of a seed {:.1} ms ({} of one episode's bare simulation), \
-             from the saved state {:.1} ms ({}), continuing the traffic {:.1} ms ({}); \
-             one episode simulates in {:.1} ms bare\n",
+            "reset ({}): first of a seed {:.1} ms, from the saved state {:.1} ms ({} of one \
+             episode's bare simulation, {:.1} ms), continuing the traffic {:.1} ms ({})\n",
+            be.backend,
             1e3 * c.first,
-            pct(c.first),
             1e3 * c.cached,
             pct(c.cached),
+            1e3 * c.episode_sim,
             1e3 * c.continued,
             pct(c.continued),
-            1e3 * c.episode_sim
         ));
     }
     out

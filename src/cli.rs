@@ -587,12 +587,12 @@ fn bench(cli: &Cli, root: &Path, nets: &[String], runs: u64, llm_steps: u64) -> 
     } else {
         nets.to_vec()
     };
-    let seeds: Vec<u64> = (0..runs.max(1)).collect();
     println!(
-        "bench: SUMO {} at {}, {} seed(s) per measurement, one episode each after warm-up",
+        "bench: SUMO {} at {}; each measurement {} times (seeds 0..{}), the best kept",
         sumo.version,
         sumo.sumo().display(),
-        seeds.len()
+        runs.max(1),
+        runs.max(1)
     );
     let ups = crate::bench::dqn_updates_per_s(500)?;
     println!(
@@ -644,26 +644,14 @@ fn bench(cli: &Cli, root: &Path, nets: &[String], runs: u64, llm_steps: u64) -> 
         }
         return Ok(());
     }
+    let mut backends = vec![crate::sim::Backend::Traci];
+    if cfg!(feature = "libsumo") {
+        backends.push(crate::sim::Backend::Libsumo);
+    }
     for n in &names {
         let scenario = Scenario::load(n, root)?;
-        let (mut rows, costs) =
-            crate::bench::bench_net(&sumo, &scenario, &seeds, crate::sim::Backend::Traci)?;
-        // libsumo in a build that has it: the same rows in process, against the same bare SUMO.
-        let mut lib_costs = None;
-        if cfg!(feature = "libsumo") {
-            let (lib, mut c) =
-                crate::bench::bench_net(&sumo, &scenario, &seeds, crate::sim::Backend::Libsumo)?;
-            rows.extend(lib);
-            c.episode_sim = costs.episode_sim;
-            lib_costs = Some(c);
-        }
-        print!("{}", crate::bench::format_table(&rows, Some(&costs)));
-        if let Some(c) = lib_costs {
-            let t = crate::bench::format_table(&[], Some(&c));
-            println!("libsumo {}", t.trim_start());
-        } else {
-            println!();
-        }
+        let b = crate::bench::bench_net(&sumo, &scenario, runs.max(1), &backends)?;
+        println!("{}", crate::bench::format_table(&b));
     }
     Ok(())
 }

@@ -10,8 +10,9 @@
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
-use candle_core::{DType, Device, Tensor, Var};
-use candle_nn::{AdamW, Optimizer, ParamsAdamW};
+use std::cell::RefCell;
+
+use candle_core::{CpuStorage, DType, Device, Layout, Storage, Tensor, Var};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
@@ -223,6 +224,148 @@ pub fn argmax(q: &[f32]) -> usize {
     best
 }
 
+/// The f32 values of a contiguous CPU tensor, without a copy.
+fn with_cpu_slice<R>(t: &Tensor, f: impl FnOnce(&[f32]) -> R) -> Result<R> {
+    let (storage, layout) = t.storage_and_layout();
+    let Storage::Cpu(cpu) = &*storage else {
+        return Err(candle_core::Error::Msg("DQN tensors live on the CPU".into()).into());
+    };
+    let all = cpu.as_slice::<f32>()?;
+    let n = layout.shape().elem_count();
+    match layout.contiguous_offsets() {
+        Some((start, end)) if end - start == n => Ok(f(&all[start..end])),
+        _ => Err(candle_core::Error::Msg("a non-contiguous gradient".into()).into()),
+    }
+}
+
+/// Adam as torch (and so SB3) implements it, no weight decay, in one pass per parameter that
+/// updates the weights in place with the gradient-clipping factor folded in. candle-nn's
+/// AdamW spends a dozen allocating tensor operations per parameter on the same arithmetic,
+/// which cost more than the matrix products of the whole step.
+#[derive(Debug)]
+struct Adam {
+    lr: f32,
+    beta1: f32,
+    beta2: f32,
+    eps: f32,
+    t: i32,
+    params: Vec<AdamParam>,
+}
+
+#[derive(Debug)]
+struct AdamParam {
+    var: Var,
+    m: Vec<f32>,
+    v: Vec<f32>,
+}
+
+impl Adam {
+    fn new(vars: Vec<Var>, lr: f64, eps: f64) -> Adam {
+        let params = vars
+            .into_iter()
+            .map(|var| {
+                let n = var.elem_count();
+                AdamParam {
+                    var,
+                    m: vec![0.0; n],
+                    v: vec![0.0; n],
+                }
+            })
+            .collect();
+        Adam {
+            lr: lr as f32,
+            beta1: 0.9,
+            beta2: 0.999,
+            eps: eps as f32,
+            t: 0,
+            params,
+        }
+    }
+
+    /// One update with the gradients scaled by `grad_scale` (clipping).
+    fn step(&mut self, grads: &candle_core::backprop::GradStore, grad_scale: f32) -> Result<()> {
+        self.t += 1;
+        let update = AdamUpdate {
+            lr: self.lr,
+            beta1: self.beta1,
+            beta2: self.beta2,
+            eps: self.eps,
+            scale_m: 1.0 / (1.0 - self.beta1.powi(self.t)),
+            scale_v: 1.0 / (1.0 - self.beta2.powi(self.t)),
+            grad_scale,
+            moments: RefCell::new(None),
+        };
+        for p in &mut self.params {
+            let Some(g) = grads.get(p.var.as_tensor()) else {
+                continue;
+            };
+            update
+                .moments
+                .replace(Some((std::mem::take(&mut p.m), std::mem::take(&mut p.v))));
+            let done = p.var.as_tensor().inplace_op2(g, &update);
+            if let Some((m, v)) = update.moments.take() {
+                p.m = m;
+                p.v = v;
+            }
+            done?;
+        }
+        Ok(())
+    }
+}
+
+struct AdamUpdate {
+    lr: f32,
+    beta1: f32,
+    beta2: f32,
+    eps: f32,
+    scale_m: f32,
+    scale_v: f32,
+    grad_scale: f32,
+    /// The moments of the parameter being updated (the op is called through `&self`).
+    moments: RefCell<Option<(Vec<f32>, Vec<f32>)>>,
+}
+
+impl candle_core::InplaceOp2 for AdamUpdate {
+    fn name(&self) -> &'static str {
+        "adam"
+    }
+
+    fn cpu_fwd(
+        &self,
+        s1: &mut CpuStorage,
+        l1: &Layout,
+        s2: &CpuStorage,
+        l2: &Layout,
+    ) -> candle_core::Result<()> {
+        let (CpuStorage::F32(theta), CpuStorage::F32(grad)) = (s1, s2) else {
+            candle_core::bail!("adam: parameters and gradients must be f32");
+        };
+        let (Some((a0, a1)), Some((b0, b1))) = (l1.contiguous_offsets(), l2.contiguous_offsets())
+        else {
+            candle_core::bail!("adam: non-contiguous parameter or gradient");
+        };
+        let mut moments = self.moments.borrow_mut();
+        let Some((m, v)) = moments.as_mut() else {
+            candle_core::bail!("adam: no moments for this parameter");
+        };
+        let theta = &mut theta[a0..a1];
+        let grad = &grad[b0..b1];
+        if grad.len() != theta.len() || m.len() != theta.len() || v.len() != theta.len() {
+            candle_core::bail!("adam: parameter, gradient and moments differ in size");
+        }
+        let (b1, b2) = (self.beta1, self.beta2);
+        for (((w, g), m), v) in theta.iter_mut().zip(grad).zip(m.iter_mut()).zip(v.iter_mut()) {
+            let g = g * self.grad_scale;
+            *m = b1 * *m + (1.0 - b1) * g;
+            *v = b2 * *v + (1.0 - b2) * g * g;
+            let m_hat = *m * self.scale_m;
+            let v_hat = *v * self.scale_v;
+            *w -= self.lr * m_hat / (v_hat.sqrt() + self.eps);
+        }
+        Ok(())
+    }
+}
+
 /// A fixed-size ring of transitions in flat arrays: pushing allocates nothing.
 #[derive(Debug)]
 pub struct ReplayBuffer {
@@ -320,7 +463,7 @@ pub struct Dqn {
     pub cfg: DqnConfig,
     pub q: QNetwork,
     pub target: QNetwork,
-    opt: AdamW,
+    opt: Adam,
     pub buffer: ReplayBuffer,
     explore_rng: ChaCha8Rng,
     sample_rng: ChaCha8Rng,
@@ -341,16 +484,7 @@ impl Dqn {
         let q = QNetwork::new(&sizes, &mut init, &device)?;
         let target = QNetwork::new(&sizes, &mut init, &device)?;
         target.copy_from(&q)?;
-        let opt = AdamW::new(
-            q.vars(),
-            ParamsAdamW {
-                lr: cfg.learning_rate,
-                beta1: 0.9,
-                beta2: 0.999,
-                eps: cfg.adam_eps,
-                weight_decay: 0.0,
-            },
-        )?;
+        let opt = Adam::new(q.vars(), cfg.learning_rate, cfg.adam_eps);
         Ok(Dqn {
             buffer: ReplayBuffer::new(cfg.buffer_size),
             explore_rng: ChaCha8Rng::seed_from_u64(cfg.seed.wrapping_add(1)),
@@ -405,26 +539,18 @@ impl Dqn {
         let y = (rewards + (next_q * not_done)?.affine(self.cfg.gamma, 0.0)?)?;
         let q_sa = self.q.forward(&obs)?.gather(&actions, 1)?.squeeze(1)?;
         let loss = candle_nn::loss::huber(&q_sa, &y, self.cfg.huber_delta)?;
-        let mut grads = loss.backward()?;
+        let grads = loss.backward()?;
         // Clip by global norm, as torch's clip_grad_norm_.
-        let vars = self.q.vars();
         let mut sq = 0f32;
-        for v in &vars {
-            if let Some(g) = grads.get(v.as_tensor()) {
-                sq += g.sqr()?.sum_all()?.to_scalar::<f32>()?;
+        for p in &self.opt.params {
+            if let Some(g) = grads.get(p.var.as_tensor()) {
+                sq += with_cpu_slice(g, |g| g.iter().map(|x| x * x).sum::<f32>())?;
             }
         }
         let norm = sq.sqrt();
         let max = self.cfg.max_grad_norm as f32;
-        if norm > max {
-            let scale = f64::from(max / (norm + 1e-6));
-            for v in &vars {
-                if let Some(g) = grads.remove(v.as_tensor()) {
-                    grads.insert(v.as_tensor(), (g * scale)?);
-                }
-            }
-        }
-        self.opt.step(&grads)?;
+        let scale = if norm > max { max / (norm + 1e-6) } else { 1.0 };
+        self.opt.step(&grads, scale)?;
         self.gradient_steps_done += 1;
         Ok(loss.to_scalar::<f32>()?)
     }

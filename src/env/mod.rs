@@ -366,6 +366,69 @@ impl Env {
         ei > gi || (ei == gi && ego.lane_pos >= g.pos)
     }
 
+    /// Whether the goal or the merge area may be reached within `horizon_s`: then every step
+    /// is looked at (goal, stuck-on-the-ramp checks); otherwise a policy step's simulation
+    /// steps run in one call. Conservative: the ego's speed is bounded by its current speed
+    /// and the fastest target (it keeps SUMO's acceleration limits, speed mode 6), and
+    /// junction-internal lengths are left out of distances.
+    fn watch_every_step(&self, ego: &EgoState, horizon_s: f64) -> bool {
+        let goal = self.scenario.ego.episode.goal.as_ref();
+        let merge = self.scenario.ego.merge.as_ref();
+        if goal.is_none() && merge.is_none() {
+            return false;
+        }
+        let route = &self.start.route;
+        let Some(ei) = route.iter().position(|e| *e == ego.road) else {
+            // A junction's internal edge: no distances from here.
+            return true;
+        };
+        let vmax = self
+            .cfg
+            .actions
+            .target_speeds
+            .iter()
+            .fold(ego.speed, |a, b| a.max(*b));
+        let reach = (vmax + 1.0) * horizon_s + 1.0;
+        let edges = &self.scenario.net.edges;
+        let len = |e: &str| edges.get(e).map_or(0.0, |i| i.length);
+        // Distance along the route from the ego to `pos` on route edge `ti`.
+        let distance_to = |ti: usize, pos: f64| -> f64 {
+            if ti < ei {
+                return f64::INFINITY;
+            }
+            if ti == ei {
+                return pos - ego.lane_pos;
+            }
+            let mut d = len(&route[ei]) - ego.lane_pos;
+            for e in &route[ei + 1..ti] {
+                d += len(e);
+            }
+            d + pos
+        };
+        if let Some(g) = goal {
+            if let Some(gi) = route.iter().position(|e| *e == g.edge) {
+                if distance_to(gi, g.pos) <= reach {
+                    return true;
+                }
+            }
+        }
+        if let Some(m) = merge {
+            let watched = |e: &str| {
+                m.ramp_edges.iter().any(|r| r == e)
+                    || m
+                        .acceleration_lanes
+                        .iter()
+                        .any(|l| l.rsplit_once('_').is_some_and(|(edge, _)| edge == e))
+            };
+            for (ti, e) in route.iter().enumerate().skip(ei) {
+                if watched(e) {
+                    return ti == ei || distance_to(ti, 0.0) <= reach;
+                }
+            }
+        }
+        false
+    }
+
     fn on_acceleration_lane(&self, ego: &EgoState) -> bool {
         self.scenario.ego.merge.as_ref().is_some_and(|m| {
             let id = format!("{}_{}", ego.road, ego.lane);
@@ -440,8 +503,19 @@ impl Env {
         let mut collision_kind = None;
         let mut done = None;
         let mut last: Option<Frame> = None;
-        for _ in 0..substeps {
-            let f = self.sim.step()?;
+        let mut left = substeps;
+        while left > 0 && done.is_none() {
+            // Goal and merge checks look at every step. Elsewhere only a collision or the ego
+            // leaving ends a policy step early, and the backend watches for those itself, so
+            // the remaining steps go in one call (the same trajectory, fewer reads).
+            let ego = last.as_ref().and_then(|f| f.ego.as_ref()).unwrap_or(&ep.ego);
+            let n = if self.watch_every_step(ego, f64::from(left) * dt) {
+                1
+            } else {
+                left
+            };
+            let (ran, f) = self.sim.advance(n)?;
+            left = left.saturating_sub(ran.max(1));
             if let Some(c) = f
                 .collisions
                 .iter()
@@ -472,9 +546,6 @@ impl Env {
                 ep.stuck_s = 0.0;
             }
             last = Some(f);
-            if done.is_some() {
-                break;
-            }
         }
         if let Some(f) = last {
             if let Some(e) = f.ego {

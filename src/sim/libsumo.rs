@@ -43,8 +43,89 @@ fn site_packages(sumo: &SumoInstall) -> Option<PathBuf> {
     sp.join("libsumo").is_dir().then(|| sp.to_path_buf())
 }
 
+/// The functions called on every step, looked up once: a `getattr` per call costs about as
+/// much as the call.
+struct StepFns {
+    step: Py<PyAny>,
+    time: Py<PyAny>,
+    colliding_number: Py<PyAny>,
+    arrived_number: Py<PyAny>,
+    teleport_number: Py<PyAny>,
+    teleported: Py<PyAny>,
+    arrived: Py<PyAny>,
+    departed: Py<PyAny>,
+    collisions: Py<PyAny>,
+    ego: Py<PyAny>,
+    context: Py<PyAny>,
+    subscribe_context: Py<PyAny>,
+    unsubscribe_context: Py<PyAny>,
+    /// `CONTEXT_VARS` as the Python list `subscribeContext` takes.
+    context_vars: Py<PyAny>,
+}
+
+impl StepFns {
+    fn new(m: &Bound<'_, PyModule>) -> Result<StepFns> {
+        let get = |domain: &str, f: &str| -> Result<Py<PyAny>> {
+            let d = if domain.is_empty() {
+                m.clone().into_any()
+            } else {
+                m.getattr(domain).map_err(py_err(domain))?
+            };
+            Ok(d.getattr(f)
+                .map_err(|e| SimError::Other(format!("libsumo {domain}.{f}: {e}")))?
+                .unbind())
+        };
+        Ok(StepFns {
+            step: get("", "simulationStep")?,
+            time: get("simulation", "getTime")?,
+            colliding_number: get("simulation", "getCollidingVehiclesNumber")?,
+            arrived_number: get("simulation", "getArrivedNumber")?,
+            teleport_number: get("simulation", "getStartingTeleportNumber")?,
+            teleported: get("simulation", "getStartingTeleportIDList")?,
+            arrived: get("simulation", "getArrivedIDList")?,
+            departed: get("simulation", "getDepartedIDList")?,
+            collisions: get("simulation", "getCollisions")?,
+            ego: get("vehicle", "getSubscriptionResults")?,
+            context: get("vehicle", "getContextSubscriptionResults")?,
+            subscribe_context: get("vehicle", "subscribeContext")?,
+            unsubscribe_context: get("vehicle", "unsubscribeContext")?,
+            context_vars: PyList::new(m.py(), CONTEXT_VARS.iter().map(|v| i32::from(*v)))
+                .map_err(py_err("subscribeContext"))?
+                .into_any()
+                .unbind(),
+        })
+    }
+}
+
+/// Calls a looked-up function; SUMO's own refusals (TraCIException) become `Refused`.
+fn invoke<'py, A>(
+    py: Python<'py>,
+    f: &Py<PyAny>,
+    what: &str,
+    args: A,
+) -> Result<Bound<'py, PyAny>>
+where
+    A: pyo3::call::PyCallArgs<'py>,
+{
+    f.bind(py).call1(args).map_err(|e| sumo_error(py, what, e))
+}
+
+fn sumo_error(py: Python<'_>, what: &str, e: PyErr) -> SimError {
+    let refused = e
+        .get_type(py)
+        .name()
+        .is_ok_and(|n| n.to_string_lossy() == "TraCIException");
+    let msg = format!("libsumo {what}: {e}");
+    if refused {
+        SimError::Refused(msg)
+    } else {
+        SimError::Other(msg)
+    }
+}
+
 pub struct LibsumoSim {
     module: Py<PyModule>,
+    fns: StepFns,
     opts: LaunchOptions,
     info: SimInfo,
     time: f64,
@@ -138,6 +219,7 @@ impl LibsumoSim {
                 .and_then(|v| v.extract())
                 .map_err(py_err("getDeltaT"))?;
             Ok(LibsumoSim {
+                fns: StepFns::new(&m)?,
                 module: m.unbind(),
                 info: SimInfo {
                     backend: super::Backend::Libsumo.name(),
@@ -171,19 +253,9 @@ impl LibsumoSim {
             m.getattr(domain)
                 .map_err(|e| SimError::Other(format!("libsumo {domain}: {e}")))?
         };
-        target.call_method1(function, args).map_err(|e| {
-            // SUMO's own refusals come as TraCIException, like TraCI's error status.
-            let refused = e
-                .get_type(py)
-                .name()
-                .is_ok_and(|n| n.to_string_lossy() == "TraCIException");
-            let msg = format!("libsumo {domain}.{function}: {e}");
-            if refused {
-                SimError::Refused(msg)
-            } else {
-                SimError::Other(msg)
-            }
-        })
+        target
+            .call_method1(function, args)
+            .map_err(|e| sumo_error(py, &format!("{domain}.{function}"), e))
     }
 
     fn refresh_time(&mut self) -> Result<()> {
@@ -263,23 +335,23 @@ fn neighbour_of(id: String, d: &Bound<'_, PyDict>) -> Result<VehicleState> {
 impl LibsumoSim {
     /// The frame from the subscriptions and the simulation's step lists.
     fn frame(&self, py: Python<'_>) -> Result<Frame> {
-        let time: f64 = self
-            .call(py, "simulation", "getTime", ())?
+        let fns = &self.fns;
+        let time: f64 = invoke(py, &fns.time, "simulation.getTime", ())?
             .extract()
             .map_err(py_err("getTime"))?;
-        let list = |f: &str| -> Result<Vec<String>> {
-            self.call(py, "simulation", f, ())?
+        let list = |f: &Py<PyAny>, what: &str| -> Result<Vec<String>> {
+            invoke(py, f, what, ())?
                 .extract()
-                .map_err(|e| SimError::Other(format!("libsumo simulation.{f}: {e}")))
+                .map_err(|e| SimError::Other(format!("libsumo {what}: {e}")))
         };
         let mut frame = Frame {
             time,
-            teleported: list("getStartingTeleportIDList")?,
-            arrived: list("getArrivedIDList")?,
-            departed: list("getDepartedIDList")?,
+            teleported: list(&fns.teleported, "simulation.getStartingTeleportIDList")?,
+            arrived: list(&fns.arrived, "simulation.getArrivedIDList")?,
+            departed: list(&fns.departed, "simulation.getDepartedIDList")?,
             ..Frame::default()
         };
-        let collisions = self.call(py, "simulation", "getCollisions", ())?;
+        let collisions = invoke(py, &fns.collisions, "simulation.getCollisions", ())?;
         for c in collisions.try_iter().map_err(py_err("getCollisions"))? {
             let c = c.map_err(py_err("getCollisions"))?;
             let get = |a: &str| -> Result<String> {
@@ -295,7 +367,7 @@ impl LibsumoSim {
             });
         }
         // Once the ego has left, SUMO has dropped its subscriptions and reports nothing.
-        let ego = self.call(py, "vehicle", "getSubscriptionResults", (EGO_ID,));
+        let ego = invoke(py, &fns.ego, "vehicle.getSubscriptionResults", (EGO_ID,));
         if let (Some(_), Ok(ego)) = (self.watching, ego) {
             let ego = ego
                 .downcast::<PyDict>()
@@ -304,7 +376,7 @@ impl LibsumoSim {
                 return Ok(frame);
             }
             frame.ego = Some(ego_of(ego)?);
-            let ctx = self.call(py, "vehicle", "getContextSubscriptionResults", (EGO_ID,))?;
+            let ctx = self.context_now(py)?;
             let ctx = ctx
                 .downcast::<PyDict>()
                 .map_err(|e| SimError::Subscription(format!("context: {e}")))?;
@@ -321,6 +393,81 @@ impl LibsumoSim {
             }
         }
         Ok(frame)
+    }
+}
+
+impl LibsumoSim {
+    /// Everything within the watched range of the ego now. A context subscription costs SUMO
+    /// a search and a result per vehicle on every step it is active (about 15 % of a highway
+    /// step), while frames are read once per policy step; so it is made, read and dropped
+    /// here (SUMO evaluates a new subscription at once) instead of kept.
+    fn context_now<'py>(&self, py: Python<'py>) -> Result<Bound<'py, PyAny>> {
+        let fns = &self.fns;
+        let range = self.watching.unwrap_or(0.0);
+        let domain = i32::from(tc::CMD_GET_VEHICLE_VARIABLE);
+        invoke(
+            py,
+            &fns.subscribe_context,
+            "vehicle.subscribeContext",
+            (EGO_ID, domain, range, fns.context_vars.bind(py)),
+        )?;
+        let ctx = invoke(
+            py,
+            &fns.context,
+            "vehicle.getContextSubscriptionResults",
+            (EGO_ID,),
+        )?;
+        invoke(
+            py,
+            &fns.unsubscribe_context,
+            "vehicle.unsubscribeContext",
+            (EGO_ID, domain, range),
+        )?;
+        Ok(ctx)
+    }
+
+    /// Whether the last step ended the ego's policy step (see `ends_ego_step`): a collision
+    /// involving it, or its arrival or teleport, the only ways a running vehicle leaves.
+    /// Counters first, one cheap call each; the lists only when one is non-zero.
+    fn ego_event(&self, py: Python<'_>) -> Result<bool> {
+        let fns = &self.fns;
+        let count = |f: &Py<PyAny>, what: &str| -> Result<i64> {
+            invoke(py, f, what, ())?
+                .extract()
+                .map_err(|e| SimError::Other(format!("libsumo {what}: {e}")))
+        };
+        let has_ego = |f: &Py<PyAny>, what: &str| -> Result<bool> {
+            let ids: Vec<String> = invoke(py, f, what, ())?
+                .extract()
+                .map_err(|e| SimError::Other(format!("libsumo {what}: {e}")))?;
+            Ok(ids.iter().any(|v| v == EGO_ID))
+        };
+        if count(&fns.colliding_number, "simulation.getCollidingVehiclesNumber")? > 0 {
+            let collisions = invoke(py, &fns.collisions, "simulation.getCollisions", ())?;
+            for c in collisions.try_iter().map_err(py_err("getCollisions"))? {
+                let c = c.map_err(py_err("getCollisions"))?;
+                for a in ["collider", "victim"] {
+                    let id: String = c
+                        .getattr(a)
+                        .and_then(|v| v.extract())
+                        .map_err(|e| SimError::Other(format!("libsumo collision.{a}: {e}")))?;
+                    if id == EGO_ID {
+                        return Ok(true);
+                    }
+                }
+            }
+        }
+        if count(&fns.arrived_number, "simulation.getArrivedNumber")? > 0
+            && has_ego(&fns.arrived, "simulation.getArrivedIDList")?
+        {
+            return Ok(true);
+        }
+        if count(&fns.teleport_number, "simulation.getStartingTeleportNumber")? > 0
+            && has_ego(&fns.teleported, "simulation.getStartingTeleportIDList")?
+        {
+            return Ok(true);
+        }
+        Ok(false)
     }
 }
 
@@ -461,14 +608,9 @@ impl Simulator for LibsumoSim {
 
     fn remove_vehicle(&mut self, id: &str) -> Result<()> {
         Python::with_gil(|py| {
-            if let (EGO_ID, Some(range)) = (id, self.watching) {
-                // As over TraCI: drop the ego's subscriptions before removing it.
-                let _ = self.call(
-                    py,
-                    "vehicle",
-                    "unsubscribeContext",
-                    (EGO_ID, tc::CMD_GET_VEHICLE_VARIABLE, range),
-                );
+            if let (EGO_ID, Some(_)) = (id, self.watching) {
+                // As over TraCI: drop the ego's subscription before removing it (its context
+                // is never kept, see `context_now`).
                 let _ = self.call(py, "vehicle", "unsubscribe", (EGO_ID,));
             }
             self.call(py, "vehicle", "remove", (id,)).map(|_| ())
@@ -483,15 +625,7 @@ impl Simulator for LibsumoSim {
         Python::with_gil(|py| -> Result<()> {
             let ego = PyList::new(py, EGO_VARS.iter().map(|v| i32::from(*v)))
                 .map_err(py_err("subscribe"))?;
-            let ctx = PyList::new(py, CONTEXT_VARS.iter().map(|v| i32::from(*v)))
-                .map_err(py_err("subscribeContext"))?;
             self.call(py, "vehicle", "subscribe", (EGO_ID, ego))?;
-            self.call(
-                py,
-                "vehicle",
-                "subscribeContext",
-                (EGO_ID, i32::from(tc::CMD_GET_VEHICLE_VARIABLE), range, ctx),
-            )?;
             Ok(())
         })?;
         self.watching = Some(range);
@@ -539,10 +673,29 @@ impl Simulator for LibsumoSim {
 
     fn step(&mut self) -> Result<Frame> {
         let f = Python::with_gil(|py| -> Result<Frame> {
-            self.call(py, "", "simulationStep", (0.0,))?;
+            invoke(py, &self.fns.step, "simulationStep", (0.0,))?;
             self.frame(py)
         })?;
         self.time = f.time;
         Ok(f)
+    }
+
+    fn advance(&mut self, n: u32) -> Result<(u32, Frame)> {
+        if n <= 1 || self.watching.is_none() {
+            return Ok((1, self.step()?));
+        }
+        let (ran, f) = Python::with_gil(|py| -> Result<(u32, Frame)> {
+            let mut ran = 0;
+            loop {
+                invoke(py, &self.fns.step, "simulationStep", (0.0,))?;
+                ran += 1;
+                if ran >= n || self.ego_event(py)? {
+                    break;
+                }
+            }
+            Ok((ran, self.frame(py)?))
+        })?;
+        self.time = f.time;
+        Ok((ran, f))
     }
 }

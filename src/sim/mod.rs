@@ -221,4 +221,26 @@ pub trait Simulator {
     fn change_ego_lane(&mut self, lane: u8, duration: f64) -> Result<()>;
     /// One simulation step; the frame carries the subscribed results.
     fn step(&mut self) -> Result<Frame>;
+    /// Up to `n` steps, stopping after the step in which the ego collided or left the
+    /// simulation; returns the steps run and the last step's frame. The steps in between are
+    /// not reported, so a backend may skip reading them (libsumo does).
+    fn advance(&mut self, n: u32) -> Result<(u32, Frame)> {
+        let mut ran = 0;
+        loop {
+            let f = self.step()?;
+            ran += 1;
+            if ran >= n || ends_ego_step(&f) {
+                return Ok((ran, f));
+            }
+        }
+    }
+}
+
+/// The ego collided or is gone: the end of an episode, whatever step of a policy step it is.
+pub fn ends_ego_step(f: &Frame) -> bool {
+    f.ego.is_none()
+        || f
+            .collisions
+            .iter()
+            .any(|c| c.collider == EGO_ID || c.victim == EGO_ID)
 }
