@@ -42,6 +42,9 @@ pub enum BenchError {
     Run(String),
 }
 
+/// Seconds bare SUMO spends simulating from 0 to `end`: its own account (simulated time over
+/// its real-time factor), which leaves out process start-up and loading the network; the
+/// wall time of the whole process if it prints none.
 fn bare_run(
     sumo: &SumoInstall,
     scenario: &Scenario,
@@ -51,22 +54,36 @@ fn bare_run(
     let mut opts = launch_options(sumo, &scenario.sumocfg, false);
     opts.seed = seed;
     let t = Instant::now();
-    let status = Command::new(&opts.binary)
+    let out = Command::new(&opts.binary)
         .args(opts.args())
         .envs(opts.env.iter().map(|(k, v)| (k, v)))
         .arg("--end")
         .arg(format!("{end}"))
-        .stdout(Stdio::null())
+        .args(["--duration-log.disable", "false", "--verbose", "true"])
+        .stdin(Stdio::null())
         .stderr(Stdio::null())
-        .status()
+        .output()
         .map_err(|e| BenchError::Bare(e.to_string()))?;
-    if !status.success() {
+    let wall = t.elapsed().as_secs_f64();
+    if !out.status.success() {
         return Err(BenchError::Bare(format!(
-            "{} exited with {status}",
-            opts.binary.display()
+            "{} exited with {}",
+            opts.binary.display(),
+            out.status
         )));
     }
-    Ok(t.elapsed().as_secs_f64())
+    Ok(simulation_seconds(&String::from_utf8_lossy(&out.stdout), end).unwrap_or(wall))
+}
+
+/// The simulation loop's seconds from SUMO's `Real time factor: X` line.
+fn simulation_seconds(report: &str, end: f64) -> Option<f64> {
+    let rtf: f64 = report
+        .lines()
+        .find_map(|l| l.trim().strip_prefix("Real time factor:"))?
+        .trim()
+        .parse()
+        .ok()?;
+    (rtf.is_finite() && rtf > 0.0).then(|| end / rtf)
 }
 
 /// The best (fastest) of repeated timings: this kind of machine slows down by up to 2x
@@ -101,10 +118,15 @@ impl Best {
 #[derive(Debug, Clone, Default, serde::Serialize)]
 pub struct BackendBench {
     pub backend: String,
+    /// SUMO alone in the backend: the warmed-up traffic without the ego, advanced over the
+    /// whole interval in one call.
+    pub alone: Best,
     /// The environment with random actions, resets excluded; SUMO steps.
     pub env: Best,
     /// DQN training end to end (env, acting, replay, gradient steps, continued resets).
     pub train: Best,
+    /// The same with the gradient steps overlapped with the simulation (`overlap`).
+    pub train_overlap: Best,
     pub resets: ResetCosts,
 }
 
@@ -171,6 +193,10 @@ pub fn bench_net(
             let t = Instant::now();
             env.reset(seed)?;
             first[k] = first[k].min(t.elapsed().as_secs_f64());
+            env.load_traffic(seed)?;
+            let t = Instant::now();
+            env.sim_mut().run_until(warm + span)?;
+            b.alone.add(sim_steps, t.elapsed().as_secs_f64());
             let t = Instant::now();
             let info = env.reset(seed)?;
             cached[k] = cached[k].min(t.elapsed().as_secs_f64());
@@ -202,27 +228,35 @@ pub fn bench_net(
             }
 
             // End-to-end DQN training: the paper's hyperparameters, learning from the start so
-            // that every 4 environment steps carry 4 gradient steps, as in the bulk of a run.
-            let cfg = crate::agent::dqn::DqnConfig {
-                learning_starts: 64,
-                ..Default::default()
-            };
-            let mut dqn =
-                crate::agent::dqn::Dqn::new(cfg).map_err(|e| BenchError::Run(e.to_string()))?;
-            let mut adapter = crate::agent::train::EnvAdapter::new(env, seed);
-            let t = Instant::now();
-            crate::agent::train::train(
-                &mut dqn,
-                &mut adapter,
-                TRAIN_STEPS,
-                None,
-                &indicatif::ProgressBar::hidden(),
-            )
-            .map_err(|e| BenchError::Run(format!("training on {}: {e}", b.backend)))?;
-            let secs = t.elapsed().as_secs_f64();
-            // From the seed's saved state at the end of the warm-up (the first reset).
-            let steps = ((env.sim_mut().time() - warm) / dt).round().max(0.0) as u64;
-            b.train.add(steps, secs);
+            // that every 4 environment steps carry 4 gradient steps, as in the bulk of a run;
+            // in SB3's order, then with the gradient steps overlapped with the simulation.
+            for overlap in [false, true] {
+                let cfg = crate::agent::dqn::DqnConfig {
+                    learning_starts: 64,
+                    overlap,
+                    ..Default::default()
+                };
+                let mut dqn =
+                    crate::agent::dqn::Dqn::new(cfg).map_err(|e| BenchError::Run(e.to_string()))?;
+                let mut adapter = crate::agent::train::EnvAdapter::new(env, seed);
+                let t = Instant::now();
+                crate::agent::train::train(
+                    &mut dqn,
+                    &mut adapter,
+                    TRAIN_STEPS,
+                    None,
+                    &indicatif::ProgressBar::hidden(),
+                )
+                .map_err(|e| BenchError::Run(format!("training on {}: {e}", b.backend)))?;
+                let secs = t.elapsed().as_secs_f64();
+                // From the seed's saved state at the end of the warm-up (the first reset).
+                let steps = ((env.sim_mut().time() - warm) / dt).round().max(0.0) as u64;
+                if overlap {
+                    b.train_overlap.add(steps, secs);
+                } else {
+                    b.train.add(steps, secs);
+                }
+            }
         }
     }
     out.bare = Best {
@@ -266,6 +300,14 @@ pub fn format_table(b: &NetBench) -> String {
     ));
     for be in &b.backends {
         out.push_str(&format!(
+            "| sumo alone in the {} backend (no ego, one call for the interval) | {:.0} | {} |\n",
+            be.backend,
+            be.alone.steps_per_s(),
+            ratio(be.alone.steps_per_s())
+        ));
+    }
+    for be in &b.backends {
+        out.push_str(&format!(
             "| env ({}), random actions, resets excluded | {:.0} | {} |\n",
             be.backend,
             be.env.steps_per_s(),
@@ -287,6 +329,12 @@ pub fn format_table(b: &NetBench) -> String {
             be.backend,
             be.train.steps_per_s(),
             ratio(be.train.steps_per_s())
+        ));
+        out.push_str(&format!(
+            "| DQN training end to end ({}), gradient steps overlapped (`--dqn overlap=true`) | {:.0} | {} |\n",
+            be.backend,
+            be.train_overlap.steps_per_s(),
+            ratio(be.train_overlap.steps_per_s())
         ));
     }
     out.push('\n');
@@ -462,4 +510,19 @@ pub fn format_llm_table(net: &str, model: &str, rows: &[LlmBenchRow]) -> String 
         ));
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn sumo_performance_report_gives_simulation_seconds() {
+        let r = "Performance:\n Duration: 2.17s\n Real time factor: 299.539\n UPS: 335657.6\n";
+        let s = super::simulation_seconds(r, 650.0).unwrap();
+        assert!((s - 650.0 / 299.539).abs() < 1e-9);
+        assert_eq!(super::simulation_seconds("Duration: 1s", 650.0), None);
+        assert_eq!(
+            super::simulation_seconds(" Real time factor: inf", 650.0),
+            None
+        );
+    }
 }

@@ -222,3 +222,40 @@ fn corrupt_and_mismatched_checkpoints_are_clear_errors() {
         .to_string();
     assert!(e.contains("model.json"), "{e}");
 }
+
+/// `overlap`: each training phase runs on a second thread while the next `train_freq`
+/// steps are taken with the weights from before it.
+#[test]
+fn overlapped_training_is_deterministic_learns_and_takes_as_many_gradient_steps() {
+    let run = |overlap: bool, steps: u64, learning_starts: u64| {
+        let mut dqn = Dqn::new(DqnConfig {
+            overlap,
+            learning_starts,
+            ..cfg()
+        })
+        .unwrap();
+        let mut env = Corridor { pos: 0, t: 0 };
+        let log = train::train(&mut dqn, &mut env, steps, None, &ProgressBar::hidden()).unwrap();
+        let q: Vec<Vec<f32>> = (0..CELLS - 1)
+            .map(|p| {
+                let e = Corridor { pos: p, t: 0 };
+                dqn.q.q_values(&e.obs(), &dqn.device).unwrap()
+            })
+            .collect();
+        (q, dqn.gradient_steps_done, log.episodes.len())
+    };
+    let (a, grads_a, _) = run(true, 4_000, 200);
+    let (b, grads_b, _) = run(true, 4_000, 200);
+    assert_eq!(a, b, "the learner thread's timing must not matter");
+    assert_eq!(grads_a, grads_b);
+    let (s, grads_s, _) = run(false, 4_000, 200);
+    // SB3's count: 4 gradient steps every 4 steps after learning_starts.
+    assert_eq!(grads_s, (4_000 - 200) / 4 * 4);
+    assert_eq!(grads_a, grads_s);
+    assert_ne!(a, s, "acting one phase behind is a different run");
+    for (p, q) in a.iter().enumerate() {
+        assert_eq!(sumo_llm_rl::agent::dqn::argmax(q), 3, "cell {p}: Q = {q:?}");
+    }
+    // Without gradient steps the lag changes nothing: the same run either way.
+    assert_eq!(run(true, 600, 1_000), run(false, 600, 1_000));
+}

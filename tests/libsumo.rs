@@ -55,6 +55,12 @@ fn libsumo_matches_traci_and_runs_one_simulation_and_scenario_per_process() {
         let (tcp, name) = records(Backend::Traci, net);
         assert_eq!(name, "traci");
         assert!(lib.len() > 40, "{net}: {} steps", lib.len());
+        // libsumo advances a policy step in one call and must still stop at the SUMO step of
+        // a collision, as TraCI's per-step frames do.
+        assert!(
+            lib.iter().any(|r| r.collision),
+            "{net}: no collision to compare"
+        );
         assert_eq!(lib.len(), tcp.len(), "{net}");
         for (i, (a, b)) in lib.iter().zip(&tcp).enumerate() {
             assert_eq!(a, b, "{net}: step {i} differs");
@@ -115,18 +121,14 @@ fn training_and_evaluation_match_across_backends_in_fresh_processes() {
         "--checkpoint-every",
         "0",
     ];
-    let eval = [
-        "eval",
-        "--agent",
-        "random",
-        "--net",
-        "highway-fast",
-        "--episodes",
-        "3",
-    ];
+    let eval = |net: &'static str| ["eval", "--agent", "random", "--net", net, "--episodes", "3"];
     for b in ["libsumo", "traci"] {
         run_bin(&train, b, &d.path().join(format!("train-{b}")));
-        run_bin(&eval, b, &d.path().join(format!("eval-{b}")));
+        // highway: the policy steps advanced in one call; merge: every step watched near the
+        // ramp and the goal.
+        for net in ["highway-fast", "highway", "merge"] {
+            run_bin(&eval(net), b, &d.path().join(format!("eval-{net}-{b}")));
+        }
     }
     let read = |p: &str| std::fs::read(d.path().join(p)).unwrap();
     // Continued resets over 400 steps, exploration and learning: the same episodes and the
@@ -139,11 +141,16 @@ fn training_and_evaluation_match_across_backends_in_fresh_processes() {
         read("train-libsumo/model.safetensors"),
         read("train-traci/model.safetensors")
     );
-    assert_eq!(
-        read("eval-libsumo/eval/highway-fast/episodes.csv"),
-        read("eval-traci/eval/highway-fast/episodes.csv")
-    );
-    let m: serde_json::Value =
-        serde_json::from_slice(&read("eval-libsumo/eval/highway-fast/metrics.json")).unwrap();
+    for net in ["highway-fast", "highway", "merge"] {
+        assert_eq!(
+            read(&format!("eval-{net}-libsumo/eval/{net}/episodes.csv")),
+            read(&format!("eval-{net}-traci/eval/{net}/episodes.csv")),
+            "{net}"
+        );
+    }
+    let m: serde_json::Value = serde_json::from_slice(&read(
+        "eval-highway-fast-libsumo/eval/highway-fast/metrics.json",
+    ))
+    .unwrap();
     assert_eq!(m["backend"], "libsumo");
 }

@@ -61,6 +61,11 @@ pub struct DqnConfig {
     pub huber_delta: f64,
     pub adam_eps: f64,
     pub seed: u64,
+    /// Run each training phase's gradient steps on a second thread while the next
+    /// `train_freq` environment steps are simulated, acting with the weights from before
+    /// that phase (a policy lag of one phase). Deterministic, but not SB3's order, so off by
+    /// default.
+    pub overlap: bool,
 }
 
 impl Default for DqnConfig {
@@ -82,6 +87,7 @@ impl Default for DqnConfig {
             huber_delta: 1.0,
             adam_eps: 1e-8,
             seed: 42,
+            overlap: false,
         }
     }
 }
@@ -153,6 +159,18 @@ impl QNetwork {
             .iter()
             .flat_map(|(w, b)| [w.clone(), b.clone()])
             .collect()
+    }
+
+    /// A network of the same shape (zeros), to copy into.
+    pub fn like(other: &QNetwork, device: &Device) -> Result<QNetwork> {
+        let mut layers = Vec::with_capacity(other.layers.len());
+        for (w, b) in &other.layers {
+            layers.push((
+                Var::zeros(w.shape(), DType::F32, device)?,
+                Var::zeros(b.shape(), DType::F32, device)?,
+            ));
+        }
+        Ok(QNetwork { layers })
     }
 
     /// Copies `other`'s parameters into this network (hard target update).
@@ -354,7 +372,12 @@ impl candle_core::InplaceOp2 for AdamUpdate {
             candle_core::bail!("adam: parameter, gradient and moments differ in size");
         }
         let (b1, b2) = (self.beta1, self.beta2);
-        for (((w, g), m), v) in theta.iter_mut().zip(grad).zip(m.iter_mut()).zip(v.iter_mut()) {
+        for (((w, g), m), v) in theta
+            .iter_mut()
+            .zip(grad)
+            .zip(m.iter_mut())
+            .zip(v.iter_mut())
+        {
             let g = g * self.grad_scale;
             *m = b1 * *m + (1.0 - b1) * g;
             *v = b2 * *v + (1.0 - b2) * g * g;
@@ -472,6 +495,128 @@ pub struct Dqn {
     /// Environment steps taken so far (survives checkpoints).
     pub steps: u64,
     pub gradient_steps_done: u64,
+    /// With `overlap`: the acting copy of `q`, and the gradient steps of the phase that is
+    /// due to run alongside the next environment steps.
+    actor: Option<QNetwork>,
+    pub owed: u32,
+}
+
+/// What a training phase reads and writes, borrowed apart from [`Actor`] so the two can run
+/// on two threads.
+pub struct Learner<'a> {
+    q: &'a QNetwork,
+    target: &'a QNetwork,
+    opt: &'a mut Adam,
+    buffer: &'a ReplayBuffer,
+    rng: &'a mut ChaCha8Rng,
+    batch: &'a mut Batch,
+    cfg: &'a DqnConfig,
+    device: &'a Device,
+}
+
+impl Learner<'_> {
+    /// `n` gradient steps; the mean loss.
+    pub fn train(&mut self, n: u32) -> Result<f32> {
+        let mut sum = 0.0;
+        for _ in 0..n {
+            sum += gradient_step(
+                self.q,
+                self.target,
+                self.opt,
+                self.buffer,
+                self.rng,
+                self.batch,
+                self.cfg,
+                self.device,
+            )?;
+        }
+        Ok(sum / n.max(1) as f32)
+    }
+}
+
+/// What acting reads and writes: the acting network, the exploration stream, the step count.
+pub struct Actor<'a> {
+    q: &'a QNetwork,
+    rng: &'a mut ChaCha8Rng,
+    cfg: &'a DqnConfig,
+    device: &'a Device,
+    pub steps: &'a mut u64,
+}
+
+impl Actor<'_> {
+    /// Epsilon-greedy action at the current step of `total`.
+    pub fn act(&mut self, obs: &[f32; OBS_DIM], total: u64) -> Result<usize> {
+        epsilon_greedy(
+            self.q,
+            self.rng,
+            self.cfg,
+            *self.steps,
+            total,
+            obs,
+            self.device,
+        )
+    }
+}
+
+fn epsilon_greedy(
+    q: &QNetwork,
+    rng: &mut ChaCha8Rng,
+    cfg: &DqnConfig,
+    steps: u64,
+    total: u64,
+    obs: &[f32; OBS_DIM],
+    device: &Device,
+) -> Result<usize> {
+    let eps = epsilon(cfg, steps, total);
+    if rng.random::<f64>() < eps {
+        Ok(rng.random_range(0..N_ACTIONS))
+    } else {
+        q.greedy(obs, device)
+    }
+}
+
+/// One gradient step on a sampled minibatch; returns the loss.
+#[allow(clippy::too_many_arguments)]
+fn gradient_step(
+    q: &QNetwork,
+    target: &QNetwork,
+    opt: &mut Adam,
+    buffer: &ReplayBuffer,
+    rng: &mut ChaCha8Rng,
+    batch: &mut Batch,
+    cfg: &DqnConfig,
+    d: &Device,
+) -> Result<f32> {
+    let n = cfg.batch_size;
+    if buffer.is_empty() {
+        return Err(DqnError::EmptyBuffer);
+    }
+    buffer.sample_into(n, rng, batch);
+    let b = &*batch;
+    let obs = Tensor::from_slice(&b.obs, (n, OBS_DIM), d)?;
+    let next = Tensor::from_slice(&b.next_obs, (n, OBS_DIM), d)?;
+    let actions = Tensor::from_slice(&b.actions, (n, 1), d)?;
+    let rewards = Tensor::from_slice(&b.rewards, n, d)?;
+    let dones = Tensor::from_slice(&b.dones, n, d)?;
+    // y = r + gamma (1 - done) max_a' Q_target(s', a')
+    let next_q = target.forward(&next)?.max(1)?.detach();
+    let not_done = (1.0 - dones)?;
+    let y = (rewards + (next_q * not_done)?.affine(cfg.gamma, 0.0)?)?;
+    let q_sa = q.forward(&obs)?.gather(&actions, 1)?.squeeze(1)?;
+    let loss = candle_nn::loss::huber(&q_sa, &y, cfg.huber_delta)?;
+    let grads = loss.backward()?;
+    // Clip by global norm, as torch's clip_grad_norm_.
+    let mut sq = 0f32;
+    for p in &opt.params {
+        if let Some(g) = grads.get(p.var.as_tensor()) {
+            sq += with_cpu_slice(g, |g| g.iter().map(|x| x * x).sum::<f32>())?;
+        }
+    }
+    let norm = sq.sqrt();
+    let max = cfg.max_grad_norm as f32;
+    let scale = if norm > max { max / (norm + 1e-6) } else { 1.0 };
+    opt.step(&grads, scale)?;
+    Ok(loss.to_scalar::<f32>()?)
 }
 
 impl Dqn {
@@ -496,6 +641,8 @@ impl Dqn {
             device,
             steps: 0,
             gradient_steps_done: 0,
+            actor: None,
+            owed: 0,
             cfg,
         })
     }
@@ -510,75 +657,98 @@ impl Dqn {
 
     /// Epsilon-greedy action at training step `step` of `total`.
     pub fn act(&mut self, obs: &[f32; OBS_DIM], total: u64) -> Result<usize> {
-        let eps = epsilon(&self.cfg, self.steps, total);
-        if self.explore_rng.random::<f64>() < eps {
-            Ok(self.explore_rng.random_range(0..N_ACTIONS))
-        } else {
-            self.q.greedy(obs, &self.device)
-        }
+        let q = self.actor.as_ref().unwrap_or(&self.q);
+        epsilon_greedy(
+            q,
+            &mut self.explore_rng,
+            &self.cfg,
+            self.steps,
+            total,
+            obs,
+            &self.device,
+        )
     }
 
     /// One gradient step on a sampled minibatch; returns the loss.
     pub fn train_step(&mut self) -> Result<f32> {
-        let n = self.cfg.batch_size;
-        if self.buffer.is_empty() {
-            return Err(DqnError::EmptyBuffer);
-        }
-        self.buffer
-            .sample_into(n, &mut self.sample_rng, &mut self.batch);
-        let b = &self.batch;
-        let d = &self.device;
-        let obs = Tensor::from_slice(&b.obs, (n, OBS_DIM), d)?;
-        let next = Tensor::from_slice(&b.next_obs, (n, OBS_DIM), d)?;
-        let actions = Tensor::from_slice(&b.actions, (n, 1), d)?;
-        let rewards = Tensor::from_slice(&b.rewards, n, d)?;
-        let dones = Tensor::from_slice(&b.dones, n, d)?;
-        // y = r + gamma (1 - done) max_a' Q_target(s', a')
-        let next_q = self.target.forward(&next)?.max(1)?.detach();
-        let not_done = (1.0 - dones)?;
-        let y = (rewards + (next_q * not_done)?.affine(self.cfg.gamma, 0.0)?)?;
-        let q_sa = self.q.forward(&obs)?.gather(&actions, 1)?.squeeze(1)?;
-        let loss = candle_nn::loss::huber(&q_sa, &y, self.cfg.huber_delta)?;
-        let grads = loss.backward()?;
-        // Clip by global norm, as torch's clip_grad_norm_.
-        let mut sq = 0f32;
-        for p in &self.opt.params {
-            if let Some(g) = grads.get(p.var.as_tensor()) {
-                sq += with_cpu_slice(g, |g| g.iter().map(|x| x * x).sum::<f32>())?;
-            }
-        }
-        let norm = sq.sqrt();
-        let max = self.cfg.max_grad_norm as f32;
-        let scale = if norm > max { max / (norm + 1e-6) } else { 1.0 };
-        self.opt.step(&grads, scale)?;
+        let loss = gradient_step(
+            &self.q,
+            &self.target,
+            &mut self.opt,
+            &self.buffer,
+            &mut self.sample_rng,
+            &mut self.batch,
+            &self.cfg,
+            &self.device,
+        )?;
         self.gradient_steps_done += 1;
-        Ok(loss.to_scalar::<f32>()?)
+        Ok(loss)
     }
 
-    /// SB3's per-step bookkeeping after an environment step: gradient steps every
-    /// `train_freq` steps once past `learning_starts`, hard target update every
-    /// `target_update_interval` steps. Returns the mean loss if it trained.
-    pub fn after_env_step(&mut self) -> Result<Option<f32>> {
-        self.steps += 1;
-        if self
-            .steps
-            .is_multiple_of(self.cfg.target_update_interval.max(1))
-        {
+    /// The learner and the actor, borrowed apart (see [`DqnConfig::overlap`]). Without
+    /// overlap the actor acts with `q` itself.
+    pub fn split(&mut self) -> (Learner<'_>, Actor<'_>) {
+        let learner = Learner {
+            q: &self.q,
+            target: &self.target,
+            opt: &mut self.opt,
+            buffer: &self.buffer,
+            rng: &mut self.sample_rng,
+            batch: &mut self.batch,
+            cfg: &self.cfg,
+            device: &self.device,
+        };
+        let actor = Actor {
+            q: self.actor.as_ref().unwrap_or(&self.q),
+            rng: &mut self.explore_rng,
+            cfg: &self.cfg,
+            device: &self.device,
+            steps: &mut self.steps,
+        };
+        (learner, actor)
+    }
+
+    /// With `overlap`, gives the actor the learner's current weights (at the start of
+    /// training and after each phase has been joined); without, nothing to do.
+    pub fn sync_actor(&mut self) -> Result<()> {
+        if !self.cfg.overlap {
+            return Ok(());
+        }
+        match &self.actor {
+            Some(a) => a.copy_from(&self.q)?,
+            None => {
+                let copy = QNetwork::like(&self.q, &self.device)?;
+                copy.copy_from(&self.q)?;
+                self.actor = Some(copy);
+            }
+        }
+        Ok(())
+    }
+
+    /// SB3's after-step bookkeeping for the environment steps since `from` (none of which
+    /// trained): the hard target update if one fell due, then the training phase if this step
+    /// is a training step, run now or, with `overlap`, left in `owed` for the next steps.
+    /// Returns the mean loss if it trained.
+    pub fn end_of_steps(&mut self, from: u64) -> Result<Option<f32>> {
+        let tui = self.cfg.target_update_interval.max(1);
+        if self.steps / tui > from / tui {
             self.target.copy_from(&self.q)?;
         }
-        // The buffer can be empty past learning_starts: right after a resume (it is not
-        // checkpointed) while the first transitions still wait for their LLM scores.
-        if self.steps > self.cfg.learning_starts
+        if !(self.steps > self.cfg.learning_starts
             && self.steps.is_multiple_of(self.cfg.train_freq.max(1))
-            && !self.buffer.is_empty()
+            && !self.buffer.is_empty())
         {
-            let mut sum = 0.0;
-            for _ in 0..self.cfg.gradient_steps {
-                sum += self.train_step()?;
-            }
-            return Ok(Some(sum / self.cfg.gradient_steps.max(1) as f32));
+            return Ok(None);
         }
-        Ok(None)
+        if self.cfg.overlap {
+            self.owed = self.cfg.gradient_steps;
+            return Ok(None);
+        }
+        let mut sum = 0.0;
+        for _ in 0..self.cfg.gradient_steps {
+            sum += self.train_step()?;
+        }
+        Ok(Some(sum / self.cfg.gradient_steps.max(1) as f32))
     }
 
     /// Writes the online and target networks to `path` (safetensors), atomically.
@@ -615,6 +785,80 @@ impl Dqn {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The fused in-place Adam against candle-nn's AdamW (no weight decay) on the same
+    /// gradients, with and without a clipping factor.
+    #[test]
+    fn fused_adam_matches_candle_adamw() {
+        use candle_nn::Optimizer;
+        let d = Device::Cpu;
+        let make = || {
+            let mut rng = ChaCha8Rng::seed_from_u64(7);
+            QNetwork::new(&[OBS_DIM, 16, 16, N_ACTIONS], &mut rng, &d).unwrap()
+        };
+        let (ours, theirs) = (make(), make());
+        let mut adam = Adam::new(ours.vars(), 1e-2, 1e-8);
+        let mut adamw = candle_nn::AdamW::new(
+            theirs.vars(),
+            candle_nn::ParamsAdamW {
+                lr: 1e-2,
+                beta1: 0.9,
+                beta2: 0.999,
+                eps: 1e-8,
+                weight_decay: 0.0,
+            },
+        )
+        .unwrap();
+        let x = Tensor::from_vec(
+            (0..32).map(|i| (i as f32 * 0.37).sin()).collect::<Vec<_>>(),
+            (8, OBS_DIM),
+            &d,
+        )
+        .unwrap();
+        for (step, scale) in [(0, 1.0f32), (1, 0.25), (2, 1.0)] {
+            let g1 = ours.forward(&x).unwrap().sqr().unwrap().sum_all().unwrap();
+            let g1 = g1.backward().unwrap();
+            adam.step(&g1, scale).unwrap();
+            let l2 = theirs
+                .forward(&x)
+                .unwrap()
+                .sqr()
+                .unwrap()
+                .sum_all()
+                .unwrap();
+            let mut g2 = l2.backward().unwrap();
+            for v in theirs.vars() {
+                let g = g2.remove(v.as_tensor()).unwrap();
+                g2.insert(v.as_tensor(), (g * f64::from(scale)).unwrap());
+            }
+            adamw.step(&g2).unwrap();
+            for (a, b) in ours.vars().iter().zip(theirs.vars()) {
+                let a = a.flatten_all().unwrap().to_vec1::<f32>().unwrap();
+                let b = b.flatten_all().unwrap().to_vec1::<f32>().unwrap();
+                let worst = a
+                    .iter()
+                    .zip(&b)
+                    .map(|(x, y)| (x - y).abs())
+                    .fold(0.0f32, f32::max);
+                assert!(worst < 1e-6, "step {step}: differs by {worst}");
+            }
+        }
+        // And it moved the weights at all.
+        let fresh = make();
+        let w = |n: &QNetwork| n.vars()[0].flatten_all().unwrap().to_vec1::<f32>().unwrap();
+        assert_ne!(w(&ours), w(&fresh));
+    }
+
+    #[test]
+    fn stretches_end_at_training_steps_checkpoints_and_the_total() {
+        use crate::agent::train::stretch_end;
+        assert_eq!(stretch_end(0, 4, 0, 100), 4);
+        assert_eq!(stretch_end(4, 4, 0, 100), 8);
+        assert_eq!(stretch_end(5, 4, 0, 100), 8);
+        assert_eq!(stretch_end(5, 4, 6, 100), 6);
+        assert_eq!(stretch_end(97, 4, 0, 99), 99);
+        assert_eq!(stretch_end(3, 0, 0, 99), 4);
+    }
 
     #[test]
     fn epsilon_decays_linearly_over_the_first_tenth() {

@@ -381,79 +381,168 @@ pub fn train_shaped(
 ) -> Result<TrainLog> {
     let start = Instant::now();
     let mut log = TrainLog::default();
-    let mut obs: Option<[f32; OBS_DIM]> = None;
     let mut tally = EpisodeTally {
         episodes: checkpoints.as_ref().map_or(0, |c| c.meta.episodes),
         ..Default::default()
     };
-    // Episodes started (the environment's view; the tally counts released ones).
-    let mut started = tally.episodes;
     let mut checkpoints = checkpoints;
-    let mut ready: Vec<Transition> = Vec::with_capacity(8);
+    let mut run = Steps {
+        obs: None,
+        started: tally.episodes,
+        ready: Vec::with_capacity(8),
+        staged: Vec::with_capacity(16),
+    };
+    let every = checkpoints.as_ref().map_or(0, |c| c.every);
+    dqn.sync_actor()?;
+    // The environment steps up to the next training step (or checkpoint) run as one stretch:
+    // nothing trains inside a stretch, so the bookkeeping at its end is SB3's per-step order;
+    // with `overlap` the previous training phase runs on a second thread meanwhile.
     while dqn.steps < total {
-        let o = match obs {
-            Some(o) => o,
-            None => env.reset()?,
-        };
-        let a = dqn.act(&o, total)?;
-        let s = env.step(a)?;
-        let done = s.terminated || s.truncated;
-        obs = (!done).then_some(s.obs);
-        let t = Transition {
-            obs: o,
-            action: a,
-            step: s,
-            end_step: dqn.steps + 1,
-        };
-        match shaper.as_deref_mut() {
-            Some(sh) => {
-                if let Err(e) = sh.push(t, &mut ready) {
-                    return Err(stopped(dqn, checkpoints.as_deref_mut(), started, e));
-                }
+        let from = dqn.steps;
+        let end = stretch_end(from, dqn.cfg.train_freq, every, total);
+        let owed = std::mem::take(&mut dqn.owed);
+        let (mut learner, mut actor) = dqn.split();
+        let (acted, job) = std::thread::scope(|s| {
+            let job = (owed > 0).then(|| {
+                s.spawn(move || {
+                    let t = Instant::now();
+                    (learner.train(owed), t.elapsed().as_secs_f64())
+                })
+            });
+            let acted = run.steps(&mut actor, env, shaper.as_deref_mut(), end, total, progress);
+            (acted, job.map(|j| j.join()))
+        });
+        match job {
+            Some(Ok((loss, secs))) => {
+                log.last_loss = Some(loss?);
+                log.learn_s += secs;
+                dqn.gradient_steps_done += u64::from(owed);
+                dqn.sync_actor()?;
             }
-            None => ready.push(t),
+            Some(Err(_)) => return Err(TrainError::Other("the learner thread panicked".into())),
+            None => {}
         }
-        release(dqn, &mut ready, &mut log, &mut tally, progress, total);
+        let episodes = tally.episodes;
+        release(dqn, &mut run.staged, &mut log, &mut tally, progress, total);
+        if let Some(sh) = shaper.as_deref() {
+            let p = sh.progress();
+            if tally.episodes > episodes && !p.is_empty() {
+                progress.set_message(format!(
+                    "episodes {}, mean return (20) {:.2}, {p}",
+                    tally.episodes,
+                    tally.mean_recent()
+                ));
+            }
+        }
+        match acted {
+            Ok(()) => {}
+            Err(StepFailure::Shaper(e)) => {
+                return Err(stopped(dqn, checkpoints.as_deref_mut(), run.started, e))
+            }
+            Err(StepFailure::Other(e)) => return Err(e),
+        }
         let t = Instant::now();
-        if let Some(l) = dqn.after_env_step()? {
+        if let Some(l) = dqn.end_of_steps(from)? {
             log.last_loss = Some(l);
             log.learn_s += t.elapsed().as_secs_f64();
         }
-        progress.inc(1);
-        if done {
-            started += 1;
-            if let Some(sh) = shaper.as_deref() {
-                let p = sh.progress();
-                if !p.is_empty() {
-                    progress.set_message(format!(
-                        "episodes {}, mean return (20) {:.2}, {p}",
-                        tally.episodes,
-                        tally.mean_recent()
-                    ));
-                }
-            }
-        }
         if let Some(plan) = checkpoints.as_deref_mut() {
             if plan.every > 0 && dqn.steps.is_multiple_of(plan.every) && dqn.steps < total {
-                plan.save(dqn, started)?;
+                plan.save(dqn, run.started)?;
             }
         }
     }
+    // The last phase that was left for the next steps: there are none, so it runs now.
+    let owed = std::mem::take(&mut dqn.owed);
+    if owed > 0 {
+        let t = Instant::now();
+        let (mut learner, _) = dqn.split();
+        log.last_loss = Some(learner.train(owed)?);
+        log.learn_s += t.elapsed().as_secs_f64();
+        dqn.gradient_steps_done += u64::from(owed);
+    }
     if let Some(sh) = shaper {
-        if let Err(e) = sh.flush(&mut ready) {
-            return Err(stopped(dqn, checkpoints.as_deref_mut(), started, e));
+        if let Err(e) = sh.flush(&mut run.ready) {
+            return Err(stopped(dqn, checkpoints.as_deref_mut(), run.started, e));
         }
-        release(dqn, &mut ready, &mut log, &mut tally, progress, total);
+        release(dqn, &mut run.ready, &mut log, &mut tally, progress, total);
     }
     if let Some(plan) = checkpoints {
-        plan.save(dqn, started)?;
+        plan.save(dqn, run.started)?;
     }
     log.steps = dqn.steps;
     log.wall_s = start.elapsed().as_secs_f64();
     Ok(log)
 }
 
-/// The greedy policy of a trained Q-network (what the paper deploys, no exploration).
+/// The first step after `from` that trains or checkpoints, or `total`.
+pub(crate) fn stretch_end(from: u64, train_freq: u64, every: u64, total: u64) -> u64 {
+    let next = |k: u64| (from / k + 1) * k;
+    let mut end = next(train_freq.max(1));
+    if every > 0 {
+        end = end.min(next(every));
+    }
+    end.min(total)
+}
+
+enum StepFailure {
+    /// The shaper (its LLM) gave up: checkpoint and stop.
+    Shaper(TrainError),
+    Other(TrainError),
+}
+
+/// The acting side of the loop, across stretches.
+struct Steps {
+    obs: Option<[f32; OBS_DIM]>,
+    /// Episodes begun.
+    started: u64,
+    ready: Vec<Transition>,
+    /// Transitions for the replay buffer, added at the end of the stretch.
+    staged: Vec<Transition>,
+}
+
+impl Steps {
+    /// Acts, steps and shapes until the actor's step count reaches `end`.
+    fn steps<'s>(
+        &mut self,
+        actor: &mut super::dqn::Actor<'_>,
+        env: &mut dyn RlEnv,
+        mut shaper: Option<&mut (dyn Shaper + 's)>,
+        end: u64,
+        total: u64,
+        progress: &ProgressBar,
+    ) -> std::result::Result<(), StepFailure> {
+        let other = StepFailure::Other;
+        while *actor.steps < end {
+            let o = match self.obs {
+                Some(o) => o,
+                None => env.reset().map_err(other)?,
+            };
+            let a = actor.act(&o, total).map_err(|e| other(e.into()))?;
+            let s = env.step(a).map_err(other)?;
+            let done = s.terminated || s.truncated;
+            self.obs = (!done).then_some(s.obs);
+            let t = Transition {
+                obs: o,
+                action: a,
+                step: s,
+                end_step: *actor.steps + 1,
+            };
+            match shaper.as_deref_mut() {
+                Some(sh) => sh.push(t, &mut self.ready).map_err(StepFailure::Shaper)?,
+                None => self.ready.push(t),
+            }
+            self.staged.append(&mut self.ready);
+            *actor.steps += 1;
+            progress.inc(1);
+            if done {
+                self.started += 1;
+            }
+        }
+        Ok(())
+    }
+}
+
 pub struct DqnPolicy {
     q: QNetwork,
     device: candle_core::Device,

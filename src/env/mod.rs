@@ -184,6 +184,17 @@ impl Env {
         self.begin(Some(seed))
     }
 
+    /// The warmed-up traffic of `seed` with no ego and no episode (for timing SUMO alone on
+    /// the same state as the episodes).
+    pub fn load_traffic(&mut self, seed: u64) -> Result<()> {
+        if !self.warm.contains(&seed) {
+            self.reset(seed)?;
+        }
+        self.ep = None;
+        self.sim.load_state(&self.state_path(seed))?;
+        Ok(())
+    }
+
     /// Starts an episode in the running traffic: the ego (if still there) is removed and
     /// inserted again at its start. Deterministic given the seed of the last `reset`.
     pub fn reset_continue(&mut self) -> Result<ResetInfo> {
@@ -415,8 +426,7 @@ impl Env {
         if let Some(m) = merge {
             let watched = |e: &str| {
                 m.ramp_edges.iter().any(|r| r == e)
-                    || m
-                        .acceleration_lanes
+                    || m.acceleration_lanes
                         .iter()
                         .any(|l| l.rsplit_once('_').is_some_and(|(edge, _)| edge == e))
             };
@@ -508,7 +518,10 @@ impl Env {
             // Goal and merge checks look at every step. Elsewhere only a collision or the ego
             // leaving ends a policy step early, and the backend watches for those itself, so
             // the remaining steps go in one call (the same trajectory, fewer reads).
-            let ego = last.as_ref().and_then(|f| f.ego.as_ref()).unwrap_or(&ep.ego);
+            let ego = last
+                .as_ref()
+                .and_then(|f| f.ego.as_ref())
+                .unwrap_or(&ep.ego);
             let n = if self.watch_every_step(ego, f64::from(left) * dt) {
                 1
             } else {

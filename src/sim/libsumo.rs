@@ -98,12 +98,7 @@ impl StepFns {
 }
 
 /// Calls a looked-up function; SUMO's own refusals (TraCIException) become `Refused`.
-fn invoke<'py, A>(
-    py: Python<'py>,
-    f: &Py<PyAny>,
-    what: &str,
-    args: A,
-) -> Result<Bound<'py, PyAny>>
+fn invoke<'py, A>(py: Python<'py>, f: &Py<PyAny>, what: &str, args: A) -> Result<Bound<'py, PyAny>>
 where
     A: pyo3::call::PyCallArgs<'py>,
 {
@@ -442,7 +437,11 @@ impl LibsumoSim {
                 .map_err(|e| SimError::Other(format!("libsumo {what}: {e}")))?;
             Ok(ids.iter().any(|v| v == EGO_ID))
         };
-        if count(&fns.colliding_number, "simulation.getCollidingVehiclesNumber")? > 0 {
+        if count(
+            &fns.colliding_number,
+            "simulation.getCollidingVehiclesNumber",
+        )? > 0
+        {
             let collisions = invoke(py, &fns.collisions, "simulation.getCollisions", ())?;
             for c in collisions.try_iter().map_err(py_err("getCollisions"))? {
                 let c = c.map_err(py_err("getCollisions"))?;

@@ -239,8 +239,7 @@ pub trait Simulator {
 /// The ego collided or is gone: the end of an episode, whatever step of a policy step it is.
 pub fn ends_ego_step(f: &Frame) -> bool {
     f.ego.is_none()
-        || f
-            .collisions
+        || f.collisions
             .iter()
             .any(|c| c.collider == EGO_ID || c.victim == EGO_ID)
 }
