@@ -294,48 +294,48 @@ pub fn format_table(b: &NetBench) -> String {
         "\n### {}\n\n| measurement | SUMO steps/s | x bare sumo |\n|---|---:|---:|\n",
         b.net
     );
-    out.push_str(&format!(
-        "| bare sumo (no client), {} steps | {:.0} | 1.00 |\n",
-        b.bare.steps, bare
-    ));
+    let mut row = |label: String, rate: f64| {
+        out.push_str(&format!("| {label} | {rate:.0} | {} |\n", ratio(rate)));
+    };
+    row(
+        format!("bare sumo (no client), {} steps", b.bare.steps),
+        bare,
+    );
     for be in &b.backends {
-        out.push_str(&format!(
-            "| sumo alone in the {} backend (no ego, one call for the interval) | {:.0} | {} |\n",
-            be.backend,
+        row(
+            format!(
+                "sumo alone in the {} backend (no ego, one call for the interval)",
+                be.backend
+            ),
             be.alone.steps_per_s(),
-            ratio(be.alone.steps_per_s())
-        ));
+        );
     }
     for be in &b.backends {
-        out.push_str(&format!(
-            "| env ({}), random actions, resets excluded | {:.0} | {} |\n",
-            be.backend,
+        row(
+            format!("env ({}), random actions, resets excluded", be.backend),
             be.env.steps_per_s(),
-            ratio(be.env.steps_per_s())
-        ));
+        );
     }
     // One gradient step per policy step (4 every 4 environment steps).
-    let ups = b.updates_per_s * f64::from(b.substeps);
-    out.push_str(&format!(
-        "| DQN gradient updates alone: {:.0}/s, one per policy step of {} SUMO steps | {:.0} | {} |\n",
-        b.updates_per_s,
-        b.substeps,
-        ups,
-        ratio(ups)
-    ));
+    row(
+        format!(
+            "DQN gradient updates alone: {:.0}/s, one per policy step of {} SUMO steps",
+            b.updates_per_s, b.substeps
+        ),
+        b.updates_per_s * f64::from(b.substeps),
+    );
     for be in &b.backends {
-        out.push_str(&format!(
-            "| DQN training end to end ({}) | {:.0} | {} |\n",
-            be.backend,
+        row(
+            format!("DQN training end to end ({})", be.backend),
             be.train.steps_per_s(),
-            ratio(be.train.steps_per_s())
-        ));
-        out.push_str(&format!(
-            "| DQN training end to end ({}), gradient steps overlapped (`--dqn overlap=true`) | {:.0} | {} |\n",
-            be.backend,
+        );
+        row(
+            format!(
+                "DQN training end to end ({}), gradient steps overlapped (`--dqn overlap=true`)",
+                be.backend
+            ),
             be.train_overlap.steps_per_s(),
-            ratio(be.train_overlap.steps_per_s())
-        ));
+        );
     }
     out.push('\n');
     for be in &b.backends {
