@@ -238,6 +238,12 @@ fn rear_ending_a_stopped_vehicle_is_a_collision_with_the_collision_reward() {
     );
     assert!(r.reward < 0.5, "a collision costs");
     assert!(env.step(Action::Idle).is_err(), "the episode is over");
+    // Training goes on from here: a continued reset puts the ego back (SUMO 1.15 still
+    // reports the collided ego in that step and removes it in the next).
+    let again = env.reset_continue().unwrap();
+    assert!(again.seed.is_none());
+    let out = env.step(Action::Idle).unwrap();
+    assert!(out.record.speed > 0.0, "{:?}", out.record);
 }
 
 #[test]

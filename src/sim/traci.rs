@@ -86,8 +86,14 @@ pub struct TraciSim {
     /// The seed each saved state was produced with: SUMO re-seeds some generators from
     /// `--seed` when it loads a state, so a state must be loaded with its own seed.
     state_seeds: std::collections::HashMap<std::path::PathBuf, u64>,
-    /// The range of the ego's context subscription while it is active (see `remove_vehicle`).
+    /// The range of the ego's context subscription while the ego is watched.
     watching: Option<f64>,
+    /// A context window (see `step_reading`) is registered in SUMO until the next step.
+    context_open: bool,
+    /// The ego is in the simulation or queued for insertion, as far as the last frames tell.
+    /// SUMO 1.15 closes the connection after answering a command with an error, so nothing
+    /// is sent about an ego that SUMO already removed.
+    ego_in_sim: bool,
     /// Routes known to exist since the last (re)load, so insertion attempts do not ask SUMO
     /// for the route list every time.
     routes: std::collections::HashSet<String>,
@@ -127,6 +133,8 @@ impl TraciSim {
             time: 0.0,
             state_seeds: std::collections::HashMap::new(),
             watching: None,
+            context_open: false,
+            ego_in_sim: false,
             routes: std::collections::HashSet::new(),
         };
         sim.info.step_length = call!(sim, |c| c.delta_t());
@@ -332,6 +340,8 @@ impl Simulator for TraciSim {
         let args = self.opts.args();
         call!(self, |c| c.load(&args));
         self.watching = None;
+        self.context_open = false;
+        self.ego_in_sim = false;
         self.routes.clear();
         self.subscribe_simulation()?;
         self.refresh_time()
@@ -362,6 +372,8 @@ impl Simulator for TraciSim {
         args.push(path.display().to_string());
         call!(self, |c| c.load(&args));
         self.watching = None;
+        self.context_open = false;
+        self.ego_in_sim = false;
         self.routes.clear();
         self.subscribe_simulation()?;
         self.refresh_time()
@@ -434,7 +446,25 @@ impl Simulator for TraciSim {
             depart_pos: format!("{}", spec.pos),
             depart_speed: format!("{}", spec.speed),
         };
-        call!(self, |c| c.vehicle_add(&spec.id, &v));
+        let added = match self.client.as_mut() {
+            Some(c) => self.rt.block_on(c.vehicle_add(&spec.id, &v)),
+            None => Err(crate::traci::TraciError::Closed),
+        };
+        match added {
+            Ok(()) => {}
+            // SUMO 1.15 removes a vehicle (a collision's, or ours) only in the next step; the
+            // new one goes in after it. 1.28 removes at once and never gets here.
+            Err(crate::traci::TraciError::Sumo { message, .. })
+                if message.contains("already exists") =>
+            {
+                self.step_reading(false)?;
+                call!(self, |c| c.vehicle_add(&spec.id, &v));
+            }
+            Err(e) => return Err(self.explain(e)),
+        }
+        if spec.id == EGO_ID {
+            self.ego_in_sim = true;
+        }
         Ok(())
     }
 
@@ -469,13 +499,32 @@ impl Simulator for TraciSim {
     }
 
     fn remove_vehicle(&mut self, id: &str) -> Result<()> {
-        if let (EGO_ID, Some(range)) = (id, self.watching) {
+        if id == EGO_ID {
+            let gone = |sim: &mut TraciSim| {
+                sim.watching = None;
+                sim.context_open = false;
+                sim.ego_in_sim = false;
+                Err(SimError::Refused(
+                    "the ego is not in the simulation (SUMO removed it)".into(),
+                ))
+            };
+            if !self.ego_in_sim {
+                return gone(self);
+            }
+            // A watched ego can be on its way out after a collision (SUMO 1.15 still reports
+            // it in that step), and an unsubscription SUMO cannot match is an error. A
+            // queued, unwatched ego is not in the list but is removed all the same.
+            if self.watching.is_some()
+                && !call!(self, |c| c.vehicle_ids()).iter().any(|v| v == EGO_ID)
+            {
+                return gone(self);
+            }
             // SUMO 1.28 quits ("Vehicle 'ego' is not known") on the next step after a
-            // vehicle with a context subscription is removed over TraCI, so drop the
-            // subscriptions first. SUMO already dropped them if the ego left by itself.
-            self.watching = None;
-            let unsubscribe = [
-                protocol::subscribe_context(
+            // vehicle with a context subscription is removed over TraCI, so the
+            // subscriptions go first.
+            let mut unsubscribe = Vec::new();
+            if let (true, Some(range)) = (self.context_open, self.watching) {
+                unsubscribe.push(protocol::subscribe_context(
                     tc::CMD_SUBSCRIBE_VEHICLE_CONTEXT,
                     EGO_ID,
                     tc::CMD_GET_VEHICLE_VARIABLE,
@@ -483,28 +532,35 @@ impl Simulator for TraciSim {
                     &[],
                     tc::INVALID_DOUBLE_VALUE,
                     tc::INVALID_DOUBLE_VALUE,
-                ),
-                protocol::subscribe(
+                ));
+            }
+            if self.watching.is_some() {
+                unsubscribe.push(protocol::subscribe(
                     tc::CMD_SUBSCRIBE_VEHICLE_VARIABLE,
                     EGO_ID,
                     &[],
                     &[],
                     tc::INVALID_DOUBLE_VALUE,
                     tc::INVALID_DOUBLE_VALUE,
-                ),
-            ];
-            for req in unsubscribe {
-                match self.batch(std::slice::from_ref(&req)) {
-                    Ok(_) | Err(SimError::Traci(crate::traci::TraciError::Sumo { .. })) => {}
-                    Err(e) => return Err(e),
-                }
+                ));
+            }
+            self.watching = None;
+            self.context_open = false;
+            if !unsubscribe.is_empty() {
+                self.batch(&unsubscribe)?;
             }
         }
         call!(self, |c| c.vehicle_remove(id));
+        if id == EGO_ID {
+            self.ego_in_sim = false;
+        }
         Ok(())
     }
 
     fn watch_ego(&mut self, range: f64) -> Result<Frame> {
+        // The context subscription runs now (SUMO answers a new subscription at once) and is
+        // then renewed, for one step at a time, on the steps whose frame is read: see
+        // `step_reading`.
         let reqs = [
             protocol::subscribe(
                 tc::CMD_SUBSCRIBE_VEHICLE_VARIABLE,
@@ -514,18 +570,11 @@ impl Simulator for TraciSim {
                 tc::INVALID_DOUBLE_VALUE,
                 tc::INVALID_DOUBLE_VALUE,
             ),
-            protocol::subscribe_context(
-                tc::CMD_SUBSCRIBE_VEHICLE_CONTEXT,
-                EGO_ID,
-                tc::CMD_GET_VEHICLE_VARIABLE,
-                range,
-                &CONTEXT_VARS,
-                tc::INVALID_DOUBLE_VALUE,
-                tc::INVALID_DOUBLE_VALUE,
-            ),
+            context_window(range, self.time, self.time),
         ];
         let replies = self.batch(&reqs)?;
         self.watching = Some(range);
+        self.context_open = true;
         let subs: Vec<SubscriptionResponse> = replies
             .into_iter()
             .filter_map(|r| match r {
@@ -555,9 +604,71 @@ impl Simulator for TraciSim {
     }
 
     fn step(&mut self) -> Result<Frame> {
-        let subs = call!(self, |c| c.simulation_step(0.0));
-        let f = frame_from(&subs, self.time + self.info.step_length)?;
+        self.step_reading(true)
+    }
+
+    fn advance(&mut self, n: u32) -> Result<(u32, Frame)> {
+        let mut ran = 0;
+        loop {
+            ran += 1;
+            let last = ran >= n;
+            let f = self.step_reading(last)?;
+            if last || super::ends_ego_step(&f) {
+                return Ok((ran, f));
+            }
+        }
+    }
+}
+
+/// The ego's context subscription for the steps from `begin` to `end` only (SUMO drops it
+/// after `end`).
+fn context_window(range: f64, begin: f64, end: f64) -> protocol::Request {
+    protocol::subscribe_context(
+        tc::CMD_SUBSCRIBE_VEHICLE_CONTEXT,
+        EGO_ID,
+        tc::CMD_GET_VEHICLE_VARIABLE,
+        range,
+        &CONTEXT_VARS,
+        begin,
+        end,
+    )
+}
+
+impl TraciSim {
+    /// One step; with `context`, the ego's neighbours come with it. A context subscription
+    /// kept for every step costs SUMO a search and a result per vehicle on each of them (about
+    /// 15 % of a highway step, plus encoding and decoding), while frames are read once per
+    /// policy step; so it is renewed for just the next step, in the same message as the step.
+    /// SUMO also answers the renewal at once, which is thrown away: two evaluations per policy
+    /// step instead of ten.
+    fn step_reading(&mut self, context: bool) -> Result<Frame> {
+        let dt = self.info.step_length;
+        let next = self.time + dt;
+        let subs = match (context, self.watching) {
+            (true, Some(range)) => {
+                let reqs = [
+                    context_window(range, next - dt / 2.0, next + dt / 2.0),
+                    protocol::simulation_step(0.0),
+                ];
+                self.batch(&reqs)?
+                    .into_iter()
+                    .find_map(|r| match r {
+                        Reply::Step(s) => Some(s),
+                        _ => None,
+                    })
+                    .ok_or_else(|| {
+                        SimError::Subscription("simulationStep sent no step reply".into())
+                    })?
+            }
+            _ => call!(self, |c| c.simulation_step(0.0)),
+        };
+        let f = frame_from(&subs, next)?;
         self.time = f.time;
+        if self.watching.is_some() {
+            // SUMO drops every subscription of a vehicle that leaves.
+            self.ego_in_sim = f.ego.is_some();
+            self.context_open = context && self.ego_in_sim;
+        }
         Ok(f)
     }
 }
