@@ -242,7 +242,8 @@ pub struct TrainLog {
     pub episodes: Vec<TrainEpisode>,
     pub steps: u64,
     pub wall_s: f64,
-    /// Seconds spent in gradient updates.
+    /// Seconds spent in gradient updates (with `overlap`, on the learner thread, alongside
+    /// the simulation).
     pub learn_s: f64,
     pub last_loss: Option<f32>,
 }
