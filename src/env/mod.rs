@@ -529,11 +529,7 @@ impl Env {
             };
             let (ran, f) = self.sim.advance(n)?;
             left = left.saturating_sub(ran.max(1));
-            if let Some(c) = f
-                .collisions
-                .iter()
-                .find(|c| c.collider == EGO_ID || c.victim == EGO_ID)
-            {
+            if let Some(c) = f.collisions.iter().find(|c| c.involves(EGO_ID)) {
                 collision_kind = Some(c.kind.clone());
                 done = Some(Termination::Collision);
                 break;

@@ -105,6 +105,13 @@ where
     f.bind(py).call1(args).map_err(|e| sumo_error(py, what, e))
 }
 
+/// Calls a looked-up function with no arguments and converts its result.
+fn fetch<'py, T: FromPyObject<'py>>(py: Python<'py>, f: &Py<PyAny>, what: &str) -> Result<T> {
+    invoke(py, f, what, ())?
+        .extract()
+        .map_err(|e| SimError::Other(format!("libsumo {what}: {e}")))
+}
+
 fn sumo_error(py: Python<'_>, what: &str, e: PyErr) -> SimError {
     let refused = e
         .get_type(py)
@@ -254,11 +261,7 @@ impl LibsumoSim {
     }
 
     fn refresh_time(&mut self) -> Result<()> {
-        self.time = Python::with_gil(|py| -> Result<f64> {
-            self.call(py, "simulation", "getTime", ())?
-                .extract()
-                .map_err(py_err("getTime"))
-        })?;
+        self.time = Python::with_gil(|py| fetch(py, &self.fns.time, "simulation.getTime"))?;
         Ok(())
     }
 
@@ -331,36 +334,14 @@ impl LibsumoSim {
     /// The frame from the subscriptions and the simulation's step lists.
     fn frame(&self, py: Python<'_>) -> Result<Frame> {
         let fns = &self.fns;
-        let time: f64 = invoke(py, &fns.time, "simulation.getTime", ())?
-            .extract()
-            .map_err(py_err("getTime"))?;
-        let list = |f: &Py<PyAny>, what: &str| -> Result<Vec<String>> {
-            invoke(py, f, what, ())?
-                .extract()
-                .map_err(|e| SimError::Other(format!("libsumo {what}: {e}")))
-        };
         let mut frame = Frame {
-            time,
-            teleported: list(&fns.teleported, "simulation.getStartingTeleportIDList")?,
-            arrived: list(&fns.arrived, "simulation.getArrivedIDList")?,
-            departed: list(&fns.departed, "simulation.getDepartedIDList")?,
+            time: fetch(py, &fns.time, "simulation.getTime")?,
+            teleported: fetch(py, &fns.teleported, "simulation.getStartingTeleportIDList")?,
+            arrived: fetch(py, &fns.arrived, "simulation.getArrivedIDList")?,
+            departed: fetch(py, &fns.departed, "simulation.getDepartedIDList")?,
+            collisions: self.collisions(py)?,
             ..Frame::default()
         };
-        let collisions = invoke(py, &fns.collisions, "simulation.getCollisions", ())?;
-        for c in collisions.try_iter().map_err(py_err("getCollisions"))? {
-            let c = c.map_err(py_err("getCollisions"))?;
-            let get = |a: &str| -> Result<String> {
-                c.getattr(a)
-                    .and_then(|v| v.extract())
-                    .map_err(|e| SimError::Other(format!("libsumo collision.{a}: {e}")))
-            };
-            frame.collisions.push(Collision {
-                collider: get("collider")?,
-                victim: get("victim")?,
-                kind: get("type")?,
-                lane: get("lane")?,
-            });
-        }
         // Once the ego has left, SUMO has dropped its subscriptions and reports nothing.
         let ego = invoke(py, &fns.ego, "vehicle.getSubscriptionResults", (EGO_ID,));
         if let (Some(_), Ok(ego)) = (self.watching, ego) {
@@ -426,47 +407,49 @@ impl LibsumoSim {
     /// Counters first, one cheap call each; the lists only when one is non-zero.
     fn ego_event(&self, py: Python<'_>) -> Result<bool> {
         let fns = &self.fns;
-        let count = |f: &Py<PyAny>, what: &str| -> Result<i64> {
-            invoke(py, f, what, ())?
-                .extract()
-                .map_err(|e| SimError::Other(format!("libsumo {what}: {e}")))
-        };
         let has_ego = |f: &Py<PyAny>, what: &str| -> Result<bool> {
-            let ids: Vec<String> = invoke(py, f, what, ())?
-                .extract()
-                .map_err(|e| SimError::Other(format!("libsumo {what}: {e}")))?;
+            let ids: Vec<String> = fetch(py, f, what)?;
             Ok(ids.iter().any(|v| v == EGO_ID))
         };
-        if count(
+        let colliding: i64 = fetch(
+            py,
             &fns.colliding_number,
             "simulation.getCollidingVehiclesNumber",
-        )? > 0
-        {
-            let collisions = invoke(py, &fns.collisions, "simulation.getCollisions", ())?;
-            for c in collisions.try_iter().map_err(py_err("getCollisions"))? {
-                let c = c.map_err(py_err("getCollisions"))?;
-                for a in ["collider", "victim"] {
-                    let id: String = c
-                        .getattr(a)
-                        .and_then(|v| v.extract())
-                        .map_err(|e| SimError::Other(format!("libsumo collision.{a}: {e}")))?;
-                    if id == EGO_ID {
-                        return Ok(true);
-                    }
-                }
-            }
-        }
-        if count(&fns.arrived_number, "simulation.getArrivedNumber")? > 0
-            && has_ego(&fns.arrived, "simulation.getArrivedIDList")?
-        {
+        )?;
+        if colliding > 0 && self.collisions(py)?.iter().any(|c| c.involves(EGO_ID)) {
             return Ok(true);
         }
-        if count(&fns.teleport_number, "simulation.getStartingTeleportNumber")? > 0
-            && has_ego(&fns.teleported, "simulation.getStartingTeleportIDList")?
-        {
+        let arrived: i64 = fetch(py, &fns.arrived_number, "simulation.getArrivedNumber")?;
+        if arrived > 0 && has_ego(&fns.arrived, "simulation.getArrivedIDList")? {
             return Ok(true);
         }
-        Ok(false)
+        let teleporting: i64 = fetch(
+            py,
+            &fns.teleport_number,
+            "simulation.getStartingTeleportNumber",
+        )?;
+        Ok(teleporting > 0 && has_ego(&fns.teleported, "simulation.getStartingTeleportIDList")?)
+    }
+
+    /// The last step's collisions.
+    fn collisions(&self, py: Python<'_>) -> Result<Vec<Collision>> {
+        let collisions = invoke(py, &self.fns.collisions, "simulation.getCollisions", ())?;
+        let mut out = Vec::new();
+        for c in collisions.try_iter().map_err(py_err("getCollisions"))? {
+            let c = c.map_err(py_err("getCollisions"))?;
+            let get = |a: &str| -> Result<String> {
+                c.getattr(a)
+                    .and_then(|v| v.extract())
+                    .map_err(|e| SimError::Other(format!("libsumo collision.{a}: {e}")))
+            };
+            out.push(Collision {
+                collider: get("collider")?,
+                victim: get("victim")?,
+                kind: get("type")?,
+                lane: get("lane")?,
+            });
+        }
+        Ok(out)
     }
 }
 

@@ -99,6 +99,13 @@ pub struct Collision {
     pub lane: String,
 }
 
+impl Collision {
+    /// Whether vehicle `id` took part.
+    pub fn involves(&self, id: &str) -> bool {
+        self.collider == id || self.victim == id
+    }
+}
+
 /// Everything one simulation step reported about the ego's world.
 #[derive(Debug, Clone, Default, PartialEq, Serialize)]
 pub struct Frame {
@@ -238,8 +245,5 @@ pub trait Simulator {
 
 /// The ego collided or is gone: the end of an episode, whatever step of a policy step it is.
 pub fn ends_ego_step(f: &Frame) -> bool {
-    f.ego.is_none()
-        || f.collisions
-            .iter()
-            .any(|c| c.collider == EGO_ID || c.victim == EGO_ID)
+    f.ego.is_none() || f.collisions.iter().any(|c| c.involves(EGO_ID))
 }

@@ -339,9 +339,7 @@ impl Simulator for TraciSim {
         self.opts.seed = seed;
         let args = self.opts.args();
         call!(self, |c| c.load(&args));
-        self.watching = None;
-        self.context_open = false;
-        self.ego_in_sim = false;
+        self.forget_ego();
         self.routes.clear();
         self.subscribe_simulation()?;
         self.refresh_time()
@@ -371,9 +369,7 @@ impl Simulator for TraciSim {
         args.push("--load-state".into());
         args.push(path.display().to_string());
         call!(self, |c| c.load(&args));
-        self.watching = None;
-        self.context_open = false;
-        self.ego_in_sim = false;
+        self.forget_ego();
         self.routes.clear();
         self.subscribe_simulation()?;
         self.refresh_time()
@@ -501,9 +497,7 @@ impl Simulator for TraciSim {
     fn remove_vehicle(&mut self, id: &str) -> Result<()> {
         if id == EGO_ID {
             let gone = |sim: &mut TraciSim| {
-                sim.watching = None;
-                sim.context_open = false;
-                sim.ego_in_sim = false;
+                sim.forget_ego();
                 Err(SimError::Refused(
                     "the ego is not in the simulation (SUMO removed it)".into(),
                 ))
@@ -635,6 +629,13 @@ fn context_window(range: f64, begin: f64, end: f64) -> protocol::Request {
 }
 
 impl TraciSim {
+    /// No ego as far as this side knows: not watched, no context window, nothing to remove.
+    fn forget_ego(&mut self) {
+        self.watching = None;
+        self.context_open = false;
+        self.ego_in_sim = false;
+    }
+
     /// One step; with `context`, the ego's neighbours come with it. A context subscription
     /// kept for every step costs SUMO a search and a result per vehicle on each of them (about
     /// 15 % of a highway step, plus encoding and decoding), while frames are read once per
