@@ -303,7 +303,7 @@ impl Adam {
     /// One update with the gradients scaled by `grad_scale` (clipping).
     fn step(&mut self, grads: &candle_core::backprop::GradStore, grad_scale: f32) -> Result<()> {
         self.t += 1;
-        let update = AdamUpdate {
+        let c = AdamStep {
             lr: self.lr,
             beta1: self.beta1,
             beta2: self.beta2,
@@ -311,27 +311,24 @@ impl Adam {
             scale_m: 1.0 / (1.0 - self.beta1.powi(self.t)),
             scale_v: 1.0 / (1.0 - self.beta2.powi(self.t)),
             grad_scale,
-            moments: RefCell::new(None),
         };
         for p in &mut self.params {
             let Some(g) = grads.get(p.var.as_tensor()) else {
                 continue;
             };
-            update
-                .moments
-                .replace(Some((std::mem::take(&mut p.m), std::mem::take(&mut p.v))));
-            let done = p.var.as_tensor().inplace_op2(g, &update);
-            if let Some((m, v)) = update.moments.take() {
-                p.m = m;
-                p.v = v;
-            }
-            done?;
+            let (var, m, v) = (&p.var, &mut p.m, &mut p.v);
+            with_cpu_slice(g, |grad| {
+                let update = |theta: &mut [f32]| c.apply(theta, grad, m, v);
+                var.as_tensor().inplace_op1(&InPlace(RefCell::new(update)))
+            })??;
         }
         Ok(())
     }
 }
 
-struct AdamUpdate {
+/// The coefficients of one Adam step.
+#[derive(Clone, Copy)]
+struct AdamStep {
     lr: f32,
     beta1: f32,
     beta2: f32,
@@ -339,45 +336,21 @@ struct AdamUpdate {
     scale_m: f32,
     scale_v: f32,
     grad_scale: f32,
-    /// The moments of the parameter being updated (the op is called through `&self`).
-    moments: RefCell<Option<(Vec<f32>, Vec<f32>)>>,
 }
 
-impl candle_core::InplaceOp2 for AdamUpdate {
-    fn name(&self) -> &'static str {
-        "adam"
-    }
-
-    fn cpu_fwd(
+impl AdamStep {
+    fn apply(
         &self,
-        s1: &mut CpuStorage,
-        l1: &Layout,
-        s2: &CpuStorage,
-        l2: &Layout,
+        theta: &mut [f32],
+        grad: &[f32],
+        m: &mut [f32],
+        v: &mut [f32],
     ) -> candle_core::Result<()> {
-        let (CpuStorage::F32(theta), CpuStorage::F32(grad)) = (s1, s2) else {
-            candle_core::bail!("adam: parameters and gradients must be f32");
-        };
-        let (Some((a0, a1)), Some((b0, b1))) = (l1.contiguous_offsets(), l2.contiguous_offsets())
-        else {
-            candle_core::bail!("adam: non-contiguous parameter or gradient");
-        };
-        let mut moments = self.moments.borrow_mut();
-        let Some((m, v)) = moments.as_mut() else {
-            candle_core::bail!("adam: no moments for this parameter");
-        };
-        let theta = &mut theta[a0..a1];
-        let grad = &grad[b0..b1];
         if grad.len() != theta.len() || m.len() != theta.len() || v.len() != theta.len() {
             candle_core::bail!("adam: parameter, gradient and moments differ in size");
         }
         let (b1, b2) = (self.beta1, self.beta2);
-        for (((w, g), m), v) in theta
-            .iter_mut()
-            .zip(grad)
-            .zip(m.iter_mut())
-            .zip(v.iter_mut())
-        {
+        for (((w, g), m), v) in theta.iter_mut().zip(grad).zip(m).zip(v) {
             let g = g * self.grad_scale;
             *m = b1 * *m + (1.0 - b1) * g;
             *v = b2 * *v + (1.0 - b2) * g * g;
@@ -386,6 +359,29 @@ impl candle_core::InplaceOp2 for AdamUpdate {
             *w -= self.lr * m_hat / (v_hat.sqrt() + self.eps);
         }
         Ok(())
+    }
+}
+
+/// A closure over a contiguous f32 CPU tensor's values, run in place (candle calls custom
+/// ops through `&self`, hence the cell).
+struct InPlace<F>(RefCell<F>);
+
+impl<F> candle_core::InplaceOp1 for InPlace<F>
+where
+    F: FnMut(&mut [f32]) -> candle_core::Result<()>,
+{
+    fn name(&self) -> &'static str {
+        "in-place"
+    }
+
+    fn cpu_fwd(&self, s: &mut CpuStorage, l: &Layout) -> candle_core::Result<()> {
+        let CpuStorage::F32(values) = s else {
+            candle_core::bail!("in-place: f32 only");
+        };
+        let Some((start, end)) = l.contiguous_offsets() else {
+            candle_core::bail!("in-place: non-contiguous tensor");
+        };
+        (self.0.borrow_mut())(&mut values[start..end])
     }
 }
 
@@ -512,6 +508,7 @@ pub struct Learner<'a> {
     batch: &'a mut Batch,
     cfg: &'a DqnConfig,
     device: &'a Device,
+    gradient_steps_done: &'a mut u64,
 }
 
 impl Learner<'_> {
@@ -519,18 +516,45 @@ impl Learner<'_> {
     pub fn train(&mut self, n: u32) -> Result<f32> {
         let mut sum = 0.0;
         for _ in 0..n {
-            sum += gradient_step(
-                self.q,
-                self.target,
-                self.opt,
-                self.buffer,
-                self.rng,
-                self.batch,
-                self.cfg,
-                self.device,
-            )?;
+            sum += self.step()?;
         }
         Ok(sum / n.max(1) as f32)
+    }
+
+    /// One gradient step on a sampled minibatch; returns the loss.
+    fn step(&mut self) -> Result<f32> {
+        let (cfg, d) = (self.cfg, self.device);
+        let n = cfg.batch_size;
+        if self.buffer.is_empty() {
+            return Err(DqnError::EmptyBuffer);
+        }
+        self.buffer.sample_into(n, self.rng, self.batch);
+        let b = &*self.batch;
+        let obs = Tensor::from_slice(&b.obs, (n, OBS_DIM), d)?;
+        let next = Tensor::from_slice(&b.next_obs, (n, OBS_DIM), d)?;
+        let actions = Tensor::from_slice(&b.actions, (n, 1), d)?;
+        let rewards = Tensor::from_slice(&b.rewards, n, d)?;
+        let dones = Tensor::from_slice(&b.dones, n, d)?;
+        // y = r + gamma (1 - done) max_a' Q_target(s', a')
+        let next_q = self.target.forward(&next)?.max(1)?.detach();
+        let not_done = (1.0 - dones)?;
+        let y = (rewards + (next_q * not_done)?.affine(cfg.gamma, 0.0)?)?;
+        let q_sa = self.q.forward(&obs)?.gather(&actions, 1)?.squeeze(1)?;
+        let loss = candle_nn::loss::huber(&q_sa, &y, cfg.huber_delta)?;
+        let grads = loss.backward()?;
+        // Clip by global norm, as torch's clip_grad_norm_.
+        let mut sq = 0f32;
+        for p in &self.opt.params {
+            if let Some(g) = grads.get(p.var.as_tensor()) {
+                sq += with_cpu_slice(g, |g| g.iter().map(|x| x * x).sum::<f32>())?;
+            }
+        }
+        let norm = sq.sqrt();
+        let max = cfg.max_grad_norm as f32;
+        let scale = if norm > max { max / (norm + 1e-6) } else { 1.0 };
+        self.opt.step(&grads, scale)?;
+        *self.gradient_steps_done += 1;
+        Ok(loss.to_scalar::<f32>()?)
     }
 }
 
@@ -546,77 +570,13 @@ pub struct Actor<'a> {
 impl Actor<'_> {
     /// Epsilon-greedy action at the current step of `total`.
     pub fn act(&mut self, obs: &[f32; OBS_DIM], total: u64) -> Result<usize> {
-        epsilon_greedy(
-            self.q,
-            self.rng,
-            self.cfg,
-            *self.steps,
-            total,
-            obs,
-            self.device,
-        )
-    }
-}
-
-fn epsilon_greedy(
-    q: &QNetwork,
-    rng: &mut ChaCha8Rng,
-    cfg: &DqnConfig,
-    steps: u64,
-    total: u64,
-    obs: &[f32; OBS_DIM],
-    device: &Device,
-) -> Result<usize> {
-    let eps = epsilon(cfg, steps, total);
-    if rng.random::<f64>() < eps {
-        Ok(rng.random_range(0..N_ACTIONS))
-    } else {
-        q.greedy(obs, device)
-    }
-}
-
-/// One gradient step on a sampled minibatch; returns the loss.
-#[allow(clippy::too_many_arguments)]
-fn gradient_step(
-    q: &QNetwork,
-    target: &QNetwork,
-    opt: &mut Adam,
-    buffer: &ReplayBuffer,
-    rng: &mut ChaCha8Rng,
-    batch: &mut Batch,
-    cfg: &DqnConfig,
-    d: &Device,
-) -> Result<f32> {
-    let n = cfg.batch_size;
-    if buffer.is_empty() {
-        return Err(DqnError::EmptyBuffer);
-    }
-    buffer.sample_into(n, rng, batch);
-    let b = &*batch;
-    let obs = Tensor::from_slice(&b.obs, (n, OBS_DIM), d)?;
-    let next = Tensor::from_slice(&b.next_obs, (n, OBS_DIM), d)?;
-    let actions = Tensor::from_slice(&b.actions, (n, 1), d)?;
-    let rewards = Tensor::from_slice(&b.rewards, n, d)?;
-    let dones = Tensor::from_slice(&b.dones, n, d)?;
-    // y = r + gamma (1 - done) max_a' Q_target(s', a')
-    let next_q = target.forward(&next)?.max(1)?.detach();
-    let not_done = (1.0 - dones)?;
-    let y = (rewards + (next_q * not_done)?.affine(cfg.gamma, 0.0)?)?;
-    let q_sa = q.forward(&obs)?.gather(&actions, 1)?.squeeze(1)?;
-    let loss = candle_nn::loss::huber(&q_sa, &y, cfg.huber_delta)?;
-    let grads = loss.backward()?;
-    // Clip by global norm, as torch's clip_grad_norm_.
-    let mut sq = 0f32;
-    for p in &opt.params {
-        if let Some(g) = grads.get(p.var.as_tensor()) {
-            sq += with_cpu_slice(g, |g| g.iter().map(|x| x * x).sum::<f32>())?;
+        let eps = epsilon(self.cfg, *self.steps, total);
+        if self.rng.random::<f64>() < eps {
+            Ok(self.rng.random_range(0..N_ACTIONS))
+        } else {
+            self.q.greedy(obs, self.device)
         }
     }
-    let norm = sq.sqrt();
-    let max = cfg.max_grad_norm as f32;
-    let scale = if norm > max { max / (norm + 1e-6) } else { 1.0 };
-    opt.step(&grads, scale)?;
-    Ok(loss.to_scalar::<f32>()?)
 }
 
 impl Dqn {
@@ -657,32 +617,12 @@ impl Dqn {
 
     /// Epsilon-greedy action at training step `step` of `total`.
     pub fn act(&mut self, obs: &[f32; OBS_DIM], total: u64) -> Result<usize> {
-        let q = self.actor.as_ref().unwrap_or(&self.q);
-        epsilon_greedy(
-            q,
-            &mut self.explore_rng,
-            &self.cfg,
-            self.steps,
-            total,
-            obs,
-            &self.device,
-        )
+        self.split().1.act(obs, total)
     }
 
     /// One gradient step on a sampled minibatch; returns the loss.
     pub fn train_step(&mut self) -> Result<f32> {
-        let loss = gradient_step(
-            &self.q,
-            &self.target,
-            &mut self.opt,
-            &self.buffer,
-            &mut self.sample_rng,
-            &mut self.batch,
-            &self.cfg,
-            &self.device,
-        )?;
-        self.gradient_steps_done += 1;
-        Ok(loss)
+        self.split().0.step()
     }
 
     /// The learner and the actor, borrowed apart (see [`DqnConfig::overlap`]). Without
@@ -697,6 +637,7 @@ impl Dqn {
             batch: &mut self.batch,
             cfg: &self.cfg,
             device: &self.device,
+            gradient_steps_done: &mut self.gradient_steps_done,
         };
         let actor = Actor {
             q: self.actor.as_ref().unwrap_or(&self.q),

@@ -390,7 +390,6 @@ pub fn train_shaped(
     let mut run = Steps {
         obs: None,
         started: tally.episodes,
-        ready: Vec::with_capacity(8),
         staged: Vec::with_capacity(16),
     };
     let every = checkpoints.as_ref().map_or(0, |c| c.every);
@@ -417,7 +416,6 @@ pub fn train_shaped(
             Some(Ok((loss, secs))) => {
                 log.last_loss = Some(loss?);
                 log.learn_s += secs;
-                dqn.gradient_steps_done += u64::from(owed);
                 dqn.sync_actor()?;
             }
             Some(Err(_)) => return Err(TrainError::Other("the learner thread panicked".into())),
@@ -460,13 +458,12 @@ pub fn train_shaped(
         let (mut learner, _) = dqn.split();
         log.last_loss = Some(learner.train(owed)?);
         log.learn_s += t.elapsed().as_secs_f64();
-        dqn.gradient_steps_done += u64::from(owed);
     }
     if let Some(sh) = shaper {
-        if let Err(e) = sh.flush(&mut run.ready) {
+        if let Err(e) = sh.flush(&mut run.staged) {
             return Err(stopped(dqn, checkpoints.as_deref_mut(), run.started, e));
         }
-        release(dqn, &mut run.ready, &mut log, &mut tally, progress, total);
+        release(dqn, &mut run.staged, &mut log, &mut tally, progress, total);
     }
     if let Some(plan) = checkpoints {
         plan.save(dqn, run.started)?;
@@ -497,8 +494,7 @@ struct Steps {
     obs: Option<[f32; OBS_DIM]>,
     /// Episodes begun.
     started: u64,
-    ready: Vec<Transition>,
-    /// Transitions for the replay buffer, added at the end of the stretch.
+    /// Transitions whose rewards are final, for the replay buffer at the end of the stretch.
     staged: Vec<Transition>,
 }
 
@@ -530,10 +526,9 @@ impl Steps {
                 end_step: *actor.steps + 1,
             };
             match shaper.as_deref_mut() {
-                Some(sh) => sh.push(t, &mut self.ready).map_err(StepFailure::Shaper)?,
-                None => self.ready.push(t),
+                Some(sh) => sh.push(t, &mut self.staged).map_err(StepFailure::Shaper)?,
+                None => self.staged.push(t),
             }
-            self.staged.append(&mut self.ready);
             *actor.steps += 1;
             progress.inc(1);
             if done {
