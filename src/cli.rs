@@ -587,16 +587,14 @@ fn bench(cli: &Cli, root: &Path, nets: &[String], runs: u64, llm_steps: u64) -> 
     } else {
         nets.to_vec()
     };
+    // The DQN's update rate is one of each net's rows (measured in that net's process).
     println!(
-        "bench: SUMO {} at {}; each measurement {} times (seeds 0..{}), the best kept",
+        "bench: SUMO {} at {}; each measurement {} times (seeds 0..{}), the best kept; \
+         DQN 4-256-256-5, batch 64, candle on {} thread(s)",
         sumo.version,
         sumo.sumo().display(),
         runs.max(1),
-        runs.max(1)
-    );
-    let ups = crate::bench::dqn_updates_per_s(500)?;
-    println!(
-        "DQN gradient updates (batch 64, 4-256-256-5, candle on {} thread(s)): {ups:.0}/s",
+        runs.max(1),
         std::env::var("RAYON_NUM_THREADS").unwrap_or_else(|_| "?".into())
     );
     if let Some(llm) = &cli.llm {
