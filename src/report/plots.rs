@@ -204,6 +204,19 @@ fn axis_fmt(y_max: f64) -> impl Fn(&f64) -> String {
     }
 }
 
+/// A panel's y labels; the success-rate panel (`sr`) leaves its legend headroom above 100 %
+/// unlabelled.
+fn panel_axis_fmt(sr: bool, y_max: f64) -> impl Fn(&f64) -> String {
+    let base = axis_fmt(y_max);
+    move |v: &f64| {
+        if sr && *v > 100.0 + 1e-9 {
+            String::new()
+        } else {
+            base(v)
+        }
+    }
+}
+
 /// A message in the middle of an otherwise empty panel.
 fn no_data<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, text: &str) -> DrawResult
 where
@@ -351,15 +364,7 @@ where
     for (pi, (area, (name, metric, y_max))) in
         area.split_evenly((1, 3)).iter().zip(panels).enumerate()
     {
-        let base_fmt = axis_fmt(y_max);
-        let y_fmt = move |v: &f64| {
-            // No tick labels in the SR panel's legend headroom.
-            if pi == 0 && *v > 100.0 + 1e-9 {
-                String::new()
-            } else {
-                base_fmt(v)
-            }
-        };
+        let y_fmt = panel_axis_fmt(pi == 0, y_max);
         let mut ch = chart(area, name, -0.5..n - 0.5, 0.0..y_max)?;
         ch.configure_mesh()
             .disable_x_mesh()
@@ -467,15 +472,7 @@ where
     for (pi, (area, (name, metric, y_max))) in
         area.split_evenly((1, 2)).iter().zip(panels).enumerate()
     {
-        let base_fmt = axis_fmt(y_max);
-        let y_fmt = move |v: &f64| {
-            // No tick labels in the SR panel's legend headroom.
-            if pi == 0 && *v > 100.0 + 1e-9 {
-                String::new()
-            } else {
-                base_fmt(v)
-            }
-        };
+        let y_fmt = panel_axis_fmt(pi == 0, y_max);
         let mut ch = chart(area, name, (lo - pad).max(0.0)..hi + pad, 0.0..y_max)?;
         ch.configure_mesh()
             .x_labels(6)
