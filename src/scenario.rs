@@ -144,12 +144,73 @@ pub struct EdgeInfo {
     pub speed: f64,
     /// Width of its lanes, metres (SUMO's default 3.2 where the net does not say).
     pub width: f64,
+    /// Its start and end junctions (highway-env's road is such a node pair).
+    pub from: String,
+    pub to: String,
 }
 
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct NetInfo {
     pub edges: HashMap<String, EdgeInfo>,
     pub connections: HashSet<(String, String)>,
+    /// Junction-internal lane id -> the edge and lane index it leads into.
+    pub internal_lanes: HashMap<String, (String, i32)>,
+    /// Lane id -> its shape (SUMO's points, x y), for non-internal lanes.
+    pub lane_shapes: HashMap<String, Vec<(f64, f64)>>,
+}
+
+impl NetInfo {
+    /// The edge and lane index a vehicle is on, a junction-internal lane taken as the lane it
+    /// leads into (highway-env has no junctions: its vehicles are always on a road).
+    pub fn resolve_lane<'a>(&'a self, road: &'a str, lane: i32) -> (&'a str, i32) {
+        if road.starts_with(':') {
+            if let Some((e, l)) = self.internal_lanes.get(&format!("{road}_{lane}")) {
+                return (e.as_str(), *l);
+            }
+        }
+        (road, lane)
+    }
+
+    /// highway-env's `is_connected_road(ego, other, route=None, depth)`: `other` is the ego's
+    /// road or leads into it, or into a road reached from it within `depth` roads downstream.
+    pub fn connected(&self, ego: &str, other: &str, depth: u32) -> bool {
+        if ego == other {
+            return true;
+        }
+        let (Some(e), Some(o)) = (self.edges.get(ego), self.edges.get(other)) else {
+            return false;
+        };
+        if o.to == e.from {
+            return true;
+        }
+        depth > 0
+            && self
+                .edges
+                .iter()
+                .filter(|(_, next)| next.from == e.to)
+                .any(|(id, _)| self.connected(id, other, depth - 1))
+    }
+
+    /// The direction of lane `lane_id` at `pos` metres along it, SUMO degrees (0 = north,
+    /// clockwise); `None` for lanes the net does not list.
+    pub fn lane_heading(&self, lane_id: &str, pos: f64) -> Option<f64> {
+        let shape = self.lane_shapes.get(lane_id)?;
+        let mut walked = 0.0;
+        let mut heading = None;
+        for w in shape.windows(2) {
+            let (dx, dy) = (w[1].0 - w[0].0, w[1].1 - w[0].1);
+            let len = dx.hypot(dy);
+            if len <= 0.0 {
+                continue;
+            }
+            heading = Some(dx.atan2(dy).to_degrees());
+            walked += len;
+            if walked >= pos {
+                break;
+            }
+        }
+        heading
+    }
 }
 
 /// A ready scenario.
@@ -303,6 +364,11 @@ pub fn parse_net(path: &Path) -> Result<NetInfo> {
             continue;
         };
         let lanes: Vec<_> = e.children().filter(|n| n.has_tag_name("lane")).collect();
+        for l in &lanes {
+            if let (Some(lid), Some(shape)) = (l.attribute("id"), l.attribute("shape")) {
+                net.lane_shapes.insert(lid.to_owned(), parse_shape(shape));
+            }
+        }
         let num = |n: &roxmltree::Node, a: &str| {
             n.attribute(a)
                 .and_then(|v| v.parse::<f64>().ok())
@@ -324,6 +390,8 @@ pub fn parse_net(path: &Path) -> Result<NetInfo> {
                 length,
                 speed,
                 width,
+                from: e.attribute("from").unwrap_or_default().to_owned(),
+                to: e.attribute("to").unwrap_or_default().to_owned(),
             },
         );
     }
@@ -335,10 +403,27 @@ pub fn parse_net(path: &Path) -> Result<NetInfo> {
         if let (Some(f), Some(t)) = (c.attribute("from"), c.attribute("to")) {
             if !f.starts_with(':') && !t.starts_with(':') {
                 net.connections.insert((f.to_owned(), t.to_owned()));
+            } else if f.starts_with(':') && !t.starts_with(':') {
+                let lane = |a: &str| c.attribute(a).and_then(|v| v.parse::<i32>().ok());
+                if let (Some(fl), Some(tl)) = (lane("fromLane"), lane("toLane")) {
+                    net.internal_lanes
+                        .insert(format!("{f}_{fl}"), (t.to_owned(), tl));
+                }
             }
         }
     }
     Ok(net)
+}
+
+/// SUMO's `shape` attribute: "x,y x,y ..."; unreadable points are skipped.
+fn parse_shape(shape: &str) -> Vec<(f64, f64)> {
+    shape
+        .split_whitespace()
+        .filter_map(|p| {
+            let (x, y) = p.split_once(',')?;
+            Some((x.parse().ok()?, y.parse().ok()?))
+        })
+        .collect()
 }
 
 /// Finds `<stem>.ego.toml` beside the `.sumocfg`, else in `configs/`.
@@ -606,6 +691,8 @@ mod tests {
                     length: 100.0,
                     speed: 30.0,
                     width: 3.2,
+                    from: format!("{id}0"),
+                    to: format!("{id}1"),
                 },
             );
         }

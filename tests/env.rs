@@ -92,10 +92,10 @@ fn state(env: &mut Env, id: &str) -> VehicleState {
 }
 
 #[test]
-fn ttc_for_leader_side_leader_side_follower_in_both_modes() {
+fn geometric_ttc_for_leader_side_leader_side_follower_exact_and_quantised() {
     // One scene for both modes (libsumo runs one scenario per process).
     let (_d, scene1) = scene(1);
-    for mode in [ObsMode::Exact, ObsMode::Paper] {
+    for mode in [ObsMode::Exact, ObsMode::Geometric] {
         let s = scene1.clone();
         let mut cfg = EnvConfig::default();
         cfg.observation.mode = mode;
@@ -134,12 +134,67 @@ fn ttc_for_leader_side_leader_side_follower_in_both_modes() {
                 assert_eq!(obs, got);
                 assert_eq!(r.obs_speed, r.speed);
             }
-            ObsMode::Paper => {
+            ObsMode::Geometric => {
                 assert_eq!(obs, expect.map(|t| t.floor() + 1.0));
                 assert_eq!(r.obs_speed, r.speed.round());
             }
+            ObsMode::Paper => unreachable!(),
         }
     }
+}
+
+/// highway-env's grid from plain getters: the target speed against the centre distance and
+/// the centre distance -/+ half the two lengths; the first whole second + 1.
+fn grid_by_hand(ego: &VehicleState, target: f64, o: &VehicleState) -> f64 {
+    let centre = |v: &VehicleState| v.x - v.length / 2.0;
+    let d = centre(o) - centre(ego);
+    let m = (o.length + ego.length) / 2.0;
+    let t = [d, d - m, d + m]
+        .iter()
+        .map(|p| p / (target - o.speed))
+        .filter(|t| *t >= 0.0)
+        .fold(f64::INFINITY, f64::min);
+    if t < 10.0 {
+        t.floor() + 1.0
+    } else {
+        10.0
+    }
+}
+
+#[test]
+fn paper_ttc_sees_a_follower_in_the_ego_lane_at_the_target_speed() {
+    let (_d, s) = scene(1);
+    let mut env = env_on(s, EnvConfig::default(), StartKind::Main);
+    env.reset(0).unwrap();
+    // A follower closing from behind in the ego's own lane (geometric TTC ignores it), and a
+    // slower leader on the left.
+    place(&mut env, "follow", 1, -35.0, 25.0);
+    place(&mut env, "left_lead", 2, 50.0, 21.0);
+    env.sim_mut().step().unwrap();
+    hold(&mut env, "follow", 40.0);
+    hold(&mut env, "left_lead", 21.0);
+    // FASTER: the target becomes 30 m/s while the actual speed is still on its way there.
+    let r = env.step(Action::Faster).unwrap().record;
+    assert_eq!(r.target_speed, 30.0);
+    assert_eq!(r.done, None, "{r:?}");
+    for id in ["follow", "left_lead"] {
+        assert!(
+            env.sim_mut().vehicle_state(id).unwrap().is_some(),
+            "{id} is gone"
+        );
+    }
+    let ego = state(&mut env, EGO_ID);
+    let expect = [
+        grid_by_hand(&ego, 30.0, &state(&mut env, "left_lead")),
+        grid_by_hand(&ego, 30.0, &state(&mut env, "follow")),
+        10.0,
+    ];
+    assert!(expect[0] < 10.0 && expect[1] < 10.0, "{expect:?}");
+    assert_eq!([r.obs_ttc_left, r.obs_ttc_current, r.obs_ttc_right], expect);
+    assert_eq!(
+        r.ttc_current, 10.0,
+        "the geometric TTC ignores the follower"
+    );
 }
 
 #[test]

@@ -10,9 +10,14 @@ use serde::{Deserialize, Serialize};
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "snake_case")]
 pub enum ObsMode {
-    /// As the authors' decoder saw highway-env: speed rounded, TTC = first occupied 1 s bin + 1.
+    /// highway-env's TTC grid as the authors decoded it: the ego's target speed against every
+    /// vehicle closing on it (ahead or behind, any lane), three collision points each, TTC =
+    /// first occupied 1 s bin + 1; speed rounded (see `env/ttc_grid.rs`).
     Paper,
-    /// Continuous speed and TTC.
+    /// Our geometric per-lane TTC (gaps bumper to bumper, the ego's actual speed, followers
+    /// only on the side lanes), quantised like the authors' decoder; speed rounded.
+    Geometric,
+    /// The geometric TTC and the speed, continuous.
     Exact,
 }
 
@@ -24,7 +29,8 @@ pub struct ObservationConfig {
     pub horizon_s: f64,
     /// TTC reported for a lane that does not exist (the authors: 1 s, "danger").
     pub missing_lane_ttc: f64,
-    /// Radius of the context subscription; must cover horizon x closing speed.
+    /// Radius of the context subscription; must cover horizon x closing speed (paper mode:
+    /// horizon x the fastest target speed, plus half a truck and a car).
     pub context_range_m: f64,
     /// Radius for the "vehicles nearby" statistic.
     pub nearby_radius_m: f64,
@@ -36,7 +42,7 @@ impl Default for ObservationConfig {
             mode: ObsMode::Paper,
             horizon_s: 10.0,
             missing_lane_ttc: 1.0,
-            context_range_m: 300.0,
+            context_range_m: 320.0,
             nearby_radius_m: 200.0,
         }
     }

@@ -11,6 +11,7 @@ pub mod episode;
 pub mod insert;
 pub mod observation;
 pub mod reward;
+pub mod ttc_grid;
 
 use std::collections::HashSet;
 use std::path::PathBuf;
@@ -230,7 +231,7 @@ impl Env {
             .clone()
             .ok_or_else(|| SimError::Other("the ego vanished right after insertion".into()))?;
         let lanes = self.lanes_of(&ego.road, self.start.route[0].as_str());
-        let (obs, _) = self.observe(&ego, &frame.neighbours, lanes);
+        let (obs, _) = self.observe(&ego, &frame.neighbours, lanes, target);
         let speed = ego.speed;
         self.ep = Some(EpisodeState {
             number: self.episodes_begun,
@@ -344,11 +345,14 @@ impl Env {
         self.scenario.net.edges.get(road).map_or(3.2, |e| e.width)
     }
 
+    /// The observation in the configured mode, and the exact geometric TTCs (recorded in
+    /// every mode). `target` is the ego's target speed, highway-env's ego speed in paper mode.
     fn observe(
         &self,
         ego: &EgoState,
         neighbours: &[VehicleState],
         lanes: u32,
+        target: f64,
     ) -> (Observation, observation::LaneTtc) {
         let o = &self.cfg.observation;
         let exact = observation::exact_ttc(
@@ -360,7 +364,37 @@ impl Env {
             o.missing_lane_ttc,
         );
         let exist = observation::lanes_exist(ego.lane, lanes);
-        (observation::observe(ego.speed, exact, exist, o), exact)
+        let paper = (o.mode == ObsMode::Paper).then(|| self.paper_ttc(ego, neighbours, target));
+        (
+            observation::observe(ego.speed, exact, paper, exist, o),
+            exact,
+        )
+    }
+
+    /// highway-env's TTC grid for the ego's speed index, decoded as the authors did.
+    fn paper_ttc(
+        &self,
+        ego: &EgoState,
+        neighbours: &[VehicleState],
+        target: f64,
+    ) -> observation::LaneTtc {
+        let net = &self.scenario.net;
+        let road = ttc_grid::EgoRoad::of(net, ego);
+        let heading = if ego.road.starts_with(':') {
+            None
+        } else {
+            net.lane_heading(&format!("{}_{}", ego.road, ego.lane), ego.lane_pos)
+        };
+        let vehicles =
+            ttc_grid::grid_vehicles(net, ego, &road, heading.unwrap_or(ego.angle), neighbours);
+        let o = &self.cfg.observation;
+        ttc_grid::decode(
+            target,
+            &vehicles,
+            road.exists(),
+            o.horizon_s,
+            o.missing_lane_ttc,
+        )
     }
 
     fn goal_reached(&self, ego: &EgoState) -> bool {
@@ -573,7 +607,7 @@ impl Env {
         }
         ep.done = done;
 
-        let (obs, exact) = self.observe(&ep.ego, &ep.neighbours, ep.lanes);
+        let (obs, exact) = self.observe(&ep.ego, &ep.neighbours, ep.lanes, speeds[ep.target_idx]);
         let crashed = done == Some(Termination::Collision);
         let n = speeds.len();
         let input = reward::RewardInput {

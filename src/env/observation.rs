@@ -113,16 +113,22 @@ pub fn quantize_ttc(t: f64, horizon: f64) -> f64 {
     }
 }
 
-/// Builds the observation agents see from the exact values.
+/// Builds the observation agents see from the exact geometric values; in paper mode from
+/// highway-env's grid (`paper_ttc`, already decoded) instead.
 pub fn observe(
     speed: f64,
     exact: LaneTtc,
+    paper_ttc: Option<LaneTtc>,
     lanes_exist: (bool, bool),
     cfg: &ObservationConfig,
 ) -> Observation {
     match cfg.mode {
         ObsMode::Exact => Observation { speed, ttc: exact },
-        ObsMode::Paper => {
+        ObsMode::Paper => Observation {
+            speed: speed.round_ties_even(),
+            ttc: paper_ttc.unwrap_or(exact),
+        },
+        ObsMode::Geometric => {
             let mut ttc = exact.map(|t| quantize_ttc(t, cfg.horizon_s));
             // A missing lane keeps its configured value (1 s), not a quantised one.
             if !lanes_exist.0 {
@@ -230,18 +236,40 @@ mod tests {
         assert_eq!(quantize_ttc(4.5, 10.0), 5.0);
         assert_eq!(quantize_ttc(9.99, 10.0), 10.0);
         assert_eq!(quantize_ttc(10.0, 10.0), 10.0);
-        let cfg = ObservationConfig::default();
-        let o = observe(24.5, [1.0, 4.5, 10.0], (false, true), &cfg);
+        let cfg = ObservationConfig {
+            mode: ObsMode::Geometric,
+            ..ObservationConfig::default()
+        };
+        let o = observe(24.5, [1.0, 4.5, 10.0], None, (false, true), &cfg);
         assert_eq!(o.speed, 24.0, "ties to even like Python's round");
         assert_eq!(o.ttc, [1.0, 5.0, 10.0]);
-        assert_eq!(observe(25.5, [3.0; 3], (true, true), &cfg).speed, 26.0);
+        assert_eq!(
+            observe(25.5, [3.0; 3], None, (true, true), &cfg).speed,
+            26.0
+        );
         let exact = ObservationConfig {
             mode: ObsMode::Exact,
-            ..cfg
+            ..cfg.clone()
         };
         assert_eq!(
-            observe(24.5, [1.5, 4.5, 10.0], (true, true), &exact).ttc,
+            observe(24.5, [1.5, 4.5, 10.0], None, (true, true), &exact).ttc,
             [1.5, 4.5, 10.0]
+        );
+        let paper = ObservationConfig {
+            mode: ObsMode::Paper,
+            ..cfg
+        };
+        let o = observe(
+            24.5,
+            [1.5; 3],
+            Some([1.0, 7.0, 10.0]),
+            (false, true),
+            &paper,
+        );
+        assert_eq!(
+            (o.speed, o.ttc),
+            (24.0, [1.0, 7.0, 10.0]),
+            "the grid's values"
         );
     }
 

@@ -88,3 +88,4 @@ pub async fn client_with_ego(sumo: &SumoInstall, name: &str, seed: u64) -> (Sumo
 }
 
 pub mod llm;
+pub mod reference;
