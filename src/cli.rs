@@ -415,13 +415,17 @@ fn build_spec(cli: &Cli, root: &Path, job: CliJob) -> Result<RunSpec> {
             ],
         )
     } else {
-        let Some(net) = cli.net.clone() else {
-            bail!(
-                "--net is required (one of: {}; or a path to a .sumocfg), or --paper",
-                scenario::available_nets(root).join(", ")
-            );
-        };
-        (Some(net.clone()), vec![net])
+        let trains = job.agent.trains() && job.model.is_none();
+        match &cli.net {
+            Some(net) => (Some(net.clone()), vec![net.clone()]),
+            // Evaluation only: the evaluation nets are all it needs.
+            None if !trains && !cli.eval_nets.is_empty() => (None, Vec::new()),
+            None => bail!(
+                "--net is required (one of: {}; or a path to a .sumocfg), or --paper{}",
+                scenario::available_nets(root).join(", "),
+                if trains { "" } else { ", or --eval-nets" }
+            ),
+        }
     };
     if !cli.eval_nets.is_empty() {
         eval_nets = cli.eval_nets.clone();
@@ -432,7 +436,11 @@ fn build_spec(cli: &Cli, root: &Path, job: CliJob) -> Result<RunSpec> {
     }
     let env = env_config(cli, root)?;
     let dqn = dqn_config(cli, root)?;
-    let label = train_net.as_deref().map(net_label).unwrap_or_default();
+    let label = train_net
+        .as_deref()
+        .or(eval_nets.first().map(String::as_str))
+        .map(net_label)
+        .unwrap_or_default();
     let out = out_dir(cli, root, &label, job.agent.name());
     Ok(RunSpec {
         agent: job.agent,

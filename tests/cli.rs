@@ -115,3 +115,47 @@ fn discovery_order_flag_then_env() {
         .unwrap();
     assert!(String::from_utf8_lossy(&out.stdout).contains("(EnvSumoHome)"));
 }
+
+#[test]
+fn eval_on_eval_nets_needs_no_net() {
+    let out_dir = tempfile::tempdir().unwrap();
+    let out = bin()
+        .args([
+            "eval",
+            "--agent",
+            "idle",
+            "--eval-nets",
+            "highway-fast,merge",
+            "--episodes",
+            "2",
+            "--quiet",
+            "--sumo-home",
+        ])
+        .arg(pinned_home())
+        .arg("--out")
+        .arg(out_dir.path())
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    for net in ["highway-fast", "merge"] {
+        let m: serde_json::Value = serde_json::from_slice(
+            &std::fs::read(out_dir.path().join("eval").join(net).join("metrics.json")).unwrap(),
+        )
+        .unwrap();
+        assert_eq!(
+            (m["net"].as_str(), m["episodes"].as_u64()),
+            (Some(net), Some(2))
+        );
+    }
+    // Training still needs a net.
+    let out = bin()
+        .args(["train", "--eval-nets", "merge", "--quiet"])
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--net is required"));
+}

@@ -98,6 +98,84 @@ fn dqn_finds_the_optimal_policy_of_a_tiny_mdp() {
     assert!(log.episodes.len() > 100);
 }
 
+/// Records the actions it is given; every step is the same, so only the agent decides.
+struct Recorder {
+    actions: Vec<usize>,
+}
+
+impl RlEnv for Recorder {
+    fn reset(&mut self) -> train::Result<[f32; OBS_DIM]> {
+        Ok([25.0, 10.0, 5.0, 1.0])
+    }
+
+    fn step(&mut self, action: usize) -> train::Result<RlStep> {
+        self.actions.push(action);
+        Ok(RlStep {
+            obs: [25.0, 10.0, 5.0, 1.0],
+            reward: if action == 2 { 1.0 } else { 0.0 },
+            terminated: false,
+            truncated: self.actions.len().is_multiple_of(30),
+            termination: None,
+            env_reward: 0.0,
+        })
+    }
+}
+
+/// SB3's `_sample_action`: until `learning_starts` the actions are uniform and the network is
+/// never asked; from then on they are epsilon-greedy (here: greedy, epsilon 0).
+#[test]
+fn the_first_learning_starts_actions_are_uniform_and_ignore_the_network() {
+    const WARM: usize = 5_000;
+    let c = DqnConfig {
+        learning_starts: WARM as u64,
+        exploration_fraction: 0.0,
+        exploration_initial_eps: 0.0,
+        exploration_final_eps: 0.0,
+        ..DqnConfig::default()
+    };
+    let run = |network_seed: u64| {
+        let mut dqn = Dqn::new(c.clone()).unwrap();
+        // Another network (another initialisation) with the same exploration stream.
+        let other = Dqn::new(DqnConfig {
+            seed: network_seed,
+            ..c.clone()
+        })
+        .unwrap();
+        dqn.q.copy_from(&other.q).unwrap();
+        let greedy = dqn.q.greedy(&[25.0, 10.0, 5.0, 1.0], &dqn.device).unwrap();
+        let mut env = Recorder { actions: vec![] };
+        train::train(
+            &mut dqn,
+            &mut env,
+            WARM as u64 + 50,
+            None,
+            &ProgressBar::hidden(),
+        )
+        .unwrap();
+        (env.actions, greedy)
+    };
+    let (a, greedy_a) = run(1);
+    let (b, greedy_b) = run(2);
+    assert_ne!(greedy_a, greedy_b, "the two networks disagree");
+    assert_eq!(a[..WARM], b[..WARM], "warm-up actions ignore the network");
+    // Uniform over the 5 actions: each count within 5 standard deviations of WARM / 5.
+    let expect = WARM as f64 / 5.0;
+    let sd = (WARM as f64 * 0.2 * 0.8).sqrt();
+    for k in 0..5 {
+        let n = a[..WARM].iter().filter(|x| **x == k).count() as f64;
+        assert!((n - expect).abs() < 5.0 * sd, "action {k}: {n} of {WARM}");
+    }
+    // No long runs of one action (a network's greedy choice would give one).
+    assert!(a[..WARM].windows(20).all(|w| w.iter().any(|x| *x != w[0])));
+    // After the warm-up, epsilon 0: the network decides, and learning from the warm-up's
+    // transitions it settles on the paying action (2).
+    assert!(
+        a[a.len() - 20..].iter().all(|x| *x == 2),
+        "{:?}",
+        &a[WARM..]
+    );
+}
+
 #[test]
 fn training_is_deterministic() {
     let run = || {

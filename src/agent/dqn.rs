@@ -568,8 +568,13 @@ pub struct Actor<'a> {
 }
 
 impl Actor<'_> {
-    /// Epsilon-greedy action at the current step of `total`.
+    /// SB3's `_sample_action`: uniformly random actions while fewer than `learning_starts`
+    /// steps were taken (the network is not asked), then epsilon-greedy at the current step
+    /// of `total`.
     pub fn act(&mut self, obs: &[f32; OBS_DIM], total: u64) -> Result<usize> {
+        if *self.steps < self.cfg.learning_starts {
+            return Ok(self.rng.random_range(0..N_ACTIONS));
+        }
         let eps = epsilon(self.cfg, *self.steps, total);
         if self.rng.random::<f64>() < eps {
             Ok(self.rng.random_range(0..N_ACTIONS))
