@@ -443,18 +443,19 @@ pub fn summary_table(spec: &RunSpec, s: &RunSummary) -> String {
             l.episodes.len()
         ));
     }
-    out.push_str("| eval net | agent | episodes | SR | 95% CI | LC | speed | speed (success) | mean speed | collisions |\n");
-    out.push_str("|---|---|---:|---:|---|---:|---:|---:|---:|---:|\n");
+    out.push_str("| eval net | agent | episodes | SR | 95% CI | SR no coll. | LC | speed | speed (success) | mean speed | collisions |\n");
+    out.push_str("|---|---|---:|---:|---|---:|---:|---:|---:|---:|---:|\n");
     for (net, m) in &s.evals {
         let c = &m.collisions_by_kind;
         out.push_str(&format!(
-            "| {} | {} | {} | {:.2} | [{:.2}, {:.2}] | {:.2} | {:.2} | {} | {:.2} m/s | {} |\n",
+            "| {} | {} | {} | {:.2} | [{:.2}, {:.2}] | {:.2} | {:.2} | {:.2} | {} | {:.2} m/s | {} |\n",
             net,
             spec.agent.name(),
             m.episodes,
             m.success_rate,
             m.success_ci95[0],
             m.success_ci95[1],
+            m.success_rate_paper,
             m.lane_changes_commanded,
             m.speed_score,
             m.speed_score_success

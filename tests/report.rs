@@ -91,25 +91,31 @@ fn rl_table_shows_ci_seed_spread_and_paper_values() {
     let md = read(out.path(), "tables.md");
     let rl = section(&md, "RL-only");
     assert!(
-        rl.contains("| Environment | Steps | Seeds | SR (%) | 95% CI | Avg LC | Speed |"),
+        rl.contains(
+            "| Environment | Steps | Seeds | SR (%) | 95% CI | SR no coll. (%) | Avg LC | Speed |"
+        ),
         "{rl}"
     );
-    // One seed: the value with the evaluation's own Wilson CI, the paper's value beside it.
+    // One seed: the value with the evaluation's own Wilson CI; the paper's value beside the
+    // no-collision rate, its own definition.
     assert!(
-        rl.contains("| Highway | 20k | 1 | 79 (63) | [70.0, 85.8] | 3.08 (9.01) | 0.61 (0.83) |"),
+        rl.contains(
+            "| Highway | 20k | 1 | 79 | [70.0, 85.8] | 79 (63) | 3.08 (9.01) | 0.61 (0.83) |"
+        ),
         "{rl}"
     );
     // Two seeds (the unfinished third is left out): mean ± sample std, pooled-episode CI.
     assert!(
         rl.contains(
-            "| Highway | 50k | 2 | 87.0 ± 2.8 (89) | [81.6, 91.0] | 2.20 ± 0.28 (4.47) | 0.62 ± 0.03 (0.68) |"
+            "| Highway | 50k | 2 | 87.0 ± 2.8 | [81.6, 91.0] | 87.0 ± 2.8 (89) | 2.20 ± 0.28 (4.47) | 0.62 ± 0.03 (0.68) |"
         ),
         "{rl}"
     );
-    // The paper names only SR for merge at 50k.
+    // The paper names only SR for merge at 50k. Stopping at the acceleration lane's end fails
+    // our SR, not the no-collision one.
     assert!(
         rl.contains(
-            "| Merge | 50k | 2 | 78.0 ± 2.8 (73) | [71.8, 83.2] | 1.10 ± 0.14 | 0.52 ± 0.03 |"
+            "| Merge | 50k | 2 | 78.0 ± 2.8 | [71.8, 83.2] | 87.0 ± 1.4 (73) | 1.10 ± 0.14 | 0.52 ± 0.03 |"
         ),
         "{rl}"
     );
@@ -132,39 +138,39 @@ fn llm_and_hybrid_tables_put_models_and_schemes_side_by_side() {
     let llm = section(&md, "LLM-only");
     assert!(
         llm.contains(
-            "| Environment | Gemma3-12B SR (%) | Gemma3-12B Avg LC | Gemma3-12B Speed | Qwen3-14B SR (%) |"
+            "| Environment | Gemma3-12B SR (%) | Gemma3-12B SR no coll. (%) | Gemma3-12B Avg LC | Gemma3-12B Speed | Qwen3-14B SR (%) |"
         ),
         "{llm}"
     );
     assert!(
-        llm.contains("| Highway | 92 (91) | 0.00 (0.00) | 0.07 (0.07) | 88 (87) | 0.05 (0.06) | 0.22 (0.23) |"),
+        llm.contains("| Highway | 92 | 92 (91) | 0.00 (0.00) | 0.07 (0.07) | 88 | 88 (87) | 0.05 (0.06) | 0.22 (0.23) |"),
         "{llm}"
     );
     assert!(
-        llm.contains("| Merge | 76 | 0.00 | 0.14 | 35 | 0.02 | 0.50 |"),
+        llm.contains("| Merge | 76 | 76 | 0.00 | 0.14 | 35 | 35 | 0.02 | 0.50 |"),
         "{llm}"
     );
 
     let hy = section(&md, "Hybrid RL+LLM");
     assert!(
-        hy.contains("| Environment | Steps | LLM | Dense SR (%) | Dense Avg LC | Dense Speed | Averaged SR (%)"),
+        hy.contains("| Environment | Steps | LLM | Dense SR (%) | Dense SR no coll. (%) | Dense Avg LC | Dense Speed | Averaged SR (%)"),
         "{hy}"
     );
     assert!(
         hy.contains(
-            "| Highway | 20k | Qwen3-14B | 93 (92) | 4.80 (5.01) | 0.55 (0.57) | 74 | 4.50 | 0.78 | 95 | 2.60 | 0.51 |"
+            "| Highway | 20k | Qwen3-14B | 93 | 93 (92) | 4.80 (5.01) | 0.55 (0.57) | 74 | 74 | 4.50 | 0.78 | 95 | 95 | 2.60 | 0.51 |"
         ),
         "{hy}"
     );
     assert!(
         hy.contains(
-            "| Merge | 20k | Qwen3-14B | 70 | 1.40 | 0.66 | 47 | 1.10 | 0.80 | 71 | 0.90 | 0.56 |"
+            "| Merge | 20k | Qwen3-14B | 70 | 70 | 1.40 | 0.66 | 47 | 47 | 1.10 | 0.80 | 71 | 71 | 0.90 | 0.56 |"
         ),
         "{hy}"
     );
     let base = section(&md, "Baselines");
     assert!(
-        base.contains("| Highway | idle | 1 | 97 | [91.5, 99.0] | 0.00 | 0.00 |"),
+        base.contains("| Highway | idle | 1 | 97 | [91.5, 99.0] | 97 | 0.00 | 0.00 |"),
         "{base}"
     );
 }
@@ -206,27 +212,27 @@ fn latex_tables_are_booktabs_fragments() {
         assert_eq!(open, close, "{name} braces:\n{tex}");
     }
     let rl = read(out.path(), "table_rl.tex");
-    assert!(rl.contains("\\begin{tabular}{ccccccc}"), "{rl}");
+    assert!(rl.contains("\\begin{tabular}{cccccccc}"), "{rl}");
     assert!(
-        rl.contains("SR (\\%) & 95\\% CI & Avg LC & Speed \\\\"),
+        rl.contains("SR (\\%) & 95\\% CI & SR no coll. (\\%) & Avg LC & Speed \\\\"),
         "{rl}"
     );
     assert!(
-        rl.contains("Highway & 50k & 2 & 87.0 $\\pm$ 2.8 (89) & [81.6, 91.0] & 2.20 $\\pm$ 0.28 (4.47) & 0.62 $\\pm$ 0.03 (0.68) \\\\"),
+        rl.contains("Highway & 50k & 2 & 87.0 $\\pm$ 2.8 & [81.6, 91.0] & 87.0 $\\pm$ 2.8 (89) & 2.20 $\\pm$ 0.28 (4.47) & 0.62 $\\pm$ 0.03 (0.68) \\\\"),
         "{rl}"
     );
     let hy = read(out.path(), "table_hybrid.tex");
     assert!(
-        hy.contains("\\multicolumn{3}{c}{} & \\multicolumn{3}{c}{Dense} & \\multicolumn{3}{c}{Averaged} & \\multicolumn{3}{c}{Centered} \\\\"),
+        hy.contains("\\multicolumn{3}{c}{} & \\multicolumn{4}{c}{Dense} & \\multicolumn{4}{c}{Averaged} & \\multicolumn{4}{c}{Centered} \\\\"),
         "{hy}"
     );
     assert!(
-        hy.contains("\\cmidrule(lr){4-6}\\cmidrule(lr){7-9}\\cmidrule(lr){10-12}"),
+        hy.contains("\\cmidrule(lr){4-7}\\cmidrule(lr){8-11}\\cmidrule(lr){12-15}"),
         "{hy}"
     );
     assert!(hy.contains("\\begin{table*}"), "{hy}");
     assert!(
-        hy.contains("Highway & 20k & Qwen3-14B & 93 (92) & 4.80 (5.01)"),
+        hy.contains("Highway & 20k & Qwen3-14B & 93 & 93 (92) & 4.80 (5.01)"),
         "{hy}"
     );
 }

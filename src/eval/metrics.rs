@@ -1,7 +1,8 @@
 //! The paper's metrics and ours, computed from per-step records.
 //!
 //! Paper definitions (see `../shared/reference/paper-protocol.md`): SR is the share of episodes
-//! without a collision or failure; LC is the mean number of commanded lane changes (actions 0
+//! without a collision (`success_rate_paper`); ours (`success_rate`) also fails a merge that
+//! stops at the end of the acceleration lane; LC is the mean number of commanded lane changes (actions 0
 //! and 2) per episode, executed or not; the speed score is clip((v - 20) / 10, 0, 1) with v the
 //! mean over all episodes of each episode's mean observed speed, the initial observation
 //! included.
@@ -54,9 +55,14 @@ pub struct CollisionsByKind {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Metrics {
     pub episodes: usize,
+    /// Episodes that ended in time or at the goal (ours: stopping at the end of the
+    /// acceleration lane, a teleport or a removal fail too).
     pub success_rate: f64,
     /// Wilson 95 % interval of the success rate.
     pub success_ci95: [f64; 2],
+    /// Episodes without a collision: the paper's (highway-env's) success rate.
+    pub success_rate_paper: f64,
+    pub success_paper_ci95: [f64; 2],
     pub lane_changes_commanded: f64,
     pub lane_changes_executed: f64,
     pub speed_score: f64,
@@ -128,6 +134,10 @@ fn mean(xs: impl Iterator<Item = f64>) -> f64 {
 pub fn compute(episodes: &[EpisodeLog]) -> Metrics {
     let n = episodes.len();
     let ok: Vec<&EpisodeLog> = episodes.iter().filter(|e| e.success()).collect();
+    let no_collision = episodes
+        .iter()
+        .filter(|e| e.termination != Termination::Collision)
+        .count();
     let mut kinds = CollisionsByKind::default();
     let mut terms = BTreeMap::new();
     for e in episodes {
@@ -148,6 +158,12 @@ pub fn compute(episodes: &[EpisodeLog]) -> Metrics {
             ok.len() as f64 / n as f64
         },
         success_ci95: wilson_ci95(ok.len(), n),
+        success_rate_paper: if n == 0 {
+            0.0
+        } else {
+            no_collision as f64 / n as f64
+        },
+        success_paper_ci95: wilson_ci95(no_collision, n),
         lane_changes_commanded: mean(
             episodes
                 .iter()
@@ -244,6 +260,20 @@ mod tests {
         assert_eq!(m.terminations["time_limit"], 1);
         assert_eq!(m.min_ttc_p5, Some(4.0));
         assert_eq!(m.mean_vehicles_nearby, 10.0);
+    }
+
+    #[test]
+    fn a_failed_merge_fails_our_success_not_the_papers() {
+        let eps = [
+            ep(&[25.0], &[1], Termination::MergeFailed),
+            ep(&[25.0], &[1], Termination::RouteEnd),
+            ep(&[25.0], &[1], Termination::Collision),
+            ep(&[25.0], &[1], Termination::TimeLimit),
+        ];
+        let m = compute(&eps);
+        assert_eq!((m.success_rate, m.success_rate_paper), (0.5, 0.75));
+        assert_eq!(m.success_paper_ci95, wilson_ci95(3, 4));
+        assert_eq!(m.success_ci95, wilson_ci95(2, 4));
     }
 
     #[test]

@@ -47,6 +47,8 @@ pub struct NetSummary {
     /// 95% CI of the success rate in percent: the evaluation's own for one seed, a Wilson
     /// interval over the pooled episodes for several.
     pub sr_ci: (f64, f64),
+    /// Success without a collision (the paper's SR) in percent, where every run has it.
+    pub sr_paper: Option<Stat>,
     pub lc: Stat,
     pub lc_executed: Option<Stat>,
     pub speed: Stat,
@@ -142,6 +144,10 @@ fn net_summary(net: &str, runs: &[(&Cell, &Metrics)]) -> NetSummary {
         }
     };
     let executed: Option<Vec<f64>> = runs.iter().map(|(_, m)| m.lane_changes_executed).collect();
+    let no_collision: Option<Vec<f64>> = runs
+        .iter()
+        .map(|(_, m)| m.success_rate_paper.map(|v| v * 100.0))
+        .collect();
     let mut seeds: Vec<u64> = runs.iter().map(|(c, _)| c.spec.seed).collect();
     seeds.sort_unstable();
     // Seeds of one configuration share the paper's reference; take whichever cell names it.
@@ -162,6 +168,7 @@ fn net_summary(net: &str, runs: &[(&Cell, &Metrics)]) -> NetSummary {
         episodes,
         sr: Stat::of(&col(|m| m.success_rate * 100.0)),
         sr_ci,
+        sr_paper: no_collision.map(|v| Stat::of(&v)),
         lc: Stat::of(&col(|m| m.lane_changes_commanded)),
         lc_executed: executed.map(|v| Stat::of(&v)),
         speed: Stat::of(&col(|m| m.speed_score)),

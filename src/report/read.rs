@@ -87,6 +87,8 @@ pub struct Metrics {
     pub episodes: u64,
     pub success_rate: f64,
     pub success_ci95: [f64; 2],
+    /// No collision (the paper's SR); absent in evaluations made before it existed.
+    pub success_rate_paper: Option<f64>,
     pub lane_changes_commanded: f64,
     pub lane_changes_executed: Option<f64>,
     pub speed_score: f64,

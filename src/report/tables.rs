@@ -123,12 +123,24 @@ fn tex(s: &str) -> String {
     out
 }
 
-const PAPER_NOTE: &str = "Values in parentheses are the paper's.";
+const PAPER_NOTE: &str = "Values in parentheses are the paper's. SR counts episodes that end in \
+     time or at the goal; SR no coll. those without a collision, the paper's definition (a merge \
+     that stops at the end of the acceleration lane fails the first, not the second).";
 
-/// Success rate in percent: the value for one seed, `mean ± std` for several, and the paper's
-/// value in parentheses where known.
+/// Success rate in percent: the value for one seed, `mean ± std` for several. The paper's
+/// value (no collision) goes beside [`sr_paper_text`]; beside this one only for evaluations
+/// that predate it.
 pub fn sr_text(s: &NetSummary) -> String {
-    with_paper(stat_text(s.sr, pct, 1), s.paper.sr.map(pct))
+    let paper = s.sr_paper.is_none().then_some(s.paper.sr).flatten();
+    with_paper(stat_text(s.sr, pct, 1), paper.map(pct))
+}
+
+/// Success without a collision in percent, with the paper's value in parentheses.
+pub fn sr_paper_text(s: &NetSummary) -> String {
+    match s.sr_paper {
+        Some(st) => with_paper(stat_text(st, pct, 1), s.paper.sr.map(pct)),
+        None => "-".into(),
+    }
 }
 
 pub fn ci_text(s: &NetSummary) -> String {
@@ -244,6 +256,7 @@ pub fn rl_table(configs: &[Configuration]) -> Table {
                 seeds_text(s),
                 sr_text(s),
                 ci_text(s),
+                sr_paper_text(s),
                 lc_text(s),
                 speed_text(s),
             ]);
@@ -260,7 +273,7 @@ pub fn rl_table(configs: &[Configuration]) -> Table {
         label: "tab:ours-rl".into(),
         groups: vec![],
         lead: [lead, vec!["Seeds".into()]].concat(),
-        per_group: ["SR (%)", "95% CI", "Avg LC", "Speed"]
+        per_group: ["SR (%)", "95% CI", "SR no coll. (%)", "Avg LC", "Speed"]
             .map(String::from)
             .to_vec(),
         rows,
@@ -279,8 +292,10 @@ pub fn llm_table(configs: &[Configuration]) -> Table {
             let mut row = vec![net_label(net)];
             for c in &models {
                 match c.net(net) {
-                    Some(s) => row.extend([sr_text(s), lc_text(s), speed_text(s)]),
-                    None => row.extend(["-".to_string(), "-".into(), "-".into()]),
+                    Some(s) => {
+                        row.extend([sr_text(s), sr_paper_text(s), lc_text(s), speed_text(s)])
+                    }
+                    None => row.extend(["-".to_string(), "-".into(), "-".into(), "-".into()]),
                 }
             }
             row
@@ -295,7 +310,9 @@ pub fn llm_table(configs: &[Configuration]) -> Table {
         label: "tab:ours-llm".into(),
         groups: models.iter().map(|c| group_label(c)).collect(),
         lead: vec!["Environment".into()],
-        per_group: ["SR (%)", "Avg LC", "Speed"].map(String::from).to_vec(),
+        per_group: ["SR (%)", "SR no coll. (%)", "Avg LC", "Speed"]
+            .map(String::from)
+            .to_vec(),
         rows,
     }
 }
@@ -360,8 +377,10 @@ pub fn hybrid_table(configs: &[Configuration]) -> Table {
             row.extend([steps_label(*steps), label.clone()]);
             for scheme in &schemes {
                 match cell(scheme).and_then(|c| c.net(&net)) {
-                    Some(s) => row.extend([sr_text(s), lc_text(s), speed_text(s)]),
-                    None => row.extend(["-".to_string(), "-".into(), "-".into()]),
+                    Some(s) => {
+                        row.extend([sr_text(s), sr_paper_text(s), lc_text(s), speed_text(s)])
+                    }
+                    None => row.extend(["-".to_string(), "-".into(), "-".into(), "-".into()]),
                 }
             }
             rows.push(row);
@@ -382,7 +401,9 @@ pub fn hybrid_table(configs: &[Configuration]) -> Table {
         label: "tab:ours-hybrid".into(),
         groups: schemes.iter().map(|s| net_label(s)).collect(),
         lead,
-        per_group: ["SR (%)", "Avg LC", "Speed"].map(String::from).to_vec(),
+        per_group: ["SR (%)", "SR no coll. (%)", "Avg LC", "Speed"]
+            .map(String::from)
+            .to_vec(),
         rows,
     }
 }
@@ -400,6 +421,7 @@ pub fn baseline_table(configs: &[Configuration]) -> Table {
                     seeds_text(s),
                     sr_text(s),
                     ci_text(s),
+                    sr_paper_text(s),
                     lc_text(s),
                     speed_text(s),
                 ]);
@@ -414,7 +436,7 @@ pub fn baseline_table(configs: &[Configuration]) -> Table {
         label: "tab:ours-baseline".into(),
         groups: vec![],
         lead: vec!["Environment".into(), "Agent".into(), "Seeds".into()],
-        per_group: ["SR (%)", "95% CI", "Avg LC", "Speed"]
+        per_group: ["SR (%)", "95% CI", "SR no coll. (%)", "Avg LC", "Speed"]
             .map(String::from)
             .to_vec(),
         rows,
@@ -438,6 +460,7 @@ pub fn all_configurations_table(configs: &[Configuration]) -> Table {
                 seeds.join(" "),
                 sr_text(s),
                 ci_text(s),
+                sr_paper_text(s),
                 lc_text(s),
                 speed_text(s),
             ]);
@@ -464,7 +487,7 @@ pub fn all_configurations_table(configs: &[Configuration]) -> Table {
         ]
         .map(String::from)
         .to_vec(),
-        per_group: ["SR (%)", "95% CI", "Avg LC", "Speed"]
+        per_group: ["SR (%)", "95% CI", "SR no coll. (%)", "Avg LC", "Speed"]
             .map(String::from)
             .to_vec(),
         rows,
