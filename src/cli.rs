@@ -26,9 +26,14 @@ pub struct Cli {
     /// Agent: `rl` trains a DQN on --net and evaluates it; `idle` and `random` only evaluate.
     #[arg(long, global = true, value_enum, default_value_t = AgentKind::Rl)]
     pub agent: AgentKind,
-    /// The paper's protocol: train on highway-fast, evaluate on highway, highway-fast, merge.
+    /// The paper's protocol: train on highway-fast, evaluate on highway, highway-fast, merge,
+    /// with `--profile paper`.
     #[arg(long, global = true)]
     pub paper: bool,
+    /// Defaults for the flags where ours differ from the paper: `paper` gives the paper's
+    /// (observation, training resets, LLM reading, no scoring lag); explicit flags win.
+    #[arg(long, global = true, value_enum)]
+    pub profile: Option<crate::run::Profile>,
     /// Training steps (rl).
     #[arg(long, global = true, default_value_t = 20_000)]
     pub steps: u64,
@@ -55,9 +60,11 @@ pub struct Cli {
     /// `openai:MODEL@URL` (API key from $SUMO_LLM_RL_API_KEY).
     #[arg(long, global = true, value_name = "SPEC")]
     pub llm: Option<String>,
-    /// How LLM answers are read: `text` (the paper's) or `logprobs`.
-    #[arg(long, global = true, value_enum, default_value_t = crate::agent::llm_policy::ReadMode::Text)]
-    pub llm_mode: crate::agent::llm_policy::ReadMode,
+    /// How LLM answers are read: `paper` (the authors': the whole answer as one number, no
+    /// token cap; the paper profile's), `text` (lenient: the first number; default) or
+    /// `logprobs`.
+    #[arg(long, global = true, value_enum)]
+    pub llm_mode: Option<crate::agent::llm_policy::ReadMode>,
     /// Seconds to wait for one LLM answer.
     #[arg(long, global = true, default_value_t = 60.0)]
     pub llm_timeout: f64,
@@ -93,9 +100,9 @@ pub struct Cli {
     #[arg(long, global = true, default_value_t = 5_000)]
     pub checkpoint_every: u64,
     /// How training episodes start: `continue` the running traffic (default) or `seeded` fresh
-    /// warmed-up traffic per episode (highway-env's behaviour, slower).
-    #[arg(long, global = true, value_enum, default_value_t = crate::agent::train::TrainResets::Continue)]
-    pub train_resets: crate::agent::train::TrainResets,
+    /// warmed-up traffic per episode (highway-env's behaviour, slower; the paper profile's).
+    #[arg(long, global = true, value_enum)]
+    pub train_resets: Option<crate::agent::train::TrainResets>,
     /// Continue training from the checkpoint in --out.
     #[arg(long, global = true)]
     pub resume: bool,
@@ -344,6 +351,8 @@ fn env_config(cli: &Cli, root: &Path) -> Result<EnvConfig> {
     };
     if let Some(m) = cli.obs_mode {
         cfg.observation.mode = m;
+    } else if profile(cli) == crate::run::Profile::Paper {
+        cfg.observation.mode = ObsMode::Paper;
     }
     Ok(cfg)
 }
@@ -404,7 +413,24 @@ fn main_job(cli: &Cli, root: &Path, model: Option<PathBuf>, train_only: bool) ->
     run_spec(cli, root, spec, train_only)
 }
 
+/// `--profile`, `paper` with `--paper`.
+fn profile(cli: &Cli) -> crate::run::Profile {
+    match cli.profile {
+        Some(p) => p,
+        None if cli.paper => crate::run::Profile::Paper,
+        None => crate::run::Profile::Default,
+    }
+}
+
 fn build_spec(cli: &Cli, root: &Path, job: CliJob) -> Result<RunSpec> {
+    use crate::agent::llm_policy::ReadMode;
+    let profile = profile(cli);
+    let paper = profile == crate::run::Profile::Paper;
+    let llm_mode = cli.llm_mode.unwrap_or(if paper {
+        ReadMode::Paper
+    } else {
+        ReadMode::Text
+    });
     let (train_net, mut eval_nets) = if cli.paper {
         (
             Some("highway-fast".to_owned()),
@@ -443,6 +469,7 @@ fn build_spec(cli: &Cli, root: &Path, job: CliJob) -> Result<RunSpec> {
         .unwrap_or_default();
     let out = out_dir(cli, root, &label, job.agent.name());
     Ok(RunSpec {
+        profile,
         agent: job.agent,
         train_net: (job.agent.trains() && job.model.is_none())
             .then_some(train_net)
@@ -456,7 +483,11 @@ fn build_spec(cli: &Cli, root: &Path, job: CliJob) -> Result<RunSpec> {
         seed: cli.seed,
         ego_start: cli.ego_start,
         checkpoint_every: cli.checkpoint_every,
-        train_resets: cli.train_resets,
+        train_resets: cli.train_resets.unwrap_or(if paper {
+            crate::agent::train::TrainResets::Seeded
+        } else {
+            crate::agent::train::TrainResets::Continue
+        }),
         resume: cli.resume,
         model: job.model,
         out,
@@ -464,13 +495,15 @@ fn build_spec(cli: &Cli, root: &Path, job: CliJob) -> Result<RunSpec> {
         dqn,
         backend: cli.backend,
         llm: cli.llm.as_deref().map(str::parse).transpose()?,
-        llm_mode: cli.llm_mode,
+        llm_mode,
         llm_decoding: crate::llm::client::Decoding {
             seed: cli.seed,
             constraint: cli.llm_constraint,
+            // The authors set no cap.
+            max_tokens: if llm_mode == ReadMode::Paper { 0 } else { 8 },
             ..Default::default()
         },
-        llm_concurrency: cli.llm_concurrency.unwrap_or(if cli.paper { 0 } else { 4 }),
+        llm_concurrency: cli.llm_concurrency.unwrap_or(if paper { 0 } else { 4 }),
         llm_retries: cli.llm_retries,
         on_llm_error: cli.on_llm_error,
         llm_timeout_s: cli.llm_timeout,
@@ -629,8 +662,14 @@ fn bench(cli: &Cli, root: &Path, nets: &[String], runs: u64, llm_steps: u64) -> 
             net
         };
         let scenario = Scenario::load(&net, root)?;
-        let rows =
-            crate::bench::bench_llm(&sumo, &scenario, &prompts, client, cli.llm_mode, llm_steps)?;
+        let rows = crate::bench::bench_llm(
+            &sumo,
+            &scenario,
+            &prompts,
+            client,
+            cli.llm_mode.unwrap_or_default(),
+            llm_steps,
+        )?;
         println!("{}", crate::bench::format_llm_table(&net, &model, &rows));
         return Ok(());
     }

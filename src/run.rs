@@ -84,9 +84,26 @@ impl AgentKind {
     }
 }
 
+/// A set of defaults for the flags that differ from the paper.
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum, Serialize, serde::Deserialize,
+)]
+#[serde(rename_all = "snake_case")]
+pub enum Profile {
+    /// Ours (see the README's Differences table).
+    #[default]
+    Default,
+    /// The paper's protocol wherever a flag gives it: highway-env's TTC observation, fresh
+    /// traffic every training episode, the authors' reading of LLM answers with no token
+    /// cap, LLM scores in the replay buffer before the next step. Flags given explicitly win.
+    Paper,
+}
+
 /// Everything a run is made of.
 #[derive(Debug, Clone, Serialize)]
 pub struct RunSpec {
+    /// The defaults the flags below were resolved from.
+    pub profile: Profile,
     pub agent: AgentKind,
     /// The simulator implementation.
     pub backend: crate::sim::Backend,

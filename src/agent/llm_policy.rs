@@ -1,5 +1,5 @@
 //! The LLM-only agent: the paper's action prompt, answered by an LLM, read as text (the
-//! paper's way: one digit or IDLE) or from the log-probabilities of the five answers.
+//! authors' way, or leniently) or from the log-probabilities of the five answers.
 
 use serde::Serialize;
 
@@ -7,7 +7,7 @@ use super::{AgentError, Policy};
 use crate::env::{Action, Observation};
 use crate::llm::cached::{CachedError, CachedLlm, OnLlmError, Query, Reply};
 use crate::llm::client::AnswerSet;
-use crate::llm::parse::{parse_action, Parsed};
+use crate::llm::parse::{parse_action, parse_action_paper, Parsed};
 use crate::llm::prompt::{action_prompt, Template};
 
 /// How an answer is read.
@@ -16,7 +16,11 @@ use crate::llm::prompt::{action_prompt, Template};
 )]
 #[serde(rename_all = "snake_case")]
 pub enum ReadMode {
-    /// Parse the reply; anything but a single digit 0..4 falls back to IDLE (the paper's).
+    /// The authors' reading: the whole answer, stripped, as one number (Python's `int()` for
+    /// actions, `float()` for scores), else IDLE / 0; no token cap.
+    Paper,
+    /// Lenient: a single digit 0..4 (a trailing period allowed) for actions, the first number
+    /// in the text for scores, else IDLE / 0; answers capped at 8 tokens.
     #[default]
     Text,
     /// The most likely of the answers "0".."4" by token log-probability (no parse failures).
@@ -52,7 +56,7 @@ impl Policy for LlmPolicy {
         let prompt = action_prompt(&self.template, obs);
         let answers = AnswerSet::ACTION;
         let t = self.llm.begin(match self.mode {
-            ReadMode::Text => Query::Text { prompt, answers },
+            ReadMode::Text | ReadMode::Paper => Query::Text { prompt, answers },
             ReadMode::Logprobs => Query::Distribution { prompt, answers },
         })?;
         let reply = match self.llm.finish(t) {
@@ -66,7 +70,11 @@ impl Policy for LlmPolicy {
         };
         let index = match reply {
             Reply::Text(text) => {
-                let p = parse_action(&text);
+                let p = if self.mode == ReadMode::Paper {
+                    parse_action_paper(&text)
+                } else {
+                    parse_action(&text)
+                };
                 if let Parsed::Fallback { reason, .. } = &p {
                     tracing::debug!(%reason, "LLM answer fell back to IDLE");
                     self.llm.stats.fallbacks += 1;

@@ -1,12 +1,13 @@
 //! The LLM scorer of the hybrid agents: the paper's shaping prompt for a transition, answered
-//! with a score 0..10, read as text (the paper's: a number, clipped; 0 when unreadable) or as
-//! the expected score under the token log-probabilities of the answers 0..10.
+//! with a score 0..10, read as text (the authors' way: the whole answer as one number, or
+//! leniently: the first number; clipped, 0 when unreadable) or as the expected score under the
+//! token log-probabilities of the answers 0..10.
 
 use super::llm_policy::ReadMode;
 use crate::env::{Action, Observation};
 use crate::llm::cached::{CachedError, CachedLlm, OnLlmError, Query, Reply, Ticket};
 use crate::llm::client::AnswerSet;
-use crate::llm::parse::{parse_score, Parsed};
+use crate::llm::parse::{parse_score, parse_score_paper, Parsed};
 use crate::llm::prompt::{shaping_prompt, Template};
 
 pub struct LlmScorer {
@@ -36,7 +37,7 @@ impl LlmScorer {
         let prompt = shaping_prompt(&self.template, before, action, after);
         let answers = AnswerSet::SCORE;
         self.llm.begin(match self.mode {
-            ReadMode::Text => Query::Text { prompt, answers },
+            ReadMode::Text | ReadMode::Paper => Query::Text { prompt, answers },
             ReadMode::Logprobs => Query::Distribution { prompt, answers },
         })
     }
@@ -54,7 +55,11 @@ impl LlmScorer {
         };
         Ok(match reply {
             Reply::Text(text) => {
-                let p = parse_score(&text);
+                let p = if self.mode == ReadMode::Paper {
+                    parse_score_paper(&text)
+                } else {
+                    parse_score(&text)
+                };
                 if let Parsed::Fallback { reason, .. } = &p {
                     tracing::debug!(%reason, "LLM score fell back to 0");
                     self.llm.stats.fallbacks += 1;

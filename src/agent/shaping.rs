@@ -1,6 +1,7 @@
 //! The authors' three reward-shaping schemes, combining the environment reward `r` in [0, 1]
-//! with an LLM score `s` in 0..10, applied only on non-terminal steps; and the shaper that
-//! scores transitions with an LLM while the simulation keeps going.
+//! with an LLM score `s` in 0..10, applied on every step that does not terminate the episode
+//! (the authors' `done` is gymnasium's `terminated`: time-limit steps are shaped); and the
+//! shaper that scores transitions with an LLM while the simulation keeps going.
 
 use std::collections::VecDeque;
 
@@ -32,7 +33,8 @@ impl Scheme {
         }
     }
 
-    /// The reward the learner sees: shaped on non-terminal steps, the environment's otherwise.
+    /// The reward the learner sees: shaped unless the step terminated the episode (a time
+    /// limit does not terminate), the environment's otherwise.
     pub fn reward(self, r: f64, s: f64, terminal: bool) -> f64 {
         if terminal {
             r
@@ -90,7 +92,8 @@ impl<'a> LlmShaper<'a> {
 impl Shaper for LlmShaper<'_> {
     fn push(&mut self, t: Transition, ready: &mut Vec<Transition>) -> Result<(), TrainError> {
         let ticket = match Action::from_index(t.action) {
-            Some(a) if !(t.step.terminated || t.step.truncated) => Some(
+            // As the authors: `not done` with done = terminated, so a time-limit step is shaped.
+            Some(a) if !t.step.terminated => Some(
                 self.scorer
                     .begin(&observation_of(&t.obs), a, &observation_of(&t.step.obs))
                     .map_err(|e| TrainError::Other(format!("LLM scoring: {e}")))?,

@@ -59,9 +59,16 @@ pub enum TrainResets {
     /// Keep the traffic running and re-insert the ego (no warm-up per episode; default).
     #[default]
     Continue,
-    /// Fresh warmed-up traffic every episode, seeded seed + episode (like highway-env's
-    /// random placements; costs one warm-up per episode).
+    /// Fresh warmed-up traffic every episode (like highway-env's random placements; costs
+    /// one warm-up per episode), from seeds that evaluation never uses ([`training_seed`]).
     Seeded,
+}
+
+/// The traffic seed of training episode `k` (k >= 1) with `--train-resets seeded`: far from
+/// the evaluation's seeds (episode i is seed i), so an agent never trains on the traffic it
+/// is evaluated on, and distinct for every agent seed below 1000 and episode below 100,000.
+pub fn training_seed(seed: u64, k: u64) -> u64 {
+    1_000_000 + (seed % 1000) * 100_000 + k % 100_000
 }
 
 /// The driving environment for training: the first reset uses `seed`; later ones follow
@@ -95,7 +102,7 @@ impl RlEnv for EnvAdapter<'_> {
         let info = match (k, self.resets) {
             (0, _) => self.env.reset(self.seed)?,
             (_, TrainResets::Continue) => self.env.reset_continue()?,
-            (_, TrainResets::Seeded) => self.env.reset(self.seed.wrapping_add(k))?,
+            (_, TrainResets::Seeded) => self.env.reset_once(training_seed(self.seed, k))?,
         };
         Ok(info.observation.to_array())
     }

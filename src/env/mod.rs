@@ -185,6 +185,15 @@ impl Env {
         self.begin(Some(seed))
     }
 
+    /// Starts an episode on fresh warmed-up traffic of a seed that is used once (a training
+    /// episode with `--train-resets seeded`): no state is saved or loaded, which halves the
+    /// cost of the reset. Deterministic, but not the same start as [`Env::reset`] of `seed`.
+    pub fn reset_once(&mut self, seed: u64) -> Result<ResetInfo> {
+        self.sim.restart(seed)?;
+        self.sim.run_until(self.scenario.ego.episode.warmup_s)?;
+        self.begin(Some(seed))
+    }
+
     /// The warmed-up traffic of `seed` with no ego and no episode (for timing SUMO alone on
     /// the same state as the episodes).
     pub fn load_traffic(&mut self, seed: u64) -> Result<()> {

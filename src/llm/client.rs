@@ -158,6 +158,7 @@ impl AnswerSet {
 pub struct Decoding {
     pub temperature: f64,
     pub seed: u64,
+    /// Tokens an answer may have; 0 for no cap (the paper's, `--llm-mode paper`).
     pub max_tokens: u32,
     pub constraint: Constraint,
 }
@@ -393,9 +394,12 @@ impl LlmClient {
                     "options": {
                         "temperature": d.temperature,
                         "seed": d.seed,
-                        "num_predict": d.max_tokens,
                     },
                 });
+                // 0: no cap, as the authors called Ollama.
+                if d.max_tokens > 0 {
+                    body["options"]["num_predict"] = json!(d.max_tokens);
+                }
                 if d.constraint == Constraint::JsonSchema {
                     body["format"] = answers.json_schema();
                 }
@@ -438,9 +442,11 @@ impl LlmClient {
             "messages": messages,
             "temperature": d.temperature,
             "seed": d.seed,
-            "max_tokens": max_tokens,
             "stream": false,
         });
+        if max_tokens > 0 {
+            body["max_tokens"] = json!(max_tokens);
+        }
         if let Some(n) = top_logprobs {
             body["logprobs"] = json!(true);
             body["top_logprobs"] = json!(n);

@@ -101,6 +101,84 @@ pub fn parse_score(text: &str) -> Parsed<f64> {
     }
 }
 
+/// Python's `float()` of an already stripped string: an optional sign, digits with single
+/// underscores between them, a fraction, an exponent, or inf / infinity / nan.
+fn python_float(t: &str) -> Option<f64> {
+    let body = t.strip_prefix(['+', '-']).unwrap_or(t);
+    let lower = body.to_ascii_lowercase();
+    match lower.as_str() {
+        "nan" => return Some(f64::NAN),
+        "inf" | "infinity" if t.starts_with('-') => return Some(f64::NEG_INFINITY),
+        "inf" | "infinity" => return Some(f64::INFINITY),
+        _ => {}
+    }
+    let b = body.as_bytes();
+    let digit = |i: usize| b.get(i).is_some_and(u8::is_ascii_digit);
+    let mut clean = String::with_capacity(t.len());
+    if t.starts_with('-') {
+        clean.push('-');
+    }
+    let mut seen_digit = false;
+    for (i, &c) in b.iter().enumerate() {
+        match c {
+            b'0'..=b'9' => {
+                seen_digit = true;
+                clean.push(c as char);
+            }
+            b'_' if i > 0 && digit(i - 1) && digit(i + 1) => {}
+            b'.' | b'e' | b'E' | b'+' | b'-' => clean.push(c as char),
+            _ => return None,
+        }
+    }
+    if !seen_digit {
+        return None;
+    }
+    clean.parse::<f64>().ok()
+}
+
+/// The authors' score reading: the whole answer, stripped, as one float (Python's `float()`),
+/// clipped to 0..10; anything else is 0. A NaN is also 0 here (in Python it would have
+/// passed the clipping and poisoned the reward).
+pub fn parse_score_paper(text: &str) -> Parsed<f64> {
+    let fallback = |reason: String| Parsed::Fallback { value: 0.0, reason };
+    if text.chars().count() > MAX_ANSWER_CHARS {
+        return fallback(format!("answer of {} characters", text.chars().count()));
+    }
+    let t = strip_think(text);
+    let t = t.trim();
+    match python_float(t) {
+        Some(v) if !v.is_nan() => Parsed::Ok(v.clamp(0.0, 10.0)),
+        _ => fallback(format!("not one number: {}", short(t))),
+    }
+}
+
+/// The authors' action reading: the whole answer, stripped, as one integer (Python's
+/// `int()`: a sign, leading zeros and underscores allowed) in 0..4; else IDLE (1).
+pub fn parse_action_paper(text: &str) -> Parsed<usize> {
+    let fallback = |reason: String| Parsed::Fallback { value: 1, reason };
+    if text.chars().count() > MAX_ANSWER_CHARS {
+        return fallback(format!("answer of {} characters", text.chars().count()));
+    }
+    let t = strip_think(text);
+    let t = t.trim();
+    let body = t.strip_prefix(['+', '-']).unwrap_or(t);
+    let b = body.as_bytes();
+    let well_formed = !b.is_empty()
+        && b.first().is_some_and(u8::is_ascii_digit)
+        && b.last().is_some_and(u8::is_ascii_digit)
+        && b.iter().all(|c| c.is_ascii_digit() || *c == b'_')
+        && !body.contains("__");
+    let value = well_formed
+        .then(|| body.replace('_', "").trim_start_matches('0').to_owned())
+        .map(|d| if d.is_empty() { "0".to_owned() } else { d });
+    match value.as_deref() {
+        Some(d @ ("0" | "1" | "2" | "3" | "4")) if !(t.starts_with('-') && d != "0") => {
+            Parsed::Ok(usize::from(d.as_bytes()[0] - b'0'))
+        }
+        _ => fallback(format!("not an integer 0-4: {}", short(t))),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -137,6 +215,44 @@ mod tests {
             assert_eq!(p.value(), 1, "falls back to IDLE");
         }
         assert!(parse_action(&"1".repeat(100_000)).is_fallback());
+    }
+
+    #[test]
+    fn the_authors_readings() {
+        for (text, v) in [
+            ("8", 8.0),
+            (" 7.5\n", 7.5),
+            ("1e1", 10.0),
+            ("+3", 3.0),
+            ("-2", 0.0),
+            ("1_0", 10.0),
+            ("inf", 10.0),
+            ("42", 10.0),
+            (".5", 0.5),
+        ] {
+            assert_eq!(parse_score_paper(text), Parsed::Ok(v), "{text:?}");
+        }
+        for bad in [
+            "Score: 8", "8/10", "8.", "", "nan", "eight", "1__0", "8 points",
+        ] {
+            let p = parse_score_paper(bad);
+            // Python's float() takes "8." too.
+            if bad == "8." {
+                assert_eq!(p, Parsed::Ok(8.0));
+                continue;
+            }
+            assert!(p.is_fallback(), "{bad:?}");
+            assert_eq!(p.value(), 0.0);
+        }
+        for (text, a) in [("3", 3), (" 0 ", 0), ("+4", 4), ("03", 3), ("-0", 0)] {
+            assert_eq!(parse_action_paper(text), Parsed::Ok(a), "{text:?}");
+        }
+        for bad in ["3.", "5", "-1", "Action: 3", "3 4", "", "1_", "three"] {
+            assert_eq!(parse_action_paper(bad).value(), 1, "{bad:?}");
+            assert!(parse_action_paper(bad).is_fallback(), "{bad:?}");
+        }
+        // Lenient reading accepts what the authors' did not.
+        assert_eq!(parse_score("Score: 8"), Parsed::Ok(8.0));
     }
 
     #[test]
