@@ -144,6 +144,12 @@ pub enum Cmd {
         #[arg(long)]
         model: Option<PathBuf>,
     },
+    /// Turn a Stable-Baselines3 DQN model (a `model.save()` zip, e.g. the paper's own trained
+    /// in highway-env) into our checkpoint in --out, for `eval --model`.
+    ImportSb3 {
+        /// The SB3 model zip.
+        model: PathBuf,
+    },
     /// Network files: rebuild the committed .net.xml from their plain-XML sources.
     Nets {
         #[command(subcommand)]
@@ -314,6 +320,7 @@ pub fn run(cli: Cli) -> Result<()> {
             )
         }
         Some(Cmd::Report { dirs }) => report(&cli, dirs),
+        Some(Cmd::ImportSb3 { model }) => import_sb3(&cli, model),
         Some(Cmd::Sumo) => {
             print_sumo(&find_sumo(&cli)?);
             Ok(())
@@ -845,6 +852,30 @@ fn sweep(
             out.display()
         );
     }
+    Ok(())
+}
+
+fn import_sb3(cli: &Cli, model: &Path) -> Result<()> {
+    let Some(out) = &cli.out else {
+        bail!("import-sb3 needs --out DIR for the checkpoint");
+    };
+    let mode = cli.obs_mode.unwrap_or(ObsMode::Paper);
+    let i = crate::agent::sb3::import(model, out, mode)?;
+    println!(
+        "imported {} (SB3 {}, {} steps): MLP 4-{}-5{}, observation mode {mode:?}; checkpoint in {}\n\
+         evaluate with: sumo-llm-rl eval --model {} --eval-nets highway,highway-fast,merge",
+        model.display(),
+        i.sb3_version.as_deref().unwrap_or("?"),
+        i.num_timesteps,
+        i.hidden
+            .iter()
+            .map(usize::to_string)
+            .collect::<Vec<_>>()
+            .join("-"),
+        if i.has_target { "" } else { " (no target network in the zip)" },
+        out.display(),
+        out.display()
+    );
     Ok(())
 }
 

@@ -718,9 +718,17 @@ impl Dqn {
                 detail: format!("not a readable safetensors file: {e}"),
             }
         })?;
-        self.q.load_named("q", &t, path)?;
+        self.load_tensors(&t, path)
+    }
+
+    /// Sets the online network (`q.<layer>.weight|bias`) and, where present, the target
+    /// network (`target.<layer>...`, else a copy of the online one) from named tensors;
+    /// `source` names their file in errors.
+    pub fn load_tensors(&mut self, t: &HashMap<String, Tensor>, source: &Path) -> Result<()> {
+        let path = source;
+        self.q.load_named("q", t, path)?;
         if t.contains_key("target.0.weight") {
-            self.target.load_named("target", &t, path)?;
+            self.target.load_named("target", t, path)?;
         } else {
             self.target.copy_from(&self.q)?;
         }

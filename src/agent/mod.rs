@@ -4,6 +4,7 @@
 pub mod dqn;
 pub mod llm_policy;
 pub mod llm_scorer;
+pub mod sb3;
 pub mod shaping;
 pub mod train;
 

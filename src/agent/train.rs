@@ -17,6 +17,8 @@ pub enum TrainError {
     Env(#[from] EnvError),
     #[error(transparent)]
     Dqn(#[from] DqnError),
+    #[error(transparent)]
+    Sb3(#[from] super::sb3::Sb3Error),
     #[error("{path}: {detail}")]
     Checkpoint { path: PathBuf, detail: String },
     /// The reward shaper failed (the LLM, after its retries); the checkpoint was saved.
