@@ -159,3 +159,73 @@ fn eval_on_eval_nets_needs_no_net() {
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("--net is required"));
 }
+
+#[test]
+fn the_paper_profile_sets_the_papers_flags_and_explicit_flags_win() {
+    let run = |extra: &[&str]| {
+        let out_dir = tempfile::tempdir().unwrap();
+        let out = bin()
+            .args([
+                "eval",
+                "--agent",
+                "idle",
+                "--net",
+                "highway-fast",
+                "--episodes",
+                "1",
+            ])
+            .args(extra)
+            .args(["--quiet", "--sumo-home"])
+            .arg(pinned_home())
+            .arg("--out")
+            .arg(out_dir.path())
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let text = std::fs::read_to_string(out_dir.path().join("config.toml")).unwrap();
+        text.parse::<toml::Table>().unwrap()
+    };
+    let get = |t: &toml::Table, path: &str| {
+        let mut v = toml::Value::Table(t.clone());
+        for k in path.split('.') {
+            v = v.get(k).unwrap_or_else(|| panic!("{path} in {t}")).clone();
+        }
+        v.to_string()
+    };
+    let paper = run(&["--profile", "paper"]);
+    for (key, want) in [
+        ("profile", "\"paper\""),
+        ("llm_concurrency", "0"),
+        ("llm_mode", "\"paper\""),
+        ("train_resets", "\"seeded\""),
+        ("llm_decoding.max_tokens", "0"),
+        ("env.observation.mode", "\"paper\""),
+    ] {
+        assert_eq!(get(&paper, key), want, "{key}");
+    }
+    let ours = run(&[]);
+    for (key, want) in [
+        ("profile", "\"default\""),
+        ("llm_concurrency", "4"),
+        ("llm_mode", "\"text\""),
+        ("train_resets", "\"continue\""),
+        ("llm_decoding.max_tokens", "8"),
+    ] {
+        assert_eq!(get(&ours, key), want, "{key}");
+    }
+    let mixed = run(&[
+        "--profile",
+        "paper",
+        "--llm-concurrency",
+        "3",
+        "--obs-mode",
+        "geometric",
+    ]);
+    assert_eq!(get(&mixed, "llm_concurrency"), "3");
+    assert_eq!(get(&mixed, "env.observation.mode"), "\"geometric\"");
+    assert_eq!(get(&mixed, "llm_mode"), "\"paper\"");
+}

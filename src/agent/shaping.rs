@@ -9,7 +9,7 @@ use serde::{Deserialize, Serialize};
 
 use super::dqn::OBS_DIM;
 use super::llm_scorer::LlmScorer;
-use super::train::{Shaper, TrainError, Transition};
+use super::train::{RlStep, Shaper, TrainError, Transition};
 use crate::env::{Action, Observation};
 use crate::llm::cached::Ticket;
 
@@ -89,11 +89,16 @@ impl<'a> LlmShaper<'a> {
     }
 }
 
+/// Whether a step's reward is shaped: the authors shape `not done` with done = gymnasium's
+/// `terminated`, so a time-limit (truncated) step is shaped and a collision or goal is not.
+pub fn is_shaped(step: &RlStep) -> bool {
+    !step.terminated
+}
+
 impl Shaper for LlmShaper<'_> {
     fn push(&mut self, t: Transition, ready: &mut Vec<Transition>) -> Result<(), TrainError> {
         let ticket = match Action::from_index(t.action) {
-            // As the authors: `not done` with done = terminated, so a time-limit step is shaped.
-            Some(a) if !t.step.terminated => Some(
+            Some(a) if is_shaped(&t.step) => Some(
                 self.scorer
                     .begin(&observation_of(&t.obs), a, &observation_of(&t.step.obs))
                     .map_err(|e| TrainError::Other(format!("LLM scoring: {e}")))?,
@@ -135,6 +140,24 @@ mod tests {
         // Dense and averaged at the extremes.
         assert_eq!(Scheme::Dense.shape(1.0, 10.0), 2.0);
         assert_eq!(Scheme::Averaged.shape(1.0, 10.0), 1.0);
+    }
+
+    #[test]
+    fn time_limit_steps_are_shaped_terminations_are_not() {
+        let step = |terminated, truncated| RlStep {
+            obs: [0.0; OBS_DIM],
+            reward: 0.5,
+            terminated,
+            truncated,
+            termination: None,
+            env_reward: 0.5,
+        };
+        assert!(is_shaped(&step(false, false)));
+        assert!(
+            is_shaped(&step(false, true)),
+            "a time limit is not `done` for the authors"
+        );
+        assert!(!is_shaped(&step(true, false)));
     }
 
     #[test]
