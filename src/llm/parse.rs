@@ -56,32 +56,50 @@ fn short(text: &str) -> String {
     }
 }
 
+/// Reads an answer with `read` after the checks every reading shares: a runaway answer is a
+/// fallback, `<think>` blocks are stripped; `read`'s error is the fallback's reason.
+fn read_answer<T>(
+    text: &str,
+    fallback: T,
+    read: impl FnOnce(&str) -> Result<T, String>,
+) -> Parsed<T> {
+    let n = text.chars().count();
+    let result = if n > MAX_ANSWER_CHARS {
+        Err(format!("answer of {n} characters"))
+    } else {
+        read(&strip_think(text))
+    };
+    match result {
+        Ok(v) => Parsed::Ok(v),
+        Err(reason) => Parsed::Fallback {
+            value: fallback,
+            reason,
+        },
+    }
+}
+
 /// The policy's answer: exactly one digit 0..4 (surrounding whitespace and a trailing period
 /// allowed); else IDLE (1).
 pub fn parse_action(text: &str) -> Parsed<usize> {
-    let fallback = |reason: String| Parsed::Fallback { value: 1, reason };
-    if text.chars().count() > MAX_ANSWER_CHARS {
-        return fallback(format!("answer of {} characters", text.chars().count()));
-    }
-    let t = strip_think(text);
-    let t = t.trim().trim_end_matches('.').trim();
-    match t.as_bytes() {
-        [d @ b'0'..=b'4'] => Parsed::Ok(usize::from(d - b'0')),
-        _ => fallback(format!("not a single digit 0-4: {}", short(t))),
-    }
+    read_answer(text, 1, |t| {
+        let t = t.trim().trim_end_matches('.').trim();
+        match t.as_bytes() {
+            [d @ b'0'..=b'4'] => Ok(usize::from(d - b'0')),
+            _ => Err(format!("not a single digit 0-4: {}", short(t))),
+        }
+    })
 }
 
 /// The scorer's answer: the first number in the text ("8", "7.5", "Score: 8", "10/10"),
 /// clipped to 0..10; else 0.
 pub fn parse_score(text: &str) -> Parsed<f64> {
-    let fallback = |reason: String| Parsed::Fallback { value: 0.0, reason };
-    if text.chars().count() > MAX_ANSWER_CHARS {
-        return fallback(format!("answer of {} characters", text.chars().count()));
-    }
-    let t = strip_think(text);
+    read_answer(text, 0.0, first_number)
+}
+
+fn first_number(t: &str) -> Result<f64, String> {
     let bytes = t.as_bytes();
     let Some(start) = bytes.iter().position(u8::is_ascii_digit) else {
-        return fallback(format!("no number in {}", short(t.trim())));
+        return Err(format!("no number in {}", short(t.trim())));
     };
     let mut end = start;
     let mut seen_dot = false;
@@ -96,8 +114,8 @@ pub fn parse_score(text: &str) -> Parsed<f64> {
         }
     }
     match t[start..end].parse::<f64>() {
-        Ok(v) if v.is_finite() => Parsed::Ok(v.clamp(0.0, 10.0)),
-        _ => fallback(format!("unreadable number in {}", short(t.trim()))),
+        Ok(v) if v.is_finite() => Ok(v.clamp(0.0, 10.0)),
+        _ => Err(format!("unreadable number in {}", short(t.trim()))),
     }
 }
 
@@ -140,26 +158,22 @@ fn python_float(t: &str) -> Option<f64> {
 /// clipped to 0..10; anything else is 0. A NaN is also 0 here (in Python it would have
 /// passed the clipping and poisoned the reward).
 pub fn parse_score_paper(text: &str) -> Parsed<f64> {
-    let fallback = |reason: String| Parsed::Fallback { value: 0.0, reason };
-    if text.chars().count() > MAX_ANSWER_CHARS {
-        return fallback(format!("answer of {} characters", text.chars().count()));
-    }
-    let t = strip_think(text);
-    let t = t.trim();
-    match python_float(t) {
-        Some(v) if !v.is_nan() => Parsed::Ok(v.clamp(0.0, 10.0)),
-        _ => fallback(format!("not one number: {}", short(t))),
-    }
+    read_answer(text, 0.0, |t| {
+        let t = t.trim();
+        match python_float(t) {
+            Some(v) if !v.is_nan() => Ok(v.clamp(0.0, 10.0)),
+            _ => Err(format!("not one number: {}", short(t))),
+        }
+    })
 }
 
 /// The authors' action reading: the whole answer, stripped, as one integer (Python's
 /// `int()`: a sign, leading zeros and underscores allowed) in 0..4; else IDLE (1).
 pub fn parse_action_paper(text: &str) -> Parsed<usize> {
-    let fallback = |reason: String| Parsed::Fallback { value: 1, reason };
-    if text.chars().count() > MAX_ANSWER_CHARS {
-        return fallback(format!("answer of {} characters", text.chars().count()));
-    }
-    let t = strip_think(text);
+    read_answer(text, 1, python_action)
+}
+
+fn python_action(t: &str) -> Result<usize, String> {
     let t = t.trim();
     let body = t.strip_prefix(['+', '-']).unwrap_or(t);
     let b = body.as_bytes();
@@ -173,9 +187,9 @@ pub fn parse_action_paper(text: &str) -> Parsed<usize> {
         .map(|d| if d.is_empty() { "0".to_owned() } else { d });
     match value.as_deref() {
         Some(d @ ("0" | "1" | "2" | "3" | "4")) if !(t.starts_with('-') && d != "0") => {
-            Parsed::Ok(usize::from(d.as_bytes()[0] - b'0'))
+            Ok(usize::from(d.as_bytes()[0] - b'0'))
         }
-        _ => fallback(format!("not an integer 0-4: {}", short(t))),
+        _ => Err(format!("not an integer 0-4: {}", short(t))),
     }
 }
 

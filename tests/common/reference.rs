@@ -34,19 +34,12 @@ pub fn python() -> PathBuf {
     lock.lock().unwrap();
     let python = dir.join("bin").join("python");
     if !ready(&python) {
-        let ok = |cmd: &mut Command| {
-            let out = cmd.output().unwrap_or_else(|e| panic!("{cmd:?}: {e}"));
-            assert!(
-                out.status.success(),
-                "{cmd:?} failed:\n{}{}",
-                String::from_utf8_lossy(&out.stdout),
-                String::from_utf8_lossy(&out.stderr)
-            );
-        };
-        ok(Command::new("python3").arg("-m").arg("venv").arg(&dir));
-        ok(Command::new(&python)
-            .args(["-m", "pip", "install", "-q", "--disable-pip-version-check"])
-            .args(PACKAGES));
+        super::run(Command::new("python3").arg("-m").arg("venv").arg(&dir));
+        super::run(
+            Command::new(&python)
+                .args(["-m", "pip", "install", "-q", "--disable-pip-version-check"])
+                .args(PACKAGES),
+        );
         assert!(ready(&python), "the reference packages do not import");
     }
     python
