@@ -244,8 +244,14 @@ fn the_shipped_grids_expand_as_documented() {
         assert_eq!(c.eval_nets, ["highway", "highway-fast", "merge"]);
         assert_eq!(c.episodes, 100);
         assert_eq!(c.seed, 42);
-        // Every cell of the paper's grid has the paper's numbers for every net.
+        // Every cell of the paper's grid has the paper's numbers for every net, and runs the
+        // paper's protocol (no scoring lag, the authors' reading, highway-env's TTC).
         assert_eq!(c.paper.len(), 3, "{}", c.name);
+        assert!(
+            c.args.windows(2).any(|w| w == ["--profile", "paper"]),
+            "{}",
+            c.name
+        );
     }
     let rl20 = cells.iter().find(|c| c.name == "rl-20k-s42").unwrap();
     assert_eq!(rl20.paper["highway"].sr, 63.0);
@@ -255,6 +261,23 @@ fn the_shipped_grids_expand_as_documented() {
         .unwrap();
     assert_eq!(h.paper["highway"].sr, 100.0);
     assert_eq!(h.train_net.as_deref(), Some("highway-fast"));
+
+    // RL-only over seeds: 2 budgets x 5 seeds, the paper profile, the paper's numbers.
+    let p = root.join("configs/rl-seeds.toml");
+    let cells = SweepFile::load(&p).unwrap().cells(&p).unwrap();
+    assert_eq!(cells.len(), 10);
+    let mut seeds: Vec<u64> = cells.iter().map(|c| c.seed).collect();
+    seeds.sort_unstable();
+    seeds.dedup();
+    assert_eq!(seeds, [42, 43, 44, 45, 46]);
+    for c in &cells {
+        assert!(
+            c.args.windows(2).any(|w| w == ["--profile", "paper"]),
+            "{}",
+            c.name
+        );
+        assert_eq!(c.paper.len(), 3, "{}", c.name);
+    }
 
     let p = root.join("configs/smoke.toml");
     let cells = SweepFile::load(&p).unwrap().cells(&p).unwrap();
