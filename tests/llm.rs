@@ -519,25 +519,37 @@ fn on_llm_error_fallback_trains_on_and_counts_the_fallbacks() {
 fn concurrent_scoring_gives_every_transition_its_own_score_in_order() {
     // Before learning starts the trajectory does not depend on the replay buffer, so the
     // shaped episode returns must be the same whether scores arrive at once or 4 steps late.
+    // llama.cpp's answer to one prompt can change with its prompt-cache state (NOTES.md), so
+    // the reference is the sequential run reading the concurrent run's answers from the
+    // shared cache: every transition scored by the answer to its own prompt.
     let server = common::llm::start();
     let model = client_for(&server).spec.model.clone();
     let dir = tempfile::tempdir().unwrap();
     let llm = format!("openai:{model}@{}", server.url);
+    let cache = dir.path().join("shared-cache.sqlite");
     let run = |n: &str| {
         let out = dir.path().join(format!("c{n}"));
         let r = shaped_cmd(&llm, "30", &out)
             .args(["--llm-concurrency", n, "--dqn", "learning_starts=1000"])
+            .arg("--llm-cache")
+            .arg(&cache)
             .output()
             .unwrap();
         assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
         let j: serde_json::Value =
             serde_json::from_slice(&std::fs::read(out.join("train-llm.json")).unwrap()).unwrap();
         assert_eq!(j["concurrency"], n.parse::<u64>().unwrap());
-        std::fs::read_to_string(out.join("train.csv")).unwrap()
+        (std::fs::read_to_string(out.join("train.csv")).unwrap(), j)
     };
-    let sequential = run("0");
-    assert!(sequential.lines().count() > 1, "{sequential}");
-    assert_eq!(sequential, run("4"));
+    let (concurrent, live) = run("4");
+    assert!(concurrent.lines().count() > 1, "{concurrent}");
+    assert!(live["llm"]["calls"].as_u64().unwrap() > 0, "{live}");
+    let (sequential, cached) = run("0");
+    assert_eq!(
+        cached["llm"]["calls"], 0,
+        "the reference reads every answer from the cache"
+    );
+    assert_eq!(sequential, concurrent);
 }
 
 #[test]
