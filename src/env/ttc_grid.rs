@@ -73,8 +73,12 @@ pub fn decode(
     missing: f64,
 ) -> LaneTtc {
     let bins = (horizon_s / BIN_S) as usize;
-    let mut occupied = [[false; 64]; 3];
-    let bins = bins.min(64);
+    // The decoding reads only each lane's first occupied bin, so that is all that is kept.
+    let mut first: [Option<usize>; 3] = [None; 3];
+    let mut mark = |lane: usize, bin: usize| {
+        let f = &mut first[lane];
+        *f = Some(f.map_or(bin, |b| b.min(bin)));
+    };
     for v in vehicles {
         if v.speed == ego_target_speed {
             continue;
@@ -92,17 +96,17 @@ pub fn decode(
                 }
                 let b = bin as usize;
                 match v.lanes {
-                    GridLanes::One(l) if l < 3 => occupied[l][b] = true,
+                    GridLanes::One(l) if l < 3 => mark(l, b),
                     GridLanes::One(_) => {}
-                    GridLanes::All => occupied.iter_mut().for_each(|lane| lane[b] = true),
+                    GridLanes::All => (0..3).for_each(|l| mark(l, b)),
                 }
             }
         }
     }
     let mut ttc = [horizon_s; 3];
-    for (lane, t) in occupied.iter().zip(&mut ttc) {
-        if let Some(b) = lane[..bins].iter().position(|&o| o) {
-            *t = (b as f64 + 1.0) * BIN_S;
+    for (f, t) in first.iter().zip(&mut ttc) {
+        if let Some(b) = f {
+            *t = (*b as f64 + 1.0) * BIN_S;
         }
     }
     if !exists.0 {
