@@ -723,9 +723,8 @@ impl Dqn {
 
     /// Sets the online network (`q.<layer>.weight|bias`) and, where present, the target
     /// network (`target.<layer>...`, else a copy of the online one) from named tensors;
-    /// `source` names their file in errors.
-    pub fn load_tensors(&mut self, t: &HashMap<String, Tensor>, source: &Path) -> Result<()> {
-        let path = source;
+    /// `path` names their file in errors.
+    pub fn load_tensors(&mut self, t: &HashMap<String, Tensor>, path: &Path) -> Result<()> {
         self.q.load_named("q", t, path)?;
         if t.contains_key("target.0.weight") {
             self.target.load_named("target", t, path)?;
