@@ -29,11 +29,31 @@ pub enum DqnError {
     Checkpoint { path: PathBuf, detail: String },
     #[error("a gradient step needs at least one transition in the replay buffer")]
     EmptyBuffer,
+    #[error("DQN setting `{field}` = {value}: expected {expected}")]
+    Config {
+        field: &'static str,
+        value: String,
+        expected: String,
+    },
+    /// A reward or observation that is not a finite number reached a minibatch: training on
+    /// it would turn every weight into NaN, so the step is refused instead.
+    #[error("a non-finite {what} ({value}) reached the replay buffer; refusing to train on it")]
+    NonFinite { what: &'static str, value: f32 },
 }
 
 pub type Result<T> = std::result::Result<T, DqnError>;
 
 /// Every hyperparameter of the agent. The paper's values, SB3's DQN defaults elsewhere.
+///
+/// [`DqnConfig::validate`] bounds every field before anything is allocated:
+/// - `hidden`: at most [`MAX_HIDDEN_LAYERS`] layers, each of 1 ..= [`MAX_HIDDEN_WIDTH`] units,
+///   and the parameters of the networks and optimiser together must fit in memory;
+/// - `buffer_size` >= 1, and `buffer_size` x [`TRANSITION_BYTES`] must fit in memory (the ring
+///   is allocated up front; memory = this machine's physical memory, see [`memory_limit`]);
+/// - `batch_size` in 1 ..= `buffer_size`; `train_freq`, `gradient_steps`,
+///   `target_update_interval` >= 1;
+/// - `learning_rate` in (0, 1]; `gamma` and the three exploration values in [0, 1];
+///   `huber_delta` and `adam_eps` finite and > 0; `max_grad_norm` > 0 (inf: no clipping).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct DqnConfig {
@@ -89,6 +109,152 @@ impl Default for DqnConfig {
             seed: 42,
             overlap: false,
         }
+    }
+}
+
+/// Bytes one transition takes in the replay buffer: two observations, the action, the reward
+/// and the done flag.
+pub const TRANSITION_BYTES: u64 = (2 * OBS_DIM as u64 + 3) * 4;
+/// Deeper plain ReLU MLPs do not train without normalisation; the paper uses two layers.
+pub const MAX_HIDDEN_LAYERS: usize = 32;
+/// Far wider than any DQN on a 4-value observation needs; keeps a product of two widths in
+/// range of every integer type used for shapes.
+pub const MAX_HIDDEN_WIDTH: usize = 1 << 20;
+/// f32 copies of every parameter alive during training: online, target, acting copy,
+/// gradient, Adam's two moments.
+const PARAMETER_COPIES: u64 = 6;
+
+/// The memory a configuration may ask for: this machine's physical memory (16 GiB where it
+/// cannot be read). Above it, allocating the replay buffer aborts the process or swaps it
+/// to a halt; refusing the configuration with the number is kinder.
+pub fn memory_limit() -> u64 {
+    // SAFETY: sysconf only reads system constants.
+    let (pages, page) = unsafe {
+        (
+            libc::sysconf(libc::_SC_PHYS_PAGES),
+            libc::sysconf(libc::_SC_PAGESIZE),
+        )
+    };
+    match (u64::try_from(pages), u64::try_from(page)) {
+        (Ok(n), Ok(p)) if n > 0 && p > 0 => n.saturating_mul(p),
+        _ => 16 << 30,
+    }
+}
+
+impl DqnConfig {
+    /// Checks every field against the limits documented on [`DqnConfig`]; the error names
+    /// the field, its value and what is accepted.
+    pub fn validate(&self) -> Result<()> {
+        let bad = |field, value: String, expected: String| {
+            Err(DqnError::Config {
+                field,
+                value,
+                expected,
+            })
+        };
+        self.validate_sizes()?;
+        let unit = |x: f64| (0.0..=1.0).contains(&x);
+        for (field, x) in [
+            ("gamma", self.gamma),
+            ("exploration_fraction", self.exploration_fraction),
+            ("exploration_initial_eps", self.exploration_initial_eps),
+            ("exploration_final_eps", self.exploration_final_eps),
+        ] {
+            if !unit(x) {
+                return bad(field, x.to_string(), "a number in [0, 1]".into());
+            }
+        }
+        if !(self.learning_rate > 0.0 && self.learning_rate <= 1.0) {
+            let v = self.learning_rate.to_string();
+            return bad("learning_rate", v, "a number in (0, 1]".into());
+        }
+        for (field, x) in [
+            ("huber_delta", self.huber_delta),
+            ("adam_eps", self.adam_eps),
+        ] {
+            if !(x.is_finite() && x > 0.0) {
+                return bad(field, x.to_string(), "a finite number > 0".into());
+            }
+        }
+        if self.max_grad_norm.is_nan() || self.max_grad_norm <= 0.0 {
+            let v = self.max_grad_norm.to_string();
+            return bad("max_grad_norm", v, "a number > 0 (inf: no clipping)".into());
+        }
+        for (field, n) in [
+            ("train_freq", self.train_freq),
+            ("gradient_steps", u64::from(self.gradient_steps)),
+            ("target_update_interval", self.target_update_interval),
+        ] {
+            if n == 0 {
+                return bad(field, "0".into(), "an integer >= 1".into());
+            }
+        }
+        Ok(())
+    }
+
+    /// The fields that size allocations: the network, the replay buffer, the minibatch.
+    fn validate_sizes(&self) -> Result<()> {
+        let bad = |field, value: String, expected: String| {
+            Err(DqnError::Config {
+                field,
+                value,
+                expected,
+            })
+        };
+        let limit = memory_limit();
+        if self.hidden.len() > MAX_HIDDEN_LAYERS {
+            let v = format!("{} layers", self.hidden.len());
+            return bad("hidden", v, format!("at most {MAX_HIDDEN_LAYERS} layers"));
+        }
+        if let Some(w) = self
+            .hidden
+            .iter()
+            .find(|w| !(1..=MAX_HIDDEN_WIDTH).contains(*w))
+        {
+            let e = format!("layer widths in 1 ..= {MAX_HIDDEN_WIDTH}");
+            return bad("hidden", format!("{:?} (width {w})", self.hidden), e);
+        }
+        let net_bytes = self.parameters() * 4 * PARAMETER_COPIES;
+        if net_bytes > limit {
+            let v = format!("{:?} ({net_bytes} bytes of parameters)", self.hidden);
+            return bad(
+                "hidden",
+                v,
+                format!("a network within {limit} bytes of memory"),
+            );
+        }
+        if self.buffer_size == 0 {
+            return bad("buffer_size", "0".into(), "an integer >= 1".into());
+        }
+        let bytes = (self.buffer_size as u64).saturating_mul(TRANSITION_BYTES);
+        if bytes > limit {
+            let v = format!(
+                "{} ({bytes} bytes at {TRANSITION_BYTES} per transition)",
+                self.buffer_size
+            );
+            return bad(
+                "buffer_size",
+                v,
+                format!("a buffer within this machine's {limit} bytes of memory"),
+            );
+        }
+        if !(1..=self.buffer_size).contains(&self.batch_size) {
+            let v = self.batch_size.to_string();
+            return bad(
+                "batch_size",
+                v,
+                format!("an integer in 1 ..= buffer_size ({})", self.buffer_size),
+            );
+        }
+        Ok(())
+    }
+
+    /// Weights and biases of the Q-network (widths already bounded, so no overflow).
+    fn parameters(&self) -> u64 {
+        let mut sizes = vec![OBS_DIM as u64];
+        sizes.extend(self.hidden.iter().map(|&w| w as u64));
+        sizes.push(N_ACTIONS as u64);
+        sizes.windows(2).map(|w| w[0] * w[1] + w[1]).sum()
     }
 }
 
@@ -530,6 +696,7 @@ impl Learner<'_> {
         }
         self.buffer.sample_into(n, self.rng, self.batch);
         let b = &*self.batch;
+        check_finite(b)?;
         let obs = Tensor::from_slice(&b.obs, (n, OBS_DIM), d)?;
         let next = Tensor::from_slice(&b.next_obs, (n, OBS_DIM), d)?;
         let actions = Tensor::from_slice(&b.actions, (n, 1), d)?;
@@ -555,6 +722,24 @@ impl Learner<'_> {
         self.opt.step(&grads, scale)?;
         *self.gradient_steps_done += 1;
         Ok(loss.to_scalar::<f32>()?)
+    }
+}
+
+/// Refuses a minibatch holding a reward or observation that is not finite, before it can
+/// reach the loss and, through Adam, every weight.
+fn check_finite(b: &Batch) -> Result<()> {
+    let bad = |what, xs: &[f32]| {
+        xs.iter()
+            .copied()
+            .find(|x| !x.is_finite())
+            .map(|value| DqnError::NonFinite { what, value })
+    };
+    match bad("reward", &b.rewards)
+        .or_else(|| bad("observation", &b.obs))
+        .or_else(|| bad("observation", &b.next_obs))
+    {
+        Some(e) => Err(e),
+        None => Ok(()),
     }
 }
 
@@ -586,6 +771,7 @@ impl Actor<'_> {
 
 impl Dqn {
     pub fn new(cfg: DqnConfig) -> Result<Self> {
+        cfg.validate()?;
         let device = Device::Cpu;
         let mut sizes = vec![OBS_DIM];
         sizes.extend(&cfg.hidden);

@@ -210,6 +210,11 @@ pub fn read_meta(dir_or_file: &Path) -> Result<(PathBuf, CheckpointMeta)> {
             ),
         });
     }
+    // Checked before any network or buffer is sized from it.
+    meta.config.validate().map_err(|e| TrainError::Checkpoint {
+        path: meta_path.clone(),
+        detail: e.to_string(),
+    })?;
     Ok((dir, meta))
 }
 
