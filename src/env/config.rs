@@ -172,10 +172,6 @@ pub enum ConfigError {
     },
 }
 
-fn is_positive(x: f64) -> bool {
-    x.is_finite() && x > 0.0
-}
-
 impl EnvConfig {
     pub fn from_toml(text: &str, path: &str) -> Result<Self, ConfigError> {
         let cfg: EnvConfig = toml::from_str(text).map_err(|error| ConfigError::Parse {
@@ -195,42 +191,166 @@ impl EnvConfig {
         Self::from_toml(&text, &p)
     }
 
+    /// Checks every field (the limits are on the structs above); the error names the file,
+    /// the field, its value and what is accepted.
     pub fn validate(&self, path: &str) -> Result<(), ConfigError> {
         let bad = |field, detail: String| ConfigError::Invalid {
             path: path.to_owned(),
             field,
             detail,
         };
-        let s = &self.actions.target_speeds;
+        self.observation.validate().map_err(|(f, d)| bad(f, d))?;
+        self.actions.validate().map_err(|(f, d)| bad(f, d))?;
+        self.reward.validate().map_err(|(f, d)| bad(f, d))?;
+        self.merge_reward.validate().map_err(|(f, d)| bad(f, d))?;
+        self.ego.validate().map_err(|(f, d)| bad(f, d))
+    }
+}
+
+/// A field that failed its check: its name and what is wrong.
+type Invalid = (&'static str, String);
+
+/// `x` (named `field`) must be finite and at least `min` (above `min` with `strict`).
+fn finite_from(field: &'static str, x: f64, min: f64, strict: bool) -> Result<(), Invalid> {
+    let ok = x.is_finite() && if strict { x > min } else { x >= min };
+    if ok {
+        return Ok(());
+    }
+    let op = if strict { ">" } else { ">=" };
+    Err((field, format!("{x}; expected a finite number {op} {min}")))
+}
+
+fn finite(field: &'static str, x: f64) -> Result<(), Invalid> {
+    finite_from(field, x, f64::NEG_INFINITY, false)
+}
+
+/// Normalising maps [worst, best] onto [0, 1]; an empty or reversed span would divide by
+/// zero or flip the reward, so it is refused.
+fn normal_span(field: &'static str, normalize: bool, worst: f64, best: f64) -> Result<(), Invalid> {
+    if !normalize || worst < best {
+        return Ok(());
+    }
+    Err((
+        field,
+        format!(
+            "with normalize = true the worst reward ({worst}) must be below the best ({best}), \
+             or normalising divides by zero"
+        ),
+    ))
+}
+
+impl ObservationConfig {
+    /// horizon_s, context_range_m: finite > 0; missing_lane_ttc, nearby_radius_m: finite >= 0.
+    fn validate(&self) -> Result<(), Invalid> {
+        finite_from("observation.horizon_s", self.horizon_s, 0.0, true)?;
+        finite_from(
+            "observation.missing_lane_ttc",
+            self.missing_lane_ttc,
+            0.0,
+            false,
+        )?;
+        finite_from(
+            "observation.context_range_m",
+            self.context_range_m,
+            0.0,
+            true,
+        )?;
+        finite_from(
+            "observation.nearby_radius_m",
+            self.nearby_radius_m,
+            0.0,
+            false,
+        )
+    }
+}
+
+impl ActionConfig {
+    /// target_speeds: at least one, increasing, finite, >= 0; lane_change_hold_s: finite >= 0.
+    fn validate(&self) -> Result<(), Invalid> {
+        let s = &self.target_speeds;
         if s.is_empty()
             || s.windows(2).any(|w| w[0] >= w[1])
-            || s.iter().any(|v| v.is_nan() || *v < 0.0)
+            || s.iter().any(|v| !v.is_finite() || *v < 0.0)
         {
-            return Err(bad(
+            return Err((
                 "actions.target_speeds",
-                format!("{s:?}; expected increasing speeds >= 0 m/s"),
+                format!("{s:?}; expected increasing finite speeds >= 0 m/s"),
             ));
         }
-        if !is_positive(self.observation.horizon_s) {
-            return Err(bad(
-                "observation.horizon_s",
-                format!("{}; expected > 0", self.observation.horizon_s),
-            ));
-        }
-        let [lo, hi] = self.reward.speed_range;
-        if lo.is_nan() || hi.is_nan() || lo >= hi {
-            return Err(bad(
+        finite_from(
+            "actions.lane_change_hold_s",
+            self.lane_change_hold_s,
+            0.0,
+            false,
+        )
+    }
+}
+
+impl HighwayReward {
+    /// Every weight finite; speed_range finite and increasing; with `normalize`, collision
+    /// below high_speed + right_lane.
+    fn validate(&self) -> Result<(), Invalid> {
+        finite("reward.collision", self.collision)?;
+        finite("reward.right_lane", self.right_lane)?;
+        finite("reward.high_speed", self.high_speed)?;
+        finite("reward.lane_change", self.lane_change)?;
+        let [lo, hi] = self.speed_range;
+        if !(lo.is_finite() && hi.is_finite() && lo < hi) {
+            return Err((
                 "reward.speed_range",
-                format!("[{lo}, {hi}]; expected low < high"),
+                format!("[{lo}, {hi}]; expected finite low < high"),
             ));
         }
-        if !is_positive(self.observation.context_range_m) {
-            return Err(bad(
-                "observation.context_range_m",
-                format!("{}; expected > 0", self.observation.context_range_m),
-            ));
+        let best = self.high_speed + self.right_lane;
+        normal_span("reward.collision", self.normalize, self.collision, best)
+    }
+}
+
+impl MergeReward {
+    /// Every weight finite; with `normalize`, collision + merging_speed below
+    /// high_speed + right_lane.
+    fn validate(&self) -> Result<(), Invalid> {
+        finite("merge_reward.collision", self.collision)?;
+        finite("merge_reward.right_lane", self.right_lane)?;
+        finite("merge_reward.high_speed", self.high_speed)?;
+        finite("merge_reward.merging_speed", self.merging_speed)?;
+        finite("merge_reward.lane_change", self.lane_change)?;
+        let (worst, best) = (
+            self.collision + self.merging_speed,
+            self.high_speed + self.right_lane,
+        );
+        normal_span("merge_reward.collision", self.normalize, worst, best)
+    }
+}
+
+/// SUMO's speed mode has 7 bits and its lane-change mode 12; other values are not modes.
+const SPEED_MODE_MAX: i32 = (1 << 7) - 1;
+const LANE_CHANGE_MODE_MAX: i32 = (1 << 12) - 1;
+
+impl EgoControl {
+    /// speed_mode in 0..=127, lane_change_mode in 0..=4095 (SUMO's bit sets);
+    /// insert_search_m finite >= 0; insert_attempts >= 1; merge_stuck_s finite > 0.
+    fn validate(&self) -> Result<(), Invalid> {
+        for (field, v, max) in [
+            ("ego.speed_mode", self.speed_mode, SPEED_MODE_MAX),
+            (
+                "ego.lane_change_mode",
+                self.lane_change_mode,
+                LANE_CHANGE_MODE_MAX,
+            ),
+        ] {
+            if !(0..=max).contains(&v) {
+                return Err((
+                    field,
+                    format!("{v}; expected a SUMO bit set in 0 ..= {max}"),
+                ));
+            }
         }
-        Ok(())
+        finite_from("ego.insert_search_m", self.insert_search_m, 0.0, false)?;
+        if self.insert_attempts == 0 {
+            return Err(("ego.insert_attempts", "0; expected an integer >= 1".into()));
+        }
+        finite_from("ego.merge_stuck_s", self.merge_stuck_s, 0.0, true)
     }
 }
 
