@@ -68,7 +68,16 @@ impl LlmScorer {
             }
             // The expectation is smooth in the model's beliefs, which is the point of this
             // mode.
-            Reply::Distribution(p) => p.iter().enumerate().map(|(s, q)| s as f64 * q).sum(),
+            Reply::Distribution(p) => match expected_score(&p) {
+                Some(s) => s,
+                None => {
+                    // A server's logprobs can overflow (a logprob of 1000 is e^1000 = inf,
+                    // and inf / inf = NaN): such an answer says nothing, like unreadable text.
+                    tracing::warn!(?p, "LLM score distribution is not a distribution; using 0");
+                    self.llm.stats.fallbacks += 1;
+                    0.0
+                }
+            },
         })
     }
 
@@ -81,5 +90,46 @@ impl LlmScorer {
     ) -> Result<f64, CachedError> {
         let t = self.begin(before, action, after)?;
         self.finish(t)
+    }
+}
+
+/// The expected score under `p` (the probabilities of 0, 1, ...), or None where `p` is not a
+/// distribution: an entry negative or not finite, or a total away from 1. Always in
+/// 0 ..= the largest score when it is Some.
+pub fn expected_score(p: &[f64]) -> Option<f64> {
+    let total: f64 = p.iter().sum();
+    if p.iter().any(|q| !q.is_finite() || *q < 0.0) || (total - 1.0).abs() > 1e-6 {
+        return None;
+    }
+    let max = p.len().saturating_sub(1) as f64;
+    let e: f64 = p.iter().enumerate().map(|(s, q)| s as f64 * q).sum();
+    Some(e.clamp(0.0, max))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_distribution_gives_its_expectation() {
+        let mut p = vec![0.0; 11];
+        p[8] = 0.5;
+        p[10] = 0.5;
+        assert_eq!(expected_score(&p), Some(9.0));
+    }
+
+    #[test]
+    fn overflowed_or_negative_distributions_give_no_score() {
+        // What distribution() makes of a logprob of 1000: exp overflows, inf / inf is NaN.
+        let inf = 1000f64.exp();
+        let mut p = vec![0.0; 11];
+        p[3] = inf / inf;
+        assert_eq!(expected_score(&p), None);
+        p[3] = f64::INFINITY;
+        assert_eq!(expected_score(&p), None);
+        let mut q = vec![0.0; 11];
+        (q[0], q[10]) = (-1.0, 2.0);
+        assert_eq!(expected_score(&q), None);
+        assert_eq!(expected_score(&[0.2, 0.2]), None, "does not sum to 1");
     }
 }

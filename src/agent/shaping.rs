@@ -33,6 +33,18 @@ impl Scheme {
         }
     }
 
+    /// [`Scheme::shape`] for rewards bound for the replay buffer: a score outside 0..10 is
+    /// clamped into it, and a reward or score that is not a finite number is an error, since
+    /// one NaN in a minibatch turns every weight into NaN.
+    pub fn checked_shape(self, r: f64, s: f64) -> Result<f64, TrainError> {
+        if !(r.is_finite() && s.is_finite()) {
+            return Err(TrainError::Other(format!(
+                "reward shaping: environment reward {r} and LLM score {s} must both be finite"
+            )));
+        }
+        Ok(self.shape(r, s.clamp(0.0, 10.0)))
+    }
+
     /// The reward the learner sees: shaped unless the step terminated the episode (a time
     /// limit does not terminate), the environment's otherwise.
     pub fn reward(self, r: f64, s: f64, terminal: bool) -> f64 {
@@ -82,7 +94,7 @@ impl<'a> LlmShaper<'a> {
                 .scorer
                 .finish(ticket)
                 .map_err(|e| TrainError::Other(format!("LLM scoring: {e}")))?;
-            t.step.reward = self.scheme.shape(t.step.env_reward, score);
+            t.step.reward = self.scheme.checked_shape(t.step.env_reward, score)?;
         }
         ready.push(t);
         Ok(())
@@ -158,6 +170,20 @@ mod tests {
             "a time limit is not `done` for the authors"
         );
         assert!(!is_shaped(&step(true, false)));
+    }
+
+    #[test]
+    fn non_finite_scores_never_become_rewards() {
+        for sc in [Scheme::Dense, Scheme::Averaged, Scheme::Centered] {
+            for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+                let e = sc.checked_shape(0.5, bad).unwrap_err().to_string();
+                assert!(e.contains("LLM score"), "{e}");
+                assert!(sc.checked_shape(bad, 5.0).is_err());
+            }
+            // Out of range but finite: clamped to the scale's ends.
+            assert_eq!(sc.checked_shape(0.5, 1e300).unwrap(), sc.shape(0.5, 10.0));
+            assert_eq!(sc.checked_shape(0.5, -3.0).unwrap(), sc.shape(0.5, 0.0));
+        }
     }
 
     #[test]
