@@ -186,6 +186,42 @@ fn slug(s: &str) -> String {
     out.trim_matches('_').to_owned()
 }
 
+/// A sweep name: `[A-Za-z0-9._-]+`, not `.` and without `..`, so it is one plain directory
+/// name under `runs/`.
+fn check_slug(field: &str, name: &str) -> Result<(), String> {
+    let plain = name
+        .chars()
+        .all(|c| c.is_ascii_alphanumeric() || matches!(c, '-' | '_' | '.'));
+    if name.is_empty() || !plain || name == "." || name.contains("..") {
+        return Err(format!(
+            "{field} {name:?}: expected a plain name of letters, digits, '-', '_' and '.' \
+             (no '/', no '..')"
+        ));
+    }
+    Ok(())
+}
+
+fn check_episodes(field: &str, n: u64) -> Result<(), String> {
+    let max = crate::eval::MAX_EPISODES;
+    if !(1..=max).contains(&n) {
+        return Err(format!(
+            "{field} = {n}: expected 1 ..= {max} episodes per net"
+        ));
+    }
+    Ok(())
+}
+
+/// Refuses a string with a control character (a newline ends a line of a Slurm script or
+/// a log; NUL cuts a file name).
+fn no_control<'a>(field: &str, values: impl IntoIterator<Item = &'a String>) -> Result<(), String> {
+    match values.into_iter().find(|v| v.chars().any(char::is_control)) {
+        Some(v) => Err(format!(
+            "{field}: {v:?} holds a control character (newline, tab, ...)"
+        )),
+        None => Ok(()),
+    }
+}
+
 /// `20000` -> `20k`.
 fn steps_label(n: u64) -> String {
     if n >= 1000 && n.is_multiple_of(1000) {
@@ -226,13 +262,52 @@ impl SweepFile {
             path: path.to_path_buf(),
             detail: e.to_string().trim().to_owned(),
         })?;
-        if f.sweep.eval_nets.is_empty() {
-            return Err(GridError::File {
-                path: path.to_path_buf(),
-                detail: "sweep.eval_nets is empty".into(),
-            });
-        }
+        f.validate().map_err(|detail| GridError::File {
+            path: path.to_path_buf(),
+            detail,
+        })?;
         Ok(f)
+    }
+
+    /// Checks what every cell inherits: the name is a plain slug (it names the output
+    /// directory under `runs/` and the Slurm job), no string holds a control character (they
+    /// end up in command lines, file names and scripts), episode counts are in
+    /// 1 ..= [`crate::eval::MAX_EPISODES`], and published numbers are finite.
+    fn validate(&self) -> Result<(), String> {
+        let s = &self.sweep;
+        check_slug("sweep.name", &s.name)?;
+        if s.eval_nets.is_empty() {
+            return Err("sweep.eval_nets is empty".into());
+        }
+        check_episodes("sweep.episodes", s.episodes)?;
+        let out = s.out.as_ref().map(|o| o.to_string_lossy().into_owned());
+        no_control("sweep.out", out.iter())?;
+        no_control("sweep.train_net", [&s.train_net])?;
+        no_control("sweep.eval_nets", &s.eval_nets)?;
+        no_control("sweep.args", &s.args)?;
+        no_control("llms", self.llms.keys().chain(self.llms.values()))?;
+        for (i, g) in self.group.iter().enumerate() {
+            let at = |f: &str| format!("group {} ({}): {f}", i + 1, g.family.name());
+            if let Some(e) = g.episodes {
+                check_episodes(&at("episodes"), e)?;
+            }
+            if g.eval_nets.as_ref().is_some_and(Vec::is_empty) {
+                return Err(at("eval_nets is empty"));
+            }
+            no_control(&at("agents"), &g.agents)?;
+            no_control(&at("llms"), &g.llms)?;
+            no_control(&at("eval_nets"), g.eval_nets.iter().flatten())?;
+            no_control(&at("args"), &g.args)?;
+        }
+        for (i, p) in self.paper.iter().enumerate() {
+            let at = format!("paper entry {}", i + 1);
+            no_control(&format!("{at}: net"), [&p.net])?;
+            no_control(&format!("{at}: llm"), p.llm.iter())?;
+            if let Some(x) = [p.sr, p.lc, p.speed].into_iter().find(|x| !x.is_finite()) {
+                return Err(format!("{at}: {x} is not a finite number"));
+            }
+        }
+        Ok(())
     }
 
     /// Replaces the URL of every LLM spec (`--llm-url`), keeping the model.
