@@ -265,8 +265,75 @@ fn find_sumo(cli: &Cli) -> Result<SumoInstall> {
         .context("finding SUMO")
 }
 
+/// Longest wait for one LLM answer: a server silent for a day is dead, and
+/// `Duration::from_secs_f64` has no value for much longer waits.
+pub const MAX_LLM_TIMEOUT_S: f64 = 86_400.0;
+/// LLM requests in flight at once: each holds a worker thread and a server slot.
+pub const MAX_LLM_CONCURRENCY: usize = 1024;
+/// Retries of one LLM request: the backoff caps at 30 s, so this is most of an hour.
+pub const MAX_LLM_RETRIES: u32 = 100;
+
+/// Checks the numeric flags before anything is read or started; the error names the flag,
+/// its value and the accepted range.
+pub fn validate_flags(cli: &Cli) -> Result<()> {
+    let t = cli.llm_timeout;
+    if !(t.is_finite() && t > 0.0 && t <= MAX_LLM_TIMEOUT_S) {
+        bail!("--llm-timeout {t}: expected seconds in (0, {MAX_LLM_TIMEOUT_S}]");
+    }
+    if let Some(e) = cli.episodes {
+        if !(1..=crate::eval::MAX_EPISODES).contains(&e) {
+            bail!(
+                "--episodes {e}: expected 1 ..= {} evaluation episodes per net",
+                crate::eval::MAX_EPISODES
+            );
+        }
+    }
+    if let Some(n) = cli.llm_concurrency.filter(|n| *n > MAX_LLM_CONCURRENCY) {
+        bail!("--llm-concurrency {n}: expected 0 ..= {MAX_LLM_CONCURRENCY} requests in flight");
+    }
+    if cli.llm_retries > MAX_LLM_RETRIES {
+        bail!(
+            "--llm-retries {}: expected 0 ..= {MAX_LLM_RETRIES}",
+            cli.llm_retries
+        );
+    }
+    if cli.checkpoint_every == 0 {
+        bail!(
+            "--checkpoint-every 0: expected >= 1 steps (a value >= --steps saves at the end only)"
+        );
+    }
+    match &cli.command {
+        Some(Cmd::Sweep {
+            jobs,
+            shards,
+            slurm_cpus,
+            ..
+        }) => {
+            for (flag, n) in [
+                ("--jobs", jobs.unwrap_or(1)),
+                ("--shards", *shards),
+                ("--slurm-cpus", *slurm_cpus),
+            ] {
+                if n == 0 {
+                    bail!("{flag} 0: expected an integer >= 1");
+                }
+            }
+        }
+        Some(Cmd::Bench {
+            runs, llm_steps, ..
+        }) => {
+            if *runs == 0 || *llm_steps == 0 {
+                bail!("bench --runs {runs} --llm-steps {llm_steps}: both must be >= 1");
+            }
+        }
+        _ => {}
+    }
+    Ok(())
+}
+
 pub fn run(cli: Cli) -> Result<()> {
     let root = provision::project_root();
+    validate_flags(&cli)?;
     match &cli.command {
         None => main_job(&cli, &root, None, false),
         Some(Cmd::Train) => main_job(&cli, &root, None, true),
@@ -361,6 +428,7 @@ fn env_config(cli: &Cli, root: &Path) -> Result<EnvConfig> {
     } else if profile(cli) == crate::run::Profile::Paper {
         cfg.observation.mode = ObsMode::Paper;
     }
+    cfg.validate("the environment settings")?;
     Ok(cfg)
 }
 
@@ -392,13 +460,16 @@ fn dqn_config(cli: &Cli, root: &Path) -> Result<DqnConfig> {
             .unwrap_or_else(|| toml::Value::String(v.to_owned()));
         table.insert(k.trim().to_owned(), value);
     }
-    table.insert("seed".into(), toml::Value::Integer(cli.seed as i64));
     let where_ = path
         .as_ref()
         .map(|p| p.display().to_string())
         .unwrap_or_else(|| "--dqn".into());
-    DqnConfig::deserialize(toml::Value::Table(table))
-        .with_context(|| format!("DQN settings ({where_} and --dqn flags)"))
+    let context = || format!("DQN settings ({where_} and --dqn flags)");
+    // `--seed` is set on the result: a u64 over i64::MAX has no TOML integer.
+    let mut cfg = DqnConfig::deserialize(toml::Value::Table(table)).with_context(context)?;
+    cfg.seed = cli.seed;
+    cfg.validate().with_context(context)?;
+    Ok(cfg)
 }
 
 struct CliJob {
@@ -408,6 +479,9 @@ struct CliJob {
 }
 
 fn main_job(cli: &Cli, root: &Path, model: Option<PathBuf>, train_only: bool) -> Result<()> {
+    if cli.steps == 0 && cli.agent.trains() {
+        bail!("--steps 0: a trained agent needs at least 1 training step");
+    }
     let spec = build_spec(
         cli,
         root,
@@ -729,6 +803,7 @@ fn sweep(
         file.set_llm_url(u);
     }
     let mut cells = file.cells(config)?;
+    check_cell_flags(config, &cells)?;
     let total = cells.len();
     let out = cli.out.clone().unwrap_or_else(|| {
         file.sweep
@@ -851,6 +926,31 @@ fn sweep(
             "shard results in {}; merge the shards with: sumo-llm-rl report DIR...",
             out.display()
         );
+    }
+    Ok(())
+}
+
+/// Parses each cell's flags as its `eval` child will and checks them, so a bad value in a
+/// sweep's `args` fails the sweep before any cell starts, naming the cell.
+fn check_cell_flags(config: &Path, cells: &[crate::sweep::grid::Cell]) -> Result<()> {
+    for c in cells {
+        let mut argv: Vec<String> = ["sumo-llm-rl", "eval", "--agent", &c.agent]
+            .map(String::from)
+            .into();
+        argv.extend(["--episodes".into(), c.episodes.to_string()]);
+        argv.extend(c.args.iter().cloned());
+        let checked = Cli::try_parse_from(&argv)
+            .map_err(|e| anyhow::anyhow!("{}", e.render()))
+            .and_then(|cli| validate_flags(&cli));
+        if let Err(e) = checked {
+            bail!(
+                "{}: cell {}: its args {:?}: {}",
+                config.display(),
+                c.name,
+                c.args,
+                e.to_string().trim()
+            );
+        }
     }
     Ok(())
 }

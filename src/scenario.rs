@@ -332,10 +332,13 @@ pub fn parse_sumocfg(path: &Path) -> Result<SumoConfig> {
             .trim()
             .parse::<f64>()
             .ok()
-            .filter(|v| *v > 0.0 && *v <= 1.0)
+            .filter(|v| (0.001..=1.0).contains(v))
             .ok_or_else(|| ScenarioError::Config {
                 path: path.to_path_buf(),
-                detail: format!("<step-length value={s:?}> is not a number in (0, 1] seconds"),
+                detail: format!(
+                    "<step-length value={s:?}> is not a number in [0.001, 1] seconds (SUMO's \
+                     smallest step is 1 ms)"
+                ),
             })?,
     };
     Ok(SumoConfig {
@@ -513,6 +516,9 @@ fn check_start(path: &Path, field: &str, s: &EgoStart, net: &NetInfo) -> Result<
     Ok(())
 }
 
+/// The longest episode or warm-up, simulated seconds.
+pub const MAX_EPISODE_S: f64 = 86_400.0;
+
 /// Checks an ego file against the network it will drive on.
 pub fn validate_ego(path: &Path, ego: &EgoFile, net: &NetInfo) -> Result<()> {
     check_start(path, "ego", &ego.ego.main_start(), net)?;
@@ -524,19 +530,19 @@ pub fn validate_ego(path: &Path, ego: &EgoFile, net: &NetInfo) -> Result<()> {
         field: f.to_owned(),
         detail,
     };
-    if !(ego.episode.duration_s > 0.0 && ego.episode.duration_s.is_finite()) {
+    // An episode's steps are kept in memory, one per second: a day is the most either
+    // duration can sensibly be.
+    let (d, w) = (ego.episode.duration_s, ego.episode.warmup_s);
+    if !(d > 0.0 && d <= MAX_EPISODE_S) {
         return Err(invalid(
             "episode.duration_s",
-            format!(
-                "{}; expected a positive number of seconds",
-                ego.episode.duration_s
-            ),
+            format!("{d}; expected seconds in (0, {MAX_EPISODE_S}]"),
         ));
     }
-    if !(ego.episode.warmup_s >= 0.0 && ego.episode.warmup_s.is_finite()) {
+    if !(0.0..=MAX_EPISODE_S).contains(&w) {
         return Err(invalid(
             "episode.warmup_s",
-            format!("{}; expected seconds >= 0", ego.episode.warmup_s),
+            format!("{w}; expected seconds in [0, {MAX_EPISODE_S}]"),
         ));
     }
     if let Some(m) = &ego.merge {

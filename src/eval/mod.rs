@@ -20,6 +20,10 @@ pub enum EvalError {
     Agent(#[from] AgentError),
 }
 
+/// Most evaluation episodes per net a run or a sweep cell may ask for: a thousand times the
+/// paper's 100, each a SUMO episode with its own warmed-up state file; beyond it a typo.
+pub const MAX_EPISODES: u64 = 100_000;
+
 /// Runs `episodes` episodes, episode `i` seeded with `first_seed + i`.
 pub fn run_episodes(
     env: &mut Env,
@@ -28,7 +32,7 @@ pub fn run_episodes(
     episodes: u64,
     progress: &ProgressBar,
 ) -> Result<Vec<EpisodeLog>, EvalError> {
-    let mut logs = Vec::with_capacity(episodes as usize);
+    let mut logs = Vec::with_capacity(episodes.min(MAX_EPISODES) as usize);
     let mut successes = 0;
     for i in 0..episodes {
         let seed = first_seed + i;
