@@ -554,11 +554,18 @@ fn run_spec(cli: &Cli, root: &Path, spec: RunSpec, train_only: bool) -> Result<(
     }
     let summary = match run::execute(&sumo, root, &spec, train_only) {
         Ok(s) => s,
-        Err(run::RunError::Train(crate::agent::train::TrainError::Shaper {
-            detail,
-            steps,
-            checkpoint: Some(dir),
-        })) => {
+        Err(run::RunError::Train(
+            crate::agent::train::TrainError::Shaper {
+                detail,
+                steps,
+                checkpoint: Some(dir),
+            }
+            | crate::agent::train::TrainError::Simulation {
+                detail,
+                steps,
+                checkpoint: Some(dir),
+            },
+        )) => {
             let args: Vec<String> = std::env::args().skip(1).collect();
             let mut again = args.join(" ");
             if !args.iter().any(|a| a == "--resume") {
@@ -568,8 +575,8 @@ fn run_spec(cli: &Cli, root: &Path, spec: RunSpec, train_only: bool) -> Result<(
                 again.push_str(&format!(" --out {}", dir.display()));
             }
             bail!(
-                "{detail}\nstopped at step {steps}; the checkpoint and the LLM cache are saved \
-                 in {}.\nResume with: sumo-llm-rl {again}",
+                "{detail}\nstopped at step {steps}; the checkpoint (and the LLM cache, if any) \
+                 is saved in {}.\nResume with: sumo-llm-rl {again}",
                 dir.display()
             );
         }

@@ -1,28 +1,65 @@
-//! File writing that never leaves a half-written result behind.
+//! File writing that never leaves a half-written or unsynced result behind: the one atomic
+//! writer every result file goes through.
 
 use std::fs;
 use std::io::Write;
-use std::path::Path;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicU64, Ordering};
 
-/// Writes `bytes` to `path` via a temporary file in the same directory and a rename, so a
-/// crash leaves either the old file or the new one, never a torn one.
-pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
-    let dir = path
-        .parent()
+/// Distinguishes the temporary files of writers in one process (threads of a sweep); the pid
+/// distinguishes processes.
+static TMP_COUNTER: AtomicU64 = AtomicU64::new(0);
+
+fn parent_dir(path: &Path) -> &Path {
+    path.parent()
         .filter(|d| !d.as_os_str().is_empty())
-        .unwrap_or(Path::new("."));
+        .unwrap_or(Path::new("."))
+}
+
+/// A temporary name beside `path`, unique across processes and threads, that keeps the
+/// extension (some writers pick their encoder from it).
+fn temp_path(path: &Path) -> PathBuf {
     let name = path
         .file_name()
         .map(|n| n.to_string_lossy().into_owned())
         .unwrap_or_else(|| "out".into());
-    let tmp = dir.join(format!(".{name}.tmp-{}", std::process::id()));
-    {
-        let mut f = fs::File::create(&tmp)?;
-        f.write_all(bytes)?;
-        f.sync_all()?;
+    let n = TMP_COUNTER.fetch_add(1, Ordering::Relaxed);
+    let mut tmp = format!(".{name}.tmp-{}-{n}", std::process::id());
+    if let Some(ext) = path.extension() {
+        tmp.push('.');
+        tmp.push_str(&ext.to_string_lossy());
     }
-    fs::rename(&tmp, path).inspect_err(|_| {
+    parent_dir(path).join(tmp)
+}
+
+/// Makes a rename in `dir` durable (the directory entry itself is data).
+fn sync_dir(dir: &Path) -> std::io::Result<()> {
+    fs::File::open(dir)?.sync_all()
+}
+
+/// Lets `produce` write a temporary file beside `path`, then syncs it, renames it over `path`
+/// and syncs the directory, so a crash or power cut leaves the old file or the new one, never
+/// a torn or empty one. The temporary file is removed if anything fails.
+pub fn replace_with(
+    path: &Path,
+    produce: impl FnOnce(&Path) -> std::io::Result<()>,
+) -> std::io::Result<()> {
+    let tmp = temp_path(path);
+    let result = produce(&tmp)
+        .and_then(|()| fs::OpenOptions::new().write(true).open(&tmp)?.sync_all())
+        .and_then(|()| fs::rename(&tmp, path));
+    if let Err(e) = result {
         let _ = fs::remove_file(&tmp);
+        return Err(e);
+    }
+    sync_dir(parent_dir(path))
+}
+
+/// Writes `bytes` to `path` atomically and durably (see [`replace_with`]).
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+    replace_with(path, |tmp| {
+        let mut f = fs::File::create(tmp)?;
+        f.write_all(bytes)
     })
 }
 
@@ -45,6 +82,13 @@ pub fn write_csv<T: serde::Serialize>(
 mod tests {
     use super::*;
 
+    fn names(dir: &Path) -> Vec<std::ffi::OsString> {
+        fs::read_dir(dir)
+            .unwrap()
+            .map(|e| e.unwrap().file_name())
+            .collect()
+    }
+
     #[test]
     fn replaces_content_and_leaves_no_temp_file() {
         let d = tempfile::tempdir().unwrap();
@@ -52,10 +96,41 @@ mod tests {
         write_atomic(&p, b"one").unwrap();
         write_atomic(&p, b"two").unwrap();
         assert_eq!(fs::read(&p).unwrap(), b"two");
-        let names: Vec<_> = fs::read_dir(d.path())
-            .unwrap()
-            .map(|e| e.unwrap().file_name())
-            .collect();
-        assert_eq!(names.len(), 1, "{names:?}");
+        assert_eq!(names(d.path()).len(), 1, "{:?}", names(d.path()));
+    }
+
+    #[test]
+    fn a_failed_producer_keeps_the_old_file_and_removes_its_temp_file() {
+        let d = tempfile::tempdir().unwrap();
+        let p = d.path().join("a.png");
+        write_atomic(&p, b"old").unwrap();
+        let r = replace_with(&p, |tmp| {
+            assert_eq!(tmp.extension().unwrap(), "png");
+            fs::write(tmp, b"half")?;
+            Err(std::io::Error::other("encoder failed"))
+        });
+        assert!(r.is_err());
+        assert_eq!(fs::read(&p).unwrap(), b"old");
+        assert_eq!(names(d.path()).len(), 1, "{:?}", names(d.path()));
+    }
+
+    #[test]
+    fn concurrent_writers_of_one_file_never_share_a_temp_file() {
+        let d = tempfile::tempdir().unwrap();
+        let p = d.path().join("state.json");
+        std::thread::scope(|s| {
+            for i in 0..8u8 {
+                let p = &p;
+                s.spawn(move || {
+                    for _ in 0..50 {
+                        write_atomic(p, &[i; 4096]).unwrap();
+                    }
+                });
+            }
+        });
+        let bytes = fs::read(&p).unwrap();
+        assert_eq!(bytes.len(), 4096);
+        assert!(bytes.iter().all(|&b| b == bytes[0]), "a torn file");
+        assert_eq!(names(d.path()).len(), 1, "{:?}", names(d.path()));
     }
 }

@@ -221,16 +221,10 @@ fn train_rl(sumo: &SumoInstall, root: &Path, spec: &RunSpec) -> Result<(Dqn, tra
         .as_deref()
         .ok_or_else(|| RunError::Usage("a trained agent needs a training net (--net)".into()))?;
     let mut env = make_env(sumo, root, net, spec)?;
-    let (mut dqn, meta) = if spec.resume && spec.out.join(train::META_FILE).is_file() {
+    let mut earlier = Vec::new();
+    let (mut dqn, meta) = if resuming(spec) {
         let (dqn, meta) = train::load_checkpoint(&spec.out, spec.env.observation.mode)?;
-        if dqn.cfg != spec.dqn {
-            return Err(RunError::Usage(format!(
-                "{} was trained with other DQN settings than this run's; resume with the same \
-                 configuration (theirs: {:?})",
-                spec.out.join(train::META_FILE).display(),
-                dqn.cfg
-            )));
-        }
+        earlier = train::resumed_rows(&spec.out, &meta)?;
         (dqn, meta)
     } else {
         let dqn = Dqn::new(spec.dqn.clone())?;
@@ -243,6 +237,9 @@ fn train_rl(sumo: &SumoInstall, root: &Path, spec: &RunSpec) -> Result<(Dqn, tra
             episodes: 0,
             obs_mode: spec.env.observation.mode,
             train_net: env.scenario().name.clone(),
+            logged_episodes: None,
+            agent: None,
+            scheme: None,
         };
         (dqn, meta)
     };
@@ -250,8 +247,12 @@ fn train_rl(sumo: &SumoInstall, root: &Path, spec: &RunSpec) -> Result<(Dqn, tra
         dir: spec.out.clone(),
         every: spec.checkpoint_every,
         meta,
+        train_csv: true,
+        earlier,
     };
     plan.meta.total_steps = spec.steps;
+    plan.meta.agent = Some(spec.agent.name().into());
+    plan.meta.scheme = (spec.agent == AgentKind::Shaped).then_some(spec.scheme);
     let bar = steps_bar(spec.steps, dqn.steps, spec.quiet);
     let mut adapter = EnvAdapter::with_resets(&mut env, spec.seed, spec.train_resets);
     let log = if spec.agent == AgentKind::Shaped {
@@ -280,7 +281,7 @@ fn train_rl(sumo: &SumoInstall, root: &Path, spec: &RunSpec) -> Result<(Dqn, tra
             .as_ref()
             .map_or(started.elapsed().as_secs_f64(), |l| l.wall_s);
         let stats = scorer.llm.stats.report();
-        let json = serde_json::json!({
+        let mut json = serde_json::json!({
             "llm": stats,
             "scheme": spec.scheme,
             "concurrency": spec.llm_concurrency,
@@ -291,6 +292,7 @@ fn train_rl(sumo: &SumoInstall, root: &Path, spec: &RunSpec) -> Result<(Dqn, tra
             "llm_wait_s": stats.wait_s,
             "llm_wait_share": if wall_s > 0.0 { stats.wait_s / wall_s } else { 0.0 },
         });
+        json["earlier"] = earlier_llm_stats(&spec.out.join("train-llm.json"), spec.resume);
         write(
             &spec.out.join("train-llm.json"),
             json.to_string().as_bytes(),
@@ -300,11 +302,90 @@ fn train_rl(sumo: &SumoInstall, root: &Path, spec: &RunSpec) -> Result<(Dqn, tra
         train::train(&mut dqn, &mut adapter, spec.steps, Some(&mut plan), &bar)?
     };
     bar.finish_and_clear();
-    train::write_train_csv(&spec.out.join("train.csv"), &log).map_err(|error| RunError::Write {
-        path: spec.out.join("train.csv"),
-        error,
-    })?;
     Ok((dqn, log))
+}
+
+/// Whether this run continues the training whose checkpoint is in `spec.out`.
+fn resuming(spec: &RunSpec) -> bool {
+    spec.resume && spec.out.join(train::META_FILE).is_file()
+}
+
+/// The LLM statistics of the processes a resumed run continues (their `train-llm.json`s, the
+/// oldest first), so a resume adds its own instead of replacing them.
+fn earlier_llm_stats(path: &Path, resume: bool) -> serde_json::Value {
+    let previous = std::fs::read(path)
+        .ok()
+        .filter(|_| resume)
+        .and_then(|b| serde_json::from_slice::<serde_json::Value>(&b).ok());
+    let Some(mut previous) = previous else {
+        return serde_json::json!([]);
+    };
+    let mut earlier = match previous.get_mut("earlier").map(serde_json::Value::take) {
+        Some(serde_json::Value::Array(a)) => a,
+        _ => Vec::new(),
+    };
+    if let Some(o) = previous.as_object_mut() {
+        o.remove("earlier");
+    }
+    earlier.push(previous);
+    serde_json::Value::Array(earlier)
+}
+
+/// Refuses a `--resume` whose checkpoint was trained on another net, by another agent or
+/// scheme, or with other settings, before anything in the run directory is written.
+fn check_resume(root: &Path, spec: &RunSpec) -> Result<()> {
+    let (dir, meta) = train::read_meta(&spec.out)?;
+    let net = spec
+        .train_net
+        .as_deref()
+        .ok_or_else(|| RunError::Usage("a trained agent needs a training net (--net)".into()))?;
+    let net = Scenario::load(net, root)?.name;
+    let scheme = |agent: &str, scheme: Option<crate::agent::shaping::Scheme>| match scheme {
+        Some(s) if agent == "shaped" => format!(" (scheme {})", scheme_name(s)),
+        _ => String::new(),
+    };
+    let asked_scheme = (spec.agent == AgentKind::Shaped).then_some(spec.scheme);
+    // Older checkpoints do not record their agent: only their net can be compared.
+    let same = meta.train_net == net
+        && meta.agent.as_deref().is_none_or(|a| a == spec.agent.name())
+        && (meta.agent.is_none() || meta.scheme == asked_scheme);
+    if !same {
+        let theirs = meta.agent.as_deref().unwrap_or("rl or shaped");
+        return Err(RunError::Usage(format!(
+            "checkpoint in {} was trained on {} with agent {theirs}{}; this run asks for {net} \
+             with agent {}{}; resume with the same settings or use another --out",
+            dir.display(),
+            meta.train_net,
+            scheme(theirs, meta.scheme),
+            spec.agent.name(),
+            scheme(spec.agent.name(), asked_scheme),
+        )));
+    }
+    if meta.obs_mode != spec.env.observation.mode {
+        return Err(RunError::Usage(format!(
+            "checkpoint in {} was trained with observation mode {:?}, but this run uses {:?} \
+             (pass --obs-mode)",
+            dir.display(),
+            meta.obs_mode,
+            spec.env.observation.mode
+        )));
+    }
+    if meta.config != spec.dqn {
+        return Err(RunError::Usage(format!(
+            "{} was trained with other DQN settings than this run's; resume with the same \
+             configuration (theirs: {:?})",
+            dir.join(train::META_FILE).display(),
+            meta.config
+        )));
+    }
+    Ok(())
+}
+
+fn scheme_name(s: crate::agent::shaping::Scheme) -> String {
+    serde_json::to_value(s)
+        .ok()
+        .and_then(|v| v.as_str().map(str::to_owned))
+        .unwrap_or_else(|| format!("{s:?}"))
 }
 
 /// The LLM client with its cache (`--llm-cache`, default `<out>/llm-cache.sqlite`).
@@ -384,6 +465,9 @@ pub fn execute(
         sumo_binary: sumo.sumo().display().to_string(),
         spec,
     };
+    if spec.agent.trains() && spec.model.is_none() && resuming(spec) {
+        check_resume(root, spec)?;
+    }
     let toml_text = toml::to_string_pretty(&resolved)
         .map_err(|e| RunError::Usage(format!("cannot serialise the configuration: {e}")))?;
     write(&spec.out.join("config.toml"), toml_text.as_bytes())?;

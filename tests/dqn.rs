@@ -197,6 +197,9 @@ fn meta(steps: u64) -> CheckpointMeta {
         episodes: 0,
         obs_mode: ObsMode::Paper,
         train_net: "corridor".into(),
+        logged_episodes: None,
+        agent: None,
+        scheme: None,
     }
 }
 
@@ -209,6 +212,8 @@ fn checkpoints_round_trip_and_resume_continues_the_count() {
         dir: d.path().to_path_buf(),
         every: 500,
         meta: meta(0),
+        train_csv: false,
+        earlier: Vec::new(),
     };
     train::train(
         &mut dqn,
@@ -238,6 +243,8 @@ fn checkpoints_round_trip_and_resume_continues_the_count() {
         dir: d.path().to_path_buf(),
         every: 500,
         meta: m,
+        train_csv: false,
+        earlier: Vec::new(),
     };
     let log = train::train(
         &mut resumed,

@@ -702,11 +702,12 @@ impl Dqn {
         let mut all: HashMap<String, Tensor> = HashMap::new();
         all.extend(self.q.named("q"));
         all.extend(self.target.named("target"));
-        let tmp = path.with_extension(format!("tmp-{}", std::process::id()));
-        candle_core::safetensors::save(&all, &tmp)?;
-        std::fs::rename(&tmp, path).map_err(|e| DqnError::Checkpoint {
+        crate::fsutil::replace_with(path, |tmp| {
+            candle_core::safetensors::save(&all, tmp).map_err(std::io::Error::other)
+        })
+        .map_err(|e| DqnError::Checkpoint {
             path: path.to_path_buf(),
-            detail: format!("cannot move the new checkpoint into place: {e}"),
+            detail: format!("cannot write the checkpoint: {e}"),
         })
     }
 

@@ -306,6 +306,9 @@ pub fn import(zip_path: &Path, out: &Path, obs_mode: ObsMode) -> Result<Imported
                 .map(|n| n.to_string_lossy().into_owned())
                 .unwrap_or_default()
         ),
+        logged_episodes: None,
+        agent: None,
+        scheme: None,
     };
     save_checkpoint(out, &dqn, &meta)?;
     Ok(Imported {

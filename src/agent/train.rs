@@ -28,6 +28,13 @@ pub enum TrainError {
         steps: u64,
         checkpoint: Option<PathBuf>,
     },
+    /// The simulation failed (SUMO died, ...); the checkpoint was saved.
+    #[error("{detail}; stopped at step {steps}{}", checkpoint.as_ref().map(|d| format!(", checkpoint saved in {}", d.display())).unwrap_or_default())]
+    Simulation {
+        detail: String,
+        steps: u64,
+        checkpoint: Option<PathBuf>,
+    },
     #[error("{0}")]
     Other(String),
 }
@@ -162,11 +169,21 @@ pub struct CheckpointMeta {
     pub episodes: u64,
     pub obs_mode: ObsMode,
     pub train_net: String,
+    /// Rows of `train.csv` this checkpoint covers (absent in older checkpoints).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub logged_episodes: Option<u64>,
+    /// The agent that trained it (`rl`, `shaped`; absent in older and imported checkpoints).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub agent: Option<String>,
+    /// The shaping scheme (shaped agent).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub scheme: Option<super::shaping::Scheme>,
 }
 
 pub const CHECKPOINT_FORMAT: u32 = 1;
 pub const WEIGHTS_FILE: &str = "model.safetensors";
 pub const META_FILE: &str = "model.json";
+pub const TRAIN_CSV: &str = "train.csv";
 
 /// Saves weights and metadata (each atomically; the metadata last, so a metadata file always
 /// describes complete weights).
@@ -176,6 +193,11 @@ pub fn save_checkpoint(dir: &Path, dqn: &Dqn, meta: &CheckpointMeta) -> Result<(
         detail: e.to_string(),
     })?;
     dqn.save_weights(&dir.join(WEIGHTS_FILE))?;
+    write_meta(dir, meta)
+}
+
+/// Writes `model.json` atomically.
+fn write_meta(dir: &Path, meta: &CheckpointMeta) -> Result<()> {
     let json = serde_json::to_string_pretty(meta).map_err(|e| TrainError::Other(e.to_string()))?;
     crate::fsutil::write_atomic(&dir.join(META_FILE), json.as_bytes()).map_err(|e| {
         TrainError::Checkpoint {
@@ -233,8 +255,8 @@ pub fn load_checkpoint(dir_or_file: &Path, obs_mode: ObsMode) -> Result<(Dqn, Ch
     Ok((dqn, meta))
 }
 
-/// One finished training episode.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+/// One finished training episode (a row of `train.csv`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct TrainEpisode {
     pub episode: u64,
     pub end_step: u64,
@@ -263,16 +285,101 @@ pub struct CheckpointPlan {
     pub dir: PathBuf,
     pub every: u64,
     pub meta: CheckpointMeta,
+    /// Keep `train.csv` in `dir` in step with the checkpoints (each save rewrites it with every
+    /// row so far, before the metadata that says how many rows it covers).
+    pub train_csv: bool,
+    /// The rows of earlier processes, from [`resumed_rows`]; the log continues after them.
+    pub earlier: Vec<TrainEpisode>,
 }
 
 impl CheckpointPlan {
-    /// Saves `dqn` with the metadata brought up to date (`episodes` started so far).
-    fn save(&mut self, dqn: &Dqn, episodes: u64) -> Result<()> {
+    /// Saves `dqn` with the metadata brought up to date (`episodes` started so far) and, with
+    /// `train_csv`, the episode log first: a kill between the two leaves a log with rows the
+    /// older metadata does not cover, which a resume drops.
+    fn save(&mut self, dqn: &Dqn, episodes: u64, log: &TrainLog) -> Result<()> {
         self.meta.steps = dqn.steps;
         self.meta.gradient_steps = dqn.gradient_steps_done;
         self.meta.episodes = episodes;
-        save_checkpoint(&self.dir, dqn, &self.meta)
+        self.meta.logged_episodes = Some(log.episodes.len() as u64);
+        std::fs::create_dir_all(&self.dir).map_err(|e| TrainError::Checkpoint {
+            path: self.dir.clone(),
+            detail: e.to_string(),
+        })?;
+        dqn.save_weights(&self.dir.join(WEIGHTS_FILE))?;
+        if self.train_csv {
+            let path = self.dir.join(TRAIN_CSV);
+            write_train_csv(&path, log).map_err(|e| TrainError::Checkpoint {
+                path,
+                detail: e.to_string(),
+            })?;
+        }
+        write_meta(&self.dir, &self.meta)
     }
+}
+
+fn log_error(path: &Path, detail: String) -> TrainError {
+    TrainError::Checkpoint {
+        path: path.to_path_buf(),
+        detail,
+    }
+}
+
+/// Reads a `train.csv`.
+pub fn read_train_csv(path: &Path) -> Result<Vec<TrainEpisode>> {
+    let mut r = csv::Reader::from_path(path)
+        .map_err(|e| log_error(path, format!("cannot read the training log: {e}")))?;
+    r.deserialize()
+        .enumerate()
+        .map(|(i, row)| {
+            row.map_err(|e| log_error(path, format!("row {}: not a training episode: {e}", i + 1)))
+        })
+        .collect()
+}
+
+/// The rows of `dir/train.csv` that the checkpoint `meta` covers: the first
+/// `logged_episodes` (episodes 0, 1, ... in order), dropping the rows written after it, which
+/// the resumed run does again. Older checkpoints, which do not say, keep the rows up to their
+/// step. Missing or renumbered rows are an error, since continuing would lose them.
+pub fn resumed_rows(dir: &Path, meta: &CheckpointMeta) -> Result<Vec<TrainEpisode>> {
+    let path = dir.join(TRAIN_CSV);
+    let Some(n) = meta.logged_episodes else {
+        if !path.is_file() {
+            return Ok(Vec::new());
+        }
+        let mut rows = read_train_csv(&path)?;
+        rows.retain(|r| r.end_step <= meta.steps);
+        return Ok(rows);
+    };
+    if n == 0 {
+        return Ok(Vec::new());
+    }
+    let mut rows = read_train_csv(&path)?;
+    if (rows.len() as u64) < n {
+        return Err(log_error(
+            &path,
+            format!(
+                "has {} episodes, but the checkpoint in {} covers {n}; the log was changed                  or truncated after the checkpoint was written",
+                rows.len(),
+                dir.display()
+            ),
+        ));
+    }
+    rows.truncate(n as usize);
+    if let Some((i, r)) = rows
+        .iter()
+        .enumerate()
+        .find(|(i, r)| r.episode != *i as u64)
+    {
+        return Err(log_error(
+            &path,
+            format!(
+                "row {}: episode {} where episode {i} was expected",
+                i + 1,
+                r.episode
+            ),
+        ));
+    }
+    Ok(rows)
 }
 
 /// Trains until `dqn.steps == total`, SB3 order: act, step, store, bookkeeping (target
@@ -357,24 +464,40 @@ fn release(
     }
 }
 
-/// Saves the checkpoint after a shaper failure and wraps the error with where it is.
+/// Why training stopped early with a checkpoint worth resuming from.
+enum Stop {
+    Shaper(TrainError),
+    Simulation(EnvError),
+}
+
+/// Saves the checkpoint after a shaper or simulation failure (the learner itself is sound)
+/// and wraps the error with where it is.
 fn stopped(
     dqn: &Dqn,
     plan: Option<&mut CheckpointPlan>,
     started: u64,
-    e: TrainError,
+    log: &TrainLog,
+    why: Stop,
 ) -> TrainError {
-    let checkpoint = plan.and_then(|plan| match plan.save(dqn, started) {
+    let checkpoint = plan.and_then(|plan| match plan.save(dqn, started, log) {
         Ok(()) => Some(plan.dir.clone()),
         Err(err) => {
             tracing::error!(error = %err, "could not save the checkpoint");
             None
         }
     });
-    TrainError::Shaper {
-        detail: e.to_string(),
-        steps: dqn.steps,
-        checkpoint,
+    let steps = dqn.steps;
+    match why {
+        Stop::Shaper(e) => TrainError::Shaper {
+            detail: e.to_string(),
+            steps,
+            checkpoint,
+        },
+        Stop::Simulation(e) => TrainError::Simulation {
+            detail: e.to_string(),
+            steps,
+            checkpoint,
+        },
     }
 }
 
@@ -390,15 +513,24 @@ pub fn train_shaped(
     progress: &ProgressBar,
 ) -> Result<TrainLog> {
     let start = Instant::now();
-    let mut log = TrainLog::default();
-    let mut tally = EpisodeTally {
-        episodes: checkpoints.as_ref().map_or(0, |c| c.meta.episodes),
+    let mut checkpoints = checkpoints;
+    let mut log = TrainLog {
+        episodes: checkpoints
+            .as_deref_mut()
+            .map(|c| std::mem::take(&mut c.earlier))
+            .unwrap_or_default(),
         ..Default::default()
     };
-    let mut checkpoints = checkpoints;
+    let meta = checkpoints.as_ref().map(|c| &c.meta);
+    // Episodes are numbered after the rows kept, so the log stays consecutive even when a
+    // shaper had not released the last episodes before the checkpoint.
+    let mut tally = EpisodeTally {
+        episodes: meta.map_or(0, |m| m.logged_episodes.unwrap_or(m.episodes)),
+        ..Default::default()
+    };
     let mut run = Steps {
         obs: None,
-        started: tally.episodes,
+        started: meta.map_or(0, |m| m.episodes),
         staged: Vec::with_capacity(16),
     };
     let every = checkpoints.as_ref().map_or(0, |c| c.every);
@@ -445,7 +577,24 @@ pub fn train_shaped(
         match acted {
             Ok(()) => {}
             Err(StepFailure::Shaper(e)) => {
-                return Err(stopped(dqn, checkpoints.as_deref_mut(), run.started, e))
+                let s = Stop::Shaper(e);
+                return Err(stopped(
+                    dqn,
+                    checkpoints.as_deref_mut(),
+                    run.started,
+                    &log,
+                    s,
+                ));
+            }
+            Err(StepFailure::Other(TrainError::Env(e))) => {
+                let s = Stop::Simulation(e);
+                return Err(stopped(
+                    dqn,
+                    checkpoints.as_deref_mut(),
+                    run.started,
+                    &log,
+                    s,
+                ));
             }
             Err(StepFailure::Other(e)) => return Err(e),
         }
@@ -456,7 +605,7 @@ pub fn train_shaped(
         }
         if let Some(plan) = checkpoints.as_deref_mut() {
             if plan.every > 0 && dqn.steps.is_multiple_of(plan.every) && dqn.steps < total {
-                plan.save(dqn, run.started)?;
+                plan.save(dqn, run.started, &log)?;
             }
         }
     }
@@ -470,12 +619,19 @@ pub fn train_shaped(
     }
     if let Some(sh) = shaper {
         if let Err(e) = sh.flush(&mut run.staged) {
-            return Err(stopped(dqn, checkpoints.as_deref_mut(), run.started, e));
+            let s = Stop::Shaper(e);
+            return Err(stopped(
+                dqn,
+                checkpoints.as_deref_mut(),
+                run.started,
+                &log,
+                s,
+            ));
         }
         release(dqn, &mut run.staged, &mut log, &mut tally, progress, total);
     }
     if let Some(plan) = checkpoints {
-        plan.save(dqn, run.started)?;
+        plan.save(dqn, run.started, &log)?;
     }
     log.steps = dqn.steps;
     log.wall_s = start.elapsed().as_secs_f64();

@@ -88,24 +88,24 @@ pub fn write_figures(out: &Path, configs: &[Configuration]) -> Result<Vec<PathBu
         })?;
         written.push(svg_path);
 
-        // The bitmap backend picks the encoder from the extension, so the temporary file
-        // keeps `.png`; the rename makes the write atomic like the others.
+        // The bitmap backend picks the encoder from the extension, which the atomic writer's
+        // temporary file keeps.
         let png_path = out.join(format!("{}.png", fig.stem()));
-        let tmp = out.join(format!(".{}.tmp-{}.png", fig.stem(), std::process::id()));
-        let drawn = {
-            let root = BitMapBackend::new(&tmp, fig.size()).into_drawing_area();
-            fig.draw(&root, configs)
-        };
-        if let Err(e) = drawn {
-            let _ = std::fs::remove_file(&tmp);
-            return Err(plot_err(&png_path, e));
-        }
-        std::fs::rename(&tmp, &png_path).map_err(|source| {
-            let _ = std::fs::remove_file(&tmp);
-            ReportError::Io {
-                path: png_path.clone(),
-                source,
+        let mut drawn = Ok(());
+        let written_png = crate::fsutil::replace_with(&png_path, |tmp| {
+            let root = BitMapBackend::new(tmp, fig.size()).into_drawing_area();
+            drawn = fig.draw(&root, configs);
+            drop(root);
+            // The backend writes the file when dropped; a failed drawing is reported below.
+            if drawn.is_err() {
+                return Err(std::io::Error::other("drawing failed"));
             }
+            Ok(())
+        });
+        drawn.map_err(|e| plot_err(&png_path, e))?;
+        written_png.map_err(|source| ReportError::Io {
+            path: png_path.clone(),
+            source,
         })?;
         written.push(png_path);
     }

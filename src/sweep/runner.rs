@@ -5,9 +5,10 @@
 //! written again.
 //!
 //! ```text
-//! <out>/sweep.lock            held while a sweep runs here (one sweep per directory)
+//! <out>/sweep.lock            held while a sweep runs here (one per shard: shards may share it)
 //! <out>/journal.jsonl         one line per cell event: started, finished, failed, skipped
 //! <out>/cells/<name>/cell.json    what the cell is (the report reads it)
+//!                    cell.lock    held while a sweep runs the cell (whatever its shard)
 //!                    train/       the training run (checkpoint, train.csv, config.toml)
 //!                    runs/<net>/  the evaluation run of each net
 //!                    eval/<net>/  metrics.json + episodes.csv, copied when the run finished
@@ -85,7 +86,8 @@ struct Lock {
     _file: std::fs::File,
 }
 
-fn lock(path: &Path) -> Result<Lock, SweepError> {
+/// Takes the lock on `path`: `None` if another process holds it and `wait` is false.
+fn try_lock(path: &Path, wait: bool) -> Result<Option<Lock>, SweepError> {
     let file = std::fs::OpenOptions::new()
         .create(true)
         .truncate(false)
@@ -93,16 +95,38 @@ fn lock(path: &Path) -> Result<Lock, SweepError> {
         .open(path)
         .map_err(io(path))?;
     use std::os::fd::AsRawFd;
-    // SAFETY: flock on a descriptor we own; no memory is shared with the kernel.
-    let r = unsafe { libc::flock(file.as_raw_fd(), libc::LOCK_EX | libc::LOCK_NB) };
-    if r != 0 {
-        return Err(SweepError::Busy(format!(
+    let flags = if wait {
+        libc::LOCK_EX
+    } else {
+        libc::LOCK_EX | libc::LOCK_NB
+    };
+    loop {
+        // SAFETY: flock on a descriptor we own; no memory is shared with the kernel.
+        if unsafe { libc::flock(file.as_raw_fd(), flags) } == 0 {
+            return Ok(Some(Lock { _file: file }));
+        }
+        let e = std::io::Error::last_os_error();
+        match e.kind() {
+            std::io::ErrorKind::Interrupted => continue,
+            std::io::ErrorKind::WouldBlock => return Ok(None),
+            _ => {
+                return Err(SweepError::Io {
+                    path: path.to_path_buf(),
+                    error: e,
+                })
+            }
+        }
+    }
+}
+
+fn lock(path: &Path) -> Result<Lock, SweepError> {
+    try_lock(path, false)?.ok_or_else(|| {
+        SweepError::Busy(format!(
             "another sweep is running in {} (it holds {}); wait for it or use another --out",
             path.parent().unwrap_or(Path::new(".")).display(),
             path.display()
-        )));
-    }
-    Ok(Lock { _file: file })
+        ))
+    })
 }
 
 fn journal(out: &Path, cell: &str, event: &str, detail: Option<&str>) {
@@ -127,6 +151,10 @@ fn journal(out: &Path, cell: &str, event: &str, detail: Option<&str>) {
 pub fn cell_dir(out: &Path, cell: &Cell) -> PathBuf {
     out.join("cells").join(&cell.name)
 }
+
+/// The lock a sweep holds while it runs a cell: per cell rather than per sweep, so a plain
+/// sweep and shard sweeps of one directory run in parallel but never run one cell twice.
+const CELL_LOCK: &str = "cell.lock";
 
 /// Whether a cell has finished (its `done.json` exists).
 pub fn is_done(out: &Path, cell: &Cell) -> bool {
@@ -167,8 +195,30 @@ pub fn run(cells: &[Cell], opts: &RunOptions) -> Result<Vec<CellOutcome>, SweepE
     std::thread::scope(|s| {
         for _ in 0..opts.jobs.max(1) {
             s.spawn(|| loop {
-                let Some(cell) = queue.lock().ok().and_then(|mut q| q.pop_front()) else {
+                let Some((cell, more)) = queue
+                    .lock()
+                    .ok()
+                    .and_then(|mut q| q.pop_front().map(|c| (c, !q.is_empty())))
+                else {
                     return;
+                };
+                // A cell another sweep is running waits at the back of the queue; when it is
+                // the last, this worker waits for it (then finds it done, or takes it over).
+                let path = cell_dir(&opts.out, &cell).join(CELL_LOCK);
+                let cell_lock = match try_lock(&path, !more) {
+                    Ok(Some(l)) => l,
+                    Ok(None) => {
+                        if let Ok(mut q) = queue.lock() {
+                            q.push_back(cell);
+                        }
+                        std::thread::sleep(std::time::Duration::from_millis(100));
+                        continue;
+                    }
+                    Err(e) => {
+                        push_outcome(&outcomes, failed_to_lock(&cell, opts, e));
+                        bar.inc(1);
+                        continue;
+                    }
                 };
                 if let Ok(mut r) = running.lock() {
                     r.push(cell.name.clone());
@@ -189,11 +239,10 @@ pub fn run(cells: &[Cell], opts: &RunOptions) -> Result<Vec<CellOutcome>, SweepE
                 if let Ok(mut r) = running.lock() {
                     r.retain(|n| *n != cell.name);
                 }
+                drop(cell_lock);
                 bar.inc(1);
                 bar.set_message(status(&running, &failed));
-                if let Ok(mut v) = outcomes.lock() {
-                    v.push(o);
-                }
+                push_outcome(&outcomes, o);
             });
         }
     });
@@ -203,6 +252,23 @@ pub fn run(cells: &[Cell], opts: &RunOptions) -> Result<Vec<CellOutcome>, SweepE
         .map_err(|_| SweepError::Busy("a sweep worker panicked".into()))?;
     v.sort_by(|a, b| a.name.cmp(&b.name));
     Ok(v)
+}
+
+fn push_outcome(outcomes: &Mutex<Vec<CellOutcome>>, o: CellOutcome) {
+    if let Ok(mut v) = outcomes.lock() {
+        v.push(o);
+    }
+}
+
+fn failed_to_lock(cell: &Cell, opts: &RunOptions, e: SweepError) -> CellOutcome {
+    let dir = cell_dir(&opts.out, cell);
+    CellOutcome {
+        name: cell.name.clone(),
+        status: "failed",
+        detail: Some(format!("cannot lock the cell: {e}")),
+        log: dir.join("log.txt"),
+        wall_s: 0.0,
+    }
 }
 
 /// Creates the cell's directory and `cell.json`, or checks the existing one describes the
@@ -291,12 +357,19 @@ fn log_tail(log: &Path, n: usize) -> Vec<String> {
         .collect()
 }
 
-/// The training phase's state: finished when its checkpoint has all steps and train.csv.
+/// The training phase's state: finished when its checkpoint has all steps and train.csv every
+/// episode the checkpoint counts (else the phase is resumed, which completes or rejects it).
 fn training_finished(train: &Path, steps: u64) -> bool {
-    let Ok((_, meta)) = crate::agent::train::read_meta(train) else {
+    use crate::agent::train;
+    let Ok((_, meta)) = train::read_meta(train) else {
         return false;
     };
-    meta.steps >= steps && train.join("train.csv").is_file()
+    let log_complete = match meta.logged_episodes {
+        Some(n) => train::read_train_csv(&train.join(train::TRAIN_CSV))
+            .is_ok_and(|rows| rows.len() as u64 == n && train::resumed_rows(train, &meta).is_ok()),
+        None => train.join(train::TRAIN_CSV).is_file(),
+    };
+    meta.steps >= steps && log_complete
 }
 
 fn run_phases(cell: &Cell, opts: &RunOptions, dir: &Path, log: &Path) -> Result<(), String> {

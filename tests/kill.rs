@@ -1,0 +1,428 @@
+//! Survival on real SUMO: `train` and a small `sweep` killed with SIGKILL at seeded random
+//! moments and resumed each time end with every cell done once, every file readable, a
+//! `train.csv` with one row per episode numbered consecutively and complete evaluations; a
+//! resume keeps the earlier rows of `train.csv`, and a resume that does not fit its checkpoint
+//! is refused before anything is written; a SUMO killed under training stops it with a resume
+//! command that finishes the run; a plain sweep and a shard sweep of one directory never run
+//! the same cell twice.
+
+mod common;
+
+use std::collections::BTreeMap;
+use std::os::unix::process::CommandExt;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Output};
+use std::time::{Duration, Instant};
+
+use rand::{Rng, SeedableRng};
+use sumo_llm_rl::agent::train;
+use sumo_llm_rl::env::ObsMode;
+
+/// The binary with the pinned SUMO, in a process group of its own (so that a kill reaches
+/// its children too).
+fn bin() -> Command {
+    let mut c = common::bin();
+    c.arg("--sumo-home")
+        .arg(common::pinned_home())
+        .arg("--quiet")
+        .process_group(0);
+    c
+}
+
+fn train_args(out: &Path, steps: u64) -> Vec<String> {
+    [
+        "train",
+        "--net",
+        "highway-fast",
+        "--steps",
+        &steps.to_string(),
+        "--checkpoint-every",
+        "100",
+        "--dqn",
+        "learning_starts=50",
+        "--out",
+        &out.display().to_string(),
+    ]
+    .map(String::from)
+    .to_vec()
+}
+
+fn ok(out: &Output) -> String {
+    let err = String::from_utf8_lossy(&out.stderr).into_owned();
+    assert!(out.status.success(), "{err}");
+    err
+}
+
+/// Kills `child` and everything in its process group, and reaps it.
+fn kill_group(child: &mut Child) {
+    // SAFETY: kill(2) on the process group we created for this child.
+    unsafe {
+        libc::kill(-(child.id() as i32), libc::SIGKILL);
+    }
+    let _ = child.wait();
+}
+
+/// Runs `cmd()` to completion `kills` times over, each time killing it (SIGKILL to its
+/// group) after a delay drawn from `rng` within `delay_s`; returns how many runs were killed
+/// while still running.
+fn kill_repeatedly(
+    mut cmd: impl FnMut() -> Command,
+    kills: usize,
+    delay_s: std::ops::Range<f64>,
+    rng: &mut rand_chacha::ChaCha8Rng,
+) -> usize {
+    let mut killed = 0;
+    for _ in 0..kills {
+        let delay = Duration::from_secs_f64(rng.random_range(delay_s.clone()));
+        let mut child = cmd()
+            .stdout(std::process::Stdio::null())
+            .stderr(std::process::Stdio::null())
+            .spawn()
+            .unwrap();
+        let t = Instant::now();
+        while t.elapsed() < delay && child.try_wait().unwrap().is_none() {
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        if child.try_wait().unwrap().is_none() {
+            killed += 1;
+        }
+        kill_group(&mut child);
+    }
+    killed
+}
+
+/// A row of `train.csv` (read as a user would, not through the library).
+#[derive(Debug, Clone, PartialEq, serde::Deserialize)]
+struct Row {
+    episode: u64,
+    end_step: u64,
+    length: u64,
+    episode_return: f64,
+    env_return: f64,
+    termination: Option<String>,
+}
+
+fn meta(dir: &Path) -> serde_json::Value {
+    serde_json::from_slice(&std::fs::read(dir.join("model.json")).unwrap()).unwrap()
+}
+
+/// Checks `train.csv` in `dir`: one row per episode, numbered 0, 1, ... with increasing end
+/// steps, within `steps`, as many as the checkpoint says; returns the rows.
+fn check_train_log(dir: &Path, steps: u64) -> Vec<Row> {
+    let mut r = csv::Reader::from_path(dir.join("train.csv")).unwrap();
+    let rows: Vec<Row> = r.deserialize().map(|row| row.unwrap()).collect();
+    let meta = meta(dir);
+    assert_eq!(meta["steps"], steps);
+    assert!(rows.len() > 10, "{} episodes", rows.len());
+    let mut prev_end = 0;
+    for (i, r) in rows.iter().enumerate() {
+        assert_eq!(r.episode, i as u64, "row {}: {r:?}", i + 1);
+        assert!(
+            r.end_step >= prev_end + r.length && r.end_step <= steps,
+            "row {} overlaps the one before: {r:?}",
+            i + 1
+        );
+        prev_end = r.end_step;
+    }
+    assert_eq!(
+        meta["logged_episodes"],
+        rows.len(),
+        "the checkpoint's count"
+    );
+    train::load_checkpoint(dir, ObsMode::Paper).unwrap();
+    rows
+}
+
+/// Every result file under `dir` parses (JSON, CSV, TOML, the checkpoint); a temporary file
+/// of a killed writer (a dot file) is not a result.
+fn check_readable(dir: &Path) -> usize {
+    let mut n = 0;
+    let mut stack = vec![dir.to_path_buf()];
+    while let Some(d) = stack.pop() {
+        for e in std::fs::read_dir(&d).unwrap() {
+            let p = e.unwrap().path();
+            let name = p.file_name().unwrap().to_string_lossy().into_owned();
+            if p.is_dir() {
+                stack.push(p);
+                continue;
+            }
+            if name.starts_with('.') {
+                continue;
+            }
+            let bytes = std::fs::read(&p).unwrap();
+            let text = || String::from_utf8(bytes.clone()).unwrap();
+            match p.extension().and_then(|e| e.to_str()) {
+                Some("json") => {
+                    serde_json::from_slice::<serde_json::Value>(&bytes)
+                        .unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+                }
+                Some("jsonl") => {
+                    for l in text().lines() {
+                        serde_json::from_str::<serde_json::Value>(l)
+                            .unwrap_or_else(|e| panic!("{}: {e}: {l}", p.display()));
+                    }
+                }
+                Some("csv") => {
+                    let mut r = csv::Reader::from_reader(bytes.as_slice());
+                    for rec in r.records() {
+                        rec.unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+                    }
+                }
+                Some("toml") => {
+                    toml::from_str::<toml::Value>(&text())
+                        .unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+                }
+                Some("safetensors") => {
+                    train::load_checkpoint(&p, ObsMode::Paper)
+                        .unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+                }
+                _ => continue,
+            }
+            n += 1;
+        }
+    }
+    n
+}
+
+/// `eval/<net>/metrics.json` says `episodes` episodes and `episodes.csv` has their steps.
+fn check_eval(dir: &Path, episodes: u64) {
+    let m: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.join("metrics.json")).unwrap()).unwrap();
+    assert_eq!(m["episodes"], episodes, "{}", dir.display());
+    let mut r = csv::Reader::from_path(dir.join("episodes.csv")).unwrap();
+    let col = r.headers().unwrap().iter().position(|h| h == "episode");
+    let col = col.expect("an episode column");
+    let mut seen = std::collections::BTreeSet::new();
+    for rec in r.records() {
+        seen.insert(rec.unwrap()[col].parse::<u64>().unwrap());
+    }
+    assert_eq!(seen, (0..episodes).collect(), "{}", dir.display());
+}
+
+fn journal_counts(out: &Path, event: &str) -> BTreeMap<String, usize> {
+    let mut counts = BTreeMap::new();
+    for l in std::fs::read_to_string(out.join("journal.jsonl"))
+        .unwrap_or_default()
+        .lines()
+    {
+        let e: serde_json::Value = serde_json::from_str(l).unwrap();
+        if e["event"] == event {
+            *counts
+                .entry(e["cell"].as_str().unwrap().to_owned())
+                .or_default() += 1;
+        }
+    }
+    counts
+}
+
+#[test]
+fn train_and_sweep_killed_anywhere_resume_to_complete_results() {
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(13);
+    let dir = tempfile::tempdir().unwrap();
+
+    let run = dir.path().join("train");
+    let args = |resume: bool| {
+        let mut a = train_args(&run, 2000);
+        if resume {
+            a.push("--resume".into());
+        }
+        a
+    };
+    let killed_train = kill_repeatedly(
+        || {
+            let mut c = bin();
+            c.args(args(run.join("model.json").is_file()));
+            c
+        },
+        8,
+        0.2..5.0,
+        &mut rng,
+    );
+    ok(&bin()
+        .args(args(run.join("model.json").is_file()))
+        .output()
+        .unwrap());
+    check_train_log(&run, 2000);
+    check_readable(&run);
+
+    let grid = dir.path().join("grid.toml");
+    std::fs::write(&grid, SWEEP).unwrap();
+    let out = dir.path().join("sweep");
+    let sweep = || {
+        let mut c = bin();
+        c.arg("sweep").arg(&grid).args(["--jobs", "2", "--out"]);
+        c.arg(&out);
+        c
+    };
+    let killed_sweep = kill_repeatedly(sweep, 6, 0.2..6.0, &mut rng);
+    ok(&sweep().output().unwrap());
+    let cells = ["baseline-idle-s42", "rl-600-s42"];
+    for c in cells {
+        let cell = out.join("cells").join(c);
+        assert!(cell.join("done.json").is_file(), "{c} not done");
+        check_eval(&cell.join("eval/highway-fast"), 3);
+    }
+    check_train_log(&out.join("cells/rl-600-s42/train"), 600);
+    let finished = journal_counts(&out, "finished");
+    assert!(finished.values().all(|&n| n == 1), "{finished:?}");
+    let files = check_readable(&out);
+    let killed = killed_train + killed_sweep;
+    eprintln!("survived {killed} kills ({killed_train} of train, {killed_sweep} of the sweep); {files} files read back");
+    assert!(killed >= 10, "only {killed} runs were killed while running");
+}
+
+const SWEEP: &str = r#"
+[sweep]
+name = "k"
+train_net = "highway-fast"
+eval_nets = ["highway-fast"]
+episodes = 3
+args = ["--checkpoint-every", "100", "--dqn", "learning_starts=50"]
+
+[[group]]
+family = "baseline"
+agents = ["idle"]
+
+[[group]]
+family = "rl"
+steps = [600]
+"#;
+
+#[test]
+fn a_resume_keeps_every_earlier_row_and_refuses_another_setup_before_writing() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = dir.path().join("r");
+    ok(&bin().args(train_args(&run, 400)).output().unwrap());
+    let first = check_train_log(&run, 400);
+    let config = std::fs::read(run.join("config.toml")).unwrap();
+
+    // Another net, agent or DQN setting than the checkpoint's: refused, naming both, and the
+    // run directory is untouched.
+    let mut other_net = train_args(&run, 800);
+    other_net[2] = "merge".into();
+    let mut other_agent = train_args(&run, 800);
+    other_agent
+        .extend(["--agent", "shaped", "--llm", "openai:m@http://127.0.0.1:9"].map(String::from));
+    let mut other_dqn = train_args(&run, 800);
+    other_dqn[8] = "learning_starts=60".into();
+    for (args, named) in [
+        (other_net, ["highway-fast", "merge"]),
+        (other_agent, ["agent rl", "agent shaped"]),
+        (other_dqn, ["DQN settings", "learning_starts: 50"]),
+    ] {
+        let out = bin().args(&args).arg("--resume").output().unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success(), "{args:?} was not refused");
+        for n in named {
+            assert!(err.contains(n), "{args:?}: {n:?} not in {err}");
+        }
+        assert_eq!(std::fs::read(run.join("config.toml")).unwrap(), config);
+    }
+
+    let meta_400 = std::fs::read(run.join("model.json")).unwrap();
+    let mut resume = train_args(&run, 800);
+    resume.push("--resume".into());
+    ok(&bin().args(&resume).output().unwrap());
+    let all = check_train_log(&run, 800);
+    assert!(all.len() > first.len());
+    assert_eq!(all[..first.len()], first[..], "the earlier rows changed");
+
+    // A kill after train.csv was written but before the checkpoint's metadata: the rows past
+    // the checkpoint are dropped and done again, the earlier ones kept.
+    std::fs::write(run.join("model.json"), &meta_400).unwrap();
+    ok(&bin().args(&resume).output().unwrap());
+    let again = check_train_log(&run, 800);
+    assert_eq!(again[..first.len()], first[..], "the earlier rows changed");
+}
+
+/// The child processes of `pid` (SUMO under the binary).
+fn children(pid: u32) -> Vec<u32> {
+    let mut out = Vec::new();
+    for t in std::fs::read_dir(format!("/proc/{pid}/task"))
+        .into_iter()
+        .flatten()
+    {
+        let p = t.unwrap().path().join("children");
+        let text = std::fs::read_to_string(p).unwrap_or_default();
+        out.extend(
+            text.split_whitespace()
+                .filter_map(|s| s.parse::<u32>().ok()),
+        );
+    }
+    out
+}
+
+#[test]
+fn a_sumo_killed_under_training_stops_it_with_a_resume_command_that_finishes_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = dir.path().join("r");
+    let mut child = bin()
+        .args(train_args(&run, 1500))
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let t = Instant::now();
+    while !run.join("model.json").is_file() {
+        assert!(child.try_wait().unwrap().is_none(), "training ended early");
+        assert!(t.elapsed() < Duration::from_secs(120), "no checkpoint");
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let sumo = children(child.id());
+    assert_eq!(sumo.len(), 1, "one SUMO child: {sumo:?}");
+    // SAFETY: kill(2) on the SUMO process our child started.
+    unsafe {
+        libc::kill(sumo[0] as i32, libc::SIGKILL);
+    }
+    let out = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "{err}");
+    let line = err
+        .lines()
+        .find_map(|l| l.trim().strip_prefix("Resume with: sumo-llm-rl "))
+        .unwrap_or_else(|| panic!("no resume command in {err}"));
+    let args: Vec<&str> = line.split_whitespace().collect();
+    assert!(args.contains(&"--resume"), "{line}");
+    let again = common::bin().args(&args).output().unwrap();
+    ok(&again);
+    check_train_log(&run, 1500);
+}
+
+const PLAIN_AND_SHARD: &str = r#"
+[sweep]
+name = "p"
+train_net = "highway-fast"
+eval_nets = ["highway-fast"]
+episodes = 2
+seeds = [1, 2]
+
+[[group]]
+family = "baseline"
+agents = ["idle", "random"]
+"#;
+
+#[test]
+fn a_plain_and_a_shard_sweep_of_one_directory_never_run_a_cell_twice() {
+    let dir = tempfile::tempdir().unwrap();
+    let grid = dir.path().join("grid.toml");
+    std::fs::write(&grid, PLAIN_AND_SHARD).unwrap();
+    let out: PathBuf = dir.path().join("out");
+    let sweep = |extra: &[&str]| {
+        let mut c = bin();
+        c.arg("sweep").arg(&grid).args(extra).arg("--out").arg(&out);
+        c.spawn().unwrap()
+    };
+    let plain = sweep(&["--jobs", "4"]);
+    let shard = sweep(&["--jobs", "2", "--shard", "1/2"]);
+    for c in [plain, shard] {
+        ok(&c.wait_with_output().unwrap());
+    }
+    let started = journal_counts(&out, "started");
+    assert_eq!(started.len(), 4, "{started:?}");
+    assert!(
+        started.values().all(|&n| n == 1),
+        "a cell ran twice: {started:?}"
+    );
+    for c in started.keys() {
+        assert!(out.join("cells").join(c).join("done.json").is_file(), "{c}");
+    }
+}
