@@ -53,8 +53,10 @@ fn bare_run(
 ) -> Result<f64, BenchError> {
     let mut opts = launch_options(sumo, &scenario.sumocfg, false);
     opts.seed = seed;
+    let mut cmd = Command::new(&opts.binary);
+    crate::traci::launcher::die_with_parent(&mut cmd);
     let t = Instant::now();
-    let out = Command::new(&opts.binary)
+    let out = cmd
         .args(opts.args())
         .envs(opts.env.iter().map(|(k, v)| (k, v)))
         .arg("--end")

@@ -685,6 +685,7 @@ fn bench(cli: &Cli, root: &Path, nets: &[String], runs: u64, llm_steps: u64) -> 
         let exe = std::env::current_exe().context("locating our own binary")?;
         for n in &names {
             let mut cmd = std::process::Command::new(&exe);
+            crate::traci::launcher::die_with_parent(&mut cmd);
             cmd.args(["bench", "--nets", n, "--runs", &runs.to_string()]);
             if let Some(h) = &cli.sumo_home {
                 cmd.arg("--sumo-home").arg(h);

@@ -1,10 +1,15 @@
 //! Finding SUMO, and installing the pinned version into the project's `.venv` when none is
-//! found. Order: `--sumo-home DIR`, `$SUMO_HOME`, `sumo` on `PATH`, the project's `.venv`.
+//! found (or the `.venv` holds another version). Order: `--sumo-home DIR`, `$SUMO_HOME`,
+//! `sumo` on `PATH`, the project's `.venv`. Every provisioning step has a time limit.
 
 use std::ffi::OsString;
 use std::fs;
+use std::io::Read;
 use std::path::{Path, PathBuf};
-use std::process::Command;
+use std::process::{Command, Stdio};
+use std::time::Duration;
+
+use wait_timeout::ChildExt;
 
 /// The SUMO release this project is developed and tested against.
 pub const PINNED_VERSION: &str = "1.28.0";
@@ -15,6 +20,10 @@ pub const PINNED_PACKAGES: [&str; 4] = [
     "sumolib==1.28.0",
     "traci==1.28.0",
 ];
+/// Seconds each provisioning step (`python3 -m venv`, `pip install`) may take.
+pub const PIP_TIMEOUT_ENV: &str = "SUMO_LLM_RL_PIP_TIMEOUT";
+/// A slow mirror takes minutes for the ~250 MB; a blackholed index never ends.
+const DEFAULT_PIP_TIMEOUT: Duration = Duration::from_secs(15 * 60);
 
 #[derive(Debug, thiserror::Error)]
 pub enum ProvisionError {
@@ -30,6 +39,26 @@ pub enum ProvisionError {
     NotFound { venv: String, packages: String },
     #[error("provisioning SUMO failed at `{step}`: {detail}")]
     Failed { step: String, detail: String },
+    #[error(
+        "provisioning SUMO stopped: `{step}` did not finish within {} s (set ${PIP_TIMEOUT_ENV} \
+         to a number of seconds to wait longer); it was killed and the lock released. A pip \
+         that hangs usually cannot reach its package index: check the network, proxy or \
+         PIP_INDEX_URL",
+        after.as_secs()
+    )]
+    TimedOut { step: String, after: Duration },
+    #[error("${PIP_TIMEOUT_ENV}={value:?}: expected a whole number of seconds above 0")]
+    BadTimeout { value: String },
+    #[error(
+        "{venv} holds SUMO {found}, not the pinned {PINNED_VERSION}, and provisioning is \
+         disabled (--no-provision). Reinstall the pinned version with:\n  \
+         {venv}/bin/pip install {packages}\nor choose a SUMO with --sumo-home"
+    )]
+    WrongVersion {
+        venv: String,
+        found: String,
+        packages: String,
+    },
     #[error("cannot run {binary} --version: {detail}")]
     Version { binary: PathBuf, detail: String },
 }
@@ -149,16 +178,21 @@ impl Discovery {
             }
             tracing::warn!(path = %sumo.display(), "`sumo` on PATH does not run; ignoring it");
         }
-        if let Some(i) = venv_install(&self.project_root, Origin::Venv) {
-            return Ok(i);
+        let venv = self.project_root.join(".venv").display().to_string();
+        let packages = PINNED_PACKAGES.join(" ");
+        match (
+            venv_install(&self.project_root, Origin::Venv),
+            self.allow_provision,
+        ) {
+            (Some(i), _) if i.version == PINNED_VERSION => Ok(i),
+            (Some(i), false) => Err(ProvisionError::WrongVersion {
+                venv,
+                found: i.version,
+                packages,
+            }),
+            (None, false) => Err(ProvisionError::NotFound { venv, packages }),
+            (_, true) => provision_venv(&self.project_root),
         }
-        if !self.allow_provision {
-            return Err(ProvisionError::NotFound {
-                venv: self.project_root.join(".venv").display().to_string(),
-                packages: PINNED_PACKAGES.join(" "),
-            });
-        }
-        provision_venv(&self.project_root)
     }
 }
 
@@ -202,7 +236,7 @@ fn venv_python_of_home(home: &Path) -> Option<PathBuf> {
     py.is_file().then_some(py)
 }
 
-/// The pinned SUMO in `root/.venv`, if it is installed there and runs.
+/// The SUMO in `root/.venv`, if one is installed there and runs (whatever its version).
 pub fn venv_install(root: &Path, origin: Origin) -> Option<SumoInstall> {
     let home = venv_sumo_home(&root.join(".venv"))?;
     SumoInstall::from_path(&home, origin).ok()
@@ -211,16 +245,29 @@ pub fn venv_install(root: &Path, origin: Origin) -> Option<SumoInstall> {
 /// The pinned SUMO for tests and benchmarks: the project's `.venv`, provisioned if needed;
 /// never whatever is on `PATH`.
 pub fn pinned(root: &Path) -> Result<SumoInstall, ProvisionError> {
-    if let Some(i) = venv_install(root, Origin::Venv) {
-        return Ok(i);
+    match venv_install(root, Origin::Venv) {
+        Some(i) if i.version == PINNED_VERSION => Ok(i),
+        _ => provision_venv(root),
     }
-    provision_venv(root)
 }
 
-/// Creates `root/.venv` with `python3 -m venv` and installs the pinned packages. Safe when
-/// several processes try at once: they serialise on a lock file and the later ones find the
-/// finished install.
+/// The time limit of each provisioning step, from `$SUMO_LLM_RL_PIP_TIMEOUT` (seconds).
+pub fn pip_timeout() -> Result<Duration, ProvisionError> {
+    let Some(v) = std::env::var_os(PIP_TIMEOUT_ENV).filter(|v| !v.is_empty()) else {
+        return Ok(DEFAULT_PIP_TIMEOUT);
+    };
+    let value = v.to_string_lossy().into_owned();
+    match value.trim().parse::<u64>() {
+        Ok(n) if n > 0 => Ok(Duration::from_secs(n)),
+        _ => Err(ProvisionError::BadTimeout { value }),
+    }
+}
+
+/// Creates `root/.venv` with `python3 -m venv` and installs the pinned packages (replacing
+/// another version found there). Safe when several processes try at once: they serialise on
+/// a lock file and the later ones find the finished install.
 pub fn provision_venv(root: &Path) -> Result<SumoInstall, ProvisionError> {
+    let timeout = pip_timeout()?;
     let venv = root.join(".venv");
     let lock_path = root.join(".venv.lock");
     let lock = fs::OpenOptions::new()
@@ -236,20 +283,29 @@ pub fn provision_venv(root: &Path) -> Result<SumoInstall, ProvisionError> {
         step: format!("lock {}", lock_path.display()),
         detail: e.to_string(),
     })?;
-    if let Some(i) = venv_install(root, Origin::Venv) {
-        return Ok(i);
+    match venv_install(root, Origin::Venv) {
+        Some(i) if i.version == PINNED_VERSION => return Ok(i),
+        Some(i) => eprintln!(
+            "sumo-llm-rl: {} holds SUMO {}, not the pinned {PINNED_VERSION}; installing the \
+             pinned packages over it",
+            venv.display(),
+            i.version
+        ),
+        None => eprintln!(
+            "sumo-llm-rl: no SUMO found; installing the pinned SUMO {PINNED_VERSION} into {} \
+             (one-time, ~250 MB from PyPI)",
+            venv.display()
+        ),
     }
-    eprintln!(
-        "sumo-llm-rl: no SUMO found; installing the pinned SUMO {PINNED_VERSION} into {} \
-         (one-time, ~250 MB from PyPI)",
-        venv.display()
-    );
     if !venv.join("bin").join("python").is_file() {
         eprintln!(
             "sumo-llm-rl: creating {} with `python3 -m venv`",
             venv.display()
         );
-        run_step(Command::new("python3").arg("-m").arg("venv").arg(&venv))?;
+        run_step(
+            Command::new("python3").arg("-m").arg("venv").arg(&venv),
+            timeout,
+        )?;
     }
     let py = venv.join("bin").join("python");
     eprintln!(
@@ -260,6 +316,7 @@ pub fn provision_venv(root: &Path) -> Result<SumoInstall, ProvisionError> {
         Command::new(&py)
             .args(["-m", "pip", "install", "--disable-pip-version-check", "-q"])
             .args(PINNED_PACKAGES),
+        timeout,
     )?;
     let mut install =
         venv_install(root, Origin::Provisioned).ok_or_else(|| ProvisionError::Failed {
@@ -269,6 +326,16 @@ pub fn provision_venv(root: &Path) -> Result<SumoInstall, ProvisionError> {
                 venv.display()
             ),
         })?;
+    if install.version != PINNED_VERSION {
+        return Err(ProvisionError::Failed {
+            step: "check the version after pip install".into(),
+            detail: format!(
+                "{} reports SUMO {}, expected the pinned {PINNED_VERSION}",
+                install.sumo().display(),
+                install.version
+            ),
+        });
+    }
     install.origin = Origin::Provisioned;
     eprintln!(
         "sumo-llm-rl: SUMO {} ready in {}",
@@ -278,25 +345,52 @@ pub fn provision_venv(root: &Path) -> Result<SumoInstall, ProvisionError> {
     Ok(install)
 }
 
-fn run_step(cmd: &mut Command) -> Result<(), ProvisionError> {
+/// Runs one provisioning step with a time limit; its output is kept for the error.
+fn run_step(cmd: &mut Command, timeout: Duration) -> Result<(), ProvisionError> {
     let step = format!("{cmd:?}");
-    let out = cmd.output().map_err(|e| ProvisionError::Failed {
+    let failed = |detail: String| ProvisionError::Failed {
         step: step.clone(),
-        detail: e.to_string(),
-    })?;
-    if out.status.success() {
+        detail,
+    };
+    cmd.stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped());
+    crate::traci::launcher::die_with_parent(cmd);
+    let mut child = cmd.spawn().map_err(|e| failed(e.to_string()))?;
+    // Both pipes are drained while we wait, so a chatty step cannot block on a full pipe.
+    let stdout = drain(child.stdout.take());
+    let stderr = drain(child.stderr.take());
+    let status = match child.wait_timeout(timeout) {
+        Ok(Some(status)) => status,
+        Ok(None) => {
+            let _ = child.kill();
+            let _ = child.wait();
+            return Err(ProvisionError::TimedOut {
+                step,
+                after: timeout,
+            });
+        }
+        Err(e) => return Err(failed(e.to_string())),
+    };
+    if status.success() {
         return Ok(());
     }
-    let mut text = String::from_utf8_lossy(&out.stderr).into_owned();
-    text.push_str(&String::from_utf8_lossy(&out.stdout));
+    let mut text = stderr.join().unwrap_or_default();
+    text.push_str(&stdout.join().unwrap_or_default());
     let tail: Vec<&str> = text.lines().rev().take(20).collect();
-    Err(ProvisionError::Failed {
-        step,
-        detail: format!(
-            "{}\n{}",
-            out.status,
-            tail.into_iter().rev().collect::<Vec<_>>().join("\n")
-        ),
+    Err(failed(format!(
+        "{status}\n{}",
+        tail.into_iter().rev().collect::<Vec<_>>().join("\n")
+    )))
+}
+
+fn drain(pipe: Option<impl Read + Send + 'static>) -> std::thread::JoinHandle<String> {
+    std::thread::spawn(move || {
+        let mut bytes = Vec::new();
+        if let Some(mut p) = pipe {
+            let _ = p.read_to_end(&mut bytes);
+        }
+        String::from_utf8_lossy(&bytes).into_owned()
     })
 }
 

@@ -194,7 +194,16 @@ fn write(path: &Path, bytes: &[u8]) -> Result<()> {
 
 fn make_env(sumo: &SumoInstall, root: &Path, net: &str, spec: &RunSpec) -> Result<Env> {
     let scenario = Scenario::load(net, root)?;
-    let sim = crate::sim::start(spec.backend, sumo, &scenario.sumocfg, spec.seed, spec.gui)?;
+    // SUMO's warnings (one per collision) go to the run's log, not the terminal.
+    let log = spec.out.join("sumo.log");
+    let sim = crate::sim::start_logged(
+        spec.backend,
+        sumo,
+        &scenario.sumocfg,
+        spec.seed,
+        spec.gui,
+        Some(&log),
+    )?;
     Ok(Env::new(sim, scenario, spec.env.clone(), spec.ego_start)?)
 }
 

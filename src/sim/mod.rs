@@ -163,7 +163,7 @@ impl Backend {
     }
 }
 
-/// Starts `backend` on a scenario.
+/// Starts `backend` on a scenario, SUMO's own output kept only for errors.
 pub fn start(
     backend: Backend,
     sumo: &crate::provision::SumoInstall,
@@ -171,10 +171,26 @@ pub fn start(
     seed: u64,
     gui: bool,
 ) -> Result<Box<dyn Simulator>> {
+    start_logged(backend, sumo, sumocfg, seed, gui, None)
+}
+
+/// Starts `backend` on a scenario. The traci backend appends SUMO's stdout and stderr to
+/// `log` (a run's `sumo.log`); libsumo, in this process, runs with SUMO's warnings off.
+pub fn start_logged(
+    backend: Backend,
+    sumo: &crate::provision::SumoInstall,
+    sumocfg: &Path,
+    seed: u64,
+    gui: bool,
+    log: Option<&Path>,
+) -> Result<Box<dyn Simulator>> {
     match backend {
-        Backend::Traci => Ok(Box::new(traci::TraciSim::for_scenario(
-            sumo, sumocfg, seed, gui,
-        )?)),
+        Backend::Traci => {
+            let mut opts = traci::launch_options(sumo, sumocfg, gui);
+            opts.seed = seed;
+            opts.log = log.map(Path::to_path_buf);
+            Ok(Box::new(traci::TraciSim::start(sumo, opts)?))
+        }
         #[cfg(feature = "libsumo")]
         Backend::Libsumo => {
             if gui {

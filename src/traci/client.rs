@@ -90,6 +90,11 @@ impl Client {
         self.conn.set_io_timeout(t);
     }
 
+    /// Our end and SUMO's end of the connection.
+    pub fn socket_addrs(&self) -> std::io::Result<(SocketAddr, SocketAddr)> {
+        self.conn.addrs()
+    }
+
     /// Sends one request and returns its parsed reply.
     pub async fn request(&mut self, req: Request) -> Result<Reply> {
         let body = self.conn.roundtrip(std::iter::once(&req.command)).await?;

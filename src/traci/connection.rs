@@ -56,6 +56,11 @@ impl Connection {
         self.io_timeout = t;
     }
 
+    /// Our end and SUMO's end of the socket.
+    pub fn addrs(&self) -> std::io::Result<(SocketAddr, SocketAddr)> {
+        Ok((self.stream.local_addr()?, self.stream.peer_addr()?))
+    }
+
     pub fn io_timeout(&self) -> Duration {
         self.io_timeout
     }

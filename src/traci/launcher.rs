@@ -1,9 +1,13 @@
-//! Starts a `sumo` (or `sumo-gui`) child with `--remote-port` on a free loopback port and
-//! connects to it. The child is killed and reaped when its [`SumoProcess`] is dropped, on
-//! error and on panic alike, and (on Linux) also when the thread that started it dies.
+//! Starts a `sumo` (or `sumo-gui`) child with `--remote-port` on a free port and connects to
+//! it, making sure (through [`super::peer`], on Linux) that the connection is to this child
+//! and not to another worker's SUMO that took the port first. SUMO's stdout and stderr go to
+//! an optional log file, and their last lines into launch errors. The child is killed and
+//! reaped when its [`SumoProcess`] is dropped, on error and on panic alike, and (on Linux)
+//! also when the thread that started it dies.
 
 use std::collections::VecDeque;
-use std::io::{BufRead, BufReader};
+use std::fs::File;
+use std::io::{BufRead, BufReader, Read, Write};
 use std::net::{Ipv4Addr, SocketAddr, TcpListener};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
@@ -12,8 +16,9 @@ use std::time::{Duration, Instant};
 
 use super::client::Client;
 use super::error::TraciError;
+use super::peer::{self, Owner};
 
-/// Lines of SUMO's stderr kept for error messages.
+/// Lines of SUMO's output kept for error messages.
 const STDERR_TAIL_LINES: usize = 40;
 
 #[derive(Debug, thiserror::Error)]
@@ -35,8 +40,20 @@ pub enum LaunchError {
     },
     #[error("TraCI handshake with sumo failed: {error}; its last output:\n{tail}")]
     Handshake { error: TraciError, tail: String },
-    #[error("sumo could not bind a port after {attempts} attempts; its last output:\n{tail}")]
-    PortsExhausted { attempts: usize, tail: String },
+    #[error(
+        "no TraCI connection to our own sumo after {attempts} attempts (each on another port); \
+         the last one: {last}"
+    )]
+    PortsExhausted { attempts: usize, last: String },
+    /// The port's listener, or the server end of our connection, belongs to another process:
+    /// another SUMO took the port between our choice and our child's bind.
+    #[error("port {port} is held by another process than our sumo (pid {pid})")]
+    NotOurs { port: u16, pid: u32 },
+    #[error("cannot open sumo's log file {path}: {error}")]
+    Log {
+        path: PathBuf,
+        error: std::io::Error,
+    },
 }
 
 /// How to start SUMO. `extra_args` go last, so they can override anything before them.
@@ -54,6 +71,13 @@ pub struct LaunchOptions {
     pub connect_timeout: Duration,
     pub io_timeout: Duration,
     pub port_attempts: usize,
+    /// Ports to try first, one per attempt in order, before ports the system picks: for tests
+    /// (forcing parallel launches onto one port) and operators (a firewall's port range).
+    /// Empty by default.
+    pub ports: Vec<u16>,
+    /// SUMO's stdout and stderr are appended to this file, after a header line per launch;
+    /// `None` keeps only the last lines, for errors.
+    pub log: Option<PathBuf>,
     /// `sumo-gui` only: start the simulation without waiting for the play button.
     pub gui: bool,
 }
@@ -71,6 +95,8 @@ impl LaunchOptions {
             connect_timeout: Duration::from_secs(30),
             io_timeout: Duration::from_secs(60),
             port_attempts: 5,
+            ports: Vec::new(),
+            log: None,
             gui: false,
         }
     }
@@ -134,7 +160,7 @@ impl SumoProcess {
         self.port
     }
 
-    /// The last lines SUMO wrote to stderr (warnings, errors).
+    /// The last lines SUMO wrote (warnings, errors).
     pub fn stderr_tail(&self) -> String {
         tail_string(&self.stderr_tail)
     }
@@ -184,13 +210,65 @@ fn free_port() -> std::io::Result<u16> {
     Ok(l.local_addr()?.port())
 }
 
+type Tail = Arc<Mutex<VecDeque<String>>>;
+type SharedLog = Option<Arc<Mutex<File>>>;
+
+/// Opens (appending) the log file and writes this launch's header.
+fn open_log(opts: &LaunchOptions, port: u16) -> Result<SharedLog, LaunchError> {
+    let Some(path) = &opts.log else {
+        return Ok(None);
+    };
+    let err = |error| LaunchError::Log {
+        path: path.clone(),
+        error,
+    };
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).map_err(err)?;
+    }
+    let mut f = std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(path)
+        .map_err(err)?;
+    writeln!(
+        f,
+        "== {} {} {} --remote-port {port}",
+        chrono::Local::now().to_rfc3339(),
+        opts.binary.display(),
+        opts.args().join(" ")
+    )
+    .map_err(err)?;
+    Ok(Some(Arc::new(Mutex::new(f))))
+}
+
+/// Copies one of SUMO's output streams, line by line, into the log and the tail.
+fn pump(stream: impl Read + Send + 'static, tail: Tail, log: SharedLog) {
+    std::thread::spawn(move || {
+        for line in BufReader::new(stream).lines() {
+            let Ok(line) = line else { break };
+            tracing::debug!(target: "sumo", "{line}");
+            if let Some(Ok(mut f)) = log.as_ref().map(|l| l.lock()) {
+                // A full disk must not stop the simulation; the tail still has the line.
+                let _ = writeln!(f, "{line}");
+            }
+            if let Ok(mut t) = tail.lock() {
+                if t.len() == STDERR_TAIL_LINES {
+                    t.pop_front();
+                }
+                t.push_back(line);
+            }
+        }
+    });
+}
+
 fn spawn(opts: &LaunchOptions, port: u16) -> Result<SumoProcess, LaunchError> {
+    let log = open_log(opts, port)?;
     let mut cmd = Command::new(&opts.binary);
     cmd.args(opts.args())
         .arg("--remote-port")
         .arg(port.to_string())
         .stdin(Stdio::null())
-        .stdout(Stdio::null())
+        .stdout(Stdio::piped())
         .stderr(Stdio::piped());
     for (k, v) in &opts.env {
         cmd.env(k, v);
@@ -198,26 +276,17 @@ fn spawn(opts: &LaunchOptions, port: u16) -> Result<SumoProcess, LaunchError> {
     if let Some(dir) = opts.config.parent().filter(|d| !d.as_os_str().is_empty()) {
         cmd.current_dir(dir);
     }
-    set_parent_death_signal(&mut cmd);
+    die_with_parent(&mut cmd);
     let mut child = cmd.spawn().map_err(|error| LaunchError::Spawn {
         binary: opts.binary.clone(),
         error,
     })?;
     let tail = Arc::new(Mutex::new(VecDeque::with_capacity(STDERR_TAIL_LINES)));
-    if let Some(stderr) = child.stderr.take() {
-        let tail = Arc::clone(&tail);
-        std::thread::spawn(move || {
-            for line in BufReader::new(stderr).lines() {
-                let Ok(line) = line else { break };
-                tracing::debug!(target: "sumo", "{line}");
-                if let Ok(mut t) = tail.lock() {
-                    if t.len() == STDERR_TAIL_LINES {
-                        t.pop_front();
-                    }
-                    t.push_back(line);
-                }
-            }
-        });
+    if let Some(out) = child.stdout.take() {
+        pump(out, Arc::clone(&tail), log.clone());
+    }
+    if let Some(err) = child.stderr.take() {
+        pump(err, Arc::clone(&tail), log);
     }
     Ok(SumoProcess {
         child,
@@ -226,12 +295,14 @@ fn spawn(opts: &LaunchOptions, port: u16) -> Result<SumoProcess, LaunchError> {
     })
 }
 
+/// Makes the kernel SIGKILL the child when the thread that spawns it exits (Linux; elsewhere
+/// nothing). Every child this crate starts gets it, so none outlives a harness that was
+/// itself killed (SIGKILL skips our Drop).
 #[cfg(target_os = "linux")]
-fn set_parent_death_signal(cmd: &mut Command) {
+pub fn die_with_parent(cmd: &mut Command) {
     use std::os::unix::process::CommandExt;
-    // SAFETY: prctl is async-signal-safe and touches no memory of the parent; it only asks the
-    // kernel to SIGKILL this child when the spawning thread exits, so a `sumo` never outlives
-    // a harness that was itself killed (SIGKILL skips our Drop).
+    // SAFETY: prctl is async-signal-safe and touches no memory of the parent; it only sets
+    // this child's parent-death signal.
     unsafe {
         cmd.pre_exec(|| {
             libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGKILL);
@@ -241,32 +312,50 @@ fn set_parent_death_signal(cmd: &mut Command) {
 }
 
 #[cfg(not(target_os = "linux"))]
-fn set_parent_death_signal(_cmd: &mut Command) {}
+pub fn die_with_parent(_cmd: &mut Command) {}
 
 fn looks_like_bind_failure(tail: &str) -> bool {
     let t = tail.to_ascii_lowercase();
     t.contains("address already in use") || t.contains("listening socket")
 }
 
-/// Starts SUMO and connects to it. Parallel workers may race for the same free port; when
-/// SUMO fails to bind, a new port is tried.
+/// Starts SUMO and connects to it. Parallel workers may race for the same free port: when
+/// our child fails to bind, or the port turns out to be another process's, our child is
+/// killed and a new port is tried, up to `port_attempts` times.
 pub async fn launch(opts: &LaunchOptions) -> Result<(SumoProcess, Client), LaunchError> {
-    let mut last_tail = String::new();
-    for _ in 0..opts.port_attempts.max(1) {
-        let port = free_port().map_err(LaunchError::Port)?;
+    let attempts = opts.port_attempts.max(1);
+    let mut last = String::new();
+    for attempt in 0..attempts {
+        let port = match opts.ports.get(attempt) {
+            Some(&p) => p,
+            None => free_port().map_err(LaunchError::Port)?,
+        };
         let mut proc = spawn(opts, port)?;
         match connect_to(&mut proc, opts).await {
             Ok(client) => return Ok((proc, client)),
             Err(LaunchError::Exited { status, tail }) if looks_like_bind_failure(&tail) => {
                 tracing::debug!(port, %status, "sumo could not bind; retrying on another port");
-                last_tail = tail;
+                last = format!("sumo could not bind port {port} ({status}):\n{tail}");
+            }
+            Err(e @ LaunchError::NotOurs { .. }) => {
+                tracing::debug!(port, "{e}; retrying on another port");
+                last = e.to_string();
             }
             Err(e) => return Err(e),
         }
+        // Dropping `proc` kills our child before the next attempt.
     }
-    Err(LaunchError::PortsExhausted {
-        attempts: opts.port_attempts,
-        tail: last_tail,
+    Err(LaunchError::PortsExhausted { attempts, last })
+}
+
+/// The child's exit, with what SUMO wrote before it died.
+fn exited(proc: &mut SumoProcess) -> Option<LaunchError> {
+    let status = proc.child.try_wait().ok()??;
+    // Let the output readers drain what SUMO wrote before it died.
+    std::thread::sleep(Duration::from_millis(50));
+    Some(LaunchError::Exited {
+        status: status.to_string(),
+        tail: proc.stderr_tail(),
     })
 }
 
@@ -275,13 +364,8 @@ async fn connect_to(proc: &mut SumoProcess, opts: &LaunchOptions) -> Result<Clie
     let deadline = Instant::now() + opts.connect_timeout;
     let mut delay = Duration::from_millis(5);
     loop {
-        if let Ok(Some(status)) = proc.child.try_wait() {
-            // Let the stderr reader drain what SUMO wrote before it died.
-            std::thread::sleep(Duration::from_millis(50));
-            return Err(LaunchError::Exited {
-                status: status.to_string(),
-                tail: proc.stderr_tail(),
-            });
+        if let Some(e) = exited(proc) {
+            return Err(e);
         }
         let remaining = deadline.saturating_duration_since(Instant::now());
         if remaining.is_zero() {
@@ -291,28 +375,48 @@ async fn connect_to(proc: &mut SumoProcess, opts: &LaunchOptions) -> Result<Clie
                 tail: proc.stderr_tail(),
             });
         }
-        match Client::connect(addr, remaining.min(Duration::from_secs(1)), opts.io_timeout).await {
-            Ok(c) => return Ok(c),
-            Err(TraciError::Io { .. }) | Err(TraciError::Timeout { .. }) => {
-                tokio::time::sleep(delay).await;
-                delay = (delay * 2).min(Duration::from_millis(100));
-            }
-            Err(error) => {
-                // SUMO accepts the connection before it loads the network; a config error
-                // then closes it. Report the exit with SUMO's words rather than "closed".
-                std::thread::sleep(Duration::from_millis(50));
-                if let Ok(Some(status)) = proc.child.try_wait() {
-                    return Err(LaunchError::Exited {
-                        status: status.to_string(),
-                        tail: proc.stderr_tail(),
-                    });
-                }
-                return Err(LaunchError::Handshake {
-                    error,
-                    tail: proc.stderr_tail(),
-                });
+        // Connect only once our child listens: connecting to a foreign SUMO would take its
+        // only client slot and break the worker that started it. A foreign listener makes our
+        // child's bind fail, so waiting ends in its exit.
+        let ready = matches!(
+            peer::listener_owner(proc.pid(), proc.port),
+            Owner::Ours | Owner::Unknown
+        );
+        if ready {
+            let timeout = remaining.min(Duration::from_secs(1));
+            match Client::connect(addr, timeout, opts.io_timeout).await {
+                Ok(c) => return check_ours(proc, c),
+                Err(TraciError::Io { .. }) | Err(TraciError::Timeout { .. }) => {}
+                Err(error) => return Err(handshake_failed(proc, error)),
             }
         }
+        tokio::time::sleep(delay).await;
+        delay = (delay * 2).min(Duration::from_millis(100));
+    }
+}
+
+/// SUMO accepts the connection before it loads the network; a config error then closes it.
+/// Reports the exit with SUMO's words rather than "closed".
+fn handshake_failed(proc: &mut SumoProcess, error: TraciError) -> LaunchError {
+    std::thread::sleep(Duration::from_millis(50));
+    exited(proc).unwrap_or_else(|| LaunchError::Handshake {
+        error,
+        tail: proc.stderr_tail(),
+    })
+}
+
+/// After the handshake SUMO has accepted our connection: the accepted socket must be our
+/// child's. Where `/proc` cannot tell, the connection is taken as it is.
+fn check_ours(proc: &SumoProcess, client: Client) -> Result<Client, LaunchError> {
+    let Ok((local, remote)) = client.socket_addrs() else {
+        return Ok(client);
+    };
+    match peer::server_end_owner(proc.pid(), local, remote) {
+        Owner::Ours | Owner::Unknown => Ok(client),
+        Owner::Other | Owner::Nobody => Err(LaunchError::NotOurs {
+            port: proc.port,
+            pid: proc.pid(),
+        }),
     }
 }
 

@@ -1,5 +1,6 @@
 //! Our TraCI client: the pure wire codec ([`codec`], [`protocol`]), one TCP connection
-//! ([`connection`]), the typed command API ([`client`]) and the `sumo` launcher ([`launcher`]).
+//! ([`connection`]), the typed command API ([`client`]) and the `sumo` launcher
+//! ([`launcher`]), which checks through [`peer`] that it is connected to its own child.
 //!
 //! Reference: SUMO's TraCI protocol pages and `tools/traci/*.py`.
 
@@ -9,6 +10,7 @@ pub mod connection;
 pub mod constants;
 pub mod error;
 pub mod launcher;
+pub mod peer;
 pub mod protocol;
 
 pub use client::{Client, Collision, VehicleSpec, Version};

@@ -1,0 +1,290 @@
+//! The processes the harness starts: each client reaches its own SUMO even when parallel
+//! launches collide on a port, SUMO's output goes to the run's log rather than the terminal,
+//! a killed `bench` leaves no SUMO behind, and provisioning neither hangs nor takes a `.venv`
+//! of another SUMO version.
+
+mod common;
+
+use std::path::{Path, PathBuf};
+use std::sync::{Arc, Barrier};
+use std::time::{Duration, Instant};
+
+use sumo_llm_rl::traci::launch;
+
+/// Runs on a fresh thread with its own runtime, as each environment does; returns the port
+/// its client is connected to and the simulation time its SUMO reports.
+fn launch_and_read_time(
+    o: sumo_llm_rl::traci::LaunchOptions,
+    go: Arc<Barrier>,
+) -> Result<(u16, f64), String> {
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .map_err(|e| e.to_string())?;
+    go.wait();
+    let r = rt.block_on(async {
+        let (proc, mut c) = launch(&o).await.map_err(|e| e.to_string())?;
+        let t = c.time().await.map_err(|e| e.to_string())?;
+        let port = c.socket_addrs().map_err(|e| e.to_string())?.1.port();
+        Ok::<_, String>((proc, c, port, t))
+    });
+    // Every SUMO stays up until all clients asked theirs, so a late client could still reach
+    // an early one's SUMO.
+    go.wait();
+    r.map(|(_proc, _c, port, t)| (port, t))
+}
+
+#[test]
+fn parallel_launches_forced_onto_one_port_each_reach_their_own_sumo() {
+    const N: usize = 12;
+    let port = std::net::TcpListener::bind(("127.0.0.1", 0))
+        .and_then(|l| l.local_addr())
+        .unwrap()
+        .port();
+    let s = common::scenario("highway-fast");
+    let go = Arc::new(Barrier::new(N));
+    let workers: Vec<_> = (0..N)
+        .map(|i| {
+            let mut o = sumo_llm_rl::sim::traci::launch_options(common::sumo(), &s.sumocfg, false);
+            // Every launch is told to use the same port first: all but one child fail to bind
+            // it, while their clients could reach the one that did.
+            o.ports = vec![port];
+            o.port_attempts = 6;
+            o.connect_timeout = Duration::from_secs(20);
+            o.io_timeout = Duration::from_secs(10);
+            // Each SUMO starts at its own time, so the client can tell whose SUMO it reached.
+            o.extra_args = vec!["--begin".into(), (10 * i).to_string()];
+            let go = Arc::clone(&go);
+            std::thread::spawn(move || launch_and_read_time(o, go))
+        })
+        .collect();
+    let results: Vec<_> = workers.into_iter().map(|w| w.join().unwrap()).collect();
+    for (i, r) in results.iter().enumerate() {
+        // Two SUMOs may share a port in turn (one closes its listener once its client is in),
+        // so the proof is the time each client's SUMO reports.
+        let (port, t) = r.as_ref().unwrap_or_else(|e| panic!("launch {i}: {e}"));
+        assert_eq!(
+            *t,
+            (10 * i) as f64,
+            "launch {i} reached another SUMO on port {port} (time {t})"
+        );
+    }
+}
+
+#[test]
+fn quiet_run_keeps_sumos_warnings_off_the_terminal_and_in_the_run_log() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = dir.path().join("run");
+    // Random actions on merge collide (seed 42: 2 of 3 episodes), and SUMO warns about each.
+    let out = common::bin()
+        .args([
+            "--net",
+            "merge",
+            "--agent",
+            "random",
+            "--episodes",
+            "3",
+            "--quiet",
+        ])
+        .arg("--out")
+        .arg(&run)
+        .arg("--sumo-home")
+        .arg(common::pinned_home())
+        .output()
+        .unwrap();
+    let terminal = format!(
+        "{}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(out.status.success(), "{terminal}");
+    assert!(
+        !terminal.contains("Warning:"),
+        "SUMO on the terminal:\n{terminal}"
+    );
+    let log = std::fs::read_to_string(run.join("sumo.log")).unwrap();
+    assert!(log.contains("collision participants"), "{log}");
+    assert!(log.starts_with("== "), "no launch header: {log}");
+}
+
+/// Whether `pid` is a live process (a zombie is dead: nobody may reap it in a container).
+fn alive(pid: u32) -> bool {
+    match std::fs::read_to_string(format!("/proc/{pid}/stat")) {
+        Ok(stat) => !matches!(
+            stat.rsplit_once(") ").and_then(|(_, r)| r.chars().next()),
+            Some('Z') | Some('X') | None
+        ),
+        Err(_) => false,
+    }
+}
+
+/// `pid`'s direct children with their command lines.
+fn children(pid: u32) -> Vec<(u32, String)> {
+    let tasks = std::fs::read_dir(format!("/proc/{pid}/task"))
+        .into_iter()
+        .flatten();
+    tasks
+        .filter_map(|t| std::fs::read_to_string(t.ok()?.path().join("children")).ok())
+        .flat_map(|s| {
+            s.split_whitespace()
+                .filter_map(|p| p.parse().ok())
+                .collect::<Vec<u32>>()
+        })
+        .map(|c| {
+            let cmd = std::fs::read(format!("/proc/{c}/cmdline")).unwrap_or_default();
+            (c, String::from_utf8_lossy(&cmd).replace('\0', " "))
+        })
+        .collect()
+}
+
+/// highway-fast with a warm-up so long that bench's bare SUMO run would outlive the test.
+fn long_warmup_scenario(dir: &Path) -> PathBuf {
+    let nets = common::root().join("sumo_nets");
+    for f in [
+        "highway-fast.sumocfg",
+        "highway-fast.net.xml",
+        "highway-fast.rou.xml",
+        "vtypes.add.xml",
+    ] {
+        std::fs::copy(nets.join(f), dir.join(f)).unwrap();
+    }
+    let ego = std::fs::read_to_string(nets.join("highway-fast.ego.toml")).unwrap();
+    let ego = ego.replace("warmup_s = 120.0", "warmup_s = 200000.0");
+    assert!(ego.contains("200000"), "the ego file changed: {ego}");
+    std::fs::write(dir.join("highway-fast.ego.toml"), ego).unwrap();
+    dir.join("highway-fast.sumocfg")
+}
+
+#[test]
+fn a_killed_bench_leaves_no_sumo_behind() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = long_warmup_scenario(dir.path());
+    let mut bench = common::bin()
+        .args(["bench", "--runs", "1", "--nets"])
+        .arg(&cfg)
+        .arg("--sumo-home")
+        .arg(common::pinned_home())
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    // Its TraCI child comes first, then the bare run (`--end`), which has a long way to go.
+    let deadline = Instant::now() + Duration::from_secs(300);
+    let sumos = loop {
+        let kids = children(bench.id());
+        if kids.iter().any(|(_, cmd)| cmd.contains("--end")) {
+            break kids;
+        }
+        assert!(bench.try_wait().unwrap().is_none(), "bench ended early");
+        assert!(
+            Instant::now() < deadline,
+            "no bare SUMO run started: {kids:?}"
+        );
+        std::thread::sleep(Duration::from_millis(10));
+    };
+    bench.kill().unwrap();
+    bench.wait().unwrap();
+    let mut survivors = Vec::new();
+    for (pid, cmd) in &sumos {
+        // The kernel kills them as their parent dies; give them a moment to go.
+        let gone_by = Instant::now() + Duration::from_secs(10);
+        while alive(*pid) && Instant::now() < gone_by {
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        if alive(*pid) {
+            survivors.push(format!("{pid}: {cmd}"));
+            // SAFETY: plain kill(2) of a pid this test just saw as bench's child.
+            unsafe { libc::kill(*pid as i32, libc::SIGKILL) };
+        }
+    }
+    assert!(
+        survivors.is_empty(),
+        "outlived the killed bench: {survivors:?}"
+    );
+}
+
+/// A project root whose `.venv` has a `python` that never finishes: a real pip cannot be made
+/// to hang on demand, so this fake injects the fault (a pip stuck on an unreachable index).
+fn root_with_hanging_pip() -> tempfile::TempDir {
+    let root = tempfile::tempdir().unwrap();
+    let bin = root.path().join(".venv").join("bin");
+    std::fs::create_dir_all(&bin).unwrap();
+    let py = bin.join("python");
+    std::fs::write(&py, "#!/bin/sh\nexec /bin/sleep 120\n").unwrap();
+    use std::os::unix::fs::PermissionsExt;
+    std::fs::set_permissions(&py, std::fs::Permissions::from_mode(0o755)).unwrap();
+    root
+}
+
+fn in_root(root: &Path, args: &[&str]) -> (bool, String) {
+    let out = common::bin()
+        .args(args)
+        .env_remove("SUMO_HOME")
+        .env("PATH", "/nonexistent-bin")
+        .env("SUMO_LLM_RL_ROOT", root)
+        .env("SUMO_LLM_RL_PIP_TIMEOUT", "2")
+        .output()
+        .unwrap();
+    (
+        out.status.success(),
+        format!(
+            "{}{}",
+            String::from_utf8_lossy(&out.stdout),
+            String::from_utf8_lossy(&out.stderr)
+        ),
+    )
+}
+
+#[test]
+fn a_hanging_pip_times_out_and_releases_the_lock() {
+    let root = root_with_hanging_pip();
+    let (ok, text) = in_root(root.path(), &["provision"]);
+    assert!(!ok, "{text}");
+    assert!(text.contains("did not finish within 2 s"), "{text}");
+    assert!(text.contains("SUMO_LLM_RL_PIP_TIMEOUT"), "{text}");
+    assert!(!text.contains("panicked"), "{text}");
+    let lock = std::fs::File::open(root.path().join(".venv.lock")).unwrap();
+    lock.try_lock().expect(".venv.lock is still held");
+
+    let bad = tempfile::tempdir().unwrap();
+    let out = common::bin()
+        .arg("provision")
+        .env("SUMO_LLM_RL_ROOT", bad.path())
+        .env("SUMO_LLM_RL_PIP_TIMEOUT", "soon")
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "{err}");
+    assert!(err.contains("SUMO_LLM_RL_PIP_TIMEOUT=\"soon\""), "{err}");
+}
+
+#[test]
+fn a_venv_with_another_sumo_version_is_named_not_used() {
+    // Debian's SUMO (1.15, which `.ci/run` also tests against) as the `.venv`'s SUMO.
+    let debian = Path::new("/usr/share/sumo");
+    assert!(
+        debian.join("bin").join("sumo").is_file(),
+        "this test needs Debian's sumo package (/usr/share/sumo)"
+    );
+    let root = root_with_hanging_pip();
+    let site = root.path().join(".venv/lib/python3.11/site-packages");
+    std::fs::create_dir_all(&site).unwrap();
+    std::os::unix::fs::symlink(debian, site.join("sumo")).unwrap();
+
+    let (ok, text) = in_root(root.path(), &["sumo", "--no-provision"]);
+    assert!(!ok, "{text}");
+    assert!(
+        text.contains("holds SUMO 1.15.0, not the pinned 1.28.0"),
+        "{text}"
+    );
+    assert!(text.contains("--no-provision"), "{text}");
+
+    // Provisioning allowed: it says so and installs over it (here the pip hangs).
+    let (ok, text) = in_root(root.path(), &["sumo"]);
+    assert!(!ok, "{text}");
+    assert!(
+        text.contains("holds SUMO 1.15.0, not the pinned 1.28.0"),
+        "{text}"
+    );
+    assert!(text.contains("did not finish within 2 s"), "{text}");
+}
