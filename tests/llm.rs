@@ -609,3 +609,47 @@ fn shaped_training_for_each_scheme_is_deterministic() {
         std::fs::read(again.join("model.safetensors")).unwrap()
     );
 }
+
+/// An OpenAI-style answer whose first-token logprobs put `logprob` on "7".
+fn logprobs_answer(logprob: f64) -> String {
+    format!(
+        r#"{{"choices":[{{"message":{{"role":"assistant","content":"7"}},"logprobs":{{"content":[{{"token":"7","logprob":0.0,"top_logprobs":[{{"token":"7","logprob":{logprob}}},{{"token":"3","logprob":-1.0}}]}}]}}}}]}}"#
+    )
+}
+
+#[test]
+fn an_overflowing_logprob_never_poisons_the_weights() {
+    // A logprob of 1000 is e^1000 = inf, and the renormalised distribution NaN; a real server
+    // cannot be made to send it, hence the fake. Before the fix the NaN score became the
+    // shaped reward and every weight NaN.
+    let url = fake_server(|p, _| {
+        Some(match p {
+            "/v1/models" => (200, MODELS.into()),
+            _ => (200, logprobs_answer(1000.0)),
+        })
+    });
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("run");
+    let r = shaped_cmd(&format!("openai:m@{url}"), "30", &out)
+        .args(["--llm-mode", "logprobs", "--dqn", "batch_size=8"])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert!(r.status.success(), "{err}");
+    let j: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("train-llm.json")).unwrap()).unwrap();
+    assert!(j["llm"]["fallbacks"].as_u64().unwrap() > 0, "{j}");
+    let (dqn, _) =
+        sumo_llm_rl::agent::train::load_checkpoint(&out, sumo_llm_rl::env::ObsMode::Paper).unwrap();
+    assert!(
+        dqn.gradient_steps_done > 0,
+        "training must have updated the weights"
+    );
+    let q = dqn
+        .q
+        .q_values(&[25.0, 3.0, 5.0, 10.0], &dqn.device)
+        .unwrap();
+    assert!(q.iter().all(|v| v.is_finite()), "{q:?}");
+    let csv = std::fs::read_to_string(out.join("train.csv")).unwrap();
+    assert!(!csv.contains("NaN"), "{csv}");
+}

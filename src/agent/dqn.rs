@@ -1053,6 +1053,60 @@ mod tests {
     }
 
     #[test]
+    fn validation_names_the_field_and_the_limit() {
+        let bad = |f: &dyn Fn(&mut DqnConfig)| {
+            let mut c = DqnConfig::default();
+            f(&mut c);
+            c.validate().unwrap_err().to_string()
+        };
+        let e = bad(&|c| c.hidden = vec![0]);
+        assert!(e.contains("`hidden`") && e.contains("1 ..="), "{e}");
+        let e = bad(&|c| c.buffer_size = usize::MAX);
+        assert!(e.contains("`buffer_size`") && e.contains("bytes"), "{e}");
+        let e = bad(&|c| c.batch_size = c.buffer_size + 1);
+        assert!(e.contains("`batch_size`"), "{e}");
+        let e = bad(&|c| c.gamma = f64::NAN);
+        assert!(e.contains("`gamma` = NaN"), "{e}");
+        let e = bad(&|c| c.learning_rate = f64::INFINITY);
+        assert!(e.contains("`learning_rate`"), "{e}");
+        let e = bad(&|c| c.target_update_interval = 0);
+        assert!(e.contains("`target_update_interval`"), "{e}");
+        let e = bad(&|c| c.hidden = vec![MAX_HIDDEN_WIDTH; 8]);
+        assert!(e.contains("bytes of parameters"), "{e}");
+        // And Dqn::new refuses before allocating.
+        let c = DqnConfig {
+            hidden: vec![0],
+            ..DqnConfig::default()
+        };
+        assert!(matches!(
+            Dqn::new(c),
+            Err(DqnError::Config {
+                field: "hidden",
+                ..
+            })
+        ));
+        DqnConfig::default().validate().unwrap();
+    }
+
+    #[test]
+    fn a_non_finite_reward_never_reaches_the_weights() {
+        let cfg = DqnConfig {
+            hidden: vec![8],
+            batch_size: 4,
+            ..DqnConfig::default()
+        };
+        let mut dqn = Dqn::new(cfg).unwrap();
+        dqn.buffer.push([1.0; 4], 0, f32::NAN, [1.0; 4], false);
+        let before = dqn.q.q_values(&[1.0; 4], &dqn.device).unwrap();
+        let e = dqn.train_step().unwrap_err();
+        assert!(
+            matches!(e, DqnError::NonFinite { what: "reward", .. }),
+            "{e}"
+        );
+        assert_eq!(dqn.q.q_values(&[1.0; 4], &dqn.device).unwrap(), before);
+    }
+
+    #[test]
     fn argmax_takes_the_first_of_ties() {
         assert_eq!(argmax(&[1.0, 3.0, 3.0, 0.0]), 1);
         assert_eq!(argmax(&[5.0]), 0);

@@ -385,4 +385,47 @@ mod tests {
         let e = EnvConfig::from_toml("[observation]\nmode = \"fuzzy\"\n", "x.toml").unwrap_err();
         assert!(e.to_string().contains("fuzzy"), "{e}");
     }
+
+    #[test]
+    fn every_field_is_bounded() {
+        for (toml, field) in [
+            ("[observation]\nhorizon_s = inf\n", "observation.horizon_s"),
+            (
+                "[observation]\nmissing_lane_ttc = nan\n",
+                "observation.missing_lane_ttc",
+            ),
+            (
+                "[observation]\nnearby_radius_m = -1.0\n",
+                "observation.nearby_radius_m",
+            ),
+            (
+                "[actions]\ntarget_speeds = [20.0, nan]\n",
+                "actions.target_speeds",
+            ),
+            (
+                "[actions]\nlane_change_hold_s = inf\n",
+                "actions.lane_change_hold_s",
+            ),
+            ("[reward]\nhigh_speed = inf\n", "reward.high_speed"),
+            (
+                "[reward]\nspeed_range = [20.0, inf]\n",
+                "reward.speed_range",
+            ),
+            ("[reward]\ncollision = 0.5\n", "reward.collision"),
+            (
+                "[merge_reward]\ncollision = 0.5\nmerging_speed = 0.0\n",
+                "merge_reward.collision",
+            ),
+            ("[ego]\nlane_change_mode = -1\n", "ego.lane_change_mode"),
+            ("[ego]\ninsert_search_m = nan\n", "ego.insert_search_m"),
+            ("[ego]\nmerge_stuck_s = 0.0\n", "ego.merge_stuck_s"),
+        ] {
+            let e = EnvConfig::from_toml(toml, "x.toml")
+                .unwrap_err()
+                .to_string();
+            assert!(e.contains(field) && e.contains("x.toml"), "{toml}: {e}");
+        }
+        // Without normalising, any finite weights are fine.
+        EnvConfig::from_toml("[reward]\ncollision = 0.5\nnormalize = false\n", "x.toml").unwrap();
+    }
 }

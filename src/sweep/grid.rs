@@ -357,7 +357,8 @@ impl SweepFile {
                         vec!["rl".into()],
                         vec![None],
                         vec![None],
-                        opt_steps(&g.steps).ok_or_else(|| bad("rl needs steps = [...]"))?,
+                        opt_steps(&g.steps)
+                            .ok_or_else(|| bad("rl needs steps = [...], each >= 1"))?,
                     )
                 }
                 Family::Llm => {
@@ -385,7 +386,8 @@ impl SweepFile {
                         vec!["shaped".into()],
                         g.llms.iter().cloned().map(Some).collect(),
                         g.schemes.iter().copied().map(Some).collect(),
-                        opt_steps(&g.steps).ok_or_else(|| bad("hybrid needs steps = [...]"))?,
+                        opt_steps(&g.steps)
+                            .ok_or_else(|| bad("hybrid needs steps = [...], each >= 1"))?,
                     )
                 }
                 Family::Baseline => {
@@ -629,6 +631,34 @@ speed = 0.83
             .unwrap_err()
             .to_string();
         assert!(e.contains("\"fast\""), "{e}");
+    }
+
+    #[test]
+    fn names_are_slugs_and_strings_hold_no_control_characters() {
+        let p = Path::new("t.toml");
+        let rl = "[[group]]\nfamily = \"rl\"\nsteps = [100]\n";
+        for name in ["../../x", "a/b", "..", ".", "", "a\\nb", "x y"] {
+            let text = format!("{}{rl}", BASE.replace("\"t\"", &format!("\"{name}\"")));
+            let e = SweepFile::parse(&text, p).unwrap_err().to_string();
+            assert!(e.contains("sweep.name"), "{name:?}: {e}");
+        }
+        let e = SweepFile::parse(&format!("{BASE}args = [\"--quiet\\n--x\"]\n{rl}"), p)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("sweep.args") && e.contains("control"), "{e}");
+        let e = SweepFile::parse(&format!("{BASE}{rl}llms = [\"ollama:a\\rb\"]\n"), p)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("group 1 (rl): llms"), "{e}");
+        let e = SweepFile::parse(&format!("{BASE}episodes = 0\n{rl}"), p)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("sweep.episodes = 0"), "{e}");
+        SweepFile::parse(
+            &format!("{}{rl}", BASE.replace("\"t\"", "\"paper-v1.2_b\"")),
+            p,
+        )
+        .unwrap();
     }
 
     #[test]
