@@ -636,9 +636,6 @@ fn an_overflowing_logprob_never_poisons_the_weights() {
         .unwrap();
     let err = String::from_utf8_lossy(&r.stderr);
     assert!(r.status.success(), "{err}");
-    let j: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(out.join("train-llm.json")).unwrap()).unwrap();
-    assert!(j["llm"]["fallbacks"].as_u64().unwrap() > 0, "{j}");
     let (dqn, _) =
         sumo_llm_rl::agent::train::load_checkpoint(&out, sumo_llm_rl::env::ObsMode::Paper).unwrap();
     assert!(
@@ -652,4 +649,8 @@ fn an_overflowing_logprob_never_poisons_the_weights() {
     assert!(q.iter().all(|v| v.is_finite()), "{q:?}");
     let csv = std::fs::read_to_string(out.join("train.csv")).unwrap();
     assert!(!csv.contains("NaN"), "{csv}");
+    // The unreadable distributions were counted as fallbacks (score 0).
+    let j: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("train-llm.json")).unwrap()).unwrap();
+    assert!(j["llm"]["fallbacks"].as_u64().unwrap() > 0, "{j}");
 }
