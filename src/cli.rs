@@ -321,10 +321,8 @@ pub fn validate_flags(cli: &Cli) -> Result<()> {
         }
         Some(Cmd::Bench {
             runs, llm_steps, ..
-        }) => {
-            if *runs == 0 || *llm_steps == 0 {
-                bail!("bench --runs {runs} --llm-steps {llm_steps}: both must be >= 1");
-            }
+        }) if *runs == 0 || *llm_steps == 0 => {
+            bail!("bench --runs {runs} --llm-steps {llm_steps}: both must be >= 1");
         }
         _ => {}
     }
