@@ -478,6 +478,12 @@ fn an_llm_that_dies_stops_training_with_a_checkpoint_and_the_run_resumes() {
     let meta: serde_json::Value =
         serde_json::from_slice(&std::fs::read(out.join("model.json")).unwrap()).unwrap();
     assert_eq!(meta["steps"], 40);
+    // The stopped process's LLM statistics are kept beside the resumed one's.
+    let j: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("train-llm.json")).unwrap()).unwrap();
+    assert_eq!(j["finished"], true, "{j}");
+    assert_eq!(j["earlier"][0]["finished"], false, "{j}");
+    assert_eq!(j["earlier"][0]["llm"]["errors"], 1, "{j}");
 }
 
 static DEAD_CALLS: AtomicUsize = AtomicUsize::new(0);
