@@ -747,14 +747,19 @@ fn sweep(
         if let Some(h) = &cli.sumo_home {
             extra.extend(["--sumo-home".to_string(), absolute(h).display().to_string()]);
         }
-        let text = crate::sweep::slurm::script(
-            &absolute(&exe),
-            &absolute(root),
-            &absolute(config),
-            &absolute(&out),
-            &extra,
-            &o,
+        let (exe, root, config, out) = (
+            absolute(&exe),
+            absolute(root),
+            absolute(config),
+            absolute(&out),
         );
+        let paths = crate::sweep::slurm::Paths {
+            exe: &exe,
+            root: &root,
+            config: &config,
+            out: &out,
+        };
+        let text = crate::sweep::slurm::script(paths, &extra, &o)?;
         std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
         crate::fsutil::write_atomic(&script_path, text.as_bytes())
             .with_context(|| format!("writing {}", script_path.display()))?;

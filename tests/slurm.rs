@@ -297,3 +297,144 @@ fn the_emitted_job_array_runs_the_smoke_grid_and_the_shards_merge() {
     // One row per (cell, eval net): 7 cells x 2 nets, plus the header.
     assert_eq!(csv.lines().count(), 1 + 14, "{csv}");
 }
+
+/// A grid of one idle cell, for `--dry-run` (nothing simulated).
+fn idle_grid(dir: &Path, name: &str) -> PathBuf {
+    let path = dir.join("grid.toml");
+    let toml = format!(
+        "[sweep]\nname = {name:?}\ntrain_net = \"highway-fast\"\neval_nets = [\"highway-fast\"]\n\
+         episodes = 1\nseeds = [42]\n\n[[group]]\nfamily = \"baseline\"\nagents = [\"idle\"]\n"
+    );
+    std::fs::write(&path, toml).unwrap();
+    path
+}
+
+#[test]
+fn hostile_slurm_values_are_refused_naming_the_flag_and_no_script_is_written() {
+    let dir = tempfile::tempdir().unwrap();
+    let script = dir.path().join("s.sbatch");
+    let grid = idle_grid(dir.path(), "plain");
+    let emit = |grid: &Path, out: &str, flags: &[&str]| {
+        common::bin()
+            .arg("sweep")
+            .arg(grid)
+            .arg("--emit-slurm")
+            .arg(&script)
+            .args(["--out", out])
+            .args(flags)
+            .output()
+            .unwrap()
+    };
+    let out = dir.path().join("out").display().to_string();
+    let cases: &[(&[&str], &str)] = &[
+        (&["--slurm-mem", "8G\nid"], "--slurm-mem"),
+        (&["--slurm-mem", "8G;touch x"], "--slurm-mem"),
+        (&["--slurm-mem", "`id`"], "--slurm-mem"),
+        (&["--slurm-time", "24:00:00\r"], "--slurm-time"),
+        (&["--slurm-time", "1:00 $(id)"], "--slurm-time"),
+        (
+            &["--slurm-partition", "cpu\n#SBATCH --uid=0"],
+            "--slurm-partition",
+        ),
+        (&["--slurm-partition", "'a'"], "--slurm-partition"),
+        (&["--llm-url", "http://gpu1:8080\nid"], "flag passed"),
+    ];
+    for (flags, field) in cases {
+        let r = emit(&grid, &out, flags);
+        let err = String::from_utf8_lossy(&r.stderr);
+        assert!(!r.status.success(), "{flags:?} accepted");
+        assert!(err.contains(field), "{flags:?}: {err}");
+        assert!(!err.contains("panicked"), "{flags:?}: {err}");
+        assert!(!script.exists(), "{flags:?} wrote a script");
+    }
+    let r = emit(&grid, &format!("{out}\ntouch /tmp/pwned"), &[]);
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert!(!r.status.success() && err.contains("--out"), "{err}");
+    // A sweep name that would end the job-name line (the grid itself may refuse it first).
+    let sub = dir.path().join("hostile");
+    std::fs::create_dir(&sub).unwrap();
+    let r = emit(&idle_grid(&sub, "x\ntouch /tmp/pwned"), &out, &[]);
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert!(!r.status.success() && err.contains("name"), "{err}");
+    assert!(!err.contains("panicked") && !script.exists(), "{err}");
+}
+
+#[test]
+fn a_script_under_paths_with_spaces_quotes_and_shell_syntax_runs_them_inert() {
+    // Every path the script names lies under a directory whose name is shell syntax; the
+    // script is run by bash for real as array task 1 of 2, with `--dry-run` passed on so the
+    // sweep lists its cells instead of running them.
+    let tmp = tempfile::tempdir().unwrap();
+    let hostile = "it's \"q\" $(touch PWNED) `touch PWNED`; touch PWNED #100% \\ x";
+    let dir = tmp.path().join(hostile);
+    std::fs::create_dir(&dir).unwrap();
+    let exe = dir.join("sumo llm rl");
+    std::os::unix::fs::symlink(env!("CARGO_BIN_EXE_sumo-llm-rl"), &exe).unwrap();
+    let grid = idle_grid(&dir, "plain");
+    let out = dir.join("out");
+    let o = sumo_llm_rl::sweep::slurm::SlurmOptions {
+        shards: 2,
+        cpus: 1,
+        mem: "1G".into(),
+        time: "0-00:10:00".into(),
+        partition: None,
+        job_name: format!("sumo-llm-rl-{hostile}"),
+    };
+    let paths = sumo_llm_rl::sweep::slurm::Paths {
+        exe: &exe,
+        root: &dir,
+        config: &grid,
+        out: &out,
+    };
+    let extra = ["--dry-run".to_string(), "--seed".into(), "7".into()];
+    let text = sumo_llm_rl::sweep::slurm::script(paths, &extra, &o).unwrap();
+    let script = tmp.path().join("job.sbatch");
+    std::fs::write(&script, &text).unwrap();
+    let syntax = Command::new("bash")
+        .arg("-n")
+        .arg(&script)
+        .output()
+        .unwrap();
+    assert!(syntax.status.success(), "bash -n: {syntax:?}\n{text}");
+    // sbatch's reading of the #SBATCH lines: quoted, escaped, `%` doubled, patterns kept.
+    assert!(
+        text.contains(r#"#SBATCH --job-name="sumo-llm-rl-it's \"q\" $(touch PWNED)"#),
+        "{text}"
+    );
+    assert!(
+        text.contains(r#"PWNED #100%% \\ x/out/slurm-%A_%a.out""#),
+        "{text}"
+    );
+    let r = Command::new("bash")
+        .arg(&script)
+        .env("SLURM_ARRAY_TASK_ID", "1")
+        .current_dir(tmp.path())
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&r.stdout);
+    assert!(
+        r.status.success(),
+        "{stdout}{}\n{text}",
+        String::from_utf8_lossy(&r.stderr)
+    );
+    // Task 1 of 2 got the grid's only cell, read from the hostile config path.
+    assert!(stdout.contains("todo\t"), "{stdout}");
+    let pwned: Vec<_> = walk(tmp.path())
+        .into_iter()
+        .filter(|p| p.file_name().is_some_and(|n| n == "PWNED"))
+        .collect();
+    assert!(pwned.is_empty(), "the shell ran part of a path: {pwned:?}");
+    assert!(!common::root().join("PWNED").exists());
+}
+
+fn walk(dir: &Path) -> Vec<PathBuf> {
+    let mut v = Vec::new();
+    for e in std::fs::read_dir(dir).into_iter().flatten().flatten() {
+        let p = e.path();
+        if p.is_dir() {
+            v.extend(walk(&p));
+        }
+        v.push(p);
+    }
+    v
+}
