@@ -406,7 +406,9 @@ pub fn execute(
     for net in &spec.eval_nets {
         let mut env = make_env(sumo, root, net, spec)?;
         let info = env.sim_info().clone();
-        let name = env.scenario().name.clone();
+        // Not the scenario's file stem: two nets may share one, and the report finds the
+        // results by this name.
+        let name = eval::net_dir_name(net);
         let bar = eval::episode_bar(spec.episodes, &format!("eval {name}"), spec.quiet);
         let logs = eval::run_episodes(&mut env, policy.as_mut(), 0, spec.episodes, &bar)?;
         bar.finish_and_clear();

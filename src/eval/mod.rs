@@ -1,5 +1,6 @@
-//! Evaluation: running a policy for a number of seeded episodes, the paper's metrics, and the
-//! result files (per-step CSV, metrics JSON).
+//! Evaluation: running a policy for a number of seeded episodes, the paper's metrics, the
+//! result files (per-step CSV, metrics JSON), and the directory name each evaluation net's
+//! results go under (`eval/<name>/`), shared by runs, sweeps and the report.
 
 pub mod metrics;
 
@@ -18,6 +19,32 @@ pub enum EvalError {
     Env(#[from] EnvError),
     #[error(transparent)]
     Agent(#[from] AgentError),
+}
+
+/// The one directory name of the evaluation net `net` (a `--eval-nets` entry): a shipped net's
+/// name as is, with or without `.sumocfg` (`highway`); anything else (a path, a name needing
+/// changes to be safe) becomes its file stem made safe plus a hash of the whole entry, so
+/// `../x.sumocfg` stays inside the run directory and two `x.sumocfg` in different
+/// directories do not share results.
+pub fn net_dir_name(net: &str) -> String {
+    let file = net.rsplit('/').next().unwrap_or(net);
+    let stem = file.strip_suffix(".sumocfg").unwrap_or(file);
+    let safe: String = stem
+        .chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || "-_.".contains(c) {
+                c
+            } else {
+                '_'
+            }
+        })
+        .collect();
+    if !net.contains('/') && safe == stem && !stem.is_empty() && !stem.starts_with('.') {
+        return safe;
+    }
+    let safe = safe.trim_start_matches('.');
+    let safe = if safe.is_empty() { "net" } else { safe };
+    format!("{safe}-{:08x}", crc32fast::hash(net.as_bytes()))
 }
 
 /// Runs `episodes` episodes, episode `i` seeded with `first_seed + i`.
@@ -87,4 +114,39 @@ pub fn episode_bar(n: u64, label: &str, quiet: bool) -> ProgressBar {
 /// Writes one row per step (`episodes.csv`), atomically.
 pub fn write_episodes_csv(path: &Path, logs: &[EpisodeLog]) -> std::io::Result<()> {
     crate::fsutil::write_csv(path, logs.iter().flat_map(|e| e.steps.iter()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::net_dir_name;
+
+    #[test]
+    fn net_directory_names_are_one_safe_component() {
+        assert_eq!(net_dir_name("highway"), "highway");
+        assert_eq!(net_dir_name("highway.sumocfg"), "highway");
+        assert_eq!(net_dir_name("highway-fast"), "highway-fast");
+        let up = net_dir_name("../x.sumocfg");
+        assert!(up.starts_with("x-") && up.len() == 10, "{up}");
+        assert_ne!(net_dir_name("/a/x.sumocfg"), net_dir_name("/b/x.sumocfg"));
+        assert_eq!(net_dir_name("/a/x.sumocfg"), net_dir_name("/a/x.sumocfg"));
+        for hostile in [
+            "..",
+            ".",
+            "",
+            "/",
+            "a/..",
+            "my net.sumocfg",
+            "$(id)",
+            ".hidden",
+        ] {
+            let n = net_dir_name(hostile);
+            assert!(
+                !n.is_empty()
+                    && !n.starts_with('.')
+                    && n.chars()
+                        .all(|c| c.is_ascii_alphanumeric() || "-_.".contains(c)),
+                "{hostile:?} -> {n:?}"
+            );
+        }
+    }
 }

@@ -199,10 +199,11 @@ fn read_cell(dir: &Path) -> Result<Cell, ReportError> {
     let mut evals = Vec::with_capacity(spec.eval_nets.len());
     let mut raw = vec![spec_raw];
     for net in &spec.eval_nets {
-        let path = dir.join("eval").join(net).join("metrics.json");
+        let net = crate::eval::net_dir_name(net);
+        let path = dir.join("eval").join(&net).join("metrics.json");
         let value: serde_json::Value = read_json(&path)?;
         let m: Metrics = from_value(&path, value.clone())?;
-        check_metrics(&path, net, &m)?;
+        check_metrics(&path, &net, &m)?;
         raw.push(value);
         evals.push(m);
     }

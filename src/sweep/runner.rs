@@ -332,11 +332,12 @@ fn run_phases(cell: &Cell, opts: &RunOptions, dir: &Path, log: &Path) -> Result<
         }
     }
     for net in &cell.eval_nets {
-        let final_dir = dir.join("eval").join(net);
+        let name = crate::eval::net_dir_name(net);
+        let final_dir = dir.join("eval").join(&name);
         if final_dir.join("metrics.json").is_file() {
             continue;
         }
-        let run_dir = dir.join("runs").join(net);
+        let run_dir = dir.join("runs").join(&name);
         let mut args = vec!["eval".to_string()];
         args.extend(base.iter().cloned());
         args.extend(["--net".into(), net.clone()]);
