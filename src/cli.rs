@@ -65,6 +65,10 @@ pub struct Cli {
     /// `logprobs`.
     #[arg(long, global = true, value_enum)]
     pub llm_mode: Option<crate::agent::llm_policy::ReadMode>,
+    /// Send $SUMO_LLM_RL_API_KEY even over plain http to a host other than this machine
+    /// (by default the key goes only to https URLs and loopback hosts).
+    #[arg(long, global = true)]
+    pub llm_allow_insecure_key: bool,
     /// Seconds to wait for one LLM answer.
     #[arg(long, global = true, default_value_t = 60.0)]
     pub llm_timeout: f64,
@@ -501,7 +505,7 @@ fn build_spec(cli: &Cli, root: &Path, job: CliJob) -> Result<RunSpec> {
         env,
         dqn,
         backend: cli.backend,
-        llm: cli.llm.as_deref().map(str::parse).transpose()?,
+        llm: cli.llm.as_deref().map(|s| llm_spec(cli, s)).transpose()?,
         llm_mode,
         llm_decoding: crate::llm::client::Decoding {
             seed: cli.seed,
@@ -520,6 +524,13 @@ fn build_spec(cli: &Cli, root: &Path, job: CliJob) -> Result<RunSpec> {
         quiet: cli.quiet,
         gui: cli.gui,
     })
+}
+
+/// `--llm`, with what `--llm-allow-insecure-key` allows.
+fn llm_spec(cli: &Cli, s: &str) -> Result<crate::llm::client::LlmSpec> {
+    let mut spec: crate::llm::client::LlmSpec = s.parse()?;
+    spec.allow_insecure_key = cli.llm_allow_insecure_key;
+    Ok(spec)
 }
 
 fn net_label(net: &str) -> String {
@@ -647,7 +658,7 @@ fn bench(cli: &Cli, root: &Path, nets: &[String], runs: u64, llm_steps: u64) -> 
     );
     if let Some(llm) = &cli.llm {
         // With an LLM, only the LLM benchmark runs (the SUMO rows are measured without it).
-        let spec: crate::llm::client::LlmSpec = llm.parse()?;
+        let spec = llm_spec(cli, llm)?;
         let model = spec.model.clone();
         let mut client = crate::llm::client::LlmClient::connect(
             spec,

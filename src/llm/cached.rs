@@ -6,9 +6,15 @@
 //! there. Callers finish tickets in the order they began them, so results never depend on
 //! which server reply happened to arrive first. Without workers, `finish` makes the call
 //! itself (the sequential behaviour).
+//!
+//! A worker that panics answers its request with [`CachedError::WorkerPanicked`] instead of
+//! leaving the caller waiting. Dropping the workers (a run that stops) starts no queued request
+//! and no retry, and waits at most [`STOP_GRACE`] for requests in flight.
 
 use std::collections::HashMap;
-use std::sync::mpsc;
+use std::panic::{catch_unwind, AssertUnwindSafe};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{mpsc, Arc, Mutex};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
@@ -25,7 +31,13 @@ pub enum CachedError {
     Cache(#[from] CacheError),
     #[error("the LLM workers stopped unexpectedly")]
     WorkersGone,
+    #[error("an LLM worker panicked: {0}")]
+    WorkerPanicked(String),
 }
+
+/// How long stopping waits for requests in flight before leaving them behind; a request left
+/// behind ends at its own timeout, without retrying.
+pub const STOP_GRACE: Duration = Duration::from_secs(2);
 
 /// What to do when a request still fails after its retries.
 #[derive(
@@ -208,37 +220,58 @@ enum TicketKind {
 }
 
 type Job = (u64, Query);
-type Done = (u64, Result<Answer<Reply>, LlmError>);
+type Outcome = Result<Answer<Reply>, LlmError>;
+/// A request's outcome, or the message of the panic that ended it.
+type Done = (u64, Result<Outcome, String>);
+/// What a worker does with a query (the client's call; a panicking one in tests).
+type Runner = Arc<dyn Fn(&Query) -> Outcome + Send + Sync>;
+
+fn panic_message(p: Box<dyn std::any::Any + Send>) -> String {
+    p.downcast_ref::<&str>()
+        .map(|s| (*s).to_owned())
+        .or_else(|| p.downcast_ref::<String>().cloned())
+        .unwrap_or_else(|| "(no message)".into())
+}
 
 /// A fixed set of threads, each with its own clone of the client.
 struct Pool {
     jobs: Option<mpsc::Sender<Job>>,
     done: mpsc::Receiver<Done>,
     threads: Vec<JoinHandle<()>>,
+    /// Set when the pool is dropped: queued requests are skipped, retries not started.
+    stop: Arc<AtomicBool>,
     next_id: u64,
-    /// Answers that arrived before their ticket was finished.
-    arrived: HashMap<u64, Result<Answer<Reply>, LlmError>>,
+    /// Answers (or panics) that arrived before their ticket was finished.
+    arrived: HashMap<u64, Result<Outcome, String>>,
     /// The id of each key in flight, so identical prompts cost one call.
     in_flight: HashMap<String, u64>,
 }
 
 impl Pool {
     fn new(client: &LlmClient, workers: usize) -> Pool {
+        let stop = Arc::new(AtomicBool::new(false));
+        let client = client.clone().with_cancel(stop.clone());
+        Pool::with_runner(workers, stop, Arc::new(move |q: &Query| q.run(&client)))
+    }
+
+    fn with_runner(workers: usize, stop: Arc<AtomicBool>, run: Runner) -> Pool {
         let (jobs, rx) = mpsc::channel::<Job>();
         let (tx, done) = mpsc::channel::<Done>();
-        let rx = std::sync::Arc::new(std::sync::Mutex::new(rx));
+        let rx = Arc::new(Mutex::new(rx));
         let threads = (0..workers)
             .map(|_| {
-                let client = client.clone();
-                let rx = rx.clone();
-                let tx = tx.clone();
+                let (rx, tx, run, stop) = (rx.clone(), tx.clone(), run.clone(), stop.clone());
                 std::thread::spawn(move || loop {
                     let job = match rx.lock() {
                         Ok(r) => r.recv(),
                         Err(_) => return,
                     };
                     let Ok((id, q)) = job else { return };
-                    if tx.send((id, q.run(&client))).is_err() {
+                    if stop.load(Ordering::SeqCst) {
+                        return;
+                    }
+                    let r = catch_unwind(AssertUnwindSafe(|| run(&q))).map_err(panic_message);
+                    if tx.send((id, r)).is_err() {
                         return;
                     }
                 })
@@ -248,16 +281,29 @@ impl Pool {
             jobs: Some(jobs),
             done,
             threads,
+            stop,
             next_id: 0,
             arrived: HashMap::new(),
             in_flight: HashMap::new(),
         }
     }
 
-    fn wait(&mut self, id: u64) -> Result<Result<Answer<Reply>, LlmError>, CachedError> {
+    /// Queues `q`; returns its id.
+    fn submit(&mut self, q: Query) -> Result<u64, CachedError> {
+        let id = self.next_id;
+        self.jobs
+            .as_ref()
+            .ok_or(CachedError::WorkersGone)?
+            .send((id, q))
+            .map_err(|_| CachedError::WorkersGone)?;
+        self.next_id += 1;
+        Ok(id)
+    }
+
+    fn wait(&mut self, id: u64) -> Result<Outcome, CachedError> {
         loop {
             if let Some(r) = self.arrived.remove(&id) {
-                return Ok(r);
+                return r.map_err(CachedError::WorkerPanicked);
             }
             let (got, r) = self.done.recv().map_err(|_| CachedError::WorkersGone)?;
             self.arrived.insert(got, r);
@@ -267,10 +313,19 @@ impl Pool {
 
 impl Drop for Pool {
     fn drop(&mut self) {
-        // Closing the queue ends the workers once their current request returns.
+        // Closing the queue ends idle workers; `stop` keeps busy ones from starting anything
+        // new. A request in flight cannot be interrupted (blocking HTTP), so after the grace
+        // its worker is left to end at its timeout instead of holding up the stop.
+        self.stop.store(true, Ordering::SeqCst);
         self.jobs = None;
+        let deadline = Instant::now() + STOP_GRACE;
         for t in self.threads.drain(..) {
-            let _ = t.join();
+            while !t.is_finished() && Instant::now() < deadline {
+                std::thread::sleep(Duration::from_millis(10));
+            }
+            if t.is_finished() {
+                let _ = t.join();
+            }
         }
     }
 }
@@ -345,13 +400,7 @@ impl CachedLlm {
             }));
         }
         self.stats.record_request(false);
-        let id = pool.next_id;
-        pool.next_id += 1;
-        pool.jobs
-            .as_ref()
-            .ok_or(CachedError::WorkersGone)?
-            .send((id, query.clone()))
-            .map_err(|_| CachedError::WorkersGone)?;
+        let id = pool.submit(query.clone())?;
         pool.in_flight.insert(key.clone(), id);
         Ok(Ticket(TicketKind::Sent {
             id,
@@ -412,5 +461,91 @@ impl CachedLlm {
             c.put(&key, &encode(&a.value))?;
         }
         Ok(a.value)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn query(prompt: &str) -> Query {
+        Query::Text {
+            prompt: prompt.into(),
+            answers: AnswerSet::ACTION,
+        }
+    }
+
+    /// Runs `f` on a thread; `None` if it has not returned after a minute (a hang, which is
+    /// the failure these tests look for; the bound is no timing assertion).
+    fn within_a_minute<T: Send + 'static>(f: impl FnOnce() -> T + Send + 'static) -> Option<T> {
+        let (tx, rx) = mpsc::channel();
+        std::thread::spawn(move || {
+            let _ = tx.send(f());
+        });
+        rx.recv_timeout(Duration::from_secs(60)).ok()
+    }
+
+    #[test]
+    fn a_worker_that_panics_fails_its_request_instead_of_hanging_the_caller() {
+        // Two workers: the one that panics is not the last holder of the answer channel, so
+        // only the panic itself can tell the caller.
+        let run: Runner = Arc::new(|q: &Query| match q.prompt() {
+            "boom" => panic!("scorer exploded"),
+            p => Ok(Answer {
+                value: Reply::Text(p.to_owned()),
+                latency: Duration::ZERO,
+                retries: 0,
+            }),
+        });
+        let r = within_a_minute(move || {
+            let mut pool = Pool::with_runner(2, Arc::new(AtomicBool::new(false)), run);
+            let ok = pool.submit(query("fine")).unwrap();
+            let boom = pool.submit(query("boom")).unwrap();
+            let first = pool.wait(ok).map(|a| a.map(|a| a.value));
+            (first, pool.wait(boom).err().map(|e| e.to_string()))
+        })
+        .expect("the caller hung on the panicked request");
+        assert!(
+            matches!(r.0, Ok(Ok(Reply::Text(ref t))) if t == "fine"),
+            "{:?}",
+            r.0
+        );
+        let e = r.1.expect("the panicked request gave an answer");
+        assert!(
+            e.contains("panicked") && e.contains("scorer exploded"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn stopping_starts_no_queued_request() {
+        let started = Arc::new(std::sync::atomic::AtomicUsize::new(0));
+        let (release_tx, release_rx) = mpsc::channel::<()>();
+        let release_rx = Arc::new(Mutex::new(release_rx));
+        let counted = started.clone();
+        // One worker held inside its first request until the pool is dropped.
+        let run: Runner = Arc::new(move |_q: &Query| {
+            counted.fetch_add(1, Ordering::SeqCst);
+            let _ = release_rx.lock().map(|r| r.recv());
+            Err(LlmError::Timeout {
+                url: "http://x".into(),
+                after: Duration::ZERO,
+            })
+        });
+        let mut pool = Pool::with_runner(1, Arc::new(AtomicBool::new(false)), run);
+        for i in 0..5 {
+            pool.submit(query(&i.to_string())).unwrap();
+        }
+        while started.load(Ordering::SeqCst) == 0 {
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        let stop = pool.stop.clone();
+        let dropped = std::thread::spawn(move || drop(pool));
+        while !stop.load(Ordering::SeqCst) {
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        drop(release_tx);
+        dropped.join().unwrap();
+        assert_eq!(started.load(Ordering::SeqCst), 1, "a queued request ran");
     }
 }

@@ -1,9 +1,13 @@
 //! HTTP clients for LLM servers (reqwest, blocking): Ollama's `/api/generate` and
 //! OpenAI-compatible `/v1/chat/completions` (llama.cpp server, vLLM, LM Studio, hosted APIs).
 //! Everything a server sends is untrusted: malformed JSON, missing fields and huge bodies are
-//! errors, never panics.
+//! errors, never panics, and a body is refused as soon as it is known to be too large. The API
+//! key goes only where it cannot be read on the way: https, or this machine.
 
+use std::io::Read;
 use std::str::FromStr;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use serde_json::{json, Value};
@@ -12,7 +16,7 @@ use serde_json::{json, Value};
 /// stays out of shell history and result files).
 pub const API_KEY_ENV: &str = "SUMO_LLM_RL_API_KEY";
 /// Responses larger than this are refused.
-const MAX_BODY_BYTES: usize = 4 << 20;
+pub const MAX_BODY_BYTES: u64 = 4 << 20;
 
 #[derive(Debug, thiserror::Error)]
 pub enum LlmError {
@@ -36,6 +40,15 @@ pub enum LlmError {
     Timeout { url: String, after: Duration },
     #[error("unexpected answer from {url}: {detail}")]
     Malformed { url: String, detail: String },
+    #[error(
+        "refusing to send the API key (${env}) to {url}: it is neither https nor a loopback \
+         host, so the key would cross the network readable; use an https URL, unset ${env}, \
+         or pass --llm-allow-insecure-key",
+        env = API_KEY_ENV
+    )]
+    InsecureKey { url: String },
+    #[error("the request to {url} was cancelled: the run is stopping")]
+    Cancelled { url: String },
 }
 
 pub type Result<T> = std::result::Result<T, LlmError>;
@@ -53,6 +66,37 @@ pub struct LlmSpec {
     pub backend: Backend,
     pub model: String,
     pub url: String,
+    /// Send the API key over plain http to a host that is not this machine
+    /// (`--llm-allow-insecure-key`).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub allow_insecure_key: bool,
+}
+
+impl LlmSpec {
+    /// Whether the API key may go to this spec's URL: https, a loopback host, or the user
+    /// said so.
+    pub fn key_allowed(&self) -> bool {
+        self.allow_insecure_key || url_keeps_secrets(&self.url)
+    }
+}
+
+/// https, or a host that is this machine (`localhost`, 127.0.0.0/8, `::1`).
+pub fn url_keeps_secrets(url: &str) -> bool {
+    let Ok(u) = reqwest::Url::parse(url) else {
+        return false;
+    };
+    if u.scheme() == "https" {
+        return true;
+    }
+    match u.host_str() {
+        Some(h) if h.eq_ignore_ascii_case("localhost") => true,
+        Some(h) => h
+            .trim_start_matches('[')
+            .trim_end_matches(']')
+            .parse::<std::net::IpAddr>()
+            .is_ok_and(|ip| ip.is_loopback()),
+        None => false,
+    }
 }
 
 impl FromStr for LlmSpec {
@@ -99,6 +143,7 @@ impl FromStr for LlmSpec {
             backend,
             model: model.to_owned(),
             url,
+            allow_insecure_key: false,
         })
     }
 }
@@ -198,7 +243,11 @@ impl LlmError {
         match self {
             LlmError::Unreachable { .. } | LlmError::Timeout { .. } => true,
             LlmError::Status { status, .. } => *status == 429 || *status >= 500,
-            _ => false,
+            LlmError::Spec { .. }
+            | LlmError::MissingModel { .. }
+            | LlmError::Malformed { .. }
+            | LlmError::InsecureKey { .. }
+            | LlmError::Cancelled { .. } => false,
         }
     }
 }
@@ -221,6 +270,8 @@ pub struct LlmClient {
     http: reqwest::blocking::Client,
     timeout: Duration,
     api_key: Option<String>,
+    /// Set when the run stops: no retry starts and backoff waits end early.
+    cancel: Option<Arc<AtomicBool>>,
 }
 
 fn truncate(s: &str) -> String {
@@ -233,8 +284,24 @@ fn truncate(s: &str) -> String {
 }
 
 impl LlmClient {
-    /// Connects and checks the model is there (Ollama `/api/tags`, OpenAI `/v1/models`).
+    /// Connects and checks the model is there (Ollama `/api/tags`, OpenAI `/v1/models`), with
+    /// the API key of `$SUMO_LLM_RL_API_KEY` if it is set.
     pub fn connect(spec: LlmSpec, decoding: Decoding, timeout: Duration) -> Result<Self> {
+        let key = std::env::var(API_KEY_ENV).ok().filter(|k| !k.is_empty());
+        Self::connect_with_key(spec, decoding, timeout, key)
+    }
+
+    /// [`LlmClient::connect`] with this API key. A key for a URL that would carry it in clear
+    /// over the network is refused before anything is sent, unless the spec allows it.
+    pub fn connect_with_key(
+        spec: LlmSpec,
+        decoding: Decoding,
+        timeout: Duration,
+        api_key: Option<String>,
+    ) -> Result<Self> {
+        if api_key.is_some() && !spec.key_allowed() {
+            return Err(LlmError::InsecureKey { url: spec.url });
+        }
         let http = reqwest::blocking::Client::builder()
             .timeout(timeout)
             .connect_timeout(timeout.min(Duration::from_secs(10)))
@@ -250,7 +317,8 @@ impl LlmClient {
             });
         }
         let c = LlmClient {
-            api_key: std::env::var(API_KEY_ENV).ok().filter(|k| !k.is_empty()),
+            api_key,
+            cancel: None,
             spec,
             decoding,
             retry: Retry::default(),
@@ -280,6 +348,56 @@ impl LlmClient {
         Ok(c)
     }
 
+    /// This client, giving up between tries once `flag` is set.
+    pub fn with_cancel(mut self, flag: Arc<AtomicBool>) -> Self {
+        self.cancel = Some(flag);
+        self
+    }
+
+    fn cancelled(&self) -> bool {
+        self.cancel
+            .as_ref()
+            .is_some_and(|c| c.load(Ordering::SeqCst))
+    }
+
+    /// Sleeps `d`, or less if the client is cancelled meanwhile.
+    fn backoff(&self, d: Duration) {
+        let end = Instant::now() + d;
+        while !self.cancelled() {
+            let left = end.saturating_duration_since(Instant::now());
+            if left.is_zero() {
+                return;
+            }
+            std::thread::sleep(left.min(Duration::from_millis(50)));
+        }
+    }
+
+    /// The body, refused on a Content-Length over the cap and cut off once more than the
+    /// cap has arrived: a server that streams forever costs one cap of memory, not all of it.
+    fn body(&self, resp: reqwest::blocking::Response) -> Result<Vec<u8>> {
+        let too_big = |what: String| LlmError::Malformed {
+            url: self.spec.url.clone(),
+            detail: format!("{what}; answers over {MAX_BODY_BYTES} bytes are refused"),
+        };
+        if let Some(n) = resp.content_length().filter(|&n| n > MAX_BODY_BYTES) {
+            return Err(too_big(format!("the server announces a {n}-byte body")));
+        }
+        let mut bytes = Vec::new();
+        resp.take(MAX_BODY_BYTES + 1)
+            .read_to_end(&mut bytes)
+            // A body cut short is a connection problem (worth a retry), not a bad answer.
+            .map_err(|e| LlmError::Unreachable {
+                url: self.spec.url.clone(),
+                detail: format!("the connection broke while reading the answer: {e}"),
+            })?;
+        if bytes.len() as u64 > MAX_BODY_BYTES {
+            return Err(too_big(format!(
+                "the body goes on past {MAX_BODY_BYTES} bytes (reading stopped there)"
+            )));
+        }
+        Ok(bytes)
+    }
+
     fn send(&self, req: reqwest::blocking::RequestBuilder) -> Result<Value> {
         let req = match &self.api_key {
             Some(k) => req.bearer_auth(k),
@@ -299,17 +417,7 @@ impl LlmClient {
             }
         })?;
         let status = resp.status();
-        // A body cut short is a connection problem (worth a retry), not a bad answer.
-        let bytes = resp.bytes().map_err(|e| LlmError::Unreachable {
-            url: self.spec.url.clone(),
-            detail: format!("the connection broke while reading the answer: {e}"),
-        })?;
-        if bytes.len() > MAX_BODY_BYTES {
-            return Err(LlmError::Malformed {
-                url: self.spec.url.clone(),
-                detail: format!("a {}-byte body", bytes.len()),
-            });
-        }
+        let bytes = self.body(resp)?;
         let text = String::from_utf8_lossy(&bytes);
         if !status.is_success() {
             return Err(LlmError::Status {
@@ -368,7 +476,12 @@ impl LlmClient {
                         .saturating_mul(1 << retries.min(16))
                         .min(Duration::from_secs(30));
                     tracing::warn!(error = %e, retry = retries + 1, ?wait, "LLM request failed; retrying");
-                    std::thread::sleep(wait);
+                    self.backoff(wait);
+                    if self.cancelled() {
+                        return Err(LlmError::Cancelled {
+                            url: self.spec.url.clone(),
+                        });
+                    }
                     retries += 1;
                 }
                 Err(e) => return Err(e),

@@ -1,0 +1,309 @@
+//! The LLM client and its workers against servers that misbehave in ways no real server does
+//! on demand (fault injection only; the real model is tested in tests/llm.rs): a body announced
+//! as huge, a body that never ends, a server that never answers; and where the API key goes.
+
+mod common;
+
+use std::io::{BufRead, BufReader, Read, Write};
+use std::net::{TcpListener, TcpStream};
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::{mpsc, Arc, Mutex};
+use std::time::Duration;
+
+use sumo_llm_rl::llm::cached::{CachedError, CachedLlm, Query};
+use sumo_llm_rl::llm::client::{
+    url_keeps_secrets, AnswerSet, Decoding, LlmClient, LlmError, LlmSpec, MAX_BODY_BYTES,
+};
+
+const MODELS: &str = r#"{"data":[{"id":"m"}]}"#;
+
+/// One request as the fake server saw it.
+#[derive(Debug, Clone)]
+struct Request {
+    path: String,
+    auth: Option<String>,
+    body: String,
+}
+
+fn read_request(s: &mut TcpStream) -> Option<Request> {
+    let mut r = BufReader::new(s.try_clone().ok()?);
+    let mut line = String::new();
+    r.read_line(&mut line).ok()?;
+    let path = line.split_whitespace().nth(1)?.to_owned();
+    let (mut len, mut auth) = (0usize, None);
+    loop {
+        let mut h = String::new();
+        r.read_line(&mut h).ok()?;
+        let h = h.trim_end();
+        if h.is_empty() {
+            break;
+        }
+        let (k, v) = h.split_once(':')?;
+        match k.to_ascii_lowercase().as_str() {
+            "content-length" => len = v.trim().parse().ok()?,
+            "authorization" => auth = Some(v.trim().to_owned()),
+            _ => {}
+        }
+    }
+    let mut body = vec![0; len];
+    r.read_exact(&mut body).ok()?;
+    Some(Request {
+        path,
+        auth,
+        body: String::from_utf8_lossy(&body).into_owned(),
+    })
+}
+
+fn reply(s: &mut TcpStream, status: u16, body: &str) {
+    let _ = write!(
+        s,
+        "HTTP/1.1 {status} X\r\nContent-Type: application/json\r\nContent-Length: {}\r\n\
+         Connection: close\r\n\r\n{body}",
+        body.len()
+    );
+}
+
+/// A loopback server with a thread per connection; `handle` answers each request (and may
+/// hold the connection). Returns its URL and every request it received.
+fn serve(
+    handle: impl Fn(&Request, &mut TcpStream) + Send + Sync + 'static,
+) -> (String, Arc<Mutex<Vec<Request>>>) {
+    let l = TcpListener::bind("127.0.0.1:0").unwrap();
+    let url = format!("http://{}", l.local_addr().unwrap());
+    let seen = Arc::new(Mutex::new(Vec::new()));
+    let (handle, log) = (Arc::new(handle), seen.clone());
+    std::thread::spawn(move || {
+        for s in l.incoming() {
+            let Ok(mut s) = s else { continue };
+            let (handle, log) = (handle.clone(), log.clone());
+            std::thread::spawn(move || {
+                if let Some(req) = read_request(&mut s) {
+                    log.lock().unwrap().push(req.clone());
+                    if req.path == "/v1/models" {
+                        reply(&mut s, 200, MODELS);
+                    } else {
+                        handle(&req, &mut s);
+                    }
+                }
+            });
+        }
+    });
+    (url, seen)
+}
+
+fn client(url: &str, timeout_s: u64) -> LlmClient {
+    let spec: LlmSpec = format!("openai:m@{url}").parse().unwrap();
+    let mut c = LlmClient::connect_with_key(
+        spec,
+        Decoding::default(),
+        Duration::from_secs(timeout_s),
+        None,
+    )
+    .unwrap();
+    c.retry.retries = 0;
+    c
+}
+
+#[test]
+fn a_body_announced_as_huge_is_refused_before_it_is_read() {
+    // Announces 10 GB, sends a little and holds the connection: only the header can tell.
+    let (url, _) = serve(|_, s| {
+        let _ = write!(
+            s,
+            "HTTP/1.1 200 OK\r\nContent-Type: application/json\r\nContent-Length: 10000000000\r\n\r\n{{"
+        );
+        std::thread::sleep(Duration::from_secs(120));
+    });
+    let e = client(&url, 60)
+        .complete("p", AnswerSet::ACTION)
+        .unwrap_err();
+    let msg = e.to_string();
+    assert!(matches!(e, LlmError::Malformed { .. }), "{msg}");
+    assert!(
+        msg.contains("10000000000-byte") && msg.contains(&url),
+        "{msg}"
+    );
+}
+
+#[test]
+fn an_endless_body_is_cut_off_at_the_cap_without_reading_it_all() {
+    // Chunked, no Content-Length, 64 KiB chunks until the client hangs up (or 256 MiB).
+    let (sent_tx, sent_rx) = mpsc::channel::<u64>();
+    let sent_tx = Mutex::new(sent_tx);
+    let (url, _) = serve(move |_, s| {
+        let _ = write!(
+            s,
+            "HTTP/1.1 200 OK\r\nContent-Type: application/json\r\nTransfer-Encoding: chunked\r\n\r\n"
+        );
+        let chunk = vec![b' '; 64 << 10];
+        let mut sent = 0u64;
+        while sent < 256 << 20 {
+            let ok = write!(s, "{:x}\r\n", chunk.len()).is_ok()
+                && s.write_all(&chunk).is_ok()
+                && s.write_all(b"\r\n").is_ok();
+            if !ok {
+                break;
+            }
+            sent += chunk.len() as u64;
+        }
+        let _ = sent_tx.lock().unwrap().send(sent);
+    });
+    let e = client(&url, 60)
+        .complete("p", AnswerSet::ACTION)
+        .unwrap_err();
+    let msg = e.to_string();
+    assert!(
+        matches!(e, LlmError::Malformed { .. }) && msg.contains("past"),
+        "{msg}"
+    );
+    let sent = sent_rx.recv_timeout(Duration::from_secs(60)).unwrap();
+    // The cap plus what the sockets' buffers held when the client hung up.
+    assert!(
+        sent < MAX_BODY_BYTES + (32 << 20),
+        "the server got {sent} bytes out"
+    );
+}
+
+#[test]
+fn the_api_key_goes_only_to_https_or_loopback_unless_allowed() {
+    for (url, ok) in [
+        ("https://api.example.com", true),
+        ("http://127.0.0.1:8080", true),
+        ("http://127.0.0.2:8080", true),
+        ("http://localhost:11434", true),
+        ("http://[::1]:8080", true),
+        ("http://10.0.0.5:11434", false),
+        ("http://llm.example.com", false),
+        ("http://127.0.0.1.example.com", false),
+    ] {
+        assert_eq!(url_keeps_secrets(url), ok, "{url}");
+    }
+    let key = Some("sekrit".to_string());
+    // TEST-NET-1: nothing answers there, so the refusal must come before any connection.
+    let far: LlmSpec = "openai:m@http://192.0.2.1:9".parse().unwrap();
+    let t = Duration::from_secs(1);
+    let e = LlmClient::connect_with_key(far.clone(), Decoding::default(), t, key.clone())
+        .err()
+        .unwrap();
+    let msg = e.to_string();
+    assert!(matches!(e, LlmError::InsecureKey { .. }), "{msg}");
+    assert!(
+        msg.contains("http://192.0.2.1:9") && msg.contains("--llm-allow-insecure-key"),
+        "{msg}"
+    );
+    // Opted in: it tries (and finds nobody).
+    let allowed = LlmSpec {
+        allow_insecure_key: true,
+        ..far
+    };
+    let e = LlmClient::connect_with_key(allowed, Decoding::default(), t, key.clone())
+        .err()
+        .unwrap();
+    assert!(e.is_transient(), "{e}");
+
+    let (url, seen) = serve(|_, s| {
+        reply(
+            s,
+            200,
+            r#"{"choices":[{"message":{"role":"assistant","content":"2"}}]}"#,
+        )
+    });
+    let spec: LlmSpec = format!("openai:m@{url}").parse().unwrap();
+    let c = LlmClient::connect_with_key(spec, Decoding::default(), t * 30, key).unwrap();
+    c.complete("p", AnswerSet::ACTION).unwrap();
+    let seen = seen.lock().unwrap();
+    assert_eq!(seen.len(), 2, "{seen:?}");
+    for r in seen.iter() {
+        assert_eq!(r.auth.as_deref(), Some("Bearer sekrit"), "{r:?}");
+    }
+}
+
+#[test]
+fn the_binary_refuses_the_key_for_a_plain_http_host_naming_the_url() {
+    let dir = tempfile::tempdir().unwrap();
+    let r = common::bin()
+        .args([
+            "eval",
+            "--agent",
+            "llm",
+            "--net",
+            "highway-fast",
+            "--episodes",
+            "1",
+        ])
+        .args(["--llm", "openai:m@http://192.0.2.1:9", "--quiet"])
+        .arg("--sumo-home")
+        .arg(common::pinned_home())
+        .arg("--out")
+        .arg(dir.path().join("run"))
+        .env(sumo_llm_rl::llm::client::API_KEY_ENV, "sekrit")
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert!(!r.status.success());
+    assert!(
+        err.contains("refusing to send the API key") && err.contains("http://192.0.2.1:9"),
+        "{err}"
+    );
+    assert!(
+        !err.contains("sekrit") && !err.contains("panicked"),
+        "{err}"
+    );
+}
+
+#[test]
+fn a_stop_after_an_error_leaves_hanging_requests_behind_without_retrying_them() {
+    // "FAIL" is refused at once (HTTP 400, not retried); everything else hangs. Each hanging
+    // request would take 4 tries of 20 s plus backoff (over 80 s) if stopping waited for it.
+    let hanging = Arc::new(AtomicUsize::new(0));
+    let count = hanging.clone();
+    let (url, seen) = serve(move |req, s| {
+        if req.body.contains("FAIL") {
+            reply(s, 400, r#"{"error":"bad request"}"#);
+        } else {
+            count.fetch_add(1, Ordering::SeqCst);
+            std::thread::sleep(Duration::from_secs(300));
+        }
+    });
+    let mut c = client(&url, 20);
+    c.retry.retries = 3;
+    let mut llm = CachedLlm::new(c, None).with_workers(4);
+    let q = |p: &str| Query::Text {
+        prompt: p.to_owned(),
+        answers: AnswerSet::SCORE,
+    };
+    let fail = llm.begin(q("FAIL")).unwrap();
+    let pending: Vec<_> = (0..3)
+        .map(|i| llm.begin(q(&format!("HANG {i}"))).unwrap())
+        .collect();
+    let t = std::time::Instant::now();
+    while hanging.load(Ordering::SeqCst) < 3 {
+        assert!(t.elapsed() < Duration::from_secs(60), "requests not sent");
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let e = llm.finish(fail).unwrap_err();
+    assert!(
+        matches!(e, CachedError::Llm(LlmError::Status { status: 400, .. })),
+        "{e}"
+    );
+    // The run stops: everything is dropped, as a failed training does.
+    let (tx, rx) = mpsc::channel();
+    std::thread::spawn(move || {
+        drop(pending);
+        drop(llm);
+        let _ = tx.send(());
+    });
+    // A bound only to turn a wait for the timeouts and retries into a failure.
+    assert!(
+        rx.recv_timeout(Duration::from_secs(60)).is_ok(),
+        "stopping waited for the hanging requests' timeouts and retries"
+    );
+    assert_eq!(hanging.load(Ordering::SeqCst), 3, "a request was retried");
+    let chats = seen
+        .lock()
+        .unwrap()
+        .iter()
+        .filter(|r| r.path != "/v1/models")
+        .count();
+    assert_eq!(chats, 4);
+}
