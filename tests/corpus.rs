@@ -722,6 +722,41 @@ fn report_cases(fx: &Fixture) -> Vec<Case> {
     add("report metrics of another net", "net", &|c| {
         edit(&metrics(c), "\"net\": \"highway\"", "\"net\": \"merge\"");
     });
+    add("report paper rate over 1", "success_rate_paper", &|c| {
+        edit(
+            &metrics(c),
+            "\"success_rate_paper\": 0.79",
+            "\"success_rate_paper\": 5.0",
+        );
+    });
+    add("report interval reversed", "success_ci95", &|c| {
+        edit(&metrics(c), "[0.7002, 0.8583]", "[0.8583, 0.7002]");
+    });
+    add("report speed score huge", "speed_score", &|c| {
+        edit(
+            &metrics(c),
+            "\"speed_score\": 0.614",
+            "\"speed_score\": 1e308",
+        );
+    });
+    add(
+        "report negative lane changes",
+        "lane_changes_commanded",
+        &|c| {
+            edit(
+                &metrics(c),
+                "\"lane_changes_commanded\": 3.08",
+                "\"lane_changes_commanded\": -1e308",
+            );
+        },
+    );
+    add("report episodes past the limit", "episodes", &|c| {
+        edit(
+            &metrics(c),
+            "\"episodes\": 100",
+            "\"episodes\": 18446744073709551615",
+        );
+    });
     let csv = fx.write("results.csv", "net,agent\nhighway,rl\n");
     cases.push(case(
         "report given a CSV",

@@ -227,14 +227,45 @@ fn check_metrics(path: &Path, net: &str, m: &Metrics) -> Result<(), ReportError>
             format!("is {:?}, the directory says {net:?}", m.net),
         ));
     }
-    if m.episodes == 0 {
-        return Err(bad("episodes", "must be positive".into()));
-    }
-    if !(0.0..=1.0).contains(&m.success_rate) {
+    let max = crate::eval::MAX_EPISODES;
+    if !(1..=max).contains(&m.episodes) {
         return Err(bad(
-            "success_rate",
-            format!("{} is not a fraction in [0, 1]", m.success_rate),
+            "episodes",
+            format!("{} is not in 1 ..= {max}", m.episodes),
         ));
+    }
+    let [lo, hi] = m.success_ci95;
+    // Rates and scores are fractions; the rest are counts or means, never negative.
+    let fractions = [
+        ("success_rate", Some(m.success_rate)),
+        ("success_rate_paper", m.success_rate_paper),
+        ("success_ci95", Some(lo)),
+        ("success_ci95", Some(hi)),
+        ("speed_score", Some(m.speed_score)),
+        ("speed_score_success", m.speed_score_success),
+    ];
+    for (field, x) in fractions {
+        if let Some(x) = x.filter(|x| !(0.0..=1.0).contains(x)) {
+            return Err(bad(field, format!("{x} is not a fraction in [0, 1]")));
+        }
+    }
+    if lo > hi {
+        return Err(bad(
+            "success_ci95",
+            format!("[{lo}, {hi}] is not an interval"),
+        ));
+    }
+    let non_negative = [
+        ("lane_changes_commanded", Some(m.lane_changes_commanded)),
+        ("lane_changes_executed", m.lane_changes_executed),
+        ("mean_speed", m.mean_speed),
+        ("mean_length", m.mean_length),
+        ("min_ttc_p5", m.min_ttc_p5),
+    ];
+    for (field, x) in non_negative {
+        if let Some(x) = x.filter(|x| !(x.is_finite() && *x >= 0.0)) {
+            return Err(bad(field, format!("{x}; expected a finite number >= 0")));
+        }
     }
     Ok(())
 }
