@@ -259,11 +259,26 @@ fn train_and_sweep_killed_anywhere_resume_to_complete_results() {
     }
     check_train_log(&out.join("cells/rl-600-s42/train"), 600);
     let finished = journal_counts(&out, "finished");
+    assert_eq!(finished.len(), cells.len(), "{finished:?}");
     assert!(finished.values().all(|&n| n == 1), "{finished:?}");
     let files = check_readable(&out);
     let killed = killed_train + killed_sweep;
     eprintln!("survived {killed} kills ({killed_train} of train, {killed_sweep} of the sweep); {files} files read back");
     assert!(killed >= 10, "only {killed} runs were killed while running");
+
+    // A training log that lost rows after the fact does not pass for a finished cell: the
+    // sweep resumes the training, which refuses, naming the file.
+    let cell = out.join("cells/rl-600-s42");
+    let csv = cell.join("train/train.csv");
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let kept = text.lines().count() - 1;
+    let short: String = text.lines().take(kept).map(|l| format!("{l}\n")).collect();
+    std::fs::write(&csv, short).unwrap();
+    std::fs::remove_file(cell.join("done.json")).unwrap();
+    let r = sweep().output().unwrap();
+    assert!(!r.status.success(), "a cell with a short train.csv passed");
+    let failed = std::fs::read_to_string(cell.join("failed.json")).unwrap();
+    assert!(failed.contains("train.csv"), "{failed}");
 }
 
 const SWEEP: &str = r#"
