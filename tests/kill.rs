@@ -62,25 +62,34 @@ fn kill_group(child: &mut Child) {
     let _ = child.wait();
 }
 
-/// Runs `cmd()` to completion `kills` times over, each time killing it (SIGKILL to its
-/// group) after a delay drawn from `rng` within `delay_s`; returns how many runs were killed
-/// while still running.
+/// Runs `cmd()` `attempts` times, each time killing it (SIGKILL to its group) at a random
+/// moment drawn from `rng`: after `progress()` has grown by 0 or 1 (a checkpoint, a cell
+/// event) and then 0 to 500 ms more. Tying the moments to progress rather than to the clock
+/// keeps the kills landing mid-run on fast and slow machines alike. Returns how many runs
+/// were killed while still running.
 fn kill_repeatedly(
     mut cmd: impl FnMut() -> Command,
-    kills: usize,
-    delay_s: std::ops::Range<f64>,
+    attempts: usize,
+    progress: impl Fn() -> u64,
     rng: &mut rand_chacha::ChaCha8Rng,
 ) -> usize {
     let mut killed = 0;
-    for _ in 0..kills {
-        let delay = Duration::from_secs_f64(rng.random_range(delay_s.clone()));
+    for _ in 0..attempts {
+        let grow = rng.random_range(0..=1u64);
+        let extra = Duration::from_millis(rng.random_range(0..500));
+        let base = progress();
         let mut child = cmd()
             .stdout(std::process::Stdio::null())
             .stderr(std::process::Stdio::null())
             .spawn()
             .unwrap();
         let t = Instant::now();
-        while t.elapsed() < delay && child.try_wait().unwrap().is_none() {
+        while child.try_wait().unwrap().is_none() && progress() < base + grow {
+            assert!(t.elapsed() < Duration::from_secs(300), "no progress");
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        let t = Instant::now();
+        while t.elapsed() < extra && child.try_wait().unwrap().is_none() {
             std::thread::sleep(Duration::from_millis(5));
         }
         if child.try_wait().unwrap().is_none() {
@@ -89,6 +98,15 @@ fn kill_repeatedly(
         kill_group(&mut child);
     }
     killed
+}
+
+/// The steps of the checkpoint in `dir`, in checkpoints of 100 (0 without one).
+fn checkpoints(dir: &Path) -> u64 {
+    std::fs::read(dir.join("model.json"))
+        .ok()
+        .and_then(|b| serde_json::from_slice::<serde_json::Value>(&b).ok())
+        .and_then(|m| m["steps"].as_u64())
+        .map_or(0, |s| s / 100)
 }
 
 /// A row of `train.csv` (read as a user would, not through the library).
@@ -230,7 +248,7 @@ fn train_and_sweep_killed_anywhere_resume_to_complete_results() {
             c
         },
         8,
-        0.2..4.0,
+        || checkpoints(&run),
         &mut rng,
     );
     ok(&bin()
@@ -249,7 +267,11 @@ fn train_and_sweep_killed_anywhere_resume_to_complete_results() {
         c.arg(&out);
         c
     };
-    let killed_sweep = kill_repeatedly(sweep, 6, 0.2..6.0, &mut rng);
+    let events = || {
+        let journal = std::fs::read_to_string(out.join("journal.jsonl")).unwrap_or_default();
+        journal.lines().count() as u64 + checkpoints(&out.join("cells/rl-600-s42/train"))
+    };
+    let killed_sweep = kill_repeatedly(sweep, 6, events, &mut rng);
     ok(&sweep().output().unwrap());
     let cells = ["baseline-idle-s42", "rl-600-s42"];
     for c in cells {

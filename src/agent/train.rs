@@ -514,25 +514,7 @@ pub fn train_shaped(
 ) -> Result<TrainLog> {
     let start = Instant::now();
     let mut checkpoints = checkpoints;
-    let mut log = TrainLog {
-        episodes: checkpoints
-            .as_deref_mut()
-            .map(|c| std::mem::take(&mut c.earlier))
-            .unwrap_or_default(),
-        ..Default::default()
-    };
-    let meta = checkpoints.as_ref().map(|c| &c.meta);
-    // Episodes are numbered after the rows kept, so the log stays consecutive even when a
-    // shaper had not released the last episodes before the checkpoint.
-    let mut tally = EpisodeTally {
-        episodes: meta.map_or(0, |m| m.logged_episodes.unwrap_or(m.episodes)),
-        ..Default::default()
-    };
-    let mut run = Steps {
-        obs: None,
-        started: meta.map_or(0, |m| m.episodes),
-        staged: Vec::with_capacity(16),
-    };
+    let (mut log, mut tally, mut run) = initial_state(checkpoints.as_deref_mut());
     let every = checkpoints.as_ref().map_or(0, |c| c.every);
     dqn.sync_actor()?;
     // The environment steps up to the next training step (or checkpoint) run as one stretch:
@@ -574,29 +556,14 @@ pub fn train_shaped(
                 ));
             }
         }
-        match acted {
-            Ok(()) => {}
-            Err(StepFailure::Shaper(e)) => {
-                let s = Stop::Shaper(e);
-                return Err(stopped(
-                    dqn,
-                    checkpoints.as_deref_mut(),
-                    run.started,
-                    &log,
-                    s,
-                ));
-            }
-            Err(StepFailure::Other(TrainError::Env(e))) => {
-                let s = Stop::Simulation(e);
-                return Err(stopped(
-                    dqn,
-                    checkpoints.as_deref_mut(),
-                    run.started,
-                    &log,
-                    s,
-                ));
-            }
-            Err(StepFailure::Other(e)) => return Err(e),
+        if let Err(f) = acted {
+            let why = match f {
+                StepFailure::Shaper(e) => Stop::Shaper(e),
+                StepFailure::Other(TrainError::Env(e)) => Stop::Simulation(e),
+                StepFailure::Other(e) => return Err(e),
+            };
+            let plan = checkpoints.as_deref_mut();
+            return Err(stopped(dqn, plan, run.started, &log, why));
         }
         let t = Instant::now();
         if let Some(l) = dqn.end_of_steps(from)? {
@@ -636,6 +603,31 @@ pub fn train_shaped(
     log.steps = dqn.steps;
     log.wall_s = start.elapsed().as_secs_f64();
     Ok(log)
+}
+
+/// The log, tally and acting state a run starts from: empty, or after the checkpoint's rows
+/// and counts.
+fn initial_state(plan: Option<&mut CheckpointPlan>) -> (TrainLog, EpisodeTally, Steps) {
+    let (earlier, meta) = match plan {
+        Some(c) => (std::mem::take(&mut c.earlier), Some(&c.meta)),
+        None => (Vec::new(), None),
+    };
+    let log = TrainLog {
+        episodes: earlier,
+        ..Default::default()
+    };
+    // Episodes are numbered after the rows kept, so the log stays consecutive even when a
+    // shaper had not released the last episodes before the checkpoint.
+    let tally = EpisodeTally {
+        episodes: meta.map_or(0, |m| m.logged_episodes.unwrap_or(m.episodes)),
+        ..Default::default()
+    };
+    let run = Steps {
+        obs: None,
+        started: meta.map_or(0, |m| m.episodes),
+        staged: Vec::with_capacity(16),
+    };
+    (log, tally, run)
 }
 
 /// The first step after `from` that trains or checkpoints, or `total`.
