@@ -118,6 +118,19 @@ fn alive(pid: u32) -> bool {
     }
 }
 
+/// CPU time `pid` has used, in clock ticks (usually 1/100 s).
+fn cpu_ticks(pid: u32) -> u64 {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).unwrap_or_default();
+    let fields: Vec<&str> = stat
+        .rsplit_once(") ")
+        .map(|(_, r)| r.split_whitespace().collect())
+        .unwrap_or_default();
+    // utime and stime, fields 14 and 15 of proc(5), counted from the state (field 3).
+    fields
+        .get(11..13)
+        .map_or(0, |t| t.iter().filter_map(|v| v.parse::<u64>().ok()).sum())
+}
+
 /// `pid`'s direct children with their command lines.
 fn children(pid: u32) -> Vec<(u32, String)> {
     let tasks = std::fs::read_dir(format!("/proc/{pid}/task"))
@@ -169,10 +182,15 @@ fn a_killed_bench_leaves_no_sumo_behind() {
         .spawn()
         .unwrap();
     // Its TraCI child comes first, then the bare run (`--end`), which has a long way to go.
+    // The kill waits until the bare run is simulating: killed while it still prints its
+    // loading messages, it would die of SIGPIPE, fix or no fix.
     let deadline = Instant::now() + Duration::from_secs(300);
     let sumos = loop {
         let kids = children(bench.id());
-        if kids.iter().any(|(_, cmd)| cmd.contains("--end")) {
+        if kids
+            .iter()
+            .any(|(pid, cmd)| cmd.contains("--end") && cpu_ticks(*pid) >= 100)
+        {
             break kids;
         }
         assert!(bench.try_wait().unwrap().is_none(), "bench ended early");
