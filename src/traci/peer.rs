@@ -212,8 +212,16 @@ mod tests {
             return; // no /proc here: nothing to check
         }
         assert_eq!(listener_owner(me, port), Owner::Ours);
-        // PID 1 does not hold our socket (and, unreadable or not, is never "ours").
-        assert_ne!(listener_owner(1, port), Owner::Ours);
+        // Another process (here a child of ours, which holds none of our sockets: std opens
+        // them close-on-exec) does not own it.
+        let mut other = std::process::Command::new("sleep")
+            .arg("30")
+            .spawn()
+            .unwrap();
+        let owner = listener_owner(other.id(), port);
+        let _ = other.kill();
+        let _ = other.wait();
+        assert_eq!(owner, Owner::Other);
         let c = std::net::TcpStream::connect(l.local_addr().unwrap()).unwrap();
         let (_s, _) = l.accept().unwrap();
         let owner = server_end_owner(me, c.local_addr().unwrap(), c.peer_addr().unwrap());
