@@ -419,6 +419,18 @@ fn a_script_under_paths_with_spaces_quotes_and_shell_syntax_runs_them_inert() {
     );
     // Task 1 of 2 got the grid's only cell, read from the hostile config path.
     assert!(stdout.contains("todo\t"), "{stdout}");
+    // The task id is the one word left bare; anything but a number stops the script.
+    let r = Command::new("bash")
+        .arg(&script)
+        .env("SLURM_ARRAY_TASK_ID", "1 --x; touch PWNED")
+        .current_dir(tmp.path())
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert!(
+        !r.status.success() && err.contains("not a task number"),
+        "{err}"
+    );
     let pwned: Vec<_> = walk(tmp.path())
         .into_iter()
         .filter(|p| p.file_name().is_some_and(|n| n == "PWNED"))

@@ -206,14 +206,18 @@ pub fn script(p: Paths, extra: &[String], o: &SlurmOptions) -> Result<String, Sl
     s.push_str("set -euo pipefail\n");
     s.push_str(&format!("cd {}\n", quote(root)));
     s.push_str("K=${SLURM_ARRAY_TASK_ID:?this script runs as a Slurm array task}\n");
+    // Checked once here, so the bare $K below is one word.
+    s.push_str(
+        "case $K in ''|*[!0-9]*) echo \"SLURM_ARRAY_TASK_ID=$K is not a task number\" >&2; exit 2;; esac\n",
+    );
     let mut cmd = vec![
         quote(exe),
         "sweep".into(),
         quote(config),
         "--out".into(),
-        format!("{}/shard-\"$K\"", quote(out)),
+        format!("{}/shard-$K", quote(out)),
         "--shard".into(),
-        format!("\"$K\"/{shards}"),
+        format!("$K/{shards}"),
         "--jobs".into(),
         cpus.to_string(),
         "--quiet".into(),
@@ -263,8 +267,8 @@ mod tests {
             "#SBATCH --time=12:00:00",
             "#SBATCH --partition=cpu",
             "#SBATCH --output=\"/scratch/my runs/slurm-%A_%a.out\"",
-            "--shard \"$K\"/3",
-            "'/scratch/my runs'/shard-\"$K\"",
+            "--shard $K/3",
+            "'/scratch/my runs'/shard-$K",
             "--llm-url http://gpu1:11434",
         ] {
             assert!(s.contains(want), "{want} missing:\n{s}");
