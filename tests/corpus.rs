@@ -495,6 +495,9 @@ fn checkpoint(fx: &Fixture, name: &str) -> PathBuf {
         episodes: 1,
         obs_mode: ObsMode::Paper,
         train_net: "highway-fast".into(),
+        logged_episodes: None,
+        agent: None,
+        scheme: None,
     };
     save_checkpoint(&dir, &dqn, &meta).unwrap();
     dir
