@@ -367,23 +367,6 @@ fn a_resume_keeps_every_earlier_row_and_refuses_another_setup_before_writing() {
     assert_eq!(again[..first.len()], first[..], "the earlier rows changed");
 }
 
-/// The child processes of `pid` (SUMO under the binary).
-fn children(pid: u32) -> Vec<u32> {
-    let mut out = Vec::new();
-    for t in std::fs::read_dir(format!("/proc/{pid}/task"))
-        .into_iter()
-        .flatten()
-    {
-        let p = t.unwrap().path().join("children");
-        let text = std::fs::read_to_string(p).unwrap_or_default();
-        out.extend(
-            text.split_whitespace()
-                .filter_map(|s| s.parse::<u32>().ok()),
-        );
-    }
-    out
-}
-
 #[test]
 fn a_sumo_killed_under_training_stops_it_with_a_resume_command_that_finishes_it() {
     let dir = tempfile::tempdir().unwrap();
@@ -399,7 +382,7 @@ fn a_sumo_killed_under_training_stops_it_with_a_resume_command_that_finishes_it(
         assert!(t.elapsed() < Duration::from_secs(120), "no checkpoint");
         std::thread::sleep(Duration::from_millis(10));
     }
-    let sumo = children(child.id());
+    let sumo = sumo_llm_rl::traci::peer::children(child.id());
     assert_eq!(sumo.len(), 1, "one SUMO child: {sumo:?}");
     // SAFETY: kill(2) on the SUMO process our child started.
     unsafe {

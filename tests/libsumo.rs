@@ -148,6 +148,25 @@ fn training_and_evaluation_match_across_backends_in_fresh_processes() {
             "{net}"
         );
     }
+    // SUMO's warnings (random actions on merge collide) reach the run's log on both backends,
+    // the same ones: libsumo's error log, emptied by SUMO at every reload, loses nothing and
+    // repeats nothing.
+    let warnings = |b: &str| {
+        let log = String::from_utf8_lossy(&read(&format!("eval-merge-{b}/sumo.log"))).into_owned();
+        let mut w: Vec<String> = log
+            .lines()
+            .filter(|l| l.starts_with("Warning:"))
+            .map(str::to_owned)
+            .collect();
+        w.sort();
+        w
+    };
+    let libsumo = warnings("libsumo");
+    assert!(
+        libsumo.iter().any(|l| l.contains("collision")),
+        "{libsumo:?}"
+    );
+    assert_eq!(libsumo, warnings("traci"));
     let m: serde_json::Value = serde_json::from_slice(&read(
         "eval-highway-fast-libsumo/eval/highway-fast/metrics.json",
     ))

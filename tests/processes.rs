@@ -133,16 +133,8 @@ fn cpu_ticks(pid: u32) -> u64 {
 
 /// `pid`'s direct children with their command lines.
 fn children(pid: u32) -> Vec<(u32, String)> {
-    let tasks = std::fs::read_dir(format!("/proc/{pid}/task"))
+    sumo_llm_rl::traci::peer::children(pid)
         .into_iter()
-        .flatten();
-    tasks
-        .filter_map(|t| std::fs::read_to_string(t.ok()?.path().join("children")).ok())
-        .flat_map(|s| {
-            s.split_whitespace()
-                .filter_map(|p| p.parse().ok())
-                .collect::<Vec<u32>>()
-        })
         .map(|c| {
             let cmd = std::fs::read(format!("/proc/{c}/cmdline")).unwrap_or_default();
             (c, String::from_utf8_lossy(&cmd).replace('\0', " "))
@@ -162,8 +154,8 @@ fn long_warmup_scenario(dir: &Path) -> PathBuf {
         std::fs::copy(nets.join(f), dir.join(f)).unwrap();
     }
     let ego = std::fs::read_to_string(nets.join("highway-fast.ego.toml")).unwrap();
-    let ego = ego.replace("warmup_s = 120.0", "warmup_s = 200000.0");
-    assert!(ego.contains("200000"), "the ego file changed: {ego}");
+    let ego = ego.replace("warmup_s = 120.0", "warmup_s = 80000.0");
+    assert!(ego.contains("80000"), "the ego file changed: {ego}");
     std::fs::write(dir.join("highway-fast.ego.toml"), ego).unwrap();
     dir.join("highway-fast.sumocfg")
 }

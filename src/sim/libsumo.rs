@@ -137,9 +137,16 @@ pub struct LibsumoSim {
 
 impl LibsumoSim {
     /// Starts SUMO in this process on a scenario.
-    pub fn for_scenario(sumo: &SumoInstall, sumocfg: &Path, seed: u64) -> Result<LibsumoSim> {
+    /// Starts SUMO in this process on a scenario; its warnings go to `log` when given.
+    pub fn for_scenario(
+        sumo: &SumoInstall,
+        sumocfg: &Path,
+        seed: u64,
+        log: Option<&Path>,
+    ) -> Result<LibsumoSim> {
         let mut opts = super::traci::launch_options(sumo, sumocfg, false);
         opts.seed = seed;
+        opts.log = log.map(Path::to_path_buf);
         Self::start(sumo, opts)
     }
 
@@ -204,6 +211,10 @@ impl LibsumoSim {
             // In this process SUMO's warnings (every collision) would land between progress
             // bars; its errors still show.
             args.extend(["--no-warnings".into(), "true".into()]);
+            if let Some(log) = &opts.log {
+                warnings_start(log, &args);
+                args.extend(warnings_args(log));
+            }
             if STARTED.load(Ordering::SeqCst) {
                 m.call_method1("load", (args[1..].to_vec(),))
                     .map_err(py_err("load"))?;
@@ -268,6 +279,10 @@ impl LibsumoSim {
     fn reload(&mut self, extra: &[String]) -> Result<()> {
         let mut args = self.opts.args();
         args.extend(["--no-warnings".into(), "true".into()]);
+        if let Some(log) = &self.opts.log {
+            warnings_flush(log, false);
+            args.extend(warnings_args(log));
+        }
         args.extend(extra.iter().cloned());
         Python::with_gil(|py| self.call(py, "", "load", (args,)).map(|_| ()))?;
         self.watching = None;
@@ -279,7 +294,69 @@ impl Drop for LibsumoSim {
     fn drop(&mut self) {
         // SUMO stays loaded (see STARTED); the next simulation reloads it. It ends with the
         // process.
+        if let Some(log) = &self.opts.log {
+            warnings_flush(log, true);
+        }
         IN_USE.store(false, Ordering::SeqCst);
+    }
+}
+
+// SUMO's warnings for the run's log. In this process SUMO would print them between the
+// progress bars, so `--no-warnings` keeps them off the terminal and `--error-log` still
+// receives them. SUMO empties that file at every load, so its content is moved into the
+// run's log before each load and when the simulation ends.
+
+fn warnings_part(log: &Path) -> PathBuf {
+    let mut name = std::ffi::OsString::from(".");
+    name.push(log.file_name().unwrap_or_else(|| "sumo.log".as_ref()));
+    name.push(".libsumo");
+    log.with_file_name(name)
+}
+
+fn warnings_args(log: &Path) -> [String; 2] {
+    [
+        "--error-log".into(),
+        warnings_part(log).display().to_string(),
+    ]
+}
+
+/// Appends `text` to the run's log; a log that cannot be written is reported, not fatal.
+fn append_log(log: &Path, text: &[u8]) {
+    use std::io::Write;
+    let written = log
+        .parent()
+        .filter(|d| !d.as_os_str().is_empty())
+        .map_or(Ok(()), std::fs::create_dir_all)
+        .and_then(|()| {
+            std::fs::OpenOptions::new()
+                .create(true)
+                .append(true)
+                .open(log)
+        })
+        .and_then(|mut f| f.write_all(text));
+    if let Err(error) = written {
+        tracing::warn!(log = %log.display(), %error, "cannot write SUMO's log");
+    }
+}
+
+/// The run log's header for this simulation, as the TraCI launcher writes one per launch.
+fn warnings_start(log: &Path, args: &[String]) {
+    let header = format!(
+        "== {} libsumo {}\n",
+        chrono::Local::now().to_rfc3339(),
+        args.join(" ")
+    );
+    append_log(log, header.as_bytes());
+}
+
+/// Moves what SUMO wrote to its error log since the last load into the run's log.
+fn warnings_flush(log: &Path, last: bool) {
+    let part = warnings_part(log);
+    if let Ok(text) = std::fs::read(&part) {
+        append_log(log, &text);
+    }
+    if last {
+        let _ = std::fs::remove_file(&part);
     }
 }
 

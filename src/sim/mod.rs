@@ -199,7 +199,7 @@ pub fn start_logged(
                 ));
             }
             Ok(Box::new(libsumo::LibsumoSim::for_scenario(
-                sumo, sumocfg, seed,
+                sumo, sumocfg, seed, log,
             )?))
         }
         #[cfg(not(feature = "libsumo"))]

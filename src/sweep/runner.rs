@@ -19,7 +19,6 @@
 
 use std::collections::VecDeque;
 use std::io::Write;
-use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::sync::Mutex;
@@ -458,15 +457,10 @@ fn child(opts: &RunOptions, args: &[String], log: &Path, phase: &str) -> Result<
         .stdin(Stdio::null())
         .stdout(Stdio::from(f))
         .stderr(Stdio::from(err));
-    // SAFETY: prctl is async-signal-safe. The child gets SIGKILL when the thread that
-    // spawned it dies, which here is a worker that waits for it: a killed sweep leaves no
-    // orphan writing into a cell a restarted sweep is about to redo.
-    unsafe {
-        cmd.pre_exec(|| {
-            libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGKILL);
-            Ok(())
-        });
-    }
+    // The child gets SIGKILL when the thread that spawned it dies, which here is a worker that
+    // waits for it: a killed sweep leaves no orphan writing into a cell a restarted sweep is
+    // about to redo.
+    crate::traci::launcher::die_with_parent(&mut cmd);
     let status = cmd
         .status()
         .map_err(|e| format!("{phase}: cannot start {}: {e}", opts.exe.display()))?;

@@ -162,8 +162,9 @@ fn socket_inode(link: &Path) -> Option<u64> {
         .ok()
 }
 
-/// Children of every thread of `pid` (`/proc/<pid>/task/<tid>/children`).
-fn children(pid: u32) -> Vec<u32> {
+/// Children of every thread of `pid` (`/proc/<pid>/task/<tid>/children`; empty without
+/// `/proc`). Public for the tests that look for the SUMO children of a run.
+pub fn children(pid: u32) -> Vec<u32> {
     let Ok(tasks) = std::fs::read_dir(format!("/proc/{pid}/task")) else {
         return Vec::new();
     };
