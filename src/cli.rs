@@ -100,7 +100,7 @@ pub struct Cli {
     /// Directory with the prompt templates action.txt and shaping.txt (default: prompts/).
     #[arg(long, global = true, value_name = "DIR")]
     pub prompts: Option<PathBuf>,
-    /// Save a checkpoint every N training steps (and at the end).
+    /// Save a checkpoint every N training steps (and at the end; 0: at the end only).
     #[arg(long, global = true, default_value_t = 5_000)]
     pub checkpoint_every: u64,
     /// How training episodes start: `continue` the running traffic (default) or `seeded` fresh
@@ -235,7 +235,10 @@ pub fn main() -> ExitCode {
     dqn::init_threads();
     let cli = Cli::parse();
     init_tracing(cli.quiet);
-    match run(cli) {
+    let result = run(cli);
+    #[cfg(feature = "libsumo")]
+    crate::sim::libsumo::finish();
+    match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("error: {e:#}");
@@ -299,11 +302,6 @@ pub fn validate_flags(cli: &Cli) -> Result<()> {
         bail!(
             "--llm-retries {}: expected 0 ..= {MAX_LLM_RETRIES}",
             cli.llm_retries
-        );
-    }
-    if cli.checkpoint_every == 0 {
-        bail!(
-            "--checkpoint-every 0: expected >= 1 steps (a value >= --steps saves at the end only)"
         );
     }
     match &cli.command {

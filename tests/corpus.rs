@@ -135,8 +135,8 @@ fn flag_cases(fx: &Fixture) -> Vec<Case> {
             "--llm-retries",
         ),
         case(
-            "checkpoint every 0",
-            train_with(fx, &["--checkpoint-every", "0"]),
+            "checkpoint every negative",
+            train_with(fx, &["--checkpoint-every=-5"]),
             "--checkpoint-every",
         ),
         case("steps 0", train_with(fx, &["--steps", "0"]), "--steps"),

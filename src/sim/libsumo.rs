@@ -211,17 +211,23 @@ impl LibsumoSim {
             // In this process SUMO's warnings (every collision) would land between progress
             // bars; its errors still show.
             args.extend(["--no-warnings".into(), "true".into()]);
-            if let Some(log) = &opts.log {
-                warnings_start(log, &args);
-                args.extend(warnings_args(log));
-            }
-            if STARTED.load(Ordering::SeqCst) {
+            let next = warnings_file(opts.log.as_deref());
+            args.extend(next.iter().flat_map(Pending::args));
+            let loaded = if STARTED.load(Ordering::SeqCst) {
                 m.call_method1("load", (args[1..].to_vec(),))
-                    .map_err(py_err("load"))?;
+                    .map_err(py_err("load"))
             } else {
-                m.call_method1("start", (args,)).map_err(py_err("start"))?;
-                STARTED.store(true, Ordering::SeqCst);
+                let r = m
+                    .call_method1("start", (args.clone(),))
+                    .map_err(py_err("start"));
+                STARTED.store(r.is_ok(), Ordering::SeqCst);
+                r
+            };
+            warnings_switch(next);
+            if let Some(log) = &opts.log {
+                warnings_header(log, &args);
             }
+            loaded?;
             let (api, _version): (i32, String) = m
                 .call_method0("getVersion")
                 .and_then(|v| v.extract())
@@ -279,12 +285,12 @@ impl LibsumoSim {
     fn reload(&mut self, extra: &[String]) -> Result<()> {
         let mut args = self.opts.args();
         args.extend(["--no-warnings".into(), "true".into()]);
-        if let Some(log) = &self.opts.log {
-            warnings_flush(log, false);
-            args.extend(warnings_args(log));
-        }
+        let next = warnings_file(self.opts.log.as_deref());
+        args.extend(next.iter().flat_map(Pending::args));
         args.extend(extra.iter().cloned());
-        Python::with_gil(|py| self.call(py, "", "load", (args,)).map(|_| ()))?;
+        let loaded = Python::with_gil(|py| self.call(py, "", "load", (args,)).map(|_| ()));
+        warnings_switch(next);
+        loaded?;
         self.watching = None;
         self.refresh_time()
     }
@@ -293,31 +299,71 @@ impl LibsumoSim {
 impl Drop for LibsumoSim {
     fn drop(&mut self) {
         // SUMO stays loaded (see STARTED); the next simulation reloads it. It ends with the
-        // process.
-        if let Some(log) = &self.opts.log {
-            warnings_flush(log, true);
-        }
+        // process (see `finish`).
         IN_USE.store(false, Ordering::SeqCst);
     }
 }
 
 // SUMO's warnings for the run's log. In this process SUMO would print them between the
-// progress bars, so `--no-warnings` keeps them off the terminal and `--error-log` still
-// receives them. SUMO empties that file at every load, so its content is moved into the
-// run's log before each load and when the simulation ends.
+// progress bars, so `--no-warnings` keeps them off the terminal while `--error-log` still
+// receives them. SUMO buffers that file until it closes it (at the next load, or at close) and
+// empties it when it opens it, so every load gets a fresh file, and the one SUMO has just
+// closed is moved into its run's log; `finish` closes SUMO at the end of the process for the
+// last one.
 
-fn warnings_part(log: &Path) -> PathBuf {
-    let mut name = std::ffi::OsString::from(".");
-    name.push(log.file_name().unwrap_or_else(|| "sumo.log".as_ref()));
-    name.push(".libsumo");
-    log.with_file_name(name)
+/// The error log SUMO is writing to, and the run log it belongs to.
+struct Pending {
+    part: PathBuf,
+    log: PathBuf,
 }
 
-fn warnings_args(log: &Path) -> [String; 2] {
-    [
-        "--error-log".into(),
-        warnings_part(log).display().to_string(),
-    ]
+impl Pending {
+    fn args(&self) -> [String; 2] {
+        ["--error-log".into(), self.part.display().to_string()]
+    }
+}
+
+static WARNINGS: std::sync::Mutex<Option<Pending>> = std::sync::Mutex::new(None);
+static WARNINGS_FILES: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+
+/// A fresh error-log file beside `log` for the next load.
+fn warnings_file(log: Option<&Path>) -> Option<Pending> {
+    let log = log?;
+    let n = WARNINGS_FILES.fetch_add(1, Ordering::SeqCst);
+    let mut name = std::ffi::OsString::from(".");
+    name.push(log.file_name().unwrap_or_else(|| "sumo.log".as_ref()));
+    name.push(format!(".libsumo-{}-{n}", std::process::id()));
+    Some(Pending {
+        part: log.with_file_name(name),
+        log: log.to_path_buf(),
+    })
+}
+
+/// After a load: the previous error log is closed, so its warnings move into their run log.
+fn warnings_switch(next: Option<Pending>) {
+    let done = {
+        let mut current = WARNINGS.lock().unwrap_or_else(|e| e.into_inner());
+        std::mem::replace(&mut *current, next)
+    };
+    if let Some(done) = done {
+        if let Ok(text) = std::fs::read(&done.part) {
+            append_log(&done.log, &text);
+        }
+        let _ = std::fs::remove_file(&done.part);
+    }
+}
+
+/// Closes SUMO if this process started it, so its last warnings reach their run log. For the
+/// end of the process: SUMO cannot be started again in it afterwards.
+pub fn finish() {
+    if STARTED.swap(false, Ordering::SeqCst) {
+        Python::with_gil(|py| {
+            if let Err(error) = py.import("libsumo").and_then(|m| m.call_method0("close")) {
+                tracing::debug!(%error, "closing libsumo");
+            }
+        });
+        warnings_switch(None);
+    }
 }
 
 /// Appends `text` to the run's log; a log that cannot be written is reported, not fatal.
@@ -340,24 +386,13 @@ fn append_log(log: &Path, text: &[u8]) {
 }
 
 /// The run log's header for this simulation, as the TraCI launcher writes one per launch.
-fn warnings_start(log: &Path, args: &[String]) {
+fn warnings_header(log: &Path, args: &[String]) {
     let header = format!(
         "== {} libsumo {}\n",
         chrono::Local::now().to_rfc3339(),
         args.join(" ")
     );
     append_log(log, header.as_bytes());
-}
-
-/// Moves what SUMO wrote to its error log since the last load into the run's log.
-fn warnings_flush(log: &Path, last: bool) {
-    let part = warnings_part(log);
-    if let Ok(text) = std::fs::read(&part) {
-        append_log(log, &text);
-    }
-    if last {
-        let _ = std::fs::remove_file(&part);
-    }
 }
 
 /// Variable `var` of a subscription result.
