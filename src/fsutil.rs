@@ -55,6 +55,13 @@ pub fn replace_with(
     sync_dir(parent_dir(path))
 }
 
+/// Opens `path` for appending, creating it and its directory: for logs, which grow rather than
+/// being replaced.
+pub fn open_append(path: &Path) -> std::io::Result<fs::File> {
+    fs::create_dir_all(parent_dir(path))?;
+    fs::OpenOptions::new().create(true).append(true).open(path)
+}
+
 /// Writes `bytes` to `path` atomically and durably (see [`replace_with`]).
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
     replace_with(path, |tmp| {

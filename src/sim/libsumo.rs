@@ -369,17 +369,7 @@ pub fn finish() {
 /// Appends `text` to the run's log; a log that cannot be written is reported, not fatal.
 fn append_log(log: &Path, text: &[u8]) {
     use std::io::Write;
-    let written = log
-        .parent()
-        .filter(|d| !d.as_os_str().is_empty())
-        .map_or(Ok(()), std::fs::create_dir_all)
-        .and_then(|()| {
-            std::fs::OpenOptions::new()
-                .create(true)
-                .append(true)
-                .open(log)
-        })
-        .and_then(|mut f| f.write_all(text));
+    let written = crate::fsutil::open_append(log).and_then(|mut f| f.write_all(text));
     if let Err(error) = written {
         tracing::warn!(log = %log.display(), %error, "cannot write SUMO's log");
     }

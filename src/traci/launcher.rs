@@ -222,14 +222,7 @@ fn open_log(opts: &LaunchOptions, port: u16) -> Result<SharedLog, LaunchError> {
         path: path.clone(),
         error,
     };
-    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).map_err(err)?;
-    }
-    let mut f = std::fs::OpenOptions::new()
-        .create(true)
-        .append(true)
-        .open(path)
-        .map_err(err)?;
+    let mut f = crate::fsutil::open_append(path).map_err(err)?;
     writeln!(
         f,
         "== {} {} {} --remote-port {port}",
