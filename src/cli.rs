@@ -147,6 +147,10 @@ pub enum Cmd {
         /// A checkpoint directory or its model.safetensors.
         #[arg(long)]
         model: Option<PathBuf>,
+        /// Environments (SUMOs) evaluating at once; every episode's results are those of
+        /// --jobs 1 (episode i seeded with i whichever runs it). TraCI only; not the llm agent.
+        #[arg(long, default_value_t = 1)]
+        jobs: usize,
     },
     /// Turn a Stable-Baselines3 DQN model (a `model.save()` zip, e.g. the paper's own trained
     /// in highway-env) into our checkpoint in --out, for `eval --model`.
@@ -337,16 +341,18 @@ pub fn run(cli: Cli) -> Result<()> {
     match &cli.command {
         None => main_job(&cli, &root, None, false),
         Some(Cmd::Train) => main_job(&cli, &root, None, true),
-        Some(Cmd::Eval { model }) => {
+        Some(Cmd::Eval { model, jobs }) => {
             if model.is_none() && cli.agent.trains() {
                 bail!("eval needs --model PATH for a trained agent (or --agent idle|random|llm)");
             }
+            check_eval_jobs(&cli, *jobs)?;
             let job = CliJob {
                 agent: cli.agent,
                 model: model.clone(),
                 steps: 0,
             };
-            let spec = build_spec(&cli, &root, job)?;
+            let mut spec = build_spec(&cli, &root, job)?;
+            spec.jobs = *jobs;
             run_spec(&cli, &root, spec, false)
         }
         Some(Cmd::Sweep {
@@ -593,7 +599,29 @@ fn build_spec(cli: &Cli, root: &Path, job: CliJob) -> Result<RunSpec> {
         llm_cache: cli.llm_cache.clone(),
         quiet: cli.quiet,
         gui: cli.gui,
+        jobs: 1,
     })
+}
+
+/// Most environments `eval --jobs` runs at once: each is a SUMO process; beyond it a typo.
+const MAX_EVAL_JOBS: usize = 256;
+
+/// `eval --jobs`: in range, and only where every worker can hold its own copy of the policy
+/// and its own SUMO.
+fn check_eval_jobs(cli: &Cli, jobs: usize) -> Result<()> {
+    if !(1..=MAX_EVAL_JOBS).contains(&jobs) {
+        bail!("--jobs {jobs}: expected 1 ..= {MAX_EVAL_JOBS} environments at once");
+    }
+    if jobs > 1 && cli.backend == crate::sim::Backend::Libsumo {
+        bail!("--jobs {jobs} needs --backend traci: libsumo runs one simulation per process");
+    }
+    if jobs > 1 && cli.agent == AgentKind::Llm {
+        bail!("--jobs {jobs}: the llm agent evaluates with one environment (its LLM statistics are per client); use --jobs 1");
+    }
+    if jobs > 1 && cli.gui {
+        bail!("--jobs {jobs}: --gui opens one sumo-gui; use --jobs 1");
+    }
+    Ok(())
 }
 
 /// `--llm`, with what `--llm-allow-insecure-key` allows.

@@ -11,6 +11,7 @@
 //! ```
 
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 
 use indicatif::{ProgressBar, ProgressStyle};
 use serde::Serialize;
@@ -19,7 +20,7 @@ use crate::agent::dqn::{Dqn, DqnConfig};
 use crate::agent::train::{self, CheckpointMeta, CheckpointPlan, DqnPolicy, EnvAdapter};
 use crate::agent::{IdlePolicy, Policy, RandomPolicy};
 use crate::env::{Env, EnvConfig, StartKind};
-use crate::eval::{self, metrics::Metrics};
+use crate::eval::{self, metrics::Metrics, EpisodeLog};
 use crate::provision::SumoInstall;
 use crate::scenario::Scenario;
 
@@ -144,6 +145,10 @@ pub struct RunSpec {
     pub quiet: bool,
     #[serde(skip)]
     pub gui: bool,
+    /// Evaluation environments at once (`eval --jobs`); not in config.toml, since the
+    /// results are the same whatever it is.
+    #[serde(skip)]
+    pub jobs: usize,
 }
 
 #[derive(Serialize)]
@@ -497,13 +502,17 @@ pub fn execute(
     }
     let mut policy = policy_for(spec, trained)?;
     for net in &spec.eval_nets {
-        let mut env = make_env(sumo, root, net, spec)?;
-        let info = env.sim_info().clone();
         // Not the scenario's file stem: two nets may share one, and the report finds the
         // results by this name.
         let name = eval::net_dir_name(net);
         let bar = eval::episode_bar(spec.episodes, &format!("eval {name}"), spec.quiet);
-        let logs = eval::run_episodes(&mut env, policy.as_mut(), 0, spec.episodes, &bar)?;
+        let (logs, info) = if spec.jobs > 1 {
+            eval_parallel(sumo, root, net, spec, &bar)?
+        } else {
+            let mut env = make_env(sumo, root, net, spec)?;
+            let logs = eval::run_episodes(&mut env, policy.as_mut(), 0, spec.episodes, &bar)?;
+            (logs, env.sim_info().clone())
+        };
         bar.finish_and_clear();
         let m = eval::metrics::compute(&logs);
         let dir = spec.out.join("eval").join(&name);
@@ -539,6 +548,63 @@ pub fn execute(
         summary_table(spec, &summary).as_bytes(),
     )?;
     Ok(summary)
+}
+
+/// `eval --jobs N`: N workers, each with its own SUMO and its own copy of the policy, take
+/// the next episode number in turn; episode `i` is seeded with `i` whoever runs it, and the
+/// policy is reset for it (`begin_episode`), so every episode equals its `--jobs 1` run.
+fn eval_parallel(
+    sumo: &SumoInstall,
+    root: &Path,
+    net: &str,
+    spec: &RunSpec,
+    bar: &ProgressBar,
+) -> Result<(Vec<EpisodeLog>, crate::sim::SimInfo)> {
+    let next = AtomicU64::new(0);
+    let failed = AtomicBool::new(false);
+    let jobs = spec.jobs.min(spec.episodes.max(1) as usize);
+    let worker = || -> Result<(Vec<EpisodeLog>, crate::sim::SimInfo)> {
+        let run = || {
+            let mut env = make_env(sumo, root, net, spec)?;
+            let mut policy = policy_for(spec, None)?;
+            let mut logs = Vec::new();
+            while !failed.load(Ordering::Relaxed) {
+                let i = next.fetch_add(1, Ordering::Relaxed);
+                if i >= spec.episodes {
+                    break;
+                }
+                logs.push(eval::run_episode(&mut env, policy.as_mut(), i, i)?);
+                bar.inc(1);
+            }
+            Ok((logs, env.sim_info().clone()))
+        };
+        let r = run();
+        if r.is_err() {
+            failed.store(true, Ordering::Relaxed);
+        }
+        r
+    };
+    let results: Vec<Result<_>> = std::thread::scope(|s| {
+        let handles: Vec<_> = (0..jobs).map(|_| s.spawn(worker)).collect();
+        handles
+            .into_iter()
+            .map(|h| {
+                h.join().unwrap_or_else(|_| {
+                    Err(RunError::Usage("an evaluation worker panicked".into()))
+                })
+            })
+            .collect()
+    });
+    let mut logs = Vec::with_capacity(spec.episodes.min(eval::MAX_EPISODES) as usize);
+    let mut info = None;
+    for r in results {
+        let (l, i) = r?;
+        logs.extend(l);
+        info = Some(i);
+    }
+    logs.sort_by_key(|l| l.episode);
+    let info = info.ok_or_else(|| RunError::Usage("no evaluation worker ran".into()))?;
+    Ok((logs, info))
 }
 
 /// The table printed at the end of a run (Markdown).

@@ -12,6 +12,7 @@ pub mod insert;
 pub mod observation;
 pub mod reward;
 pub mod ttc_grid;
+pub mod vector;
 
 use std::collections::HashSet;
 use std::path::PathBuf;
@@ -175,7 +176,9 @@ impl Env {
     pub fn reset(&mut self, seed: u64) -> Result<ResetInfo> {
         let path = self.state_path(seed);
         if !self.warm.contains(&seed) {
-            self.sim.restart(seed)?;
+            // Fresh, so the seed's traffic does not depend on what this SUMO ran before
+            // (`eval --jobs` runs each episode in whichever environment is free).
+            self.sim.restart_fresh(seed)?;
             self.sim.run_until(self.scenario.ego.episode.warmup_s)?;
             self.sim.save_state(&path)?;
             self.warm.insert(seed);

@@ -62,32 +62,11 @@ pub fn run_episodes(
     let mut logs = Vec::with_capacity(episodes.min(MAX_EPISODES) as usize);
     let mut successes = 0;
     for i in 0..episodes {
-        let seed = first_seed + i;
-        let info = env.reset(seed)?;
-        policy.begin_episode(seed);
-        let mut obs = info.observation;
-        let mut steps = Vec::with_capacity(env.max_steps() as usize);
-        let termination = loop {
-            let out = env.step(policy.act(&obs)?)?;
-            obs = out.observation;
-            let mut rec = out.record;
-            rec.episode = i;
-            steps.push(rec);
-            if let Some(t) = out.done {
-                break t;
-            }
-        };
-        if termination.is_success() {
+        let log = run_episode(env, policy, i, first_seed + i)?;
+        if log.termination.is_success() {
             successes += 1;
         }
-        logs.push(EpisodeLog {
-            episode: i,
-            seed: Some(seed),
-            initial_obs_speed: info.observation.speed,
-            initial_speed: info.speed,
-            steps,
-            termination,
-        });
+        logs.push(log);
         progress.inc(1);
         let extra = policy
             .progress()
@@ -96,6 +75,37 @@ pub fn run_episodes(
         progress.set_message(format!("success {successes}/{}{extra}", i + 1));
     }
     Ok(logs)
+}
+
+/// Runs evaluation episode number `episode` on the traffic of `seed`.
+pub fn run_episode(
+    env: &mut Env,
+    policy: &mut dyn Policy,
+    episode: u64,
+    seed: u64,
+) -> Result<EpisodeLog, EvalError> {
+    let info = env.reset(seed)?;
+    policy.begin_episode(seed);
+    let mut obs = info.observation;
+    let mut steps = Vec::with_capacity(env.max_steps() as usize);
+    let termination = loop {
+        let out = env.step(policy.act(&obs)?)?;
+        obs = out.observation;
+        let mut rec = out.record;
+        rec.episode = episode;
+        steps.push(rec);
+        if let Some(t) = out.done {
+            break t;
+        }
+    };
+    Ok(EpisodeLog {
+        episode,
+        seed: Some(seed),
+        initial_obs_speed: info.observation.speed,
+        initial_speed: info.speed,
+        steps,
+        termination,
+    })
 }
 
 /// A progress bar for `n` episodes (hidden when `quiet`).

@@ -219,6 +219,13 @@ pub trait Simulator {
     fn time(&self) -> f64;
     /// Starts the scenario afresh at t = 0 with SUMO seeded with `seed`.
     fn restart(&mut self, seed: u64) -> Result<()>;
+    /// Like `restart`, in a SUMO that has run nothing before where the backend can: SUMO's
+    /// vehicle numbering, which picks each vehicle's random stream, survives a reload, so
+    /// a warm-up after other simulations in the same process gives other traffic than the
+    /// seed's own. libsumo (one SUMO per process) reloads.
+    fn restart_fresh(&mut self, seed: u64) -> Result<()> {
+        self.restart(seed)
+    }
     /// Advances to `t` seconds without reporting anything (warm-up).
     fn run_until(&mut self, t: f64) -> Result<()>;
     fn save_state(&mut self, path: &Path) -> Result<()>;

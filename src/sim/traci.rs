@@ -345,6 +345,19 @@ impl Simulator for TraciSim {
         self.refresh_time()
     }
 
+    fn restart_fresh(&mut self, seed: u64) -> Result<()> {
+        self.opts.seed = seed;
+        let (process, client) = self.rt.block_on(launch(&self.opts))?;
+        if let Some(old) = self.client.replace(client) {
+            let _ = self.rt.block_on(old.close());
+        }
+        std::mem::replace(&mut self.process, process).shutdown(Duration::from_secs(2));
+        self.forget_ego();
+        self.routes.clear();
+        self.subscribe_simulation()?;
+        self.refresh_time()
+    }
+
     fn run_until(&mut self, t: f64) -> Result<()> {
         call!(self, |c| c.simulation_step(t));
         self.refresh_time()

@@ -1,0 +1,308 @@
+//! N environments stepped together, each on its own SUMO in its own thread, with SB3's
+//! same-step autoreset: when an environment's episode ends, `step` resets it at once and
+//! returns the new episode's first observation, the last one of the finished episode going in
+//! that environment's info (`final_observation`), as Stable-Baselines3's `VecEnv` does (not
+//! Gymnasium 1.x's default next-step autoreset).
+//!
+//! Environment `i` of a vector seeded with `seed` runs its `k`-th episode on seed
+//! `seed + i + k * N`: the first episodes use `seed + i`, and no two episodes share a seed.
+
+use std::sync::mpsc::{self, Receiver, Sender};
+use std::thread::JoinHandle;
+
+use super::{Action, Env, EnvError, Observation, ResetInfo, Result, StepRecord, Termination};
+
+/// What one environment reports from a vector step.
+#[derive(Debug, Clone, PartialEq)]
+pub struct VecInfo {
+    /// The step as the environment saw it (the finished episode's last step on autoreset).
+    pub record: StepRecord,
+    /// Why the episode ended, on the step that ended it.
+    pub termination: Option<Termination>,
+    /// The finished episode's last observation, on the step that ended it (the returned
+    /// observation is then the next episode's first).
+    pub final_observation: Option<Observation>,
+    /// The reset that started the next episode, on the step that ended one.
+    pub reset: Option<ResetInfo>,
+}
+
+/// The outcome of one vector step, one entry per environment.
+#[derive(Debug, Clone, PartialEq)]
+pub struct VecStep {
+    pub observations: Vec<Observation>,
+    pub rewards: Vec<f64>,
+    /// Ended by the driving (collision, route end, merge failure, teleport, removal).
+    pub terminated: Vec<bool>,
+    /// Ended by the time limit.
+    pub truncated: Vec<bool>,
+    pub infos: Vec<VecInfo>,
+}
+
+enum Cmd {
+    Reset(u64),
+    /// The action, and the seed to reset with if the episode ends.
+    Step(Action, u64),
+}
+
+enum Reply {
+    /// The environment is built (or why not).
+    Ready(Result<()>),
+    Reset(Result<ResetInfo>),
+    Step(Result<(Observation, f64, VecInfo)>),
+}
+
+struct Worker {
+    tx: Option<Sender<Cmd>>,
+    rx: Receiver<Reply>,
+    thread: Option<JoinHandle<()>>,
+}
+
+/// N environments, each owned by one thread (a SUMO connection is not shared between
+/// threads), advancing in parallel on every call.
+pub struct VecEnv {
+    workers: Vec<Worker>,
+    seed: u64,
+    /// Episodes begun per environment, for the next seed.
+    begun: Vec<u64>,
+}
+
+impl VecEnv {
+    /// Starts `n` environments, environment `i` built by `make(i)` in its own thread (so
+    /// `Env` need not be `Send`). libsumo runs one simulation per process: build the
+    /// environments on the TraCI backend.
+    pub fn new<F>(n: usize, seed: u64, make: F) -> Result<VecEnv>
+    where
+        F: Fn(usize) -> Result<Env> + Send + Sync + 'static,
+    {
+        if n == 0 {
+            return Err(EnvError::Usage(
+                "a vector of environments needs at least one".into(),
+            ));
+        }
+        let make = std::sync::Arc::new(make);
+        let workers = (0..n)
+            .map(|i| spawn(i, make.clone()))
+            .collect::<Result<Vec<_>>>()?;
+        let v = VecEnv {
+            workers,
+            seed,
+            begun: vec![0; n],
+        };
+        // All are being built at once; each says when it is ready.
+        for i in 0..v.len() {
+            match v.recv(i)? {
+                Reply::Ready(r) => r.map_err(|e| worker_error(i, e))?,
+                _ => return Err(protocol(i)),
+            }
+        }
+        Ok(v)
+    }
+
+    pub fn len(&self) -> usize {
+        self.workers.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.workers.is_empty()
+    }
+
+    fn next_seed(&mut self, i: usize) -> u64 {
+        let n = self.workers.len() as u64;
+        let s = self.seed + i as u64 + self.begun[i] * n;
+        self.begun[i] += 1;
+        s
+    }
+
+    /// Resets every environment, environment `i` on seed `seed + i` (the first time).
+    pub fn reset(&mut self) -> Result<Vec<ResetInfo>> {
+        for i in 0..self.len() {
+            let s = self.next_seed(i);
+            self.send(i, Cmd::Reset(s))?;
+        }
+        (0..self.len())
+            .map(|i| match self.recv(i)? {
+                Reply::Reset(r) => r.map_err(|e| worker_error(i, e)),
+                _ => Err(protocol(i)),
+            })
+            .collect()
+    }
+
+    /// Steps every environment with its action, all at once; finished episodes are reset
+    /// in the same step (see the module's doc).
+    pub fn step(&mut self, actions: &[Action]) -> Result<VecStep> {
+        if actions.len() != self.len() {
+            return Err(EnvError::Usage(format!(
+                "{} actions for {} environments",
+                actions.len(),
+                self.len()
+            )));
+        }
+        // Seeds are handed out only for the episodes that do end, so they stay dense.
+        let n = self.len() as u64;
+        for (i, a) in actions.iter().enumerate() {
+            let s = self.seed + i as u64 + self.begun[i] * n;
+            self.send(i, Cmd::Step(*a, s))?;
+        }
+        let mut out = VecStep {
+            observations: Vec::with_capacity(actions.len()),
+            rewards: Vec::with_capacity(actions.len()),
+            terminated: Vec::with_capacity(actions.len()),
+            truncated: Vec::with_capacity(actions.len()),
+            infos: Vec::with_capacity(actions.len()),
+        };
+        for i in 0..actions.len() {
+            let (obs, reward, info) = match self.recv(i)? {
+                Reply::Step(r) => r.map_err(|e| worker_error(i, e))?,
+                _ => return Err(protocol(i)),
+            };
+            if info.termination.is_some() {
+                self.begun[i] += 1;
+            }
+            out.truncated
+                .push(info.termination == Some(Termination::TimeLimit));
+            out.terminated.push(
+                info.termination
+                    .is_some_and(|t| t != Termination::TimeLimit),
+            );
+            out.observations.push(obs);
+            out.rewards.push(reward);
+            out.infos.push(info);
+        }
+        Ok(out)
+    }
+
+    fn send(&self, i: usize, cmd: Cmd) -> Result<()> {
+        let sent = self.workers[i].tx.as_ref().map(|tx| tx.send(cmd).is_ok());
+        if sent == Some(true) {
+            Ok(())
+        } else {
+            Err(EnvError::Usage(format!(
+                "environment {i} of the vector has stopped"
+            )))
+        }
+    }
+
+    fn recv(&self, i: usize) -> Result<Reply> {
+        self.workers[i]
+            .rx
+            .recv()
+            .map_err(|_| EnvError::Usage(format!("environment {i} of the vector has stopped")))
+    }
+}
+
+impl Drop for VecEnv {
+    fn drop(&mut self) {
+        // Closing the channels ends each worker's loop; joining closes its SUMO in order.
+        for w in &mut self.workers {
+            w.tx = None;
+        }
+        for w in &mut self.workers {
+            if let Some(t) = w.thread.take() {
+                let _ = t.join();
+            }
+        }
+    }
+}
+
+fn worker_error(i: usize, e: EnvError) -> EnvError {
+    match e {
+        EnvError::Usage(m) => EnvError::Usage(format!("environment {i} of the vector: {m}")),
+        other => other,
+    }
+}
+
+fn protocol(i: usize) -> EnvError {
+    EnvError::Usage(format!(
+        "environment {i} of the vector answered out of turn"
+    ))
+}
+
+fn spawn<F>(i: usize, make: std::sync::Arc<F>) -> Result<Worker>
+where
+    F: Fn(usize) -> Result<Env> + Send + Sync + 'static,
+{
+    let (tx, cmds) = mpsc::channel::<Cmd>();
+    let (replies, rx) = mpsc::channel::<Reply>();
+    let thread = std::thread::Builder::new()
+        .name(format!("env-{i}"))
+        .spawn(move || match make(i) {
+            Ok(env) => {
+                if replies.send(Reply::Ready(Ok(()))).is_ok() {
+                    serve(env, cmds, replies);
+                }
+            }
+            Err(e) => {
+                let _ = replies.send(Reply::Ready(Err(e)));
+            }
+        })
+        .map_err(|e| EnvError::Usage(format!("cannot start the thread of environment {i}: {e}")))?;
+    Ok(Worker {
+        tx: Some(tx),
+        rx,
+        thread: Some(thread),
+    })
+}
+
+/// One environment's thread: answers each command until the vector hangs up.
+fn serve(mut env: Env, cmds: Receiver<Cmd>, replies: Sender<Reply>) {
+    for cmd in cmds {
+        let reply = match cmd {
+            Cmd::Reset(seed) => Reply::Reset(env.reset(seed)),
+            Cmd::Step(a, next_seed) => Reply::Step(step_autoreset(&mut env, a, next_seed)),
+        };
+        if replies.send(reply).is_err() {
+            return;
+        }
+    }
+}
+
+fn step_autoreset(env: &mut Env, a: Action, next_seed: u64) -> Result<(Observation, f64, VecInfo)> {
+    let out = env.step(a)?;
+    let mut info = VecInfo {
+        record: out.record,
+        termination: out.done,
+        final_observation: None,
+        reset: None,
+    };
+    if out.done.is_none() {
+        return Ok((out.observation, out.reward, info));
+    }
+    let r = env.reset(next_seed)?;
+    let obs = r.observation;
+    info.final_observation = Some(out.observation);
+    info.reset = Some(r);
+    Ok((obs, out.reward, info))
+}
+
+/// What [`launch`] builds each environment of a vector from.
+#[derive(Debug, Clone)]
+pub struct VecEnvSpec {
+    pub backend: crate::sim::Backend,
+    pub sumo: crate::provision::SumoInstall,
+    pub scenario: crate::scenario::Scenario,
+    pub cfg: super::EnvConfig,
+    pub start: super::StartKind,
+    /// SUMO's output of every environment (appended).
+    pub log: Option<std::path::PathBuf>,
+}
+
+/// `n` environments of `spec`, each on its own SUMO (SUMO seeded like its first episode).
+/// libsumo is one simulation per process, so a vector of more than one needs TraCI.
+pub fn launch(spec: VecEnvSpec, n: usize, seed: u64) -> Result<VecEnv> {
+    if spec.backend == crate::sim::Backend::Libsumo && n > 1 {
+        return Err(EnvError::Usage(format!(
+            "{n} environments need --backend traci: libsumo runs one simulation per process"
+        )));
+    }
+    VecEnv::new(n, seed, move |i| {
+        let sim = crate::sim::start_logged(
+            spec.backend,
+            &spec.sumo,
+            &spec.scenario.sumocfg,
+            seed + i as u64,
+            false,
+            spec.log.as_deref(),
+        )?;
+        Env::new(sim, spec.scenario.clone(), spec.cfg.clone(), spec.start)
+    })
+}

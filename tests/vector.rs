@@ -1,0 +1,178 @@
+//! Many environments at once on real SUMO: the vector env against single envs with the same
+//! seeds (same-step autoreset included), and `eval --jobs` against `--jobs 1`.
+
+mod common;
+
+use common::{bin, pinned_home};
+use sumo_llm_rl::env::vector::{self, VecEnvSpec};
+use sumo_llm_rl::env::{Action, Env, EnvConfig, StartKind};
+use sumo_llm_rl::sim::Backend;
+
+/// Environment `i`'s action at vector step `t`: all five, differently per environment.
+fn action(t: usize, i: usize) -> Action {
+    Action::ALL[(t + 2 * i) % Action::ALL.len()]
+}
+
+#[test]
+fn the_vector_env_equals_single_envs_with_the_same_seeds() {
+    let (n, seed, steps) = (2usize, 7u64, 36usize);
+    let scenario = common::scenario("highway-fast");
+    let spec = VecEnvSpec {
+        backend: Backend::Traci,
+        sumo: common::sumo().clone(),
+        scenario: scenario.clone(),
+        cfg: EnvConfig::default(),
+        start: StartKind::Main,
+        log: None,
+    };
+    let mut v = vector::launch(spec, n, seed).unwrap();
+    let first = v.reset().unwrap();
+    let mut outs = Vec::new();
+    for t in 0..steps {
+        let actions: Vec<Action> = (0..n).map(|i| action(t, i)).collect();
+        outs.push(v.step(&actions).unwrap());
+    }
+    drop(v);
+    for i in 0..n {
+        let sim =
+            sumo_llm_rl::sim::start(Backend::Traci, common::sumo(), &scenario.sumocfg, 1, false)
+                .unwrap();
+        let mut env =
+            Env::new(sim, scenario.clone(), EnvConfig::default(), StartKind::Main).unwrap();
+        let mut ep_seed = seed + i as u64;
+        let r = env.reset(ep_seed).unwrap();
+        assert_eq!(r.observation, first[i].observation, "env {i}: first reset");
+        let mut ended = 0;
+        for (t, out) in outs.iter().enumerate() {
+            let single = env.step(action(t, i)).unwrap();
+            let info = &out.infos[i];
+            assert_eq!(single.record, info.record, "env {i}, step {t}");
+            assert_eq!(single.reward, out.rewards[i], "env {i}, step {t}");
+            assert_eq!(single.done, info.termination, "env {i}, step {t}");
+            let time_limit = single.done == Some(sumo_llm_rl::env::Termination::TimeLimit);
+            assert_eq!(out.truncated[i], time_limit, "env {i}, step {t}");
+            assert_eq!(out.terminated[i], single.done.is_some() && !time_limit);
+            if single.done.is_none() {
+                assert_eq!(out.observations[i], single.observation, "env {i}, step {t}");
+                assert!(info.final_observation.is_none() && info.reset.is_none());
+                continue;
+            }
+            // Same-step autoreset: the finished episode's last observation in the info, the
+            // next episode (seed + i + N) already begun in the returned observation.
+            ended += 1;
+            assert_eq!(
+                info.final_observation,
+                Some(single.observation),
+                "env {i}, step {t}"
+            );
+            ep_seed += n as u64;
+            let r = env.reset(ep_seed).unwrap();
+            assert_eq!(info.reset.as_ref().and_then(|r| r.seed), Some(ep_seed));
+            assert_eq!(
+                out.observations[i], r.observation,
+                "env {i}, reset at step {t}"
+            );
+        }
+        assert!(
+            ended >= 1,
+            "env {i}: {steps} steps of 30-step episodes end one"
+        );
+    }
+}
+
+#[test]
+fn a_vector_of_libsumo_envs_is_refused_and_an_empty_one_too() {
+    let spec = VecEnvSpec {
+        backend: Backend::Libsumo,
+        sumo: common::sumo().clone(),
+        scenario: common::scenario("highway-fast"),
+        cfg: EnvConfig::default(),
+        start: StartKind::Main,
+        log: None,
+    };
+    let e = vector::launch(spec.clone(), 2, 0)
+        .err()
+        .unwrap()
+        .to_string();
+    assert!(
+        e.contains("--backend traci") && e.contains("libsumo"),
+        "{e}"
+    );
+    let spec = VecEnvSpec {
+        backend: Backend::Traci,
+        ..spec
+    };
+    let e = vector::launch(spec, 0, 0).err().unwrap().to_string();
+    assert!(e.contains("at least one"), "{e}");
+}
+
+fn eval_random(jobs: &str) -> tempfile::TempDir {
+    let out = tempfile::tempdir().unwrap();
+    common::run(
+        bin()
+            .args([
+                "--net",
+                "highway-fast",
+                "--agent",
+                "random",
+                "--episodes",
+                "4",
+                "--quiet",
+            ])
+            .arg("--sumo-home")
+            .arg(pinned_home())
+            .arg("--out")
+            .arg(out.path())
+            .args(["eval", "--jobs", jobs]),
+    );
+    out
+}
+
+#[test]
+fn eval_with_two_jobs_writes_the_same_results_as_one() {
+    let one = eval_random("1");
+    let two = eval_random("2");
+    for file in ["episodes.csv", "metrics.json"] {
+        let a = std::fs::read(one.path().join("eval/highway-fast").join(file)).unwrap();
+        let b = std::fs::read(two.path().join("eval/highway-fast").join(file)).unwrap();
+        assert!(a == b, "{file} differs between --jobs 1 and --jobs 2");
+    }
+    let csv = std::fs::read_to_string(one.path().join("eval/highway-fast/episodes.csv")).unwrap();
+    let episodes: std::collections::BTreeSet<&str> = csv
+        .lines()
+        .skip(1)
+        .filter_map(|l| l.split(',').next())
+        .collect();
+    assert_eq!(episodes.len(), 4, "{episodes:?}");
+}
+
+#[test]
+fn eval_jobs_out_of_range_or_with_the_llm_agent_are_refused() {
+    for (args, want) in [
+        (vec!["--agent", "random", "eval", "--jobs", "0"], "--jobs 0"),
+        (vec!["--agent", "llm", "eval", "--jobs", "2"], "llm agent"),
+        (
+            vec![
+                "--agent",
+                "random",
+                "--backend",
+                "libsumo",
+                "eval",
+                "--jobs",
+                "2",
+            ],
+            "--backend traci",
+        ),
+    ] {
+        let out = bin()
+            .args(["--net", "highway-fast", "--no-provision"])
+            .args(&args)
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(
+            !out.status.success() && err.contains(want),
+            "{args:?}: {err}"
+        );
+    }
+}
