@@ -33,7 +33,7 @@ fn the_vector_env_equals_single_envs_with_the_same_seeds() {
         outs.push(v.step(&actions).unwrap());
     }
     drop(v);
-    for i in 0..n {
+    for (i, first) in first.iter().enumerate() {
         let sim =
             sumo_llm_rl::sim::start(Backend::Traci, common::sumo(), &scenario.sumocfg, 1, false)
                 .unwrap();
@@ -41,7 +41,7 @@ fn the_vector_env_equals_single_envs_with_the_same_seeds() {
             Env::new(sim, scenario.clone(), EnvConfig::default(), StartKind::Main).unwrap();
         let mut ep_seed = seed + i as u64;
         let r = env.reset(ep_seed).unwrap();
-        assert_eq!(r.observation, first[i].observation, "env {i}: first reset");
+        assert_eq!(r.observation, first.observation, "env {i}: first reset");
         let mut ended = 0;
         for (t, out) in outs.iter().enumerate() {
             let single = env.step(action(t, i)).unwrap();
@@ -175,4 +175,35 @@ fn eval_jobs_out_of_range_or_with_the_llm_agent_are_refused() {
             "{args:?}: {err}"
         );
     }
+}
+
+/// Records of a seeded episode on `env`, all five actions in turn.
+fn scripted_episode(env: &mut Env, seed: u64) -> Vec<sumo_llm_rl::env::StepRecord> {
+    env.reset(seed).unwrap();
+    let mut recs = Vec::new();
+    loop {
+        let mut rec = env.step(action(recs.len(), 0)).unwrap().record;
+        // The environment's own episode count differs by construction.
+        rec.episode = 0;
+        let done = rec.done.is_some();
+        recs.push(rec);
+        if done {
+            return recs;
+        }
+    }
+}
+
+#[test]
+fn a_seed_gives_the_same_episode_whatever_its_sumo_ran_before() {
+    let s = common::scenario("highway-fast");
+    let env = || {
+        let sim =
+            sumo_llm_rl::sim::start(Backend::Traci, common::sumo(), &s.sumocfg, 1, false).unwrap();
+        Env::new(sim, s.clone(), EnvConfig::default(), StartKind::Main).unwrap()
+    };
+    let mut used = env();
+    scripted_episode(&mut used, 0);
+    let after_another = scripted_episode(&mut used, 1);
+    let fresh = scripted_episode(&mut env(), 1);
+    assert_eq!(after_another, fresh);
 }

@@ -48,7 +48,8 @@ enum Reply {
     /// The environment is built (or why not).
     Ready(Result<()>),
     Reset(Result<ResetInfo>),
-    Step(Result<(Observation, f64, VecInfo)>),
+    /// Boxed: a step's record is large, and one goes through the channel per step anyway.
+    Step(Box<Result<(Observation, f64, VecInfo)>>),
 }
 
 struct Worker {
@@ -152,7 +153,7 @@ impl VecEnv {
         };
         for i in 0..actions.len() {
             let (obs, reward, info) = match self.recv(i)? {
-                Reply::Step(r) => r.map_err(|e| worker_error(i, e))?,
+                Reply::Step(r) => (*r).map_err(|e| worker_error(i, e))?,
                 _ => return Err(protocol(i)),
             };
             if info.termination.is_some() {
@@ -248,7 +249,9 @@ fn serve(mut env: Env, cmds: Receiver<Cmd>, replies: Sender<Reply>) {
     for cmd in cmds {
         let reply = match cmd {
             Cmd::Reset(seed) => Reply::Reset(env.reset(seed)),
-            Cmd::Step(a, next_seed) => Reply::Step(step_autoreset(&mut env, a, next_seed)),
+            Cmd::Step(a, next_seed) => {
+                Reply::Step(Box::new(step_autoreset(&mut env, a, next_seed)))
+            }
         };
         if replies.send(reply).is_err() {
             return;
