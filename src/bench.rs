@@ -19,10 +19,8 @@ use crate::sim::SimError;
 /// Times of the environment's resets, seconds each.
 #[derive(Debug, Clone, Default, serde::Serialize)]
 pub struct ResetCosts {
-    /// First reset of a seed: restart, warm-up, save, load, insert.
-    pub first: f64,
-    /// A later reset of the same seed: load the saved state, insert.
-    pub cached: f64,
+    /// A reset with a seed: restart, warm-up, insert.
+    pub seeded: f64,
     /// Continuing the running traffic: remove and re-insert the ego.
     pub continued: f64,
     /// Bare SUMO's time for one episode's simulation.
@@ -182,8 +180,7 @@ pub fn bench_net(
     }
     let mut bare_full = Best::default();
     let mut bare_base = Best::default();
-    let mut first = vec![f64::INFINITY; envs.len()];
-    let mut cached = vec![f64::INFINITY; envs.len()];
+    let mut seeded = vec![f64::INFINITY; envs.len()];
     let mut continued = vec![f64::INFINITY; envs.len()];
     let sim_steps = (span / dt).round() as u64;
     for rep in 0..reps.max(1) {
@@ -192,16 +189,13 @@ pub fn bench_net(
         bare_base.add(1, bare_run(sumo, scenario, seed, warm)?);
         for (k, env) in envs.iter_mut().enumerate() {
             let b = &mut out.backends[k];
-            let t = Instant::now();
-            env.reset(seed)?;
-            first[k] = first[k].min(t.elapsed().as_secs_f64());
             env.load_traffic(seed)?;
             let t = Instant::now();
             env.sim_mut().run_until(warm + span)?;
             b.alone.add(sim_steps, t.elapsed().as_secs_f64());
             let t = Instant::now();
             let info = env.reset(seed)?;
-            cached[k] = cached[k].min(t.elapsed().as_secs_f64());
+            seeded[k] = seeded[k].min(t.elapsed().as_secs_f64());
             let mut policy = RandomPolicy::new(seed);
             policy.begin_episode(seed);
             let mut obs = info.observation;
@@ -251,7 +245,7 @@ pub fn bench_net(
                 )
                 .map_err(|e| BenchError::Run(format!("training on {}: {e}", b.backend)))?;
                 let secs = t.elapsed().as_secs_f64();
-                // From the seed's saved state at the end of the warm-up (the first reset).
+                // From the end of the seed's warm-up (the adapter's first reset).
                 let steps = ((env.sim_mut().time() - warm) / dt).round().max(0.0) as u64;
                 if overlap {
                     b.train_overlap.add(steps, secs);
@@ -268,8 +262,7 @@ pub fn bench_net(
     let episode_sim = out.bare.seconds * scenario.ego.episode.duration_s / span;
     for (k, b) in out.backends.iter_mut().enumerate() {
         b.resets = ResetCosts {
-            first: first[k],
-            cached: cached[k],
+            seeded: seeded[k],
             continued: if continued[k].is_finite() {
                 continued[k]
             } else {
@@ -350,12 +343,11 @@ pub fn format_table(b: &NetBench) -> String {
             }
         };
         out.push_str(&format!(
-            "reset ({}): first of a seed {:.1} ms, from the saved state {:.1} ms ({} of one \
-             episode's bare simulation, {:.1} ms), continuing the traffic {:.1} ms ({})\n",
+            "reset ({}): with a seed (restart, warm-up) {:.1} ms ({} of one episode's bare \
+             simulation, {:.1} ms), continuing the traffic {:.1} ms ({})\n",
             be.backend,
-            1e3 * c.first,
-            1e3 * c.cached,
-            pct(c.cached),
+            1e3 * c.seeded,
+            pct(c.seeded),
             1e3 * c.episode_sim,
             1e3 * c.continued,
             pct(c.continued),

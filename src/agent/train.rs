@@ -111,7 +111,7 @@ impl RlEnv for EnvAdapter<'_> {
         let info = match (k, self.resets) {
             (0, _) => self.env.reset(self.seed)?,
             (_, TrainResets::Continue) => self.env.reset_continue()?,
-            (_, TrainResets::Seeded) => self.env.reset_once(training_seed(self.seed, k))?,
+            (_, TrainResets::Seeded) => self.env.reset(training_seed(self.seed, k))?,
         };
         Ok(info.observation.to_array())
     }

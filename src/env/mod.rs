@@ -1,9 +1,9 @@
 //! The driving environment every agent uses: `reset` with a seed, `step` with a meta-action,
 //! the paper's 4-value observation, highway-env's reward, and why the episode ended.
 //!
-//! Resets are cheap: the traffic of each seed is warmed up once, saved with `saveState`, and
-//! every later reset with that seed loads it. Training can instead keep the traffic running and
-//! re-insert the ego (`reset_continue`), which costs no warm-up at all.
+//! A reset restarts SUMO with the episode's seed and warms the traffic up, so an episode depends
+//! on its seed alone, whatever the environment ran before. Training can instead keep the
+//! traffic running and re-insert the ego (`reset_continue`), which costs no warm-up at all.
 
 pub mod actions;
 pub mod config;
@@ -12,9 +12,7 @@ pub mod insert;
 pub mod observation;
 pub mod reward;
 pub mod ttc_grid;
-
-use std::collections::HashSet;
-use std::path::PathBuf;
+pub mod vector;
 
 use serde::Serialize;
 
@@ -44,8 +42,6 @@ pub enum EnvError {
     },
     #[error("{0}")]
     Usage(String),
-    #[error("cannot create a directory for saved states: {0}")]
-    States(std::io::Error),
 }
 
 pub type Result<T> = std::result::Result<T, EnvError>;
@@ -106,8 +102,8 @@ pub struct Env {
     scenario: Scenario,
     cfg: EnvConfig,
     start: EgoStart,
-    states: tempfile::TempDir,
-    warm: HashSet<u64>,
+    /// Some traffic is loaded (a reset ran), so `reset_continue` can keep it running.
+    traffic: bool,
     ep: Option<EpisodeState>,
     episodes_begun: u64,
 }
@@ -128,17 +124,12 @@ impl Env {
                 ))
             })?,
         };
-        let states = tempfile::Builder::new()
-            .prefix("sumo-llm-rl-states-")
-            .tempdir()
-            .map_err(EnvError::States)?;
         Ok(Env {
             sim,
             scenario,
             cfg,
             start,
-            states,
-            warm: HashSet::new(),
+            traffic: false,
             ep: None,
             episodes_begun: 0,
         })
@@ -166,49 +157,28 @@ impl Env {
         self.scenario.ego.episode.duration_s.ceil() as u32
     }
 
-    fn state_path(&self, seed: u64) -> PathBuf {
-        self.states.path().join(format!("seed-{seed}.xml"))
-    }
-
-    /// Starts an episode on the warmed-up traffic of `seed`. The same seed always gives the
-    /// same traffic: the first reset warms up and saves, every reset loads the saved state.
+    /// Starts an episode on the warmed-up traffic of `seed`: SUMO restarted with the seed and
+    /// run to the end of the warm-up. The same seed gives the same start in any environment,
+    /// after any history (`eval --jobs` relies on it), on both backends.
     pub fn reset(&mut self, seed: u64) -> Result<ResetInfo> {
-        let path = self.state_path(seed);
-        if !self.warm.contains(&seed) {
-            self.sim.restart(seed)?;
-            self.sim.run_until(self.scenario.ego.episode.warmup_s)?;
-            self.sim.save_state(&path)?;
-            self.warm.insert(seed);
-        }
-        // Also right after saving, so the first and every later episode start identically.
-        self.sim.load_state(&path)?;
-        self.begin(Some(seed))
-    }
-
-    /// Starts an episode on fresh warmed-up traffic of a seed that is used once (a training
-    /// episode with `--train-resets seeded`): no state is saved or loaded, which halves the
-    /// cost of the reset. Deterministic, but not the same start as [`Env::reset`] of `seed`.
-    pub fn reset_once(&mut self, seed: u64) -> Result<ResetInfo> {
-        self.sim.restart(seed)?;
-        self.sim.run_until(self.scenario.ego.episode.warmup_s)?;
+        self.load_traffic(seed)?;
         self.begin(Some(seed))
     }
 
     /// The warmed-up traffic of `seed` with no ego and no episode (for timing SUMO alone on
-    /// the same state as the episodes).
+    /// the same traffic as the episodes).
     pub fn load_traffic(&mut self, seed: u64) -> Result<()> {
-        if !self.warm.contains(&seed) {
-            self.reset(seed)?;
-        }
         self.ep = None;
-        self.sim.load_state(&self.state_path(seed))?;
+        self.sim.restart(seed)?;
+        self.sim.run_until(self.scenario.ego.episode.warmup_s)?;
+        self.traffic = true;
         Ok(())
     }
 
     /// Starts an episode in the running traffic: the ego (if still there) is removed and
     /// inserted again at its start. Deterministic given the seed of the last `reset`.
     pub fn reset_continue(&mut self) -> Result<ResetInfo> {
-        if self.ep.is_none() && self.warm.is_empty() {
+        if !self.traffic {
             return self.reset(0);
         }
         self.remove_ego_if_present()?;

@@ -131,7 +131,6 @@ pub struct LibsumoSim {
     opts: LaunchOptions,
     info: SimInfo,
     time: f64,
-    state_seeds: std::collections::HashMap<PathBuf, u64>,
     watching: Option<f64>,
 }
 
@@ -248,7 +247,6 @@ impl LibsumoSim {
                 },
                 opts,
                 time: 0.0,
-                state_seeds: std::collections::HashMap::new(),
                 watching: None,
             })
         })
@@ -282,12 +280,11 @@ impl LibsumoSim {
         Ok(())
     }
 
-    fn reload(&mut self, extra: &[String]) -> Result<()> {
+    fn reload(&mut self) -> Result<()> {
         let mut args = self.opts.args();
         args.extend(["--no-warnings".into(), "true".into()]);
         let next = warnings_file(self.opts.log.as_deref());
         args.extend(next.iter().flat_map(Pending::args));
-        args.extend(extra.iter().cloned());
         let loaded = Python::with_gil(|py| self.call(py, "", "load", (args,)).map(|_| ()));
         warnings_switch(next);
         loaded?;
@@ -566,27 +563,12 @@ impl Simulator for LibsumoSim {
 
     fn restart(&mut self, seed: u64) -> Result<()> {
         self.opts.seed = seed;
-        self.reload(&[])
+        self.reload()
     }
 
     fn run_until(&mut self, t: f64) -> Result<()> {
         Python::with_gil(|py| self.call(py, "", "simulationStep", (t,)).map(|_| ()))?;
         self.refresh_time()
-    }
-
-    fn save_state(&mut self, path: &Path) -> Result<()> {
-        let p = path.display().to_string();
-        Python::with_gil(|py| self.call(py, "simulation", "saveState", (p,)).map(|_| ()))?;
-        self.state_seeds.insert(path.to_path_buf(), self.opts.seed);
-        Ok(())
-    }
-
-    fn load_state(&mut self, path: &Path) -> Result<()> {
-        // As over TraCI: loadState alone does not restore the random number generators.
-        if let Some(seed) = self.state_seeds.get(path) {
-            self.opts.seed = *seed;
-        }
-        self.reload(&["--load-state".into(), path.display().to_string()])
     }
 
     fn lane_occupants(&mut self, lane_id: &str) -> Result<Vec<Occupant>> {

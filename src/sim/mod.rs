@@ -217,14 +217,14 @@ pub trait Simulator {
     fn info(&self) -> &SimInfo;
     /// Current simulation time in seconds.
     fn time(&self) -> f64;
-    /// Starts the scenario afresh at t = 0 with SUMO seeded with `seed`.
+    /// Starts the scenario afresh at t = 0 with SUMO seeded with `seed`. What follows depends
+    /// on `seed` alone, not on what this SUMO simulated before: SUMO re-seeds every generator
+    /// on a load. (Saved states are deliberately not used: over TraCI, a load keeps the
+    /// previous load's `--load-state`, and SUMO's random-number counts survive a reload, so a
+    /// state saved after other simulations restores other random streams.)
     fn restart(&mut self, seed: u64) -> Result<()>;
     /// Advances to `t` seconds without reporting anything (warm-up).
     fn run_until(&mut self, t: f64) -> Result<()>;
-    fn save_state(&mut self, path: &Path) -> Result<()>;
-    /// Restores a saved state exactly, random number generators included: the same state
-    /// and the same commands give the same trajectory.
-    fn load_state(&mut self, path: &Path) -> Result<()>;
     /// Vehicles on a lane right now.
     fn lane_occupants(&mut self, lane_id: &str) -> Result<Vec<Occupant>>;
     /// Queues a vehicle for insertion (SUMO may delay it while unsafe).

@@ -83,9 +83,6 @@ pub struct TraciSim {
     opts: LaunchOptions,
     info: SimInfo,
     time: f64,
-    /// The seed each saved state was produced with: SUMO re-seeds some generators from
-    /// `--seed` when it loads a state, so a state must be loaded with its own seed.
-    state_seeds: std::collections::HashMap<std::path::PathBuf, u64>,
     /// The range of the ego's context subscription while the ego is watched.
     watching: Option<f64>,
     /// A context window (see `step_reading`) is registered in SUMO until the next step.
@@ -131,7 +128,6 @@ impl TraciSim {
             process,
             opts,
             time: 0.0,
-            state_seeds: std::collections::HashMap::new(),
             watching: None,
             context_open: false,
             ego_in_sim: false,
@@ -347,31 +343,6 @@ impl Simulator for TraciSim {
 
     fn run_until(&mut self, t: f64) -> Result<()> {
         call!(self, |c| c.simulation_step(t));
-        self.refresh_time()
-    }
-
-    fn save_state(&mut self, path: &Path) -> Result<()> {
-        let p = path.display().to_string();
-        call!(self, |c| c.save_state(&p));
-        self.state_seeds.insert(path.to_path_buf(), self.opts.seed);
-        Ok(())
-    }
-
-    fn load_state(&mut self, path: &Path) -> Result<()> {
-        // TraCI's loadState does not restore SUMO's random number generators (two loads of
-        // one state diverge within seconds, even with --save-state.rng), so the same seed would
-        // not give the same trajectory. Restarting with --load-state does restore them, and
-        // costs about the same.
-        if let Some(seed) = self.state_seeds.get(path) {
-            self.opts.seed = *seed;
-        }
-        let mut args = self.opts.args();
-        args.push("--load-state".into());
-        args.push(path.display().to_string());
-        call!(self, |c| c.load(&args));
-        self.forget_ego();
-        self.routes.clear();
-        self.subscribe_simulation()?;
         self.refresh_time()
     }
 

@@ -114,14 +114,6 @@ impl LaunchOptions {
             "true".to_owned(),
             "--no-step-log".to_owned(),
             "true".to_owned(),
-            // saveState/loadState must restore positions and speeds exactly (default: 2 digits),
-            // or a reset from a saved state would not reproduce the trajectory.
-            "--save-state.precision".to_owned(),
-            "17".to_owned(),
-            // ... and the random number generators, so the traffic after a load is the same
-            // as after the warm-up that produced the state.
-            "--save-state.rng".to_owned(),
-            "true".to_owned(),
             // Schema validation dominates the cost of (re)loading these small scenarios (about
             // 140 of 160 ms per reset); SUMO still rejects malformed files when it parses them.
             "--xml-validation".to_owned(),
