@@ -6,6 +6,8 @@
 //!
 //! Environment `i` of a vector seeded with `seed` runs its `k`-th episode on seed
 //! `seed + i + k * N`: the first episodes use `seed + i`, and no two episodes share a seed.
+//! [`VecEnv::with_starts`] replaces that plan (training uses its own seeds and continued
+//! traffic).
 
 use std::sync::mpsc::{self, Receiver, Sender};
 use std::thread::JoinHandle;
@@ -38,10 +40,22 @@ pub struct VecStep {
     pub infos: Vec<VecInfo>,
 }
 
+/// How an episode of one environment of the vector begins.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum EpisodeStart {
+    /// Fresh warmed-up traffic from this seed ([`Env::reset`]).
+    Seed(u64),
+    /// The running traffic with the ego re-inserted ([`Env::reset_continue`]).
+    Continue,
+}
+
+/// Environment `i`'s `k`-th episode (both from 0) begins this way.
+pub type StartPlan = Box<dyn Fn(usize, u64) -> EpisodeStart + Send + Sync>;
+
 enum Cmd {
-    Reset(u64),
-    /// The action, and the seed to reset with if the episode ends.
-    Step(Action, u64),
+    Reset(EpisodeStart),
+    /// The action, and how to begin the next episode if this one ends.
+    Step(Action, EpisodeStart),
 }
 
 enum Reply {
@@ -62,8 +76,8 @@ struct Worker {
 /// threads), advancing in parallel on every call.
 pub struct VecEnv {
     workers: Vec<Worker>,
-    seed: u64,
-    /// Episodes begun per environment, for the next seed.
+    starts: StartPlan,
+    /// Episodes begun per environment, for the next start.
     begun: Vec<u64>,
 }
 
@@ -86,7 +100,7 @@ impl VecEnv {
             .collect::<Result<Vec<_>>>()?;
         let v = VecEnv {
             workers,
-            seed,
+            starts: Box::new(move |i, k| EpisodeStart::Seed(seed + i as u64 + k * n as u64)),
             begun: vec![0; n],
         };
         // All are being built at once; each says when it is ready.
@@ -107,17 +121,24 @@ impl VecEnv {
         self.workers.is_empty()
     }
 
-    fn next_seed(&mut self, i: usize) -> u64 {
-        let n = self.workers.len() as u64;
-        let s = self.seed + i as u64 + self.begun[i] * n;
+    /// Replaces the seeds of the module's doc with `plan`: environment `i`'s `k`-th episode
+    /// begins as `plan(i, k)` says (counted from the next reset on).
+    pub fn with_starts(mut self, plan: StartPlan) -> VecEnv {
+        self.starts = plan;
+        self
+    }
+
+    fn next_start(&mut self, i: usize) -> EpisodeStart {
+        let s = (self.starts)(i, self.begun[i]);
         self.begun[i] += 1;
         s
     }
 
-    /// Resets every environment, environment `i` on seed `seed + i` (the first time).
+    /// Begins the next episode of every environment (by default environment `i` on seed
+    /// `seed + i` the first time).
     pub fn reset(&mut self) -> Result<Vec<ResetInfo>> {
         for i in 0..self.len() {
-            let s = self.next_seed(i);
+            let s = self.next_start(i);
             self.send(i, Cmd::Reset(s))?;
         }
         (0..self.len())
@@ -138,10 +159,9 @@ impl VecEnv {
                 self.len()
             )));
         }
-        // Seeds are handed out only for the episodes that do end, so they stay dense.
-        let n = self.len() as u64;
+        // Starts are counted only for the episodes that do end, so seeds stay dense.
         for (i, a) in actions.iter().enumerate() {
-            let s = self.seed + i as u64 + self.begun[i] * n;
+            let s = (self.starts)(i, self.begun[i]);
             self.send(i, Cmd::Step(*a, s))?;
         }
         let mut out = VecStep {
@@ -248,10 +268,8 @@ where
 fn serve(mut env: Env, cmds: Receiver<Cmd>, replies: Sender<Reply>) {
     for cmd in cmds {
         let reply = match cmd {
-            Cmd::Reset(seed) => Reply::Reset(env.reset(seed)),
-            Cmd::Step(a, next_seed) => {
-                Reply::Step(Box::new(step_autoreset(&mut env, a, next_seed)))
-            }
+            Cmd::Reset(start) => Reply::Reset(begin(&mut env, start)),
+            Cmd::Step(a, next) => Reply::Step(Box::new(step_autoreset(&mut env, a, next))),
         };
         if replies.send(reply).is_err() {
             return;
@@ -259,7 +277,18 @@ fn serve(mut env: Env, cmds: Receiver<Cmd>, replies: Sender<Reply>) {
     }
 }
 
-fn step_autoreset(env: &mut Env, a: Action, next_seed: u64) -> Result<(Observation, f64, VecInfo)> {
+fn begin(env: &mut Env, start: EpisodeStart) -> Result<ResetInfo> {
+    match start {
+        EpisodeStart::Seed(s) => env.reset(s),
+        EpisodeStart::Continue => env.reset_continue(),
+    }
+}
+
+fn step_autoreset(
+    env: &mut Env,
+    a: Action,
+    next: EpisodeStart,
+) -> Result<(Observation, f64, VecInfo)> {
     let out = env.step(a)?;
     let mut info = VecInfo {
         record: out.record,
@@ -270,7 +299,7 @@ fn step_autoreset(env: &mut Env, a: Action, next_seed: u64) -> Result<(Observati
     if out.done.is_none() {
         return Ok((out.observation, out.reward, info));
     }
-    let r = env.reset(next_seed)?;
+    let r = begin(env, next)?;
     let obs = r.observation;
     info.final_observation = Some(out.observation);
     info.reset = Some(r);
