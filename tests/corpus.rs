@@ -498,6 +498,7 @@ fn checkpoint(fx: &Fixture, name: &str) -> PathBuf {
         logged_episodes: None,
         agent: None,
         scheme: None,
+        envs: None,
     };
     save_checkpoint(&dir, &dqn, &meta).unwrap();
     dir

@@ -200,6 +200,7 @@ fn meta(steps: u64) -> CheckpointMeta {
         logged_episodes: None,
         agent: None,
         scheme: None,
+        envs: None,
     }
 }
 

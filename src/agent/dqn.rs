@@ -661,6 +661,21 @@ pub struct Dqn {
     /// due to run alongside the next environment steps.
     actor: Option<QNetwork>,
     pub owed: u32,
+    /// Hard target updates done by this process (not saved; for checks against SB3).
+    pub target_updates: u64,
+    /// When set, vector training records its counters here (for checks against SB3).
+    pub trace: Option<Trace>,
+}
+
+/// The counters Stable-Baselines3 exposes, as vector training ([`crate::agent::train::train_vec`])
+/// went through them.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Trace {
+    /// Per vector step: the step count before it and the exploration rate it acted with.
+    pub steps: Vec<(u64, f64)>,
+    /// At the start of every stretch of steps (SB3: of every rollout) and at the end:
+    /// the step count, gradient steps and target updates so far.
+    pub phases: Vec<(u64, u64, u64)>,
 }
 
 /// What a training phase reads and writes, borrowed apart from [`Actor`] so the two can run
@@ -767,6 +782,32 @@ impl Actor<'_> {
             self.q.greedy(obs, self.device)
         }
     }
+
+    /// [`Actor::act`] for one step of a vector of environments, SB3's way (`_sample_action`
+    /// and DQN's `predict`): uniform actions while fewer than `learning_starts` transitions
+    /// were taken, then one draw against epsilon for the whole step, which explores in every
+    /// environment or in none. Greedy actions are taken one observation at a time, so an
+    /// environment's action does not depend on how many others there are. With one
+    /// environment this is [`Actor::act`], draw for draw. Returns the exploration rate of
+    /// the step (SB3's `exploration_rate`, also during the warm-up, where it is not used).
+    pub fn act_vec(
+        &mut self,
+        obs: &[[f32; OBS_DIM]],
+        total: u64,
+        out: &mut Vec<usize>,
+    ) -> Result<f64> {
+        out.clear();
+        let eps = epsilon(self.cfg, *self.steps, total);
+        let uniform = *self.steps < self.cfg.learning_starts || self.rng.random::<f64>() < eps;
+        for o in obs {
+            out.push(if uniform {
+                self.rng.random_range(0..N_ACTIONS)
+            } else {
+                self.q.greedy(o, self.device)?
+            });
+        }
+        Ok(eps)
+    }
 }
 
 impl Dqn {
@@ -794,6 +835,8 @@ impl Dqn {
             gradient_steps_done: 0,
             actor: None,
             owed: 0,
+            target_updates: 0,
+            trace: None,
             cfg,
         })
     }
@@ -862,12 +905,25 @@ impl Dqn {
     /// is a training step, run now or, with `overlap`, left in `owed` for the next steps.
     /// Returns the mean loss if it trained.
     pub fn end_of_steps(&mut self, from: u64) -> Result<Option<f32>> {
-        let tui = self.cfg.target_update_interval.max(1);
-        if self.steps / tui > from / tui {
+        self.end_of_vec_steps(from, 1)
+    }
+
+    /// [`Dqn::end_of_steps`] for a vector of `n_envs` environments, SB3's `n_envs` meaning:
+    /// each vector step adds `n_envs` to the step count (transitions), `train_freq` counts
+    /// vector steps, and the target update falls due every `max(target_update_interval /
+    /// n_envs, 1)` vector steps (DQN's `_on_step`).
+    pub fn end_of_vec_steps(&mut self, from: u64, n_envs: u64) -> Result<Option<f32>> {
+        let n = n_envs.max(1);
+        let (v_from, v) = (from / n, self.steps / n);
+        let tui = (self.cfg.target_update_interval / n).max(1);
+        // Nothing trained since `from`: several updates due in the stretch are one copy.
+        let due = v / tui - v_from / tui;
+        if due > 0 {
             self.target.copy_from(&self.q)?;
+            self.target_updates += due;
         }
         if !(self.steps > self.cfg.learning_starts
-            && self.steps.is_multiple_of(self.cfg.train_freq.max(1))
+            && v.is_multiple_of(self.cfg.train_freq.max(1))
             && !self.buffer.is_empty())
         {
             return Ok(None);
@@ -998,6 +1054,15 @@ mod tests {
         assert_eq!(stretch_end(5, 4, 6, 100), 6);
         assert_eq!(stretch_end(97, 4, 0, 99), 99);
         assert_eq!(stretch_end(3, 0, 0, 99), 4);
+        // n environments: steps come n at a time, training every train_freq vector steps,
+        // a checkpoint on the first vector step at or after a multiple of `every`.
+        use crate::agent::train::vec_stretch_end;
+        assert_eq!(vec_stretch_end(0, 2, 4, 0, 100), 8);
+        assert_eq!(vec_stretch_end(8, 2, 4, 0, 100), 16);
+        assert_eq!(vec_stretch_end(0, 2, 4, 5, 100), 6);
+        assert_eq!(vec_stretch_end(6, 2, 4, 5, 100), 8);
+        assert_eq!(vec_stretch_end(96, 4, 4, 0, 100), 100);
+        assert_eq!(vec_stretch_end(5, 1, 4, 6, 100), stretch_end(5, 4, 6, 100));
     }
 
     #[test]

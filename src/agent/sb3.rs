@@ -309,6 +309,7 @@ pub fn import(zip_path: &Path, out: &Path, obs_mode: ObsMode) -> Result<Imported
         logged_episodes: None,
         agent: None,
         scheme: None,
+        envs: None,
     };
     save_checkpoint(out, &dqn, &meta)?;
     Ok(Imported {

@@ -9,6 +9,7 @@ use serde::{Deserialize, Serialize};
 
 use super::dqn::{Dqn, DqnConfig, DqnError, QNetwork, OBS_DIM};
 use super::Policy;
+use crate::env::vector::{EpisodeStart, VecEnv};
 use crate::env::{Action, Env, EnvError, ObsMode, Observation, Termination};
 
 #[derive(Debug, thiserror::Error)]
@@ -131,6 +132,100 @@ impl RlEnv for EnvAdapter<'_> {
     }
 }
 
+/// One environment's part of a vector step (SB3's `VecEnv`, same-step autoreset).
+#[derive(Debug, Clone, PartialEq)]
+pub struct RlVecStep {
+    /// The step; on an episode's end `step.obs` is its last observation (SB3's
+    /// `terminal_observation`), which goes into the replay buffer.
+    pub step: RlStep,
+    /// The observation to act on next: the next episode's first after an end.
+    pub next_obs: [f32; OBS_DIM],
+}
+
+/// What vector training needs: `n` environments stepped together, each resetting itself in
+/// the step that ends its episode.
+pub trait RlVecEnv {
+    fn num_envs(&self) -> usize;
+    /// The first observation of every environment.
+    fn reset(&mut self) -> Result<Vec<[f32; OBS_DIM]>>;
+    fn step(&mut self, actions: &[usize]) -> Result<Vec<RlVecStep>>;
+}
+
+/// How environment `i` of `n` begins its `k`-th training episode (both from 0). Environment
+/// 0 follows [`EnvAdapter`] (the first episode on `seed`, later ones as `resets` says), so
+/// one environment trains as without a vector. The others take their first episode, and with
+/// `--train-resets seeded` every episode, from [`training_seed`] at index `k n + i`: never an
+/// evaluation seed, and distinct between environments and episodes while `k n + i` < 100,000.
+pub fn episode_start(seed: u64, resets: TrainResets, n: usize, i: usize, k: u64) -> EpisodeStart {
+    let index = k * n as u64 + i as u64;
+    match (index, k, resets) {
+        (0, _, _) => EpisodeStart::Seed(seed),
+        (_, 0, _) | (_, _, TrainResets::Seeded) => EpisodeStart::Seed(training_seed(seed, index)),
+        (_, _, TrainResets::Continue) => EpisodeStart::Continue,
+    }
+}
+
+/// A vector of driving environments for training, started as [`episode_start`] says.
+pub struct VecEnvAdapter {
+    env: VecEnv,
+    actions: Vec<Action>,
+}
+
+impl VecEnvAdapter {
+    pub fn new(env: VecEnv, seed: u64, resets: TrainResets) -> Self {
+        let n = env.len();
+        let plan = Box::new(move |i, k| episode_start(seed, resets, n, i, k));
+        VecEnvAdapter {
+            env: env.with_starts(plan),
+            actions: Vec::with_capacity(n),
+        }
+    }
+}
+
+impl RlVecEnv for VecEnvAdapter {
+    fn num_envs(&self) -> usize {
+        self.env.len()
+    }
+
+    fn reset(&mut self) -> Result<Vec<[f32; OBS_DIM]>> {
+        Ok(self
+            .env
+            .reset()?
+            .iter()
+            .map(|r| r.observation.to_array())
+            .collect())
+    }
+
+    fn step(&mut self, actions: &[usize]) -> Result<Vec<RlVecStep>> {
+        self.actions.clear();
+        for &a in actions {
+            let a = Action::from_index(a)
+                .ok_or_else(|| TrainError::Other(format!("action {a} is not one of 0..4")))?;
+            self.actions.push(a);
+        }
+        let out = self.env.step(&self.actions)?;
+        let steps = out.infos.into_iter().zip(out.observations).zip(out.rewards);
+        Ok(steps
+            .map(|((info, next), reward)| {
+                let last = info.final_observation.as_ref().unwrap_or(&next);
+                RlVecStep {
+                    step: RlStep {
+                        obs: last.to_array(),
+                        reward,
+                        terminated: info
+                            .termination
+                            .is_some_and(|d| d != Termination::TimeLimit),
+                        truncated: info.termination == Some(Termination::TimeLimit),
+                        termination: info.termination,
+                        env_reward: reward,
+                    },
+                    next_obs: next.to_array(),
+                }
+            })
+            .collect())
+    }
+}
+
 /// One transition on its way to the replay buffer.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Transition {
@@ -140,6 +235,8 @@ pub struct Transition {
     pub step: RlStep,
     /// The learner's step count after this transition (for the episode log).
     pub end_step: u64,
+    /// The environment of the vector it happened in (0 without a vector).
+    pub env: usize,
 }
 
 /// Rewrites rewards before transitions enter the replay buffer, possibly later than they
@@ -178,6 +275,9 @@ pub struct CheckpointMeta {
     /// The shaping scheme (shaped agent).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub scheme: Option<super::shaping::Scheme>,
+    /// Environments trained on at once (`--envs`; absent in older checkpoints: 1).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub envs: Option<u64>,
 }
 
 pub const CHECKPOINT_FORMAT: u32 = 1;
@@ -399,39 +499,76 @@ pub fn train(
     train_shaped(dqn, env, None, total, checkpoints, progress)
 }
 
+/// [`train`] on a vector of environments with SB3's `n_envs` meaning: every vector step adds
+/// one transition per environment (in environment order) and `n` to the step count;
+/// `train_freq` and the target update interval count vector steps as in
+/// [`Dqn::end_of_vec_steps`]; exploration as in [`super::dqn::Actor::act_vec`]. Episodes are
+/// logged as they finish. Checkpoints fall on the first vector step at or after each
+/// multiple of `every`; `total` should be a multiple of `n` (else the last vector step
+/// passes it).
+pub fn train_vec(
+    dqn: &mut Dqn,
+    env: &mut dyn RlVecEnv,
+    total: u64,
+    checkpoints: Option<&mut CheckpointPlan>,
+    progress: &ProgressBar,
+) -> Result<TrainLog> {
+    run_loop(dqn, Envs::Many(env), None, total, checkpoints, progress)
+}
+
+/// The environments a run steps: one (acting on each observation as it comes), or a vector.
+enum Envs<'e> {
+    One(&'e mut dyn RlEnv),
+    Many(&'e mut dyn RlVecEnv),
+}
+
+impl Envs<'_> {
+    fn n(&self) -> u64 {
+        match self {
+            Envs::One(_) => 1,
+            Envs::Many(v) => v.num_envs().max(1) as u64,
+        }
+    }
+}
+
 /// Per-episode bookkeeping of the transitions as they enter the buffer.
 #[derive(Default)]
 struct EpisodeTally {
-    ret: f64,
-    env_ret: f64,
-    len: u32,
+    /// The return, the environment's return and the length of the episode running in each
+    /// environment of the vector.
+    running: Vec<(f64, f64, u32)>,
     episodes: u64,
     recent: std::collections::VecDeque<f64>,
 }
 
 impl EpisodeTally {
-    /// Counts `t`; returns the finished episode when `t` ends one.
+    /// Counts `t`; returns the finished episode when `t` ends one (numbered in the order
+    /// episodes finish, whichever environment ran them).
     fn add(&mut self, t: &Transition) -> Option<TrainEpisode> {
-        self.ret += t.step.reward;
-        self.env_ret += t.step.env_reward;
-        self.len += 1;
+        if self.running.len() <= t.env {
+            self.running.resize(t.env + 1, (0.0, 0.0, 0));
+        }
+        let (ret, env_ret, len) = &mut self.running[t.env];
+        *ret += t.step.reward;
+        *env_ret += t.step.env_reward;
+        *len += 1;
         if !(t.step.terminated || t.step.truncated) {
             return None;
         }
         let ep = TrainEpisode {
             episode: self.episodes,
             end_step: t.end_step,
-            length: self.len,
-            episode_return: self.ret,
-            env_return: self.env_ret,
+            length: *len,
+            episode_return: *ret,
+            env_return: *env_ret,
             termination: t.step.termination,
         };
         self.episodes += 1;
-        self.recent.push_back(self.ret);
+        self.recent.push_back(*ret);
         if self.recent.len() > 20 {
             self.recent.pop_front();
         }
-        (self.ret, self.env_ret, self.len) = (0.0, 0.0, 0);
+        self.running[t.env] = (0.0, 0.0, 0);
         Some(ep)
     }
 
@@ -512,12 +649,25 @@ fn stopped(
 pub fn train_shaped(
     dqn: &mut Dqn,
     env: &mut dyn RlEnv,
+    shaper: Option<&mut dyn Shaper>,
+    total: u64,
+    checkpoints: Option<&mut CheckpointPlan>,
+    progress: &ProgressBar,
+) -> Result<TrainLog> {
+    run_loop(dqn, Envs::One(env), shaper, total, checkpoints, progress)
+}
+
+/// The training loop of [`train_shaped`] and [`train_vec`].
+fn run_loop(
+    dqn: &mut Dqn,
+    mut envs: Envs<'_>,
     mut shaper: Option<&mut dyn Shaper>,
     total: u64,
     checkpoints: Option<&mut CheckpointPlan>,
     progress: &ProgressBar,
 ) -> Result<TrainLog> {
     let start = Instant::now();
+    let n = envs.n();
     let mut checkpoints = checkpoints;
     let (mut log, mut tally, mut run) = initial_state(checkpoints.as_deref_mut());
     let every = checkpoints.as_ref().map_or(0, |c| c.every);
@@ -527,28 +677,16 @@ pub fn train_shaped(
     // with `overlap` the previous training phase runs on a second thread meanwhile.
     while dqn.steps < total {
         let from = dqn.steps;
-        let end = stretch_end(from, dqn.cfg.train_freq, every, total);
-        let owed = std::mem::take(&mut dqn.owed);
-        let (mut learner, mut actor) = dqn.split();
-        let (acted, job) = std::thread::scope(|s| {
-            let job = (owed > 0).then(|| {
-                s.spawn(move || {
-                    let t = Instant::now();
-                    (learner.train(owed), t.elapsed().as_secs_f64())
-                })
-            });
-            let acted = run.steps(&mut actor, env, shaper.as_deref_mut(), end, total, progress);
-            (acted, job.map(|j| j.join()))
-        });
-        match job {
-            Some(Ok((loss, secs))) => {
-                log.last_loss = Some(loss?);
-                log.learn_s += secs;
-                dqn.sync_actor()?;
-            }
-            Some(Err(_)) => return Err(TrainError::Other("the learner thread panicked".into())),
-            None => {}
-        }
+        let end = vec_stretch_end(from, n, dqn.cfg.train_freq, every, total);
+        let acted = run_stretch(
+            dqn,
+            &mut envs,
+            &mut run,
+            &mut log,
+            shaper.as_deref_mut(),
+            (end, total),
+            progress,
+        )?;
         let episodes = tally.episodes;
         release(dqn, &mut run.staged, &mut log, &mut tally, progress, total);
         if let Some(sh) = shaper.as_deref() {
@@ -571,16 +709,43 @@ pub fn train_shaped(
             return Err(stopped(dqn, plan, run.started, &log, why));
         }
         let t = Instant::now();
-        if let Some(l) = dqn.end_of_steps(from)? {
+        if let Some(l) = dqn.end_of_vec_steps(from, n)? {
             log.last_loss = Some(l);
             log.learn_s += t.elapsed().as_secs_f64();
         }
         if let Some(plan) = checkpoints.as_deref_mut() {
-            if plan.every > 0 && dqn.steps.is_multiple_of(plan.every) && dqn.steps < total {
+            // Stretches end at checkpoints, so with one environment this is a multiple.
+            let due = plan.every > 0 && dqn.steps / plan.every > from / plan.every;
+            if due && dqn.steps < total {
                 plan.save(dqn, run.started, &log)?;
             }
         }
     }
+    finish(
+        dqn,
+        &mut run,
+        &mut log,
+        &mut tally,
+        shaper,
+        checkpoints,
+        (total, progress),
+    )?;
+    log.steps = dqn.steps;
+    log.wall_s = start.elapsed().as_secs_f64();
+    Ok(log)
+}
+
+/// After the last step: the phase still owed (overlap), what the shaper still holds, the
+/// final checkpoint.
+fn finish(
+    dqn: &mut Dqn,
+    run: &mut Steps,
+    log: &mut TrainLog,
+    tally: &mut EpisodeTally,
+    shaper: Option<&mut dyn Shaper>,
+    mut checkpoints: Option<&mut CheckpointPlan>,
+    (total, progress): (u64, &ProgressBar),
+) -> Result<()> {
     // The last phase that was left for the next steps: there are none, so it runs now.
     let owed = std::mem::take(&mut dqn.owed);
     if owed > 0 {
@@ -596,18 +761,68 @@ pub fn train_shaped(
                 dqn,
                 checkpoints.as_deref_mut(),
                 run.started,
-                &log,
+                log,
                 s,
             ));
         }
-        release(dqn, &mut run.staged, &mut log, &mut tally, progress, total);
+        release(dqn, &mut run.staged, log, tally, progress, total);
     }
     if let Some(plan) = checkpoints {
-        plan.save(dqn, run.started, &log)?;
+        plan.save(dqn, run.started, log)?;
     }
-    log.steps = dqn.steps;
-    log.wall_s = start.elapsed().as_secs_f64();
-    Ok(log)
+    let (g, u) = (dqn.gradient_steps_done, dqn.target_updates);
+    if let Some(t) = dqn.trace.as_mut() {
+        t.phases.push((dqn.steps, g, u));
+    }
+    Ok(())
+}
+
+/// Acts until the step count reaches `end` while the training phase left owed (overlap)
+/// runs on a second thread, and joins it. The outer error is the learner's, the inner one
+/// the acting side's.
+fn run_stretch<'s>(
+    dqn: &mut Dqn,
+    envs: &mut Envs<'_>,
+    run: &mut Steps,
+    log: &mut TrainLog,
+    shaper: Option<&mut (dyn Shaper + 's)>,
+    (end, total): (u64, u64),
+    progress: &ProgressBar,
+) -> Result<std::result::Result<(), StepFailure>> {
+    let owed = std::mem::take(&mut dqn.owed);
+    let mut trace = dqn.trace.take();
+    if let Some(t) = trace.as_mut() {
+        t.phases
+            .push((dqn.steps, dqn.gradient_steps_done, dqn.target_updates));
+    }
+    let (mut learner, mut actor) = dqn.split();
+    let (acted, job) = std::thread::scope(|s| {
+        let job = (owed > 0).then(|| {
+            s.spawn(move || {
+                let t = Instant::now();
+                (learner.train(owed), t.elapsed().as_secs_f64())
+            })
+        });
+        let acted = match envs {
+            Envs::One(env) => run.steps(&mut actor, &mut **env, shaper, end, total, progress),
+            Envs::Many(env) => {
+                let t = trace.as_mut().map(|t| &mut t.steps);
+                run.vec_steps(&mut actor, &mut **env, (end, total), t, progress)
+            }
+        };
+        (acted, job.map(|j| j.join()))
+    });
+    dqn.trace = trace;
+    match job {
+        Some(Ok((loss, secs))) => {
+            log.last_loss = Some(loss?);
+            log.learn_s += secs;
+            dqn.sync_actor()?;
+        }
+        Some(Err(_)) => return Err(TrainError::Other("the learner thread panicked".into())),
+        None => {}
+    }
+    Ok(acted)
 }
 
 /// The log, tally and acting state a run starts from: empty, or after the checkpoint's rows
@@ -631,16 +846,26 @@ fn initial_state(plan: Option<&mut CheckpointPlan>) -> (TrainLog, EpisodeTally, 
         obs: None,
         started: meta.map_or(0, |m| m.episodes),
         staged: Vec::with_capacity(16),
+        vec_obs: Vec::new(),
     };
     (log, tally, run)
 }
 
 /// The first step after `from` that trains or checkpoints, or `total`.
+#[cfg(test)]
 pub(crate) fn stretch_end(from: u64, train_freq: u64, every: u64, total: u64) -> u64 {
+    vec_stretch_end(from, 1, train_freq, every, total)
+}
+
+/// [`stretch_end`] for `n` environments: steps come `n` at a time, training falls every
+/// `train_freq` vector steps, and a checkpoint on the first vector step at or after a
+/// multiple of `every`.
+pub(crate) fn vec_stretch_end(from: u64, n: u64, train_freq: u64, every: u64, total: u64) -> u64 {
+    let n = n.max(1);
     let next = |k: u64| (from / k + 1) * k;
-    let mut end = next(train_freq.max(1));
+    let mut end = next(train_freq.max(1) * n);
     if every > 0 {
-        end = end.min(next(every));
+        end = end.min(next(every).div_ceil(n) * n);
     }
     end.min(total)
 }
@@ -658,6 +883,8 @@ struct Steps {
     started: u64,
     /// Transitions whose rewards are final, for the replay buffer at the end of the stretch.
     staged: Vec<Transition>,
+    /// What each environment of a vector acts on next (empty before the first reset).
+    vec_obs: Vec<[f32; OBS_DIM]>,
 }
 
 impl Steps {
@@ -686,6 +913,7 @@ impl Steps {
                 action: a,
                 step: s,
                 end_step: *actor.steps + 1,
+                env: 0,
             };
             match shaper.as_deref_mut() {
                 Some(sh) => sh.push(t, &mut self.staged).map_err(StepFailure::Shaper)?,
@@ -696,6 +924,55 @@ impl Steps {
             if done {
                 self.started += 1;
             }
+        }
+        Ok(())
+    }
+}
+
+impl Steps {
+    /// [`Steps::steps`] on a vector: acts in every environment at once until the step count
+    /// reaches `end` (or passes it, when `end` is not a multiple of their number).
+    fn vec_steps(
+        &mut self,
+        actor: &mut super::dqn::Actor<'_>,
+        env: &mut dyn RlVecEnv,
+        (end, total): (u64, u64),
+        mut trace: Option<&mut Vec<(u64, f64)>>,
+        progress: &ProgressBar,
+    ) -> std::result::Result<(), StepFailure> {
+        let other = StepFailure::Other;
+        let n = env.num_envs() as u64;
+        if self.vec_obs.is_empty() {
+            self.vec_obs = env.reset().map_err(other)?;
+        }
+        let mut actions = Vec::with_capacity(self.vec_obs.len());
+        while *actor.steps < end {
+            let before = *actor.steps;
+            let eps = actor.act_vec(&self.vec_obs, total, &mut actions);
+            let eps = eps.map_err(|e| other(e.into()))?;
+            if let Some(t) = trace.as_deref_mut() {
+                t.push((before, eps));
+            }
+            let out = env.step(&actions).map_err(other)?;
+            if out.len() != self.vec_obs.len() {
+                let detail = format!("{} results for {} environments", out.len(), n);
+                return Err(other(TrainError::Other(detail)));
+            }
+            *actor.steps += n;
+            for (i, (s, &a)) in out.into_iter().zip(&actions).enumerate() {
+                if s.step.terminated || s.step.truncated {
+                    self.started += 1;
+                }
+                let o = std::mem::replace(&mut self.vec_obs[i], s.next_obs);
+                self.staged.push(Transition {
+                    obs: o,
+                    action: a,
+                    step: s.step,
+                    end_step: *actor.steps,
+                    env: i,
+                });
+            }
+            progress.inc(n);
         }
         Ok(())
     }
