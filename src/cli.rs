@@ -107,6 +107,11 @@ pub struct Cli {
     /// warmed-up traffic per episode (highway-env's behaviour, slower; the paper profile's).
     #[arg(long, global = true, value_enum)]
     pub train_resets: Option<crate::agent::train::TrainResets>,
+    /// Environments (SUMOs) to train on at once, Stable-Baselines3's `n_envs`: one
+    /// transition per environment per vector step, `train_freq` counted in vector steps.
+    /// TraCI only; the rl agent only. Default 1 (no vector).
+    #[arg(long, global = true, value_name = "N", default_value_t = 1)]
+    pub envs: usize,
     /// Continue training from the checkpoint in --out.
     #[arg(long, global = true)]
     pub resume: bool,
@@ -488,6 +493,9 @@ fn main_job(cli: &Cli, root: &Path, model: Option<PathBuf>, train_only: bool) ->
     if cli.steps == 0 && cli.agent.trains() {
         bail!("--steps 0: a trained agent needs at least 1 training step");
     }
+    if model.is_none() && cli.agent.trains() {
+        check_train_envs(cli)?;
+    }
     let spec = build_spec(
         cli,
         root,
@@ -555,6 +563,11 @@ fn build_spec(cli: &Cli, root: &Path, job: CliJob) -> Result<RunSpec> {
         .map(net_label)
         .unwrap_or_default();
     let out = out_dir(cli, root, &label, job.agent.name());
+    let envs = if job.agent.trains() && job.model.is_none() {
+        cli.envs
+    } else {
+        1
+    };
     Ok(RunSpec {
         profile,
         agent: job.agent,
@@ -600,6 +613,7 @@ fn build_spec(cli: &Cli, root: &Path, job: CliJob) -> Result<RunSpec> {
         quiet: cli.quiet,
         gui: cli.gui,
         jobs: 1,
+        envs,
     })
 }
 
@@ -620,6 +634,39 @@ fn check_eval_jobs(cli: &Cli, jobs: usize) -> Result<()> {
     }
     if jobs > 1 && cli.gui {
         bail!("--jobs {jobs}: --gui opens one sumo-gui; use --jobs 1");
+    }
+    Ok(())
+}
+
+/// `--envs`: in range, and only where N environments can train at once (each its own SUMO
+/// over TraCI, no LLM shaping, no GUI), with the step count in whole vector steps.
+fn check_train_envs(cli: &Cli) -> Result<()> {
+    let n = cli.envs;
+    if !(1..=MAX_EVAL_JOBS).contains(&n) {
+        bail!("--envs {n}: expected 1 ..= {MAX_EVAL_JOBS} environments at once");
+    }
+    if n == 1 {
+        return Ok(());
+    }
+    if cli.backend == crate::sim::Backend::Libsumo {
+        bail!("--envs {n} needs --backend traci: libsumo runs one simulation per process");
+    }
+    if cli.agent != AgentKind::Rl {
+        bail!(
+            "--envs {n}: the {} agent trains with one environment (its LLM scores one \
+             transition stream); use --envs 1",
+            cli.agent.name()
+        );
+    }
+    if cli.gui {
+        bail!("--envs {n}: --gui opens one sumo-gui; use --envs 1");
+    }
+    if !cli.steps.is_multiple_of(n as u64) {
+        bail!(
+            "--steps {} with --envs {n}: expected a multiple of {n} (each vector step adds one \
+             transition per environment)",
+            cli.steps
+        );
     }
     Ok(())
 }
@@ -821,7 +868,15 @@ fn bench(cli: &Cli, root: &Path, nets: &[String], runs: u64, llm_steps: u64) -> 
         let scenario = Scenario::load(n, root)?;
         let b = crate::bench::bench_net(&sumo, &scenario, runs.max(1), &backends)?;
         println!("{}", crate::bench::format_table(&b));
+        bench_vector_rows(&sumo, &scenario, runs.max(1), b.bare.steps_per_s())?;
     }
+    Ok(())
+}
+
+/// The vector environment's rows of one net (`bench::VEC_SIZES` environments).
+fn bench_vector_rows(sumo: &SumoInstall, scenario: &Scenario, runs: u64, bare: f64) -> Result<()> {
+    let rows = crate::bench::bench_vector(sumo, scenario, runs, &crate::bench::VEC_SIZES)?;
+    println!("{}", crate::bench::format_vector_rows(bare, &rows));
     Ok(())
 }
 

@@ -149,6 +149,8 @@ pub struct RunSpec {
     /// results are the same whatever it is.
     #[serde(skip)]
     pub jobs: usize,
+    /// Environments trained on at once (`--envs`, SB3's `n_envs`; 1: no vector).
+    pub envs: usize,
 }
 
 #[derive(Serialize)]
@@ -234,7 +236,12 @@ fn train_rl(sumo: &SumoInstall, root: &Path, spec: &RunSpec) -> Result<(Dqn, tra
         .train_net
         .as_deref()
         .ok_or_else(|| RunError::Usage("a trained agent needs a training net (--net)".into()))?;
-    let mut env = make_env(sumo, root, net, spec)?;
+    // A vector's environments start in their own threads; this one is only for one.
+    let mut env = match spec.envs {
+        1 => Some(make_env(sumo, root, net, spec)?),
+        _ => None,
+    };
+    let train_net = Scenario::load(net, root)?.name;
     let mut earlier = Vec::new();
     let (mut dqn, meta) = if resuming(spec) {
         let (dqn, meta) = train::load_checkpoint(&spec.out, spec.env.observation.mode)?;
@@ -250,10 +257,11 @@ fn train_rl(sumo: &SumoInstall, root: &Path, spec: &RunSpec) -> Result<(Dqn, tra
             gradient_steps: 0,
             episodes: 0,
             obs_mode: spec.env.observation.mode,
-            train_net: env.scenario().name.clone(),
+            train_net,
             logged_episodes: None,
             agent: None,
             scheme: None,
+            envs: None,
         };
         (dqn, meta)
     };
@@ -267,8 +275,14 @@ fn train_rl(sumo: &SumoInstall, root: &Path, spec: &RunSpec) -> Result<(Dqn, tra
     plan.meta.total_steps = spec.steps;
     plan.meta.agent = Some(spec.agent.name().into());
     plan.meta.scheme = (spec.agent == AgentKind::Shaped).then_some(spec.scheme);
+    plan.meta.envs = Some(spec.envs as u64);
     let bar = steps_bar(spec.steps, dqn.steps, spec.quiet);
-    let mut adapter = EnvAdapter::with_resets(&mut env, spec.seed, spec.train_resets);
+    let Some(env) = env.as_mut() else {
+        let log = train_vector(sumo, root, net, spec, &mut dqn, &mut plan, &bar)?;
+        bar.finish_and_clear();
+        return Ok((dqn, log));
+    };
+    let mut adapter = EnvAdapter::with_resets(env, spec.seed, spec.train_resets);
     let log = if spec.agent == AgentKind::Shaped {
         let mut scorer = crate::agent::llm_scorer::LlmScorer::new(
             cached_llm(spec)?.with_workers(spec.llm_concurrency),
@@ -317,6 +331,41 @@ fn train_rl(sumo: &SumoInstall, root: &Path, spec: &RunSpec) -> Result<(Dqn, tra
     };
     bar.finish_and_clear();
     Ok((dqn, log))
+}
+
+/// `--envs N` (N > 1): RL-only DQN training on a vector of N TraCI environments.
+fn train_vector(
+    sumo: &SumoInstall,
+    root: &Path,
+    net: &str,
+    spec: &RunSpec,
+    dqn: &mut Dqn,
+    plan: &mut CheckpointPlan,
+    bar: &ProgressBar,
+) -> Result<train::TrainLog> {
+    if spec.agent != AgentKind::Rl || spec.gui {
+        return Err(RunError::Usage(format!(
+            "--envs {} trains the rl agent without --gui; use --envs 1",
+            spec.envs
+        )));
+    }
+    let vspec = crate::env::vector::VecEnvSpec {
+        backend: spec.backend,
+        sumo: sumo.clone(),
+        scenario: Scenario::load(net, root)?,
+        cfg: spec.env.clone(),
+        start: spec.ego_start,
+        log: Some(spec.out.join("sumo.log")),
+    };
+    let vector = crate::env::vector::launch(vspec, spec.envs, spec.seed)?;
+    let mut adapter = train::VecEnvAdapter::new(vector, spec.seed, spec.train_resets);
+    Ok(train::train_vec(
+        dqn,
+        &mut adapter,
+        spec.steps,
+        Some(plan),
+        bar,
+    )?)
 }
 
 /// Whether this run continues the training whose checkpoint is in `spec.out`.
@@ -382,6 +431,15 @@ fn check_resume(root: &Path, spec: &RunSpec) -> Result<()> {
             dir.display(),
             meta.obs_mode,
             spec.env.observation.mode
+        )));
+    }
+    let theirs = meta.envs.unwrap_or(1);
+    if theirs != spec.envs as u64 {
+        return Err(RunError::Usage(format!(
+            "checkpoint in {} was trained with --envs {theirs}, but this run asks for --envs {}; \
+             resume with --envs {theirs}",
+            dir.display(),
+            spec.envs
         )));
     }
     if meta.config != spec.dqn {
