@@ -1,14 +1,17 @@
 //! `import-sb3`: models made by real Stable-Baselines3 (PyPI, in the reference venv) become
 //! our checkpoints with the same Q-values (to 1e-5) and greedy actions on 100 observations;
-//! architectures our DQN is not are clear errors; an imported model evaluates on SUMO.
+//! architectures our DQN is not are clear errors; an imported model evaluates on SUMO. And
+//! vector training (`--envs N`) keeps SB3's `n_envs` counters, against SB3's own DQN.
 
 mod common;
 
 use std::collections::HashMap;
 use std::path::Path;
 
+use indicatif::ProgressBar;
 use serde::Deserialize;
-use sumo_llm_rl::agent::train::load_checkpoint;
+use sumo_llm_rl::agent::dqn::{Dqn, DqnConfig, Trace};
+use sumo_llm_rl::agent::train::{self, load_checkpoint, RlStep, RlVecEnv, RlVecStep};
 use sumo_llm_rl::env::ObsMode;
 
 #[derive(Deserialize)]
@@ -107,4 +110,162 @@ fn sb3_models_import_with_their_q_values_and_bad_ones_are_named() {
         serde_json::from_slice(&std::fs::read(run.join("eval/highway-fast/metrics.json")).unwrap())
             .unwrap();
     assert_eq!(m["episodes"], 2);
+}
+
+/// `tests/python/sb3_counters.py`'s environments: environment `i`'s `k`-th episode lasts
+/// `length(i, k)` steps, every third one cut by its time limit.
+struct Fixed {
+    k: Vec<u64>,
+    t: Vec<u32>,
+}
+
+fn length(i: usize, k: u64) -> u32 {
+    5 + ((3 * k + 2 * i as u64) % 7) as u32
+}
+
+impl Fixed {
+    fn obs(&self, i: usize) -> [f32; 4] {
+        [i as f32, self.k[i] as f32, self.t[i] as f32, 1.0]
+    }
+}
+
+impl RlVecEnv for Fixed {
+    fn num_envs(&self) -> usize {
+        self.k.len()
+    }
+
+    fn reset(&mut self) -> train::Result<Vec<[f32; 4]>> {
+        Ok((0..self.k.len()).map(|i| self.obs(i)).collect())
+    }
+
+    fn step(&mut self, actions: &[usize]) -> train::Result<Vec<RlVecStep>> {
+        let mut out = Vec::new();
+        for (i, &a) in actions.iter().enumerate() {
+            self.t[i] += 1;
+            let end = self.t[i] >= length(i, self.k[i]);
+            let cut = end && self.k[i] % 3 == 2;
+            let last = self.obs(i);
+            if end {
+                self.k[i] += 1;
+                self.t[i] = 0;
+            }
+            let reward = if a == 2 { 1.0 } else { 0.0 };
+            out.push(RlVecStep {
+                step: RlStep {
+                    obs: last,
+                    reward,
+                    terminated: end && !cut,
+                    truncated: cut,
+                    termination: None,
+                    env_reward: reward,
+                },
+                next_obs: self.obs(i),
+            });
+        }
+        Ok(out)
+    }
+}
+
+#[derive(Deserialize)]
+struct Counters {
+    steps: Vec<(u64, f64)>,
+    phases: Vec<(u64, u64, u64)>,
+    episodes: Vec<(u64, u32)>,
+    buffer: usize,
+}
+
+/// `--envs N` means SB3's `n_envs`, checked against SB3's own DQN on a DummyVecEnv of 1, 2
+/// and 3 environments: per vector step the step count (one transition per environment) and
+/// the exploration rate; at every rollout the gradient steps (`train_freq` in vector steps)
+/// and hard target updates (every `target_update_interval // n_envs` vector steps: 10, 5, 3);
+/// every finished episode's step count and length, in finishing order; the transitions kept.
+#[test]
+fn vector_training_counts_steps_updates_and_episodes_as_sb3_does() {
+    let cfg = DqnConfig {
+        hidden: vec![8],
+        learning_rate: 1e-3,
+        buffer_size: 1000,
+        learning_starts: 20,
+        batch_size: 8,
+        gamma: 0.98,
+        train_freq: 4,
+        gradient_steps: 4,
+        target_update_interval: 10,
+        exploration_fraction: 0.3,
+        exploration_initial_eps: 1.0,
+        exploration_final_eps: 0.05,
+        ..DqnConfig::default()
+    };
+    let total = 168; // whole rollouts for 1, 2 and 3 environments, as SB3 runs them
+    let spec = serde_json::json!({
+        "n_envs": [1, 2, 3],
+        "total": total,
+        "dqn": {
+            "learning_rate": cfg.learning_rate, "buffer_size": cfg.buffer_size,
+            "learning_starts": cfg.learning_starts, "batch_size": cfg.batch_size,
+            "gamma": cfg.gamma, "train_freq": cfg.train_freq,
+            "gradient_steps": cfg.gradient_steps,
+            "target_update_interval": cfg.target_update_interval,
+            "exploration_fraction": cfg.exploration_fraction,
+            "exploration_initial_eps": cfg.exploration_initial_eps,
+            "exploration_final_eps": cfg.exploration_final_eps,
+            "policy_kwargs": {"net_arch": cfg.hidden},
+        },
+    });
+    let out = common::reference::run_script("sb3_counters.py", &[&spec.to_string()], "");
+    let sb3: HashMap<String, Counters> = serde_json::from_str(&out).unwrap();
+    for n in [1usize, 2, 3] {
+        let theirs = &sb3[&n.to_string()];
+        let mut dqn = Dqn::new(cfg.clone()).unwrap();
+        dqn.trace = Some(Trace::default());
+        let mut env = Fixed {
+            k: vec![0; n],
+            t: vec![0; n],
+        };
+        let log =
+            train::train_vec(&mut dqn, &mut env, total, None, &ProgressBar::hidden()).unwrap();
+        let trace = dqn.trace.take().unwrap();
+        assert_eq!(
+            trace.phases, theirs.phases,
+            "{n} envs: (steps, gradient steps, target updates) per rollout"
+        );
+        assert_eq!(
+            trace.steps.len(),
+            theirs.steps.len(),
+            "{n} envs: vector steps"
+        );
+        for (k, (ours, sb3)) in trace.steps.iter().zip(&theirs.steps).enumerate() {
+            assert_eq!(ours.0, sb3.0, "{n} envs: steps before vector step {k}");
+            // SB3 sets its exploration rate after the first step (0.0 until then); that
+            // step acts uniformly anyway, in the warm-up.
+            if k > 0 {
+                assert!(
+                    (ours.1 - sb3.1).abs() < 1e-9,
+                    "{n} envs, vector step {k}: epsilon {} against SB3's {}",
+                    ours.1,
+                    sb3.1
+                );
+            }
+        }
+        let episodes: Vec<(u64, u32)> = log
+            .episodes
+            .iter()
+            .map(|e| (e.end_step, e.length))
+            .collect();
+        assert_eq!(
+            episodes, theirs.episodes,
+            "{n} envs: (step count, length) of each episode"
+        );
+        assert!(log
+            .episodes
+            .iter()
+            .enumerate()
+            .all(|(i, e)| e.episode == i as u64));
+        assert_eq!(
+            dqn.buffer.len(),
+            theirs.buffer,
+            "{n} envs: transitions stored"
+        );
+        assert_eq!(log.steps, total);
+    }
 }
