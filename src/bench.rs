@@ -536,7 +536,8 @@ pub const VEC_SIZES: [usize; 3] = [1, 2, 4];
 /// `sizes`, `reps` times, the best kept: random actions over the same stretch as the other
 /// rows (every environment simulates the `TRAIN_STEPS` seconds after its warm-up), resets
 /// excluded (the vector steps in which an episode ended and its environment reset are left
-/// out of both the time and the step count; later episodes continue the traffic).
+/// out of both the time and the step count; later episodes continue the traffic, or start
+/// fresh traffic where it has no gap for the ego).
 pub fn bench_vector(
     sumo: &SumoInstall,
     scenario: &Scenario,
@@ -575,9 +576,12 @@ fn vector_run(
         start: StartKind::Main,
         log: None,
     };
-    let plan = Box::new(move |i: usize, k: u64| match k {
-        0 => EpisodeStart::Seed(seed + i as u64),
-        _ => EpisodeStart::Continue,
+    let plan = Box::new(move |i: usize, k: u64| {
+        let s = seed + i as u64 + k * n as u64;
+        match k {
+            0 => EpisodeStart::Seed(s),
+            _ => EpisodeStart::ContinueOr(s),
+        }
     });
     let mut v = vector::launch(spec, n, seed)?.with_starts(plan);
     let mut obs: Vec<_> = v.reset()?.into_iter().map(|r| r.observation).collect();

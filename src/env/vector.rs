@@ -47,6 +47,9 @@ pub enum EpisodeStart {
     Seed(u64),
     /// The running traffic with the ego re-inserted ([`Env::reset_continue`]).
     Continue,
+    /// [`EpisodeStart::Continue`], or fresh traffic from this seed where the running traffic
+    /// has no gap for the ego (random driving jams it; `bench` keeps going on).
+    ContinueOr(u64),
 }
 
 /// Environment `i`'s `k`-th episode (both from 0) begins this way.
@@ -281,6 +284,10 @@ fn begin(env: &mut Env, start: EpisodeStart) -> Result<ResetInfo> {
     match start {
         EpisodeStart::Seed(s) => env.reset(s),
         EpisodeStart::Continue => env.reset_continue(),
+        EpisodeStart::ContinueOr(s) => match env.reset_continue() {
+            Err(EnvError::NoGap { .. }) => env.reset(s),
+            other => other,
+        },
     }
 }
 
