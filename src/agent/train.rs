@@ -271,6 +271,10 @@ pub struct TrainEpisode {
     /// ... and the environment's.
     pub env_return: f64,
     pub termination: Option<Termination>,
+    /// Mean TD loss of the training phases that finished since the previous episode ended
+    /// (empty before learning starts, and in logs written before this column existed).
+    #[serde(default)]
+    pub loss: Option<f32>,
 }
 
 #[derive(Debug, Clone, Default, Serialize)]
@@ -407,6 +411,9 @@ struct EpisodeTally {
     len: u32,
     episodes: u64,
     recent: std::collections::VecDeque<f64>,
+    /// TD losses of the training phases since the last episode ended.
+    loss_sum: f64,
+    loss_n: u32,
 }
 
 impl EpisodeTally {
@@ -425,7 +432,9 @@ impl EpisodeTally {
             episode_return: self.ret,
             env_return: self.env_ret,
             termination: t.step.termination,
+            loss: (self.loss_n > 0).then(|| (self.loss_sum / f64::from(self.loss_n)) as f32),
         };
+        (self.loss_sum, self.loss_n) = (0.0, 0);
         self.episodes += 1;
         self.recent.push_back(self.ret);
         if self.recent.len() > 20 {
@@ -433,6 +442,13 @@ impl EpisodeTally {
         }
         (self.ret, self.env_ret, self.len) = (0.0, 0.0, 0);
         Some(ep)
+    }
+
+    /// Records one training phase's loss, also as the log's last.
+    fn note_loss(&mut self, log: &mut TrainLog, loss: f32) {
+        log.last_loss = Some(loss);
+        self.loss_sum += f64::from(loss);
+        self.loss_n += 1;
     }
 
     fn mean_recent(&self) -> f64 {
@@ -542,7 +558,7 @@ pub fn train_shaped(
         });
         match job {
             Some(Ok((loss, secs))) => {
-                log.last_loss = Some(loss?);
+                tally.note_loss(&mut log, loss?);
                 log.learn_s += secs;
                 dqn.sync_actor()?;
             }
@@ -572,7 +588,7 @@ pub fn train_shaped(
         }
         let t = Instant::now();
         if let Some(l) = dqn.end_of_steps(from)? {
-            log.last_loss = Some(l);
+            tally.note_loss(&mut log, l);
             log.learn_s += t.elapsed().as_secs_f64();
         }
         if let Some(plan) = checkpoints.as_deref_mut() {
@@ -586,7 +602,7 @@ pub fn train_shaped(
     if owed > 0 {
         let t = Instant::now();
         let (mut learner, _) = dqn.split();
-        log.last_loss = Some(learner.train(owed)?);
+        tally.note_loss(&mut log, learner.train(owed)?);
         log.learn_s += t.elapsed().as_secs_f64();
     }
     if let Some(sh) = shaper {
