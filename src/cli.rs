@@ -218,6 +218,36 @@ pub enum Cmd {
         #[arg(required = true)]
         dirs: Vec<PathBuf>,
     },
+    /// Re-simulate an evaluation episode of a run (--net: its eval net) from its seed and
+    /// recorded actions, checking every step against episodes.csv; --gui shows it in
+    /// sumo-gui, the ego tracked, pausing before a collision.
+    Replay {
+        /// The run directory.
+        #[arg(long)]
+        run: PathBuf,
+        /// The episode number (its seed is recorded).
+        #[arg(long)]
+        episode: u64,
+        /// With --gui: run the steps before S at full speed.
+        #[arg(long, default_value_t = 0, value_name = "S")]
+        from_step: u32,
+        /// Write SUMO's FCD output of the episode to eval/<net>/replay-<K>.fcd.xml.
+        #[arg(long)]
+        record_fcd: bool,
+    },
+    /// Figures of one evaluation episode of a run (--net: its eval net): time series,
+    /// space-time diagram and an animated top-down view (SVG), into eval/<net>/.
+    Show {
+        /// The run directory.
+        #[arg(long)]
+        run: PathBuf,
+        /// The episode number.
+        #[arg(long)]
+        episode: u64,
+        /// The animation's pace against real time (one step is a second).
+        #[arg(long, default_value_t = 2.0)]
+        speedup: f64,
+    },
     /// Print where SUMO was found and its version.
     Sumo,
     /// Install the pinned SUMO into the project's .venv if it is not there yet (what tests
@@ -394,6 +424,17 @@ pub fn run(cli: Cli) -> Result<()> {
         }
         Some(Cmd::Report { dirs }) => report(&cli, dirs),
         Some(Cmd::ImportSb3 { model }) => import_sb3(&cli, model),
+        Some(Cmd::Show {
+            run,
+            episode,
+            speedup,
+        }) => show(&cli, &root, run, *episode, *speedup),
+        Some(Cmd::Replay {
+            run,
+            episode,
+            from_step,
+            record_fcd,
+        }) => replay(&cli, &root, run, *episode, *from_step, *record_fcd),
         Some(Cmd::Sumo) => {
             print_sumo(&find_sumo(&cli)?);
             Ok(())
@@ -691,6 +732,10 @@ fn run_spec(cli: &Cli, root: &Path, spec: RunSpec, train_only: bool) -> Result<(
         }
         Err(e) => return Err(e.into()),
     };
+    // Pictures are a convenience: a failure to draw one is reported, the results stand.
+    if let Err(e) = crate::report::write_run_report(&spec.out) {
+        tracing::warn!(error = %e, "could not write the run's figures and report.html");
+    }
     print!("{}", run::summary_table(&spec, &summary));
     println!(
         "SUMO {}; results in {}",
@@ -1047,6 +1092,55 @@ fn report(cli: &Cli, dirs: &[PathBuf]) -> Result<()> {
     );
     for f in &s.files_written {
         println!("  {}", f.display());
+    }
+    Ok(())
+}
+
+fn replay(
+    cli: &Cli,
+    root: &Path,
+    run: &Path,
+    episode: u64,
+    from_step: u32,
+    record_fcd: bool,
+) -> Result<()> {
+    let net = cli
+        .net
+        .clone()
+        .context("replay needs --net: the evaluation net of the episode (eval/<net>/)")?;
+    let opts = crate::replay::ReplayOptions {
+        run: run.to_path_buf(),
+        net,
+        episode,
+        gui: cli.gui,
+        from_step,
+        record_fcd,
+    };
+    let sumo = find_sumo(cli)?;
+    let r = crate::replay::replay(&sumo, root, &opts)?;
+    println!(
+        "episode {episode} (seed {}): {} steps replayed, every one equal to the record; ended by {}",
+        r.seed,
+        r.steps,
+        r.termination.map_or("nothing (cut short)", |t| t.name())
+    );
+    if let Some(f) = r.fcd {
+        println!("FCD output: {}", f.display());
+    }
+    Ok(())
+}
+
+fn show(cli: &Cli, root: &Path, run: &Path, episode: u64, speedup: f64) -> Result<()> {
+    let net = cli
+        .net
+        .clone()
+        .context("show needs --net: the evaluation net of the episode (eval/<net>/)")?;
+    if !(speedup.is_finite() && (0.01..=1000.0).contains(&speedup)) {
+        bail!("--speedup {speedup}: expected a pace between 0.01 and 1000 times real time");
+    }
+    let sumo = find_sumo(cli)?;
+    for f in crate::show::show(&sumo, root, run, &net, episode, speedup)? {
+        println!("{}", f.display());
     }
     Ok(())
 }

@@ -67,6 +67,8 @@ fn merges_shards_and_counts_cells() {
     names.sort();
     let expected = [
         "configurations.csv",
+        "fig_learning.png",
+        "fig_learning.svg",
         "fig_rl_steps.png",
         "fig_rl_steps.svg",
         "fig_schemes.png",
@@ -79,6 +81,7 @@ fn merges_shards_and_counts_cells() {
         "table_llm.tex",
         "table_rl.tex",
         "tables.md",
+        "worst_episodes.md",
     ];
     assert_eq!(names, expected);
     // Atomic writes leave no temporary files behind.

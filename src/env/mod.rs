@@ -153,6 +153,11 @@ impl Env {
     }
 
     /// Policy steps in one episode (one per simulated second).
+    /// The ego and the vehicles around it after the last step (`None` before an episode).
+    pub fn surroundings(&self) -> Option<(&EgoState, &[VehicleState])> {
+        self.ep.as_ref().map(|e| (&e.ego, e.neighbours.as_slice()))
+    }
+
     pub fn max_steps(&self) -> u32 {
         self.scenario.ego.episode.duration_s.ceil() as u32
     }

@@ -2,13 +2,20 @@
 //! the paper's tables (Markdown and LaTeX), CSVs and figures.
 //!
 //! Submodules: `read` (result files -> cells), `aggregate` (cells -> configurations across
-//! seeds), `tables`, `results_csv` and `plots` (configurations -> files).
+//! seeds), `tables`, `results_csv` and `plots` (configurations -> files); `records` and
+//! `run_dir` draw one run directory's own figures and `report.html`.
 
 mod aggregate;
+mod curves;
+pub mod episode_plots;
 mod plots;
 mod read;
+pub mod records;
 mod results_csv;
+pub mod run_dir;
 mod tables;
+
+pub use run_dir::write_run_report;
 
 use std::fs;
 use std::path::{Path, PathBuf};
@@ -66,7 +73,8 @@ pub struct ReportSummary {
 
 /// Reads every cell under `inputs`, merges them and writes into `out` (created if missing):
 /// `tables.md`, `table_{rl,llm,hybrid,baseline}.tex`, `results.csv`, `configurations.csv`
-/// and `fig_{tradeoff,schemes,rl_steps}.{svg,png}`. Each file is written atomically.
+/// `fig_{tradeoff,schemes,rl_steps,learning}.{svg,png}` and `worst_episodes.md`. Each file is
+/// written atomically.
 pub fn report(inputs: &[PathBuf], out: &Path) -> Result<ReportSummary, ReportError> {
     let sweep = read::read_inputs(inputs)?;
     let configs = aggregate::configurations(&sweep.cells);
@@ -118,6 +126,7 @@ pub fn report(inputs: &[PathBuf], out: &Path) -> Result<ReportSummary, ReportErr
         )?,
     )?;
     written.extend(plots::write_figures(out, &configs)?);
+    written.extend(curves::write_cell_views(out, &sweep.cells)?);
 
     Ok(ReportSummary {
         cells_read: sweep.cells.len(),

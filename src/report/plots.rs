@@ -15,8 +15,8 @@ use super::read::Family;
 use super::tables::{net_label, steps_label};
 use super::ReportError;
 
-type DrawResult = Result<(), Box<dyn Error + Send + Sync>>;
-type Chart<'a, DB> = ChartContext<'a, DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
+pub(super) type DrawResult = Result<(), Box<dyn Error + Send + Sync>>;
+pub(super) type Chart<'a, DB> = ChartContext<'a, DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
 
 /// The figures, by file stem.
 #[derive(Debug, Clone, Copy)]
@@ -64,52 +64,80 @@ impl Figure {
     }
 }
 
+/// Something drawn the same way on every backend (the report's figures, a run's figures).
+pub(super) trait Drawing {
+    fn size(&self) -> (u32, u32);
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> DrawResult
+    where
+        DB::ErrorType: 'static;
+}
+
+struct SweepFigure<'a>(Figure, &'a [Configuration]);
+
+impl Drawing for SweepFigure<'_> {
+    fn size(&self) -> (u32, u32) {
+        self.0.size()
+    }
+
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> DrawResult
+    where
+        DB::ErrorType: 'static,
+    {
+        self.0.draw(root, self.1)
+    }
+}
+
 /// Writes every figure as `<stem>.svg` and `<stem>.png` in `out`; returns the paths.
 pub fn write_figures(out: &Path, configs: &[Configuration]) -> Result<Vec<PathBuf>, ReportError> {
-    register_fonts();
     let mut written = Vec::new();
     for fig in Figure::ALL {
-        let svg_path = out.join(format!("{}.svg", fig.stem()));
-        let plot_err = |path: &Path, e: Box<dyn Error + Send + Sync>| ReportError::Plot {
-            path: path.to_path_buf(),
-            message: e.to_string(),
-        };
-        let mut svg = String::new();
-        {
-            let root = SVGBackend::with_string(&mut svg, fig.size()).into_drawing_area();
-            fig.draw(&root, configs)
-                .map_err(|e| plot_err(&svg_path, e))?;
-        }
-        crate::fsutil::write_atomic(&svg_path, svg.as_bytes()).map_err(|source| {
-            ReportError::Io {
-                path: svg_path.clone(),
-                source,
-            }
-        })?;
-        written.push(svg_path);
-
-        // The bitmap backend picks the encoder from the extension, which the atomic writer's
-        // temporary file keeps.
-        let png_path = out.join(format!("{}.png", fig.stem()));
-        let mut drawn = Ok(());
-        let written_png = crate::fsutil::replace_with(&png_path, |tmp| {
-            let root = BitMapBackend::new(tmp, fig.size()).into_drawing_area();
-            drawn = fig.draw(&root, configs);
-            drop(root);
-            // The backend writes the file when dropped; a failed drawing is reported below.
-            if drawn.is_err() {
-                return Err(std::io::Error::other("drawing failed"));
-            }
-            Ok(())
-        });
-        drawn.map_err(|e| plot_err(&png_path, e))?;
-        written_png.map_err(|source| ReportError::Io {
-            path: png_path.clone(),
-            source,
-        })?;
-        written.push(png_path);
+        written.extend(write_svg_png(out, fig.stem(), &SweepFigure(fig, configs))?);
     }
     Ok(written)
+}
+
+/// Writes `d` as `<stem>.svg` and `<stem>.png` in `out`, each atomically; returns the paths.
+pub(super) fn write_svg_png(
+    out: &Path,
+    stem: &str,
+    d: &impl Drawing,
+) -> Result<Vec<PathBuf>, ReportError> {
+    register_fonts();
+    let plot_err = |path: &Path, e: Box<dyn Error + Send + Sync>| ReportError::Plot {
+        path: path.to_path_buf(),
+        message: e.to_string(),
+    };
+    let svg_path = out.join(format!("{stem}.svg"));
+    let mut svg = String::new();
+    {
+        let root = SVGBackend::with_string(&mut svg, d.size()).into_drawing_area();
+        d.draw(&root).map_err(|e| plot_err(&svg_path, e))?;
+    }
+    crate::fsutil::write_atomic(&svg_path, svg.as_bytes()).map_err(|source| ReportError::Io {
+        path: svg_path.clone(),
+        source,
+    })?;
+
+    // The bitmap backend picks the encoder from the extension, which the atomic writer's
+    // temporary file keeps.
+    let png_path = out.join(format!("{stem}.png"));
+    let mut drawn = Ok(());
+    let written_png = crate::fsutil::replace_with(&png_path, |tmp| {
+        let root = BitMapBackend::new(tmp, d.size()).into_drawing_area();
+        drawn = d.draw(&root);
+        drop(root);
+        // The backend writes the file when dropped; a failed drawing is reported below.
+        if drawn.is_err() {
+            return Err(std::io::Error::other("drawing failed"));
+        }
+        Ok(())
+    });
+    drawn.map_err(|e| plot_err(&png_path, e))?;
+    written_png.map_err(|source| ReportError::Io {
+        path: png_path.clone(),
+        source,
+    })?;
+    Ok(vec![svg_path, png_path])
 }
 
 /// Without font-kit plotters knows no fonts; the bitmap backend needs one to draw text and
@@ -139,7 +167,7 @@ fn family_colour(f: Family) -> RGBColor {
 
 /// A qualitative palette for models and eval nets (tab10 without the family colours' reuse
 /// mattering, since each figure uses one scheme of colouring).
-fn palette(i: usize) -> RGBColor {
+pub(super) fn palette(i: usize) -> RGBColor {
     const P: [RGBColor; 8] = [
         RGBColor(31, 119, 180),
         RGBColor(214, 39, 40),
@@ -153,11 +181,11 @@ fn palette(i: usize) -> RGBColor {
     P[i % P.len()]
 }
 
-fn title_font() -> TextStyle<'static> {
+pub(super) fn title_font() -> TextStyle<'static> {
     ("sans-serif", 24).into_font().style(FontStyle::Bold).into()
 }
 
-fn chart<'a, DB: DrawingBackend>(
+pub(super) fn chart<'a, DB: DrawingBackend>(
     area: &'a DrawingArea<DB, Shift>,
     caption: &str,
     x: std::ops::Range<f64>,
@@ -176,7 +204,7 @@ where
         .build_cartesian_2d(x, y)?)
 }
 
-fn legend<'a, DB: DrawingBackend + 'a>(
+pub(super) fn legend<'a, DB: DrawingBackend + 'a>(
     chart: &mut Chart<'a, DB>,
     pos: SeriesLabelPosition,
 ) -> DrawResult
@@ -218,7 +246,7 @@ fn panel_axis_fmt(sr: bool, y_max: f64) -> impl Fn(&f64) -> String {
 }
 
 /// A message in the middle of an otherwise empty panel.
-fn no_data<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, text: &str) -> DrawResult
+pub(super) fn no_data<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, text: &str) -> DrawResult
 where
     DB::ErrorType: 'static,
 {

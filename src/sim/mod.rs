@@ -244,6 +244,18 @@ pub trait Simulator {
     fn change_ego_lane(&mut self, lane: u8, duration: f64) -> Result<()>;
     /// One simulation step; the frame carries the subscribed results.
     fn step(&mut self) -> Result<Frame>;
+    /// sumo-gui only: follow vehicle `id` in the main view and colour it magenta, so a replay
+    /// shows which one the ego is.
+    fn gui_follow(&mut self, _id: &str) -> Result<()> {
+        Err(SimError::Other(
+            "this simulator has no GUI to follow a vehicle in".into(),
+        ))
+    }
+    /// Ends the simulation and lets SUMO finish its output files (an FCD output is complete
+    /// only after this); the simulator is unusable afterwards.
+    fn finish(&mut self) -> Result<()> {
+        Ok(())
+    }
     /// Up to `n` steps, stopping after the step in which the ego collided or left the
     /// simulation; returns the steps run and the last step's frame. The steps in between are
     /// not reported, so a backend may skip reading them (libsumo does).

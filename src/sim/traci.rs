@@ -568,6 +568,47 @@ impl Simulator for TraciSim {
         Ok(())
     }
 
+    fn gui_follow(&mut self, id: &str) -> Result<()> {
+        if !self.opts.gui {
+            return Err(SimError::Other("this SUMO runs without its GUI".into()));
+        }
+        let magenta = Value::Color {
+            r: 255,
+            g: 0,
+            b: 255,
+            a: 255,
+        };
+        let view = "View #0";
+        self.batch(&[
+            vehicle_set(tc::VAR_COLOR, id, magenta),
+            protocol::set(
+                tc::CMD_SET_GUI_VARIABLE,
+                tc::VAR_TRACK_VEHICLE,
+                view,
+                &Value::String(id.into()),
+            ),
+            protocol::set(
+                tc::CMD_SET_GUI_VARIABLE,
+                tc::VAR_VIEW_ZOOM,
+                view,
+                &Value::Double(1500.0),
+            ),
+        ])?;
+        Ok(())
+    }
+
+    fn finish(&mut self) -> Result<()> {
+        if let Some(c) = self.client.take() {
+            let _ = self.rt.block_on(c.close());
+        }
+        // SUMO writes and closes its outputs after the close command; a kill would cut them.
+        let deadline = std::time::Instant::now() + Duration::from_secs(10);
+        while self.process.is_running() && std::time::Instant::now() < deadline {
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        Ok(())
+    }
+
     fn step(&mut self) -> Result<Frame> {
         self.step_reading(true)
     }

@@ -63,6 +63,10 @@ pub const VAR_POSITION: u8 = 0x42;
 pub const VAR_ANGLE: u8 = 0x43;
 pub const VAR_LENGTH: u8 = 0x44;
 pub const VAR_COLOR: u8 = 0x45;
+/// sumo-gui: the command to change a view, and a view's zoom and tracked vehicle.
+pub const CMD_SET_GUI_VARIABLE: u8 = 0xcc;
+pub const VAR_VIEW_ZOOM: u8 = 0xa0;
+pub const VAR_TRACK_VEHICLE: u8 = 0xa6;
 pub const VAR_ACCEL: u8 = 0x46;
 pub const VAR_DECEL: u8 = 0x47;
 pub const VAR_MINGAP: u8 = 0x4c;

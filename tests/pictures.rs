@@ -1,0 +1,422 @@
+//! The pictures of a run: every run directory gets `train.{png,svg}`, `eval/<net>/episodes.{png,svg}`
+//! and `report.html` from real short runs on SUMO; `replay` re-simulates recorded episodes
+//! exactly (and names the first step that differs from a tampered record); `show` draws one
+//! episode. Content is checked where it can be (labels and counts in the SVGs, links that
+//! resolve, frame counts), never pixels.
+
+mod common;
+
+use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
+
+use common::{bin, pinned_home};
+
+fn run_ok(cmd: &mut std::process::Command) -> String {
+    let out = cmd.output().unwrap();
+    assert!(
+        out.status.success(),
+        "{cmd:?}: {}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}
+
+/// One short DQN run on highway-fast (1,500 steps: learning starts at 1,000, so the loss
+/// column fills), evaluated for 3 episodes, shared by the tests that read it.
+fn trained_run() -> &'static Path {
+    static DIR: OnceLock<tempfile::TempDir> = OnceLock::new();
+    DIR.get_or_init(|| {
+        let d = tempfile::tempdir().unwrap();
+        run_ok(
+            bin()
+                .args([
+                    "--net",
+                    "highway-fast",
+                    "--steps",
+                    "1500",
+                    "--episodes",
+                    "3",
+                ])
+                .args(["--quiet", "--sumo-home"])
+                .arg(pinned_home())
+                .arg("--out")
+                .arg(d.path()),
+        );
+        d
+    })
+    .path()
+}
+
+/// A random-policy evaluation on highway (episodes with collisions), shared.
+fn random_run() -> &'static Path {
+    static DIR: OnceLock<tempfile::TempDir> = OnceLock::new();
+    DIR.get_or_init(|| {
+        let d = tempfile::tempdir().unwrap();
+        run_ok(
+            bin()
+                .args(["--net", "highway", "--agent", "random", "--episodes", "4"])
+                .args(["--quiet", "--sumo-home"])
+                .arg(pinned_home())
+                .arg("--out")
+                .arg(d.path()),
+        );
+        d
+    })
+    .path()
+}
+
+/// A PNG's width and height, checking its signature.
+fn png_size(path: &Path) -> (u32, u32) {
+    let b = std::fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    assert_eq!(
+        &b[..8],
+        b"\x89PNG\r\n\x1a\n",
+        "{} is no PNG",
+        path.display()
+    );
+    let be = |i: usize| u32::from_be_bytes([b[i], b[i + 1], b[i + 2], b[i + 3]]);
+    (be(16), be(20))
+}
+
+fn read(path: &Path) -> String {
+    std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+}
+
+/// The `href`/`src` targets of an HTML page.
+fn references(html: &str) -> Vec<String> {
+    let mut out = Vec::new();
+    for attr in ["href=\"", "src=\""] {
+        let mut rest = html;
+        while let Some(i) = rest.find(attr) {
+            rest = &rest[i + attr.len()..];
+            let end = rest.find('"').unwrap();
+            out.push(rest[..end].to_string());
+        }
+    }
+    out
+}
+
+/// The termination of each episode of an `episodes.csv` (its last row's `done`).
+fn terminations(csv: &Path) -> Vec<String> {
+    let mut r = csv::Reader::from_path(csv).unwrap();
+    let h = r.headers().unwrap().clone();
+    let done = h.iter().position(|c| c == "done").unwrap();
+    let mut out = Vec::new();
+    for row in r.records() {
+        let row = row.unwrap();
+        if !row[done].is_empty() {
+            out.push(row[done].to_string());
+        }
+    }
+    out
+}
+
+#[test]
+fn a_trained_run_gets_learning_curves_episode_figures_and_a_report_page() {
+    let dir = trained_run();
+    // The loss column: empty before learning starts at step 1,000, filled after.
+    let mut r = csv::Reader::from_path(dir.join("train.csv")).unwrap();
+    let h = r.headers().unwrap().clone();
+    let (loss, end) = (
+        h.iter().position(|c| c == "loss").expect("a loss column"),
+        h.iter().position(|c| c == "end_step").unwrap(),
+    );
+    let rows: Vec<csv::StringRecord> = r.records().map(|r| r.unwrap()).collect();
+    let first: u64 = rows[0][end].parse().unwrap();
+    assert!(first < 1000 && rows[0][loss].is_empty(), "{:?}", rows[0]);
+    let last = rows.last().unwrap();
+    assert!(last[loss].parse::<f64>().unwrap() > 0.0, "{last:?}");
+
+    let (w, h) = png_size(&dir.join("train.png"));
+    assert!(w >= 800 && h >= 800, "{w}x{h}");
+    let svg = read(&dir.join("train.svg"));
+    for label in [
+        "Return",
+        "Success (%)",
+        "Length (steps)",
+        "Epsilon",
+        "TD loss",
+    ] {
+        assert!(svg.contains(label), "train.svg lacks the panel {label:?}");
+    }
+    assert!(svg.contains(&format!("Training: {} episodes", rows.len())));
+
+    let net = dir.join("eval/highway-fast");
+    png_size(&net.join("episodes.png"));
+    let svg = read(&net.join("episodes.svg"));
+    let ends = terminations(&net.join("episodes.csv"));
+    assert_eq!(ends.len(), 3);
+    for reason in ["collision", "time_limit"] {
+        let n = ends.iter().filter(|e| *e == reason).count();
+        if n > 0 {
+            assert!(
+                svg.contains(&format!("{reason}: {n}")),
+                "{reason}: {n} not in the legend"
+            );
+        }
+    }
+    assert!(svg.contains("Episode mean speed") && svg.contains("Lane changes per episode"));
+
+    let html = read(&dir.join("report.html"));
+    let refs = references(&html);
+    for f in [
+        "train.png",
+        "train.csv",
+        "eval/highway-fast/episodes.png",
+        "eval/highway-fast/episodes.csv",
+        "config.toml",
+    ] {
+        assert!(
+            refs.iter().any(|r| r == f),
+            "report.html does not reference {f}"
+        );
+    }
+    for r in &refs {
+        assert!(
+            dir.join(r).is_file(),
+            "report.html references {r}, which is not there"
+        );
+    }
+    assert!(
+        html.contains("<td>highway-fast</td><td>3</td>"),
+        "the metrics table: {html}"
+    );
+}
+
+#[test]
+fn an_evaluation_only_run_gets_its_figures_and_no_training_curves() {
+    let dir = random_run();
+    assert!(!dir.join("train.png").exists());
+    png_size(&dir.join("eval/highway/episodes.png"));
+    let html = read(&dir.join("report.html"));
+    assert!(!html.contains("train.png"));
+    for r in references(&html) {
+        assert!(dir.join(&r).is_file(), "{r}");
+    }
+}
+
+#[test]
+fn training_logs_without_the_loss_column_still_read() {
+    let d = tempfile::tempdir().unwrap();
+    let p: PathBuf = d.path().join("train.csv");
+    std::fs::write(
+        &p,
+        "episode,end_step,length,episode_return,env_return,termination\n0,8,8,6.5,6.5,collision\n",
+    )
+    .unwrap();
+    let rows = sumo_llm_rl::agent::train::read_train_csv(&p).unwrap();
+    assert_eq!(rows.len(), 1);
+    assert_eq!(rows[0].loss, None);
+}
+
+/// Episode numbers of `csv` whose last step is a collision, and their lengths.
+fn collided(csv: &Path) -> Vec<(u64, usize)> {
+    let mut r = csv::Reader::from_path(csv).unwrap();
+    let h = r.headers().unwrap().clone();
+    let col = |n: &str| h.iter().position(|c| c == n).unwrap();
+    let (ep, step, done) = (col("episode"), col("step"), col("done"));
+    r.records()
+        .map(|r| r.unwrap())
+        .filter(|r| &r[done] == "collision")
+        .map(|r| (r[ep].parse().unwrap(), r[step].parse().unwrap()))
+        .collect()
+}
+
+fn replay_cmd(run: &Path, episode: u64) -> std::process::Command {
+    let mut c = bin();
+    c.args([
+        "replay",
+        "--net",
+        "highway",
+        "--episode",
+        &episode.to_string(),
+    ])
+    .args(["--quiet", "--sumo-home"])
+    .arg(pinned_home())
+    .arg("--run")
+    .arg(run);
+    c
+}
+
+#[test]
+fn a_replay_reproduces_a_collision_exactly_and_records_sumos_fcd() {
+    let dir = random_run();
+    let csv = dir.join("eval/highway/episodes.csv");
+    let &(episode, steps) = collided(&csv)
+        .first()
+        .expect("a random policy on highway collides in one of 4 episodes");
+    let out = run_ok(replay_cmd(dir, episode).arg("--record-fcd"));
+    assert!(
+        out.contains(&format!("{steps} steps replayed, every one equal"))
+            && out.contains("collision"),
+        "{out}"
+    );
+    // SUMO's own trajectory of the ego passes through every recorded position.
+    let fcd = read(&dir.join(format!("eval/highway/replay-{episode}.fcd.xml")));
+    let doc = roxmltree::Document::parse(&fcd).expect("a complete FCD file");
+    let ego: Vec<(f64, f64, f64)> = doc
+        .descendants()
+        .filter(|n| n.has_tag_name("vehicle") && n.attribute("id") == Some("ego"))
+        .map(|n| {
+            let t = n
+                .parent()
+                .unwrap()
+                .attribute("time")
+                .unwrap()
+                .parse()
+                .unwrap();
+            let f = |a: &str| n.attribute(a).unwrap().parse::<f64>().unwrap();
+            (t, f("x"), f("y"))
+        })
+        .collect();
+    let mut r = csv::Reader::from_path(&csv).unwrap();
+    let mut checked = 0;
+    for rec in r.deserialize::<sumo_llm_rl::env::StepRecord>() {
+        let rec = rec.unwrap();
+        if rec.episode != episode || rec.collision {
+            continue;
+        }
+        // SUMO labels a step's FCD with the time the step began (highway: 0.1 s steps),
+        // TraCI with the time it ended.
+        let at = ego
+            .iter()
+            .find(|e| (e.0 + 0.1 - rec.time).abs() < 1e-6)
+            .unwrap_or_else(|| panic!("no FCD of the ego at {}", rec.time));
+        assert!(
+            (at.1 - rec.x).abs() < 0.011 && (at.2 - rec.y).abs() < 0.011,
+            "step {}: FCD {at:?}, recorded ({}, {})",
+            rec.step,
+            rec.x,
+            rec.y
+        );
+        checked += 1;
+    }
+    assert_eq!(checked, steps - 1);
+}
+
+#[test]
+fn a_tampered_record_makes_the_replay_name_the_first_differing_step() {
+    let dir = random_run();
+    let tampered = tempfile::tempdir().unwrap();
+    std::fs::copy(dir.join("config.toml"), tampered.path().join("config.toml")).unwrap();
+    let net = tampered.path().join("eval/highway");
+    std::fs::create_dir_all(&net).unwrap();
+    let csv = read(&dir.join("eval/highway/episodes.csv"));
+    let mut lines: Vec<String> = csv.lines().map(str::to_owned).collect();
+    let header: Vec<&str> = lines[0].split(',').collect();
+    let speed = header.iter().position(|c| *c == "speed").unwrap();
+    // Episode 0, step 3: the speed 0.5 m/s off.
+    let row = lines
+        .iter()
+        .position(|l| l.starts_with("0,0,3,"))
+        .expect("episode 0 has a step 3");
+    let mut cells: Vec<String> = lines[row].split(',').map(str::to_owned).collect();
+    cells[speed] = format!("{}", cells[speed].parse::<f64>().unwrap() + 0.5);
+    lines[row] = cells.join(",");
+    std::fs::write(net.join("episodes.csv"), lines.join("\n") + "\n").unwrap();
+    let out = replay_cmd(tampered.path(), 0).output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "a tampered record replayed: {err}");
+    assert!(
+        err.contains("episode 0 differs from its replay at step 3: `speed`"),
+        "{err}"
+    );
+    // The untampered record replays.
+    run_ok(&mut replay_cmd(dir, 0));
+    // An episode that is not there is named.
+    let out = replay_cmd(dir, 99).output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        !out.status.success() && err.contains("episode 99") && err.contains("no such episode"),
+        "{err}"
+    );
+}
+
+#[test]
+fn show_draws_an_episode_its_neighbours_and_an_animation_with_a_frame_per_step() {
+    let dir = random_run();
+    let net = dir.join("eval/highway");
+    let &(k, steps) = collided(&net.join("episodes.csv")).last().unwrap();
+    let show = || {
+        let mut c = bin();
+        c.args([
+            "show",
+            "--net",
+            "highway",
+            "--episode",
+            &k.to_string(),
+            "--quiet",
+        ])
+        .arg("--sumo-home")
+        .arg(pinned_home())
+        .arg("--run")
+        .arg(dir);
+        c
+    };
+    let out = run_ok(&mut show());
+    let neighbours = net.join(format!("neighbours-{k}.csv"));
+    assert!(out.contains(&neighbours.display().to_string()), "{out}");
+    let mut r = csv::Reader::from_path(&neighbours).unwrap();
+    let rows: Vec<sumo_llm_rl::report::records::NeighbourRow> =
+        r.deserialize().map(|r| r.unwrap()).collect();
+    assert!(
+        rows.len() > steps,
+        "{} neighbour rows for {steps} steps",
+        rows.len()
+    );
+    assert!(rows
+        .iter()
+        .all(|n| n.id != "ego" && (1..=steps as u32).contains(&n.step)));
+
+    let anim = read(&net.join(format!("episode-{k}.anim.svg")));
+    roxmltree::Document::parse(&anim).expect("the animation is well-formed SVG");
+    let frames: Vec<u32> = anim
+        .match_indices("class=\"frame\" data-step=\"")
+        .map(|(i, m)| {
+            let rest = &anim[i + m.len()..];
+            rest[..rest.find('"').unwrap()].parse().unwrap()
+        })
+        .collect();
+    assert_eq!(
+        frames,
+        (1..=steps as u32).collect::<Vec<_>>(),
+        "one frame per step, in order"
+    );
+    assert_eq!(
+        anim.matches("COLLISION").count(),
+        1,
+        "the collision step is marked once"
+    );
+
+    let ts = read(&net.join(format!("episode-{k}.svg")));
+    for label in [
+        "Speed (m/s)",
+        "TTC (s",
+        "2 s",
+        "Reward",
+        "Action",
+        &format!("{steps} steps, collision"),
+    ] {
+        assert!(ts.contains(label), "the time series lacks {label:?}");
+    }
+    png_size(&net.join(format!("episode-{k}.png")));
+    let st = read(&net.join(format!("spacetime-{k}.svg")));
+    assert!(st.contains("lane 0: x (m)"), "space-time panels per lane");
+    png_size(&net.join(format!("spacetime-{k}.png")));
+
+    // A second look reads the neighbours recorded the first time; a damaged file is named.
+    let out = run_ok(&mut show());
+    assert!(!out.contains("neighbours-"), "{out}");
+    let text = read(&neighbours);
+    std::fs::write(&neighbours, text.replacen(",", ",x", 12)).unwrap();
+    let out = show().output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        !out.status.success()
+            && err.contains(&format!("neighbours-{k}.csv"))
+            && err.contains("row"),
+        "{err}"
+    );
+    std::fs::write(&neighbours, text).unwrap();
+}
