@@ -420,3 +420,71 @@ fn show_draws_an_episode_its_neighbours_and_an_animation_with_a_frame_per_step()
     );
     std::fs::write(&neighbours, text).unwrap();
 }
+
+#[test]
+fn the_sweep_report_draws_learning_curves_over_seeds_and_lists_replayable_worst_episodes() {
+    let d = tempfile::tempdir().unwrap();
+    let out = d.path().join("sweep");
+    let grid = d.path().join("pics.toml");
+    std::fs::write(
+        &grid,
+        format!(
+            "[sweep]\nname = \"pics\"\nout = {:?}\ntrain_net = \"highway-fast\"\neval_nets = [\"highway\"]\n\
+             episodes = 3\nseeds = [1, 2]\nargs = [\"--dqn\", \"learning_starts=50\"]\n\n\
+             [[group]]\nfamily = \"rl\"\nsteps = [300]\n\n[[group]]\nfamily = \"baseline\"\nagents = [\"random\"]\n",
+            out.display().to_string()
+        ),
+    )
+    .unwrap();
+    run_ok(
+        bin()
+            .arg("sweep")
+            .arg(&grid)
+            .args(["--jobs", "2", "--quiet", "--sumo-home"])
+            .arg(pinned_home()),
+    );
+    let report = out.join("report");
+    let svg = read(&report.join("fig_learning.svg"));
+    let mut rl: Vec<String> = std::fs::read_dir(out.join("cells"))
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .filter(|n| n.starts_with("rl-"))
+        .collect();
+    rl.sort();
+    assert_eq!(rl.len(), 2, "{rl:?}");
+    let config = rl[0].rsplit_once("-s").unwrap().0;
+    assert!(
+        svg.contains(&format!("{config} (2 seeds)")),
+        "fig_learning.svg lacks {config} (2 seeds)"
+    );
+    assert!(svg.contains("Hybrid RL+LLM: no training logs"));
+    png_size(&report.join("fig_learning.png"));
+
+    // Per cell the three lowest returns, lowest first, each replayable as written.
+    let md = read(&report.join("worst_episodes.md"));
+    let cell = out.join("cells").join(&rl[0]);
+    let steps =
+        sumo_llm_rl::report::records::read_steps(&cell.join("eval/highway/episodes.csv")).unwrap();
+    let mut eps = sumo_llm_rl::report::records::summarise(&steps);
+    eps.sort_by(|a, b| a.ret.total_cmp(&b.ret));
+    let rows: Vec<&str> = md
+        .lines()
+        .filter(|l| l.starts_with(&format!("| {} |", rl[0])))
+        .collect();
+    assert_eq!(rows.len(), 3, "{md}");
+    for (row, e) in rows.iter().zip(&eps) {
+        assert!(
+            row.contains(&format!("| highway | {} |", e.episode)),
+            "{row} is not episode {}",
+            e.episode
+        );
+    }
+    let cmd = rows[0].split('`').nth(1).unwrap();
+    let args: Vec<&str> = cmd
+        .split_whitespace()
+        .skip(1)
+        .filter(|a| *a != "--gui")
+        .collect();
+    let out = run_ok(bin().args(&args).arg("--sumo-home").arg(pinned_home()));
+    assert!(out.contains("every one equal"), "{out}");
+}
