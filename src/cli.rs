@@ -116,6 +116,10 @@ pub struct Cli {
     /// Override the observation mode of the environment settings.
     #[arg(long, global = true, value_enum)]
     pub obs_mode: Option<ObsMode>,
+    /// Extra per-step records of evaluations: `neighbours` writes eval/<net>/neighbours.csv
+    /// (ids, lane, position, speed of the vehicles around the ego), which `show` draws.
+    #[arg(long, global = true, value_enum, value_delimiter = ',')]
+    pub record: Vec<RecordKind>,
     /// Where the ego starts (merge: `ramp` puts it on the on-ramp).
     #[arg(long, global = true, value_enum, default_value_t = StartKind::Main)]
     pub ego_start: StartKind,
@@ -136,6 +140,12 @@ pub struct Cli {
     pub quiet: bool,
     #[command(subcommand)]
     pub command: Option<Cmd>,
+}
+
+/// What `--record` adds to an evaluation's files.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum RecordKind {
+    Neighbours,
 }
 
 #[derive(Debug, Subcommand)]
@@ -641,6 +651,7 @@ fn build_spec(cli: &Cli, root: &Path, job: CliJob) -> Result<RunSpec> {
         quiet: cli.quiet,
         gui: cli.gui,
         jobs: 1,
+        record_neighbours: cli.record.contains(&RecordKind::Neighbours),
     })
 }
 

@@ -7,6 +7,7 @@
 //! train.csv                   one row per training episode (rl)
 //! eval/<net>/episodes.csv     one row per evaluation step
 //! eval/<net>/metrics.json     the metrics of that net
+//! eval/<net>/neighbours.csv   the vehicles around the ego per step (--record neighbours)
 //! summary.md                  the table printed at the end
 //! ```
 
@@ -145,6 +146,10 @@ pub struct RunSpec {
     pub quiet: bool,
     #[serde(skip)]
     pub gui: bool,
+    /// `--record neighbours`: write `eval/<net>/neighbours.csv`, the vehicles around the ego
+    /// after every step; not in config.toml, since the results are the same either way.
+    #[serde(skip)]
+    pub record_neighbours: bool,
     /// Evaluation environments at once (`eval --jobs`); not in config.toml, since the
     /// results are the same whatever it is.
     #[serde(skip)]
@@ -510,7 +515,14 @@ pub fn execute(
             eval_parallel(sumo, root, net, spec, &bar)?
         } else {
             let mut env = make_env(sumo, root, net, spec)?;
-            let logs = eval::run_episodes(&mut env, policy.as_mut(), 0, spec.episodes, &bar)?;
+            let logs = eval::run_episodes(
+                &mut env,
+                policy.as_mut(),
+                0,
+                spec.episodes,
+                spec.record_neighbours,
+                &bar,
+            )?;
             (logs, env.sim_info().clone())
         };
         bar.finish_and_clear();
@@ -526,6 +538,11 @@ pub fn execute(
                 error,
             }
         })?;
+        if spec.record_neighbours {
+            let path = dir.join("neighbours.csv");
+            eval::write_neighbours_csv(&path, &logs)
+                .map_err(|error| RunError::Write { path, error })?;
+        }
         let mf = MetricsFile {
             net: &name,
             agent: spec.agent.name(),
@@ -573,7 +590,13 @@ fn eval_parallel(
                 if i >= spec.episodes {
                     break;
                 }
-                logs.push(eval::run_episode(&mut env, policy.as_mut(), i, i)?);
+                logs.push(eval::run_episode_recorded(
+                    &mut env,
+                    policy.as_mut(),
+                    i,
+                    i,
+                    spec.record_neighbours,
+                )?);
                 bar.inc(1);
             }
             Ok((logs, env.sim_info().clone()))

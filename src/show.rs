@@ -1,7 +1,8 @@
 //! `show`: the figures of one evaluation episode (time series, space-time diagram, animated
 //! top-down view) from its records. The neighbours' positions are not in `episodes.csv`; they
-//! come from `eval/<net>/neighbours-<K>.csv`, which `show` writes the first time by replaying
-//! the episode (checked step by step against its record, so they are the recorded episode's).
+//! come from the evaluation's `eval/<net>/neighbours.csv` (`--record neighbours`), else from
+//! `eval/<net>/neighbours-<K>.csv`, which `show` writes the first time by replaying the
+//! episode (checked step by step against its record, so they are the recorded episode's).
 
 use std::path::{Path, PathBuf};
 
@@ -28,8 +29,13 @@ pub fn show(
     let dir = run.join("eval").join(crate::eval::net_dir_name(&entry));
     let steps = records::episode_steps(&dir.join("episodes.csv"), episode)?;
     let path = neighbours_path(&dir, episode);
+    let recorded = dir.join("neighbours.csv");
     let mut written = Vec::new();
-    let neighbours = if path.is_file() {
+    let neighbours = if recorded.is_file() {
+        let mut rows = records::read_neighbours(&recorded)?;
+        rows.retain(|r| r.episode == episode);
+        rows
+    } else if path.is_file() {
         records::read_neighbours(&path)?
     } else {
         let rows = record_neighbours(sumo, root, run, net, episode)?;
@@ -67,18 +73,7 @@ fn record_neighbours(
     };
     let mut rows = Vec::new();
     replay::replay_observed(sumo, root, &opts, &mut |rec, _, around| {
-        rows.extend(around.iter().map(|v| NeighbourRow {
-            step: rec.step,
-            time: rec.time,
-            id: v.id.clone(),
-            road: v.road.clone(),
-            lane: v.lane,
-            x: v.x,
-            y: v.y,
-            speed: v.speed,
-            length: v.length,
-            angle: v.angle,
-        }));
+        rows.extend(NeighbourRow::rows(rec, around));
     })?;
     Ok(rows)
 }

@@ -488,3 +488,49 @@ fn the_sweep_report_draws_learning_curves_over_seeds_and_lists_replayable_worst_
     let out = run_ok(bin().args(&args).arg("--sumo-home").arg(pinned_home()));
     assert!(out.contains("every one equal"), "{out}");
 }
+
+#[test]
+fn record_neighbours_during_evaluation_writes_what_show_would_replay() {
+    let d = tempfile::tempdir().unwrap();
+    run_ok(
+        bin()
+            .args(["--net", "highway", "--agent", "random", "--episodes", "2"])
+            .args(["--record", "neighbours", "--quiet", "--sumo-home"])
+            .arg(pinned_home())
+            .arg("--out")
+            .arg(d.path()),
+    );
+    let net = d.path().join("eval/highway");
+    let recorded =
+        sumo_llm_rl::report::records::read_neighbours(&net.join("neighbours.csv")).unwrap();
+    let steps = sumo_llm_rl::report::records::read_steps(&net.join("episodes.csv")).unwrap();
+    for r in &recorded {
+        assert!(
+            steps
+                .iter()
+                .any(|s| s.episode == r.episode && s.step == r.step && s.time == r.time),
+            "{r:?} is at no recorded step"
+        );
+    }
+    // The same vehicles, to the bit, as a checked replay of episode 1 finds.
+    std::fs::rename(net.join("neighbours.csv"), net.join("recorded.csv")).unwrap();
+    let mut show = bin();
+    show.args([
+        "show",
+        "--net",
+        "highway",
+        "--episode",
+        "1",
+        "--quiet",
+        "--sumo-home",
+    ])
+    .arg(pinned_home())
+    .arg("--run")
+    .arg(d.path());
+    run_ok(&mut show);
+    let replayed =
+        sumo_llm_rl::report::records::read_neighbours(&net.join("neighbours-1.csv")).unwrap();
+    let ep1: Vec<_> = recorded.into_iter().filter(|r| r.episode == 1).collect();
+    assert!(!ep1.is_empty());
+    assert_eq!(ep1, replayed);
+}

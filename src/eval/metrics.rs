@@ -23,6 +23,9 @@ pub struct EpisodeLog {
     pub initial_speed: f64,
     pub steps: Vec<StepRecord>,
     pub termination: Termination,
+    /// The vehicles around the ego after every step (`--record neighbours`; else empty).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub neighbours: Vec<super::NeighbourRow>,
 }
 
 impl EpisodeLog {
@@ -234,6 +237,7 @@ mod tests {
             initial_speed: 25.0,
             steps,
             termination: term,
+            neighbours: Vec::new(),
         }
     }
 

@@ -57,12 +57,13 @@ pub fn run_episodes(
     policy: &mut dyn Policy,
     first_seed: u64,
     episodes: u64,
+    neighbours: bool,
     progress: &ProgressBar,
 ) -> Result<Vec<EpisodeLog>, EvalError> {
     let mut logs = Vec::with_capacity(episodes.min(MAX_EPISODES) as usize);
     let mut successes = 0;
     for i in 0..episodes {
-        let log = run_episode(env, policy, i, first_seed + i)?;
+        let log = run_episode_recorded(env, policy, i, first_seed + i, neighbours)?;
         if log.termination.is_success() {
             successes += 1;
         }
@@ -77,6 +78,46 @@ pub fn run_episodes(
     Ok(logs)
 }
 
+/// A vehicle near the ego after a step (a row of `neighbours.csv`, `--record neighbours`).
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct NeighbourRow {
+    pub episode: u64,
+    pub step: u32,
+    pub time: f64,
+    pub id: String,
+    pub road: String,
+    pub lane: i32,
+    /// Front bumper, network coordinates.
+    pub x: f64,
+    pub y: f64,
+    pub speed: f64,
+    pub length: f64,
+    /// SUMO's heading in degrees (0 = north, clockwise).
+    pub angle: f64,
+}
+
+impl NeighbourRow {
+    /// The rows of the vehicles `around` the ego after step `rec`.
+    pub fn rows(rec: &crate::env::StepRecord, around: &[crate::sim::VehicleState]) -> Vec<Self> {
+        around
+            .iter()
+            .map(|v| NeighbourRow {
+                episode: rec.episode,
+                step: rec.step,
+                time: rec.time,
+                id: v.id.clone(),
+                road: v.road.clone(),
+                lane: v.lane,
+                x: v.x,
+                y: v.y,
+                speed: v.speed,
+                length: v.length,
+                angle: v.angle,
+            })
+            .collect()
+    }
+}
+
 /// Runs evaluation episode number `episode` on the traffic of `seed`.
 pub fn run_episode(
     env: &mut Env,
@@ -84,6 +125,18 @@ pub fn run_episode(
     episode: u64,
     seed: u64,
 ) -> Result<EpisodeLog, EvalError> {
+    run_episode_recorded(env, policy, episode, seed, false)
+}
+
+/// [`run_episode`], keeping the vehicles around the ego after every step when `neighbours`.
+pub fn run_episode_recorded(
+    env: &mut Env,
+    policy: &mut dyn Policy,
+    episode: u64,
+    seed: u64,
+    neighbours: bool,
+) -> Result<EpisodeLog, EvalError> {
+    let mut around = Vec::new();
     let info = env.reset(seed)?;
     policy.begin_episode(seed);
     let mut obs = info.observation;
@@ -93,6 +146,9 @@ pub fn run_episode(
         obs = out.observation;
         let mut rec = out.record;
         rec.episode = episode;
+        if let (true, Some((_, near))) = (neighbours, env.surroundings()) {
+            around.extend(NeighbourRow::rows(&rec, near));
+        }
         steps.push(rec);
         if let Some(t) = out.done {
             break t;
@@ -105,6 +161,7 @@ pub fn run_episode(
         initial_speed: info.speed,
         steps,
         termination,
+        neighbours: around,
     })
 }
 
@@ -123,6 +180,11 @@ pub fn episode_bar(n: u64, label: &str, quiet: bool) -> ProgressBar {
     );
     pb.set_prefix(label.to_owned());
     pb
+}
+
+/// Writes the recorded neighbours of every episode (`neighbours.csv`), atomically.
+pub fn write_neighbours_csv(path: &Path, logs: &[EpisodeLog]) -> std::io::Result<()> {
+    crate::fsutil::write_csv(path, logs.iter().flat_map(|e| e.neighbours.iter()))
 }
 
 /// Writes one row per step (`episodes.csv`), atomically.

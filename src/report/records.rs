@@ -160,24 +160,10 @@ pub fn eval_dirs(run: &Path) -> Result<Vec<(String, PathBuf)>, ReportError> {
     Ok(out)
 }
 
-/// A vehicle near the ego after a step (a row of `neighbours-<K>.csv`, written by `show`).
-#[derive(Debug, Clone, PartialEq, serde::Serialize, Deserialize)]
-pub struct NeighbourRow {
-    pub step: u32,
-    pub time: f64,
-    pub id: String,
-    pub road: String,
-    pub lane: i32,
-    /// Front bumper, network coordinates.
-    pub x: f64,
-    pub y: f64,
-    pub speed: f64,
-    pub length: f64,
-    /// SUMO's heading in degrees (0 = north, clockwise).
-    pub angle: f64,
-}
+pub use crate::eval::NeighbourRow;
 
-/// The rows of a `neighbours-<K>.csv`.
+/// The rows of a `neighbours.csv` (an evaluation's, `--record neighbours`) or a
+/// `neighbours-<K>.csv` (`show`'s).
 pub fn read_neighbours(path: &Path) -> Result<Vec<NeighbourRow>, ReportError> {
     read_rows(path)
 }
