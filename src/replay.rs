@@ -26,21 +26,8 @@ pub enum ReplayError {
     Sim(#[from] crate::sim::SimError),
     #[error(transparent)]
     Env(#[from] crate::env::EnvError),
-    #[error(
-        "{}: episode {episode} differs from its replay at step {step}: `{field}` was recorded \
-         as {recorded}, the replay gives {replayed}{note}",
-        file.display()
-    )]
-    Differs {
-        file: PathBuf,
-        /// Why it may differ, when something is known (another SUMO version).
-        note: String,
-        episode: u64,
-        step: u32,
-        field: String,
-        recorded: String,
-        replayed: String,
-    },
+    #[error("{0}")]
+    Differs(Box<Difference>),
     #[error("{}: episode {episode}: {message}", file.display())]
     Record {
         file: PathBuf,
@@ -52,6 +39,36 @@ pub enum ReplayError {
         path: PathBuf,
         source: std::io::Error,
     },
+}
+
+/// The first step at which a replay left its record.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Difference {
+    pub file: PathBuf,
+    pub episode: u64,
+    pub step: u32,
+    pub field: String,
+    pub recorded: String,
+    pub replayed: String,
+    /// Why it may differ, when something is known (another SUMO version).
+    pub note: String,
+}
+
+impl std::fmt::Display for Difference {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "{}: episode {} differs from its replay at step {}: `{}` was recorded as {}, the \
+             replay gives {}{}",
+            self.file.display(),
+            self.episode,
+            self.step,
+            self.field,
+            self.recorded,
+            self.replayed,
+            self.note
+        )
+    }
 }
 
 /// What to replay and how.
@@ -273,31 +290,12 @@ pub fn replay_observed(
     let result = drive(&mut env, opts, (&file, &recorded), seed, observe);
     let finished = env.sim_mut().finish();
     let termination = result.map_err(|e| match (e, &run_sumo) {
-        (
-            ReplayError::Differs {
-                file,
-                episode,
-                step,
-                field,
-                recorded,
-                replayed,
-                ..
-            },
-            Some(v),
-        ) if *v != sumo.version => {
-            let note = format!(
+        (ReplayError::Differs(mut d), Some(v)) if *v != sumo.version => {
+            d.note = format!(
                 " (the run used SUMO {v}, this replay SUMO {}: pass the run's with --sumo-home)",
                 sumo.version
             );
-            ReplayError::Differs {
-                file,
-                note,
-                episode,
-                step,
-                field,
-                recorded,
-                replayed,
-            }
+            ReplayError::Differs(d)
         }
         (e, _) => e,
     })?;
@@ -354,7 +352,7 @@ fn drive(
         let mut got = out.record;
         got.episode = rec.episode;
         if let Some((field, recorded, replayed)) = first_difference(rec, &got) {
-            return Err(ReplayError::Differs {
+            return Err(ReplayError::Differs(Box::new(Difference {
                 file: file.to_path_buf(),
                 episode: opts.episode,
                 step: rec.step,
@@ -362,7 +360,7 @@ fn drive(
                 recorded,
                 replayed,
                 note: String::new(),
-            });
+            })));
         }
         if let Some((ego, around)) = env.surroundings() {
             observe(&got, ego, around);

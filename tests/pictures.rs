@@ -534,3 +534,34 @@ fn record_neighbours_during_evaluation_writes_what_show_would_replay() {
     assert!(!ep1.is_empty());
     assert_eq!(ep1, replayed);
 }
+
+#[test]
+fn a_shaped_runs_page_shows_the_shaping_and_the_llms_share() {
+    let d = tempfile::tempdir().unwrap();
+    for f in ["train.csv", "model.json", "config.toml"] {
+        std::fs::copy(trained_run().join(f), d.path().join(f)).unwrap();
+    }
+    // What a shaped training writes beside its log (src/run.rs), with its own numbers.
+    std::fs::write(
+        d.path().join("train-llm.json"),
+        r#"{"llm":{"requests":25,"calls":7,"cache_hit_rate":0.72},"llm_calls_per_step":0.0047,
+            "llm_wait_s":3.5,"llm_wait_share":0.125,"finished":true}"#,
+    )
+    .unwrap();
+    sumo_llm_rl::report::write_run_report(d.path()).unwrap();
+    let svg = read(&d.path().join("train.svg"));
+    assert!(svg.contains("Shaping (return - env.)"));
+    let html = read(&d.path().join("report.html"));
+    assert!(
+        html.contains("25 requests, 7 server calls, cache hit rate 0.720")
+            && html.contains("a share of 0.125"),
+        "{html}"
+    );
+    assert!(references(&html).iter().any(|r| r == "train-llm.json"));
+    // A damaged file is named, not skipped.
+    std::fs::write(d.path().join("train-llm.json"), "{not json").unwrap();
+    let err = sumo_llm_rl::report::write_run_report(d.path())
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("train-llm.json"), "{err}");
+}

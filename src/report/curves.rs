@@ -103,6 +103,9 @@ fn mean_band(seeds: &[Vec<TrainRow>]) -> Vec<(f64, f64, f64, f64)> {
         .collect()
 }
 
+/// A configuration's name, its seeds, and its (step, mean, low, high) points.
+type Curve<'a> = (&'a String, usize, Vec<(f64, f64, f64, f64)>);
+
 struct Learning {
     curves: BTreeMap<(Family, String), Vec<Vec<TrainRow>>>,
 }
@@ -117,7 +120,7 @@ impl Learning {
     where
         DB::ErrorType: 'static,
     {
-        let lines: Vec<(&String, usize, Vec<(f64, f64, f64, f64)>)> = self
+        let lines: Vec<Curve> = self
             .curves
             .iter()
             .filter(|((f, _), _)| *f == family)

@@ -11,7 +11,7 @@ use plotters::prelude::*;
 
 use super::plots::{chart, palette, title_font, write_svg_png, DrawResult, Drawing};
 use super::records::NeighbourRow;
-use super::run_dir::{escape, line_panel, range_of, Series};
+use super::run_dir::{escape, line_panel, range_of, Panel, Series};
 use super::ReportError;
 use crate::env::{Action, StepRecord};
 
@@ -148,7 +148,7 @@ impl Drawing for TimeSeries<'_> {
         lane.dots = true;
         let mut reward = Series::new("reward", palette(5), self.series(|s| s.reward));
         reward.dots = true;
-        let panels: Vec<(&str, Option<std::ops::Range<f64>>, Vec<Series>)> = vec![
+        let panels: Vec<Panel> = vec![
             (
                 "Speed (m/s)",
                 None,

@@ -61,6 +61,9 @@ struct TrainFigure<'a> {
     shaped: bool,
 }
 
+/// A panel: its y label, its y range (`None`: the data's) and its lines.
+pub(super) type Panel = (&'static str, Option<std::ops::Range<f64>>, Vec<Series>);
+
 /// A line (with dots when `dots`) for a panel.
 pub(super) struct Series {
     pub label: String,
@@ -143,7 +146,7 @@ fn rolling(values: &[f64], n: usize) -> Vec<f64> {
 }
 
 impl TrainFigure<'_> {
-    fn panels(&self) -> Vec<(&'static str, Option<std::ops::Range<f64>>, Vec<Series>)> {
+    fn panels(&self) -> Vec<Panel> {
         let x: Vec<f64> = self.rows.iter().map(|r| r.end_step as f64).collect();
         let xy = |v: Vec<f64>| x.iter().copied().zip(v).collect::<Vec<_>>();
         let returns: Vec<f64> = self.rows.iter().map(|r| r.episode_return).collect();
@@ -326,7 +329,13 @@ impl EpisodesFigure<'_> {
     where
         DB::ErrorType: 'static,
     {
-        let speeds: Vec<f64> = self.episodes.iter().map(|e| e.mean_speed).collect();
+        // A damaged file's NaN or huge speeds must not size the histogram.
+        let speeds: Vec<f64> = self
+            .episodes
+            .iter()
+            .map(|e| e.mean_speed)
+            .filter(|v| v.is_finite() && (-100.0..=200.0).contains(v))
+            .collect();
         let lo = speeds
             .iter()
             .copied()
@@ -528,6 +537,38 @@ fn links(dir: &Path, nets: &[(String, PathBuf)]) -> String {
         .collect()
 }
 
+/// The LLM's part in a shaped training (`train-llm.json`), as a sentence; empty without one.
+fn llm_line(path: &Path) -> Result<String, ReportError> {
+    if !path.is_file() {
+        return Ok(String::new());
+    }
+    let bytes = std::fs::read(path).map_err(|source| ReportError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    let j: serde_json::Value =
+        serde_json::from_slice(&bytes).map_err(|e| ReportError::Malformed {
+            path: path.to_path_buf(),
+            field: ".".into(),
+            message: e.to_string(),
+        })?;
+    let num = |v: &serde_json::Value| match (v.as_u64(), v.as_f64()) {
+        (Some(n), _) => n.to_string(),
+        (None, Some(x)) => format!("{x:.3}"),
+        _ => "-".into(),
+    };
+    Ok(format!(
+        " LLM scoring: {} requests, {} server calls, cache hit rate {}, {} calls per training \
+         step, training waited {} s for the LLM (a share of {} of its time).",
+        num(&j["llm"]["requests"]),
+        num(&j["llm"]["calls"]),
+        num(&j["llm"]["cache_hit_rate"]),
+        num(&j["llm_calls_per_step"]),
+        num(&j["llm_wait_s"]),
+        num(&j["llm_wait_share"]),
+    ))
+}
+
 fn figure(src: &str, alt: &str) -> String {
     format!(
         "<figure><a href=\"{0}.svg\"><img src=\"{0}.png\" alt=\"{1}\"></a><figcaption>{1} \
@@ -566,7 +607,12 @@ fn report_html(
         h.push_str("</table>\n");
     }
     if let Some(rows) = train {
-        let _ = writeln!(h, "<h2>Training</h2>\n<p>{} episodes.</p>", rows.len());
+        let _ = writeln!(
+            h,
+            "<h2>Training</h2>\n<p>{} episodes.{}</p>",
+            rows.len(),
+            llm_line(&dir.join("train-llm.json"))?
+        );
         h.push_str(&figure("train", "Learning curves"));
     }
     for (name, _) in nets {

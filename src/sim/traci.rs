@@ -591,7 +591,7 @@ impl Simulator for TraciSim {
                 tc::CMD_SET_GUI_VARIABLE,
                 tc::VAR_VIEW_ZOOM,
                 view,
-                &Value::Double(1500.0),
+                &Value::Double(400.0),
             ),
         ])?;
         Ok(())
