@@ -371,6 +371,10 @@ pub struct TrainEpisode {
     /// ... and the environment's.
     pub env_return: f64,
     pub termination: Option<Termination>,
+    /// Mean TD loss of the training phases that finished since the previous episode ended
+    /// (empty before learning starts, and in logs written before this column existed).
+    #[serde(default)]
+    pub loss: Option<f32>,
 }
 
 #[derive(Debug, Clone, Default, Serialize)]
@@ -539,6 +543,9 @@ struct EpisodeTally {
     running: Vec<(f64, f64, u32)>,
     episodes: u64,
     recent: std::collections::VecDeque<f64>,
+    /// TD losses of the training phases since the last episode ended.
+    loss_sum: f64,
+    loss_n: u32,
 }
 
 impl EpisodeTally {
@@ -562,7 +569,9 @@ impl EpisodeTally {
             episode_return: *ret,
             env_return: *env_ret,
             termination: t.step.termination,
+            loss: (self.loss_n > 0).then(|| (self.loss_sum / f64::from(self.loss_n)) as f32),
         };
+        (self.loss_sum, self.loss_n) = (0.0, 0);
         self.episodes += 1;
         self.recent.push_back(*ret);
         if self.recent.len() > 20 {
@@ -570,6 +579,13 @@ impl EpisodeTally {
         }
         self.running[t.env] = (0.0, 0.0, 0);
         Some(ep)
+    }
+
+    /// Records one training phase's loss, also as the log's last.
+    fn note_loss(&mut self, log: &mut TrainLog, loss: f32) {
+        log.last_loss = Some(loss);
+        self.loss_sum += f64::from(loss);
+        self.loss_n += 1;
     }
 
     fn mean_recent(&self) -> f64 {
@@ -678,7 +694,7 @@ fn run_loop(
     while dqn.steps < total {
         let from = dqn.steps;
         let end = vec_stretch_end(from, n, dqn.cfg.train_freq, every, total);
-        let acted = run_stretch(
+        let (acted, loss) = run_stretch(
             dqn,
             &mut envs,
             &mut run,
@@ -687,6 +703,9 @@ fn run_loop(
             (end, total),
             progress,
         )?;
+        if let Some(l) = loss {
+            tally.note_loss(&mut log, l);
+        }
         let episodes = tally.episodes;
         release(dqn, &mut run.staged, &mut log, &mut tally, progress, total);
         if let Some(sh) = shaper.as_deref() {
@@ -710,7 +729,7 @@ fn run_loop(
         }
         let t = Instant::now();
         if let Some(l) = dqn.end_of_vec_steps(from, n)? {
-            log.last_loss = Some(l);
+            tally.note_loss(&mut log, l);
             log.learn_s += t.elapsed().as_secs_f64();
         }
         if let Some(plan) = checkpoints.as_deref_mut() {
@@ -751,7 +770,7 @@ fn finish(
     if owed > 0 {
         let t = Instant::now();
         let (mut learner, _) = dqn.split();
-        log.last_loss = Some(learner.train(owed)?);
+        tally.note_loss(log, learner.train(owed)?);
         log.learn_s += t.elapsed().as_secs_f64();
     }
     if let Some(sh) = shaper {
@@ -778,8 +797,8 @@ fn finish(
 }
 
 /// Acts until the step count reaches `end` while the training phase left owed (overlap)
-/// runs on a second thread, and joins it. The outer error is the learner's, the inner one
-/// the acting side's.
+/// runs on a second thread, and joins it; returns that phase's loss. The outer error is the
+/// learner's, the inner one the acting side's.
 fn run_stretch<'s>(
     dqn: &mut Dqn,
     envs: &mut Envs<'_>,
@@ -788,7 +807,7 @@ fn run_stretch<'s>(
     shaper: Option<&mut (dyn Shaper + 's)>,
     (end, total): (u64, u64),
     progress: &ProgressBar,
-) -> Result<std::result::Result<(), StepFailure>> {
+) -> Result<(std::result::Result<(), StepFailure>, Option<f32>)> {
     let owed = std::mem::take(&mut dqn.owed);
     let mut trace = dqn.trace.take();
     if let Some(t) = trace.as_mut() {
@@ -815,14 +834,14 @@ fn run_stretch<'s>(
     dqn.trace = trace;
     match job {
         Some(Ok((loss, secs))) => {
-            log.last_loss = Some(loss?);
+            let loss = loss?;
             log.learn_s += secs;
             dqn.sync_actor()?;
+            Ok((acted, Some(loss)))
         }
-        Some(Err(_)) => return Err(TrainError::Other("the learner thread panicked".into())),
-        None => {}
+        Some(Err(_)) => Err(TrainError::Other("the learner thread panicked".into())),
+        None => Ok((acted, None)),
     }
-    Ok(acted)
 }
 
 /// The log, tally and acting state a run starts from: empty, or after the checkpoint's rows
