@@ -2,6 +2,7 @@
 
 /// mimalloc keeps freed memory for reuse: with the system allocator every large tensor of a
 /// gradient step was a fresh mmap, and page faults cost more than the arithmetic.
+#[cfg(feature = "mimalloc")]
 #[global_allocator]
 static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
 

@@ -128,6 +128,14 @@ impl VecEnv {
             .collect()
     }
 
+    /// Starts the seed sequence again from `seed` (as if the vector had been made with it) and
+    /// resets every environment, environment `i` on `seed + i` (Gymnasium's `reset(seed=)`).
+    pub fn reset_with_seed(&mut self, seed: u64) -> Result<Vec<ResetInfo>> {
+        self.seed = seed;
+        self.begun.fill(0);
+        self.reset()
+    }
+
     /// Steps every environment with its action, all at once; finished episodes are reset
     /// in the same step (see the module's doc).
     pub fn step(&mut self, actions: &[Action]) -> Result<VecStep> {
