@@ -1,0 +1,111 @@
+//! What an environment is built from, out of the Python arguments: the scenario, the
+//! settings (`configs/env.toml`'s, through the crate's own serde types and checks), the
+//! backend and the SUMO installation (the crate's discovery and provisioning).
+
+use std::path::{Path, PathBuf};
+
+use pyo3::exceptions::{PyRuntimeError, PyValueError};
+use pyo3::prelude::*;
+use sumo_llm_rl::env::vector::VecEnvSpec;
+use sumo_llm_rl::env::{EnvConfig, ObsMode, StartKind};
+use sumo_llm_rl::provision::{self, Discovery};
+use sumo_llm_rl::scenario::Scenario;
+use sumo_llm_rl::sim::Backend;
+
+/// The arguments every environment class takes (see `sumo_llm_rl.SumoEnv`).
+#[derive(Debug, Clone, FromPyObject)]
+#[pyo3(from_item_all)]
+pub struct Args {
+    /// A shipped net's name (`highway-fast`) or a path to a `.sumocfg`.
+    pub net: String,
+    pub backend: String,
+    /// The settings as JSON text (a Python dict, dumped), or None.
+    pub config_json: Option<String>,
+    /// A TOML file of settings, or None.
+    pub config_file: Option<PathBuf>,
+    pub obs_mode: Option<String>,
+    pub ego_start: String,
+    pub sumo_home: Option<PathBuf>,
+    /// Where SUMO's output goes (appended); None keeps it for error messages only.
+    pub sumo_log: Option<PathBuf>,
+}
+
+/// A value of one of the crate's command-line enums, by the name the binary's flag takes.
+fn choice<T: clap::ValueEnum>(what: &str, name: &str) -> PyResult<T> {
+    T::from_str(name, false).map_err(|_| {
+        let names: Vec<String> = T::value_variants()
+            .iter()
+            .filter_map(|v| v.to_possible_value().map(|p| p.get_name().to_owned()))
+            .collect();
+        PyValueError::new_err(format!(
+            "{what}={name:?}: expected one of {}",
+            names.join(", ")
+        ))
+    })
+}
+
+/// The settings: a dict (JSON) or a TOML file with `configs/env.toml`'s keys, else the
+/// binary's default (`configs/env.toml`, else the paper's values); then `obs_mode`. Unknown
+/// keys and out-of-range values are `ValueError`s naming the key.
+fn env_config(args: &Args, root: &Path) -> PyResult<EnvConfig> {
+    let bad = |e: &dyn std::fmt::Display| PyValueError::new_err(e.to_string());
+    let mut cfg = match (&args.config_json, &args.config_file) {
+        (Some(json), _) => {
+            // Through a `Value`: its errors carry no position in a JSON text the user never saw.
+            let v: serde_json::Value = serde_json::from_str(json).map_err(|e| bad(&e))?;
+            serde_path_to_error::deserialize::<_, EnvConfig>(v).map_err(|e| {
+                PyValueError::new_err(format!("config: `{}`: {}", e.path(), e.inner()))
+            })?
+        }
+        (None, Some(file)) => EnvConfig::load(file).map_err(|e| bad(&e))?,
+        (None, None) => {
+            let default = root.join("configs").join("env.toml");
+            if default.is_file() {
+                EnvConfig::load(&default).map_err(|e| bad(&e))?
+            } else {
+                EnvConfig::default()
+            }
+        }
+    };
+    if let Some(m) = &args.obs_mode {
+        cfg.observation.mode = choice::<ObsMode>("obs_mode", m)?;
+    }
+    cfg.validate("config").map_err(|e| bad(&e))?;
+    Ok(cfg)
+}
+
+/// Everything an environment (or each of a vector's) is made of.
+pub fn build(args: &Args) -> PyResult<VecEnvSpec> {
+    let root = provision::project_root();
+    let backend = choice::<Backend>("backend", &args.backend)?;
+    let start = choice::<StartKind>("ego_start", &args.ego_start)?;
+    let cfg = env_config(args, &root)?;
+    let scenario =
+        Scenario::load(&args.net, &root).map_err(|e| PyValueError::new_err(e.to_string()))?;
+    let sumo = Discovery::from_env(args.sumo_home.clone(), true)
+        .find()
+        .map_err(|e| PyRuntimeError::new_err(format!("finding SUMO: {e}")))?;
+    Ok(VecEnvSpec {
+        backend,
+        sumo,
+        scenario,
+        cfg,
+        start,
+        log: args.sumo_log.clone(),
+    })
+}
+
+/// The true bounds of the observation `[speed, TTC left, TTC current, TTC right]` in the
+/// mode of the settings: the speed is >= 0 (unbounded above: SUMO's vehicle types set it);
+/// a TTC is capped at the horizon, a missing lane reads `missing_lane_ttc`, and the
+/// quantised modes (paper, geometric) report at least the first 1 s bin.
+pub fn bounds(cfg: &EnvConfig) -> ([f32; 4], [f32; 4]) {
+    let o = &cfg.observation;
+    let floor = match o.mode {
+        ObsMode::Exact => 0.0,
+        ObsMode::Paper | ObsMode::Geometric => o.horizon_s.min(1.0),
+    };
+    let lo = floor.min(o.missing_lane_ttc) as f32;
+    let hi = o.horizon_s.max(o.missing_lane_ttc) as f32;
+    ([0.0, lo, lo, lo], [f32::INFINITY, hi, hi, hi])
+}

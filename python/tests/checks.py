@@ -1,0 +1,236 @@
+"""Checks of the installed `sumo_llm_rl` package against real SUMO, Gymnasium and
+Stable-Baselines3, run by tests/python_pkg.rs. Usage: checks.py COMMAND [ARGS]; each command
+prints one JSON object on success and raises (non-zero exit) on a failure.
+
+  api                 check_env on the three scenarios, spaces, errors, GIL release
+  replay RUN_DIR      episodes.csv of `eval --agent random` (3 nets x 3 episodes) replayed
+  vector              the vector env against single environments with the same seeds
+  sb3 OUT_DIR         SB3 DQN 3000 steps through the package and through the vector adapter
+  libsumo             the libsumo backend gives the traci backend's first episode
+"""
+
+import csv
+import json
+import os
+import sys
+import threading
+from collections import defaultdict
+
+import gymnasium as gym
+import numpy as np
+
+import sumo_llm_rl  # noqa: F401  (registers the ids)
+
+IDS = ["sumo_llm_rl/Highway-v0", "sumo_llm_rl/HighwayFast-v0", "sumo_llm_rl/Merge-v0"]
+NETS = {"highway": IDS[0], "highway-fast": IDS[1], "merge": IDS[2]}
+
+
+def expect_error(kind, needle, fn):
+    try:
+        fn()
+    except kind as e:
+        assert needle in str(e), f"{kind.__name__} without {needle!r}: {e}"
+        return str(e)
+    raise AssertionError(f"no {kind.__name__} ({needle!r})")
+
+
+def gil_released(env):
+    """A Python thread keeps counting while reset (SUMO restart and warm-up) runs in Rust."""
+    count = [0]
+    stop = threading.Event()
+
+    def spin():
+        while not stop.is_set():
+            count[0] += 1
+
+    t = threading.Thread(target=spin)
+    t.start()
+    try:
+        before = count[0]
+        env.reset(seed=1)
+        during = count[0] - before
+    finally:
+        stop.set()
+        t.join()
+    return during
+
+
+def api():
+    from gymnasium.utils.env_checker import check_env
+
+    out = {}
+    for env_id in IDS:
+        env = gym.make(env_id)
+        check_env(env.unwrapped, skip_render_check=True)
+        assert env.observation_space.dtype == np.float32 and env.observation_space.shape == (4,)
+        assert env.action_space == gym.spaces.Discrete(5)
+        out[env_id] = env.unwrapped.max_steps
+        env.close()
+    # Bounds per observation mode.
+    env = gym.make(IDS[1], obs_mode="exact", config={"observation": {"horizon_s": 8.0}})
+    space = env.observation_space
+    assert space.low.tolist() == [0, 0, 0, 0] and space.high[1:].tolist() == [8, 8, 8], space
+    obs, info = env.reset(seed=3)
+    assert space.contains(obs) and info["seed"] == 3, (obs, info)
+    # Gymnasium's seeding: seed=None after a seed goes on with the next traffic seed.
+    assert env.reset()[1]["seed"] == 4 and env.reset()[1]["seed"] == 5
+    out["gil_counts_during_reset"] = gil_released(env.unwrapped)
+    assert out["gil_counts_during_reset"] > 1000, out
+    expect_error(ValueError, "action 7", lambda: env.step(7))
+    env.close()
+    expect_error(RuntimeError, "closed", lambda: env.unwrapped.step(1))
+    # Errors name what is wrong, with the crate's messages.
+    expect_error(ValueError, "high_sped", lambda: gym.make(IDS[1], config={"reward": {"high_sped": 1.0}}))
+    expect_error(
+        ValueError, "actions.target_speeds",
+        lambda: gym.make(IDS[1], config={"actions": {"target_speeds": [30.0, 20.0]}}),
+    )
+    expect_error(ValueError, "obs_mode=\"fuzzy\"", lambda: gym.make(IDS[1], obs_mode="fuzzy"))
+    expect_error(ValueError, "backend=\"tcp\"", lambda: gym.make(IDS[1], backend="tcp"))
+    expect_error(RuntimeError, "/no/such/sumo", lambda: gym.make(IDS[1], sumo_home="/no/such/sumo"))
+    out["unknown_net"] = expect_error(
+        ValueError, "no-such-net", lambda: gym.make("sumo_llm_rl/Sumocfg-v0", sumocfg="no-such-net")
+    )
+    return out
+
+
+def read_episodes(path):
+    episodes = defaultdict(list)
+    with open(path, newline="") as f:
+        for row in csv.DictReader(f):
+            episodes[int(row["episode"])].append(row)
+    return episodes
+
+
+def replay(run_dir):
+    """Every step of `eval`'s episodes (episode i on seed i) again through the package."""
+    compared = {}
+    for net, env_id in NETS.items():
+        episodes = read_episodes(os.path.join(run_dir, "eval", net, "episodes.csv"))
+        assert sorted(episodes) == [0, 1, 2], (net, sorted(episodes))
+        env = gym.make(env_id)
+        steps = 0
+        for ep, rows in sorted(episodes.items()):
+            env.reset(seed=ep)
+            for k, row in enumerate(rows):
+                obs, reward, terminated, truncated, info = env.step(int(row["action"]))
+                want = np.array(
+                    [float(row[c]) for c in ("obs_speed", "obs_ttc_left", "obs_ttc_current", "obs_ttc_right")],
+                    dtype=np.float32,
+                )
+                where = f"{net} episode {ep} step {k + 1}"
+                assert np.array_equal(obs, want), (where, obs, want)
+                assert reward == float(row["reward"]), (where, reward, row["reward"])
+                done = row["done"] or None
+                assert info["done"] == done, (where, info["done"], done)
+                assert truncated == (done == "time_limit"), where
+                assert terminated == (done is not None and done != "time_limit"), where
+                for c in ("ttc_left", "ttc_current", "ttc_right", "speed", "x", "y"):
+                    assert info[c] == float(row[c]), (where, c, info[c], row[c])
+                for c in ("lc_commanded", "lc_executed", "collision"):
+                    assert str(info[c]).lower() == row[c], (where, c)
+                assert (k + 1 == len(rows)) == (terminated or truncated), where
+                steps += 1
+        env.close()
+        compared[net] = steps
+    return compared
+
+
+def vector():
+    """Environment i of a vector seeded s runs episode k on seed s + i + k * n, exactly as a
+    single environment reset with that seed."""
+    n, seed, vsteps = 2, 11, 70
+    rng = np.random.default_rng(5)
+    actions = rng.integers(0, 5, size=(vsteps, n))
+    venv = gym.make_vec(IDS[1], num_envs=n)
+    assert isinstance(venv, sumo_llm_rl.SumoVectorEnv), type(venv)
+    obs, info = venv.reset(seed=seed)
+    assert info["reset"]["seed"].tolist() == [seed + i for i in range(n)], info
+    got = [[(obs[i].copy(), None, None, None)] for i in range(n)]
+    finals = [[] for _ in range(n)]
+    begun = [1] * n
+    for t in range(vsteps):
+        obs, rew, term, trunc, info = venv.step(actions[t])
+        for i in range(n):
+            got[i].append((obs[i].copy(), rew[i], term[i], trunc[i]))
+            if term[i] or trunc[i]:
+                assert info["_final_obs"][i], info
+                finals[i].append(info["final_obs"][i])
+                assert info["final_info"]["done"][i] is not None
+                assert info["reset"]["seed"][i] == seed + i + begun[i] * n, info
+                begun[i] += 1
+    venv.close()
+    episodes = 0
+    for i in range(n):
+        env = gym.make(IDS[1])
+        k = 0
+        o, _ = env.reset(seed=seed + i)
+        want = [(o, None, None, None)]
+        f = []
+        for t in range(vsteps):
+            o, r, te, tr, _ = env.step(int(actions[t][i]))
+            if te or tr:
+                f.append(o)
+                k += 1
+                o, _ = env.reset(seed=seed + i + k * n)
+            want.append((o, r, te, tr))
+        env.close()
+        assert k >= 2, f"environment {i} finished only {k} episodes"
+        episodes += k
+        for t, (a, b) in enumerate(zip(got[i], want)):
+            assert np.array_equal(a[0], b[0]) and a[1:] == b[1:], (i, t, a, b)
+        assert all(np.array_equal(a, b) for a, b in zip(finals[i], f)) and len(finals[i]) == len(f)
+    return {"episodes": episodes, "vector_steps": vsteps}
+
+
+def sb3(out_dir):
+    from stable_baselines3 import DQN
+    from stable_baselines3.common.vec_env import VecMonitor
+
+    from sumo_llm_rl.sb3 import SB3VecEnv
+
+    os.makedirs(out_dir, exist_ok=True)
+    result = {}
+    env = gym.make(IDS[1])
+    model = DQN("MlpPolicy", env, seed=0, device="cpu", learning_starts=200)
+    model.learn(3000)
+    model.save(os.path.join(out_dir, "single.zip"))
+    result["single"] = int(model.num_timesteps)
+    env.close()
+    venv = VecMonitor(SB3VecEnv(num_envs=2, net="highway-fast"))
+    model = DQN("MlpPolicy", venv, seed=0, device="cpu", learning_starts=200)
+    model.learn(3000)
+    model.save(os.path.join(out_dir, "vector.zip"))
+    result["vector"] = int(model.num_timesteps)
+    result["vector_episodes"] = len(model.ep_info_buffer)
+    assert result["vector_episodes"] > 0, "VecMonitor saw no episode end"
+    venv.close()
+    return result
+
+
+def libsumo():
+    def episode(backend):
+        env = gym.make(IDS[1], backend=backend)
+        obs, _ = env.reset(seed=2)
+        rows = [obs.tolist()]
+        for a in [3, 0, 1, 2, 4, 1, 3, 3, 1, 1]:
+            obs, r, te, tr, _ = env.step(a)
+            rows.append(obs.tolist() + [r, te, tr])
+            if te or tr:
+                break
+        env.close()
+        return rows
+
+    lib, tra = episode("libsumo"), episode("traci")
+    assert lib == tra, (lib, tra)
+    return {"steps": len(lib) - 1}
+
+
+def main():
+    cmd, args = sys.argv[1], sys.argv[2:]
+    result = {"api": api, "replay": replay, "vector": vector, "sb3": sb3, "libsumo": libsumo}[cmd](*args)
+    print(json.dumps(result))
+
+
+if __name__ == "__main__":
+    main()
