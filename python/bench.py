@@ -19,6 +19,11 @@ import os
 import sys
 import time
 
+# This file's directory holds the package's sources without the native module: import the
+# installed package instead.
+_HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path = [p for p in sys.path if os.path.abspath(p or ".") != _HERE]
+
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
@@ -118,7 +123,8 @@ class PlainTraciEnv(gym.Env):
     def step(self, action):
         t = self.traci
         lane = t.vehicle.getLaneIndex("ego")
-        if action == 0:
+        lanes = t.edge.getLaneNumber(t.vehicle.getRoadID("ego"))
+        if action == 0 and lane + 1 < lanes:
             t.vehicle.changeLane("ego", lane + 1, 1.0)
         elif action == 2 and lane > 0:
             t.vehicle.changeLane("ego", lane - 1, 1.0)
@@ -152,7 +158,7 @@ def plain_env(net):
     import tomllib
     import xml.etree.ElementTree as ET
 
-    root = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "sumo_nets")
+    root = os.path.join(_HERE, "..", "sumo_nets")
     cfg = os.path.join(root, f"{net}.sumocfg")
     with open(os.path.join(root, f"{net}.ego.toml"), "rb") as f:
         ego = tomllib.load(f)
@@ -182,26 +188,29 @@ def main():
     if home:
         sys.path.append(os.path.join(home, "tools"))
         os.environ["PATH"] = os.path.join(home, "bin") + os.pathsep + os.environ["PATH"]
-    pkg, nat, substeps = package_rates(a.net, a.episodes)
+    pkg, nat, _ = package_rates(a.net, a.episodes)
     rows = [
         {"net": a.net, "measurement": "package env (gymnasium.make), SUMO steps/s", "value": pkg},
         {"net": a.net, "measurement": "native env (crate, same episodes), SUMO steps/s", "value": nat},
         {"net": a.net, "measurement": "package / native", "value": pkg / nat},
     ]
+    for r in rows:
+        print(json.dumps(r), flush=True)
     if a.sb3_steps > 0:
-        ours = gym.make("sumo_llm_rl/Sumocfg-v0", sumocfg=a.net)
-        r_ours = sb3_rate(ours, a.sb3_steps)
-        ours.close()
         plain = plain_env(a.net)
         r_plain = sb3_rate(plain, a.sb3_steps)
         plain.close()
-        rows += [
-            {"net": a.net, "measurement": "sb3 dqn learn() on the package, policy steps/s", "value": r_ours},
-            {"net": a.net, "measurement": "sb3 dqn learn() on plain python traci, policy steps/s", "value": r_plain},
-            {"net": a.net, "measurement": "package / plain traci", "value": r_ours / r_plain},
-        ]
-    for r in rows:
-        print(json.dumps(r))
+        print(json.dumps({"net": a.net, "value": r_plain,
+                          "measurement": "sb3 dqn learn() on plain python traci, policy steps/s"}))
+        for resets in ["seeded", "continue"]:
+            ours = gym.make("sumo_llm_rl/Sumocfg-v0", sumocfg=a.net, resets=resets)
+            r_ours = sb3_rate(ours, a.sb3_steps)
+            ours.close()
+            for r in [
+                {"net": a.net, "measurement": f"sb3 dqn learn() on the package (resets={resets}), policy steps/s", "value": r_ours},
+                {"net": a.net, "measurement": f"package (resets={resets}) / plain traci", "value": r_ours / r_plain},
+            ]:
+                print(json.dumps(r), flush=True)
 
 
 if __name__ == "__main__":

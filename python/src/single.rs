@@ -80,6 +80,17 @@ impl NativeEnv {
         Ok((r.observation.to_array(), convert::to_py(py, &r)?))
     }
 
+    /// Starts an episode in the running traffic (the ego removed and inserted again), as the
+    /// binary's training does by default: no restart, no warm-up; deterministic given the
+    /// last `reset`'s seed. `(observation, reset info)`.
+    fn reset_continue(&mut self, py: Python<'_>) -> PyResult<([f32; 4], PyObject)> {
+        let env = OnThisThread(self.env()?);
+        let r = py
+            .allow_threads(move || env.into_inner().reset_continue())
+            .map_err(|e| env_error(e, false))?;
+        Ok((r.observation.to_array(), convert::to_py(py, &r)?))
+    }
+
     /// One policy step with meta-action `action` (0..=4).
     fn step(&mut self, py: Python<'_>, action: i64) -> PyResult<StepResult> {
         let a = convert::action(action)?;

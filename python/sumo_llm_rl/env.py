@@ -28,6 +28,10 @@ class SumoEnv(gymnasium.Env):
         sumo_home: the SUMO to use (as ``--sumo-home``); default: the binary's search
             (``$SUMO_HOME``, ``sumo`` on PATH, the checkout's ``.venv``, provisioned if none).
         sumo_log: a file SUMO's output is appended to.
+        resets: ``seeded`` (default): every reset restarts SUMO on a traffic seed (below);
+            ``continue``: an unseeded reset after a seeded one keeps the traffic running and
+            re-inserts the ego (the binary's ``--train-resets continue``, its training default:
+            no warm-up, several times faster for training; deterministic given the last seed).
 
     Observation: ``Box`` of 4 float32 ``[speed m/s, TTC left, TTC current, TTC right]`` with
     the mode's true bounds; action: ``Discrete(5)``. ``terminated`` on a collision, a merge
@@ -59,7 +63,11 @@ class SumoEnv(gymnasium.Env):
         ego_start="main",
         sumo_home=None,
         sumo_log=None,
+        resets="seeded",
     ):
+        if resets not in ("seeded", "continue"):
+            raise ValueError(f"resets={resets!r}: expected 'seeded' or 'continue'")
+        self._resets = resets
         if render_mode not in (None, "human"):
             raise ValueError(f"render_mode={render_mode!r}: expected None or 'human' (sumo-gui)")
         self.render_mode = render_mode
@@ -86,6 +94,9 @@ class SumoEnv(gymnasium.Env):
         super().reset(seed=seed)
         if options:
             raise ValueError(f"options={options!r}: this environment takes no reset options")
+        if seed is None and self._resets == "continue" and self._next_seed is not None:
+            obs, info = self._native.reset_continue()
+            return np.array(obs, dtype=np.float32), info
         if seed is not None:
             traffic = int(seed)
         elif self._next_seed is None:

@@ -55,6 +55,22 @@ def gil_released(env):
     return during
 
 
+def continued_resets():
+    """resets="continue": an unseeded reset keeps the traffic, deterministically."""
+    env = gym.make(IDS[1], resets="continue")
+    runs = []
+    for _ in range(2):
+        env.reset(seed=3)
+        for _ in range(5):
+            env.step(1)
+        obs, info = env.reset()
+        assert info["seed"] is None and info["time"] > 125.0, info
+        runs.append([obs.tolist()] + [env.step(3)[0].tolist() for _ in range(3)])
+    env.close()
+    assert runs[0] == runs[1], runs
+    return len(runs[0])
+
+
 def api():
     from gymnasium.utils.env_checker import check_env
 
@@ -74,6 +90,7 @@ def api():
     assert space.contains(obs) and info["seed"] == 3, (obs, info)
     # Gymnasium's seeding: seed=None after a seed goes on with the next traffic seed.
     assert env.reset()[1]["seed"] == 4 and env.reset()[1]["seed"] == 5
+    out["continued"] = continued_resets()
     out["gil_counts_during_reset"] = gil_released(env.unwrapped)
     assert out["gil_counts_during_reset"] > 1000, out
     expect_error(ValueError, "action 7", lambda: env.step(7))
