@@ -563,7 +563,7 @@ fn shaped_training_for_each_scheme_is_deterministic() {
     let server = common::llm::start();
     let model = client_for(&server).spec.model.clone();
     let dirs = tempfile::tempdir().unwrap();
-    let train = |scheme: &str, name: &str| {
+    let train_for = |scheme: &str, name: &str, steps: &str| {
         let dir = dirs.path().join(name);
         let out = common::bin()
             .args([
@@ -575,7 +575,7 @@ fn shaped_training_for_each_scheme_is_deterministic() {
                 "--net",
                 "highway-fast",
             ])
-            .args(["--steps", "25", "--dqn", "learning_starts=10", "--quiet"])
+            .args(["--steps", steps, "--dqn", "learning_starts=10", "--quiet"])
             .arg("--llm")
             .arg(format!("openai:{model}@{}", server.url))
             .arg("--sumo-home")
@@ -591,6 +591,7 @@ fn shaped_training_for_each_scheme_is_deterministic() {
         );
         dir
     };
+    let train = |scheme: &str, name: &str| train_for(scheme, name, "25");
     for scheme in ["dense", "averaged", "centered"] {
         let dir = train(scheme, scheme);
         let j: serde_json::Value =
@@ -614,6 +615,20 @@ fn shaped_training_for_each_scheme_is_deterministic() {
         std::fs::read(dirs.path().join("dense/model.safetensors")).unwrap(),
         std::fs::read(again.join("model.safetensors")).unwrap()
     );
+    // Every finished episode logs the mean LLM score of its scored steps (at least two end
+    // by the 30 s time limit within 70 steps), which the run's train figure draws.
+    let long = train_for("dense", "dense-long", "70");
+    let rows = sumo_llm_rl::agent::train::read_train_csv(&long.join("train.csv")).unwrap();
+    assert!(rows.len() >= 2, "{rows:?}");
+    for r in rows.iter().filter(|r| r.length >= 2) {
+        let s = r
+            .llm_score
+            .unwrap_or_else(|| panic!("no llm_score in {r:?}"));
+        assert!((0.0..=10.0).contains(&s), "{r:?}");
+    }
+    assert!(std::fs::read_to_string(long.join("train.svg"))
+        .unwrap()
+        .contains("LLM score (0-10)"));
 }
 
 /// An OpenAI-style answer whose first-token logprobs put `logprob` on "7".

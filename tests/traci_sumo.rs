@@ -323,7 +323,11 @@ async fn context_filters_narrow_to_leaders_and_followers() {
 
 #[tokio::test]
 async fn save_and_load_state_restore_time_and_vehicles() {
-    let (_proc, mut c) = launch(&opts("highway-fast")).await.unwrap();
+    // SUMO writes states with 2 decimals unless told otherwise; the environment no longer
+    // uses states, so the launcher does not ask for more.
+    let mut o = opts("highway-fast");
+    o.extra_args = vec!["--save-state.precision".into(), "17".into()];
+    let (_proc, mut c) = launch(&o).await.unwrap();
     c.simulation_step(30.0).await.unwrap();
     let dir = tempfile::tempdir().unwrap();
     let file = dir.path().join("state.xml");

@@ -95,6 +95,8 @@ impl<'a> LlmShaper<'a> {
                 .finish(ticket)
                 .map_err(|e| TrainError::Other(format!("LLM scoring: {e}")))?;
             t.step.reward = self.scheme.checked_shape(t.step.env_reward, score)?;
+            // As the shaping read it (checked finite above, clamped into 0..10).
+            t.llm_score = Some(score.clamp(0.0, 10.0));
         }
         ready.push(t);
         Ok(())

@@ -237,6 +237,8 @@ pub struct Transition {
     pub end_step: u64,
     /// The environment of the vector it happened in (0 without a vector).
     pub env: usize,
+    /// The LLM's score of it (0..10), once a shaper has scored it.
+    pub llm_score: Option<f64>,
 }
 
 /// Rewrites rewards before transitions enter the replay buffer, possibly later than they
@@ -375,6 +377,10 @@ pub struct TrainEpisode {
     /// (empty before learning starts, and in logs written before this column existed).
     #[serde(default)]
     pub loss: Option<f32>,
+    /// Mean LLM score (0..10) of the episode's scored steps (shaped training only; a step that
+    /// ends the episode is not scored).
+    #[serde(default)]
+    pub llm_score: Option<f64>,
 }
 
 #[derive(Debug, Clone, Default, Serialize)]
@@ -546,6 +552,9 @@ struct EpisodeTally {
     /// TD losses of the training phases since the last episode ended.
     loss_sum: f64,
     loss_n: u32,
+    /// LLM scores of the running episode's transitions (shaping runs one environment).
+    score_sum: f64,
+    score_n: u32,
 }
 
 impl EpisodeTally {
@@ -554,6 +563,10 @@ impl EpisodeTally {
     fn add(&mut self, t: &Transition) -> Option<TrainEpisode> {
         if self.running.len() <= t.env {
             self.running.resize(t.env + 1, (0.0, 0.0, 0));
+        }
+        if let Some(s) = t.llm_score {
+            self.score_sum += s;
+            self.score_n += 1;
         }
         let (ret, env_ret, len) = &mut self.running[t.env];
         *ret += t.step.reward;
@@ -570,7 +583,9 @@ impl EpisodeTally {
             env_return: *env_ret,
             termination: t.step.termination,
             loss: (self.loss_n > 0).then(|| (self.loss_sum / f64::from(self.loss_n)) as f32),
+            llm_score: (self.score_n > 0).then(|| self.score_sum / f64::from(self.score_n)),
         };
+        (self.score_sum, self.score_n) = (0.0, 0);
         (self.loss_sum, self.loss_n) = (0.0, 0);
         self.episodes += 1;
         self.recent.push_back(*ret);
@@ -933,6 +948,7 @@ impl Steps {
                 step: s,
                 end_step: *actor.steps + 1,
                 env: 0,
+                llm_score: None,
             };
             match shaper.as_deref_mut() {
                 Some(sh) => sh.push(t, &mut self.staged).map_err(StepFailure::Shaper)?,
@@ -989,6 +1005,7 @@ impl Steps {
                     step: s.step,
                     end_step: *actor.steps,
                     env: i,
+                    llm_score: None,
                 });
             }
             progress.inc(n);

@@ -155,7 +155,8 @@ impl VecEnv {
     /// Starts the seed sequence again from `seed` (as if the vector had been made with it) and
     /// resets every environment, environment `i` on `seed + i` (Gymnasium's `reset(seed=)`).
     pub fn reset_with_seed(&mut self, seed: u64) -> Result<Vec<ResetInfo>> {
-        self.seed = seed;
+        let n = self.len() as u64;
+        self.starts = Box::new(move |i, k| EpisodeStart::Seed(seed + i as u64 + k * n));
         self.begun.fill(0);
         self.reset()
     }

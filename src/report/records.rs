@@ -126,6 +126,9 @@ pub struct TrainRow {
     pub termination: Option<Termination>,
     #[serde(default)]
     pub loss: Option<f64>,
+    /// Mean LLM score of the episode (shaped runs; absent in older logs).
+    #[serde(default)]
+    pub llm_score: Option<f64>,
 }
 
 /// `dir/train.csv`, or `None` when the run did not train.

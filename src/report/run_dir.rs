@@ -232,6 +232,14 @@ impl TrainFigure<'_> {
                     xy(shaping),
                 )],
             ));
+            let scores: Vec<(f64, f64)> = self
+                .rows
+                .iter()
+                .filter_map(|r| r.llm_score.map(|s| (r.end_step as f64, s)))
+                .collect();
+            let mut scores = Series::new("mean LLM score of the episode", palette(7), scores);
+            scores.dots = true;
+            panels.push(("LLM score (0-10)", None, vec![scores]));
         }
         panels
     }
@@ -239,7 +247,7 @@ impl TrainFigure<'_> {
 
 impl Drawing for TrainFigure<'_> {
     fn size(&self) -> (u32, u32) {
-        (1100, if self.shaped { 1500 } else { 1280 })
+        (1100, if self.shaped { 1720 } else { 1280 })
     }
 
     fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> DrawResult
