@@ -190,6 +190,11 @@ pub enum Cmd {
         /// given: shaped training against RL-only, with and without the cache).
         #[arg(long, default_value_t = 300)]
         llm_steps: u64,
+        /// Time the Python package instead (`python/bench.py` under this interpreter, which
+        /// must have the package installed): its environment against the crate's, and SB3's
+        /// DQN through it against a plain Python TraCI environment, on the first of --nets.
+        #[arg(long, value_name = "PYTHON")]
+        python: Option<PathBuf>,
     },
     /// Run a grid of cells from a sweep file (e.g. configs/paper.toml) headless, in
     /// parallel and resumably; the same command continues a killed sweep.
@@ -464,7 +469,20 @@ pub fn run(cli: Cli) -> Result<()> {
         Some(Cmd::Bench {
             nets,
             runs,
+            python: Some(python),
+            ..
+        }) => {
+            let sumo = find_sumo(&cli)?;
+            let net = nets.first().map_or("highway-fast", String::as_str);
+            let rows = crate::bench::python_rows(python, &root, &sumo, net, *runs)?;
+            print!("{}", crate::bench::format_python_rows(&rows));
+            Ok(())
+        }
+        Some(Cmd::Bench {
+            nets,
+            runs,
             llm_steps,
+            python: None,
         }) => bench(&cli, &root, nets, *runs, *llm_steps),
     }
 }

@@ -229,3 +229,19 @@ fn the_paper_profile_sets_the_papers_flags_and_explicit_flags_win() {
     assert_eq!(get(&mixed, "env.observation.mode"), "\"geometric\"");
     assert_eq!(get(&mixed, "llm_mode"), "\"paper\"");
 }
+
+#[test]
+fn bench_python_without_the_package_names_the_interpreter_and_the_script() {
+    let out = bin()
+        .args(["bench", "--python", "/nonexistent/python3", "--runs", "1"])
+        .args(["--sumo-home", &pinned_home()])
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("/nonexistent/python3") && err.contains("bench.py"),
+        "{err}"
+    );
+    assert!(!err.contains("panicked"), "{err}");
+}
