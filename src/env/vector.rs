@@ -103,7 +103,7 @@ impl VecEnv {
             .collect::<Result<Vec<_>>>()?;
         let v = VecEnv {
             workers,
-            starts: Box::new(move |i, k| EpisodeStart::Seed(seed + i as u64 + k * n as u64)),
+            starts: seeded(seed, n),
             begun: vec![0; n],
         };
         // All are being built at once; each says when it is ready.
@@ -155,8 +155,7 @@ impl VecEnv {
     /// Starts the seed sequence again from `seed` (as if the vector had been made with it) and
     /// resets every environment, environment `i` on `seed + i` (Gymnasium's `reset(seed=)`).
     pub fn reset_with_seed(&mut self, seed: u64) -> Result<Vec<ResetInfo>> {
-        let n = self.len() as u64;
-        self.starts = Box::new(move |i, k| EpisodeStart::Seed(seed + i as u64 + k * n));
+        self.starts = seeded(seed, self.len());
         self.begun.fill(0);
         self.reset()
     }
@@ -235,6 +234,11 @@ impl Drop for VecEnv {
             }
         }
     }
+}
+
+/// The module doc's seeds: environment `i`'s `k`-th episode on `seed + i + k * n`.
+fn seeded(seed: u64, n: usize) -> StartPlan {
+    Box::new(move |i, k| EpisodeStart::Seed(seed + i as u64 + k * n as u64))
 }
 
 fn worker_error(i: usize, e: EnvError) -> EnvError {

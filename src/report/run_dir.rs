@@ -209,13 +209,7 @@ impl TrainFigure<'_> {
             Some(-0.02..1.02),
             vec![Series::new("epsilon", palette(4), eps)],
         ));
-        let loss: Vec<(f64, f64)> = self
-            .rows
-            .iter()
-            .filter_map(|r| r.loss.map(|l| (r.end_step as f64, l)))
-            .collect();
-        let mut loss = Series::new("mean TD loss of the episode", palette(5), loss);
-        loss.dots = true;
+        let loss = self.dots("mean TD loss of the episode", palette(5), |r| r.loss);
         panels.push(("TD loss", None, vec![loss]));
         if self.shaped {
             let shaping = self
@@ -232,16 +226,28 @@ impl TrainFigure<'_> {
                     xy(shaping),
                 )],
             ));
-            let scores: Vec<(f64, f64)> = self
-                .rows
-                .iter()
-                .filter_map(|r| r.llm_score.map(|s| (r.end_step as f64, s)))
-                .collect();
-            let mut scores = Series::new("mean LLM score of the episode", palette(7), scores);
-            scores.dots = true;
+            let scores = self.dots("mean LLM score of the episode", palette(7), |r| r.llm_score);
             panels.push(("LLM score (0-10)", None, vec![scores]));
         }
         panels
+    }
+
+    /// A per-episode value that not every episode has (the loss before learning starts, the
+    /// LLM score of an unshaped run), as dots against training steps.
+    fn dots(
+        &self,
+        label: &str,
+        color: RGBColor,
+        value: impl Fn(&TrainRow) -> Option<f64>,
+    ) -> Series {
+        let points = self
+            .rows
+            .iter()
+            .filter_map(|r| value(r).map(|v| (r.end_step as f64, v)))
+            .collect();
+        let mut s = Series::new(label, color, points);
+        s.dots = true;
+        s
     }
 }
 
