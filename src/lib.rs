@@ -2,9 +2,25 @@
 //! local LLMs, reproducing "Are LLMs The Way Forward? A Case Study on LLM-Guided
 //! Reinforcement Learning for Decentralized Autonomous Driving" on SUMO networks.
 //!
-//! Layers, each depending only on those below it:
-//! `cli` -> `sweep` / `bench` / `eval` -> `agent` -> `env` -> `sim` -> `traci` (wire codec, connection,
-//! launcher), with `scenario`, `provision` (finding and installing SUMO) and `fsutil` below.
+//! # Architecture
+//!
+//! Each layer depends only on those below it:
+//!
+//! ```text
+//! cli                     flags -> option structs, one call per command
+//!  -> run / sweep / bench one run's directory; grids of runs; speed tables
+//!   -> eval / agent       episodes -> metrics; policies, the DQN and its training loop
+//!    -> llm / env         prompts -> HTTP -> cached answers; actions -> observations, rewards
+//!     -> sim              the Simulator trait: one policy step of SUMO, frames of the ego
+//!      -> traci           bytes <-> values (pure codec), TCP connection, SUMO launcher
+//! ```
+//!
+//! What flows down is a [`scenario::Scenario`] (a validated `.sumocfg` with its ego), an
+//! [`env::EnvConfig`] and [`agent::dqn::DqnConfig`] read from `configs/`, and actions; what
+//! flows up is [`env::StepOutcome`]s (observation, reward, termination and the per-step record),
+//! then episodes, metrics and result files. [`provision`] finds or installs SUMO, [`fsutil`]
+//! writes every result atomically, and [`report`], [`replay`] and [`show`] read run
+//! directories back.
 
 pub mod agent;
 pub mod bench;

@@ -111,7 +111,7 @@ fn grammar_and_json_schema_constraints_give_valid_answers() {
         .unwrap();
         for o in &observations {
             // Unconstrained, this model rarely answers with a bare digit (see
-            // tests/llm/NOTES.md); constrained, every answer parses.
+            // docs/llm-test-server.md); constrained, every answer parses.
             let a = c
                 .complete(&action_prompt(&template(), o), AnswerSet::ACTION)
                 .unwrap();
@@ -525,9 +525,10 @@ fn on_llm_error_fallback_trains_on_and_counts_the_fallbacks() {
 fn concurrent_scoring_gives_every_transition_its_own_score_in_order() {
     // Before learning starts the trajectory does not depend on the replay buffer, so the
     // shaped episode returns must be the same whether scores arrive at once or 4 steps late.
-    // llama.cpp's answer to one prompt can change with its prompt-cache state (NOTES.md), so
-    // the reference is the sequential run reading the concurrent run's answers from the
-    // shared cache: every transition scored by the answer to its own prompt.
+    // llama.cpp's answer to one prompt can change with its prompt-cache state
+    // (docs/llm-test-server.md), so the reference is the sequential run reading the concurrent
+    // run's answers from the shared cache: every transition scored by the answer to its own
+    // prompt.
     let server = common::llm::start();
     let model = client_for(&server).spec.model.clone();
     let dir = tempfile::tempdir().unwrap();

@@ -4,7 +4,7 @@
 The server is llama.cpp's own C++ server (OpenAI-compatible: /v1/chat/completions,
 /completion, /health, /v1/models, /tokenize, ...). It runs inside this process
 through the prebuilt PyPI wheel ``xllamacpp`` (``pip install xllamacpp==2026.10.11549``).
-See NOTES.md next to this file for setup, the model, and the request and response formats.
+See docs/llm-test-server.md for setup, the model, and the request and response formats.
 
 Usage::
 
