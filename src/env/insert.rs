@@ -1,8 +1,19 @@
-//! Finding a safe gap for the ego near its configured start. SUMO delays an insertion at a
-//! fixed spot while it is unsafe, often for seconds in dense traffic; instead we look for the
-//! nearest position where the ego fits with safe gaps to its leader and follower.
+//! Inserting the ego near its configured start. SUMO delays an insertion at a fixed spot
+//! while it is unsafe, often for seconds in dense traffic; instead we look for the nearest
+//! position where the ego fits with safe gaps to its leader and follower, queue it there and
+//! step until SUMO has inserted it, trying elsewhere when SUMO refuses.
 
-use crate::sim::Occupant;
+use super::{Env, EnvError, Result};
+use crate::sim::{Occupant, VehicleInsert, EGO_ID};
+
+/// How far from the start of an edge with an upstream neighbour the ego may be inserted.
+const UPSTREAM_CLEARANCE_M: f64 = 150.0;
+
+/// After SUMO refuses to insert the ego at a spot, candidates this close to it are skipped.
+const REFUSED_SPOT_RADIUS_M: f64 = 30.0;
+
+/// The ego's length, metres, as its vehicle type in `sumo_nets/vtypes.add.xml` gives it.
+const EGO_LENGTH_M: f64 = 5.0;
 
 /// The gaps SUMO's insertion check demands, measured against SUMO 1.28's refusals:
 /// - behind a leader at `v_l`, the ego (speed `v`) must be able to keep its safe speed:
@@ -52,20 +63,30 @@ impl GapRule {
     }
 }
 
-/// Candidate front positions for the ego on a lane, nearest to `desired` first, within
-/// `search` metres of it and inside `[min_pos, lane_len]` (`min_pos` keeps clear of the lane's
-/// start, where followers on the edge before it are not among `occupants`).
-#[allow(clippy::too_many_arguments)]
-pub fn candidates(
-    occupants: &[Occupant],
-    desired: f64,
-    min_pos: f64,
-    lane_len: f64,
-    ego_len: f64,
-    speed: f64,
-    search: f64,
-    rule: GapRule,
-) -> Vec<f64> {
+/// Where on a lane the ego is wanted: near `desired` (its front, metres along the lane),
+/// within `search` metres of it and inside `[min_pos, lane_len]` (`min_pos` keeps clear of the
+/// lane's start, where followers on the edge before it are not among the lane's occupants),
+/// for an ego `ego_len` long entering at `speed`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Wanted {
+    pub desired: f64,
+    pub search: f64,
+    pub min_pos: f64,
+    pub lane_len: f64,
+    pub ego_len: f64,
+    pub speed: f64,
+}
+
+/// Candidate front positions for the ego on a lane, nearest to `want.desired` first.
+pub fn candidates(occupants: &[Occupant], want: &Wanted, rule: GapRule) -> Vec<f64> {
+    let Wanted {
+        desired,
+        search,
+        min_pos,
+        lane_len,
+        ego_len,
+        speed,
+    } = *want;
     let mut occ: Vec<&Occupant> = occupants.iter().collect();
     occ.sort_by(|a, b| a.pos.total_cmp(&b.pos));
     let window = (desired - search, desired + search);
@@ -92,9 +113,105 @@ pub fn candidates(
     out
 }
 
+impl Env {
+    /// Finds the nearest safe gap around the configured start, queues the ego there, and steps
+    /// until SUMO has inserted it. Returns (lane id, position, attempts).
+    pub(super) fn insert_ego(&mut self) -> Result<(String, f64, u32)> {
+        let lane_id = format!("{}_{}", self.start.route[0], self.start.depart_lane);
+        let want = self.wanted();
+        let attempts = self.cfg.ego.insert_attempts;
+        // Spots SUMO refused; a refusal usually has a reason our gap rule cannot see (a
+        // neighbour half-way through a lane change into the lane), so look elsewhere next.
+        let mut refused: Vec<f64> = Vec::new();
+        for attempt in 1..=attempts {
+            let occ = self.sim.lane_occupants(&lane_id)?;
+            let cands = candidates(&occ, &want, GapRule::default());
+            let pick = cands.iter().copied().find(|p| {
+                refused
+                    .iter()
+                    .all(|r| (p - r).abs() > REFUSED_SPOT_RADIUS_M)
+            });
+            let Some(pos) = pick else {
+                // Nowhere safe right now; let the traffic move on.
+                self.sim.step()?;
+                continue;
+            };
+            if self.try_insert_at(pos, attempt)? {
+                return Ok((lane_id, pos, attempt));
+            }
+            refused.push(pos);
+        }
+        Err(EnvError::NoGap {
+            lane: lane_id,
+            pos: self.start.depart_pos,
+            attempts,
+            search: want.search,
+        })
+    }
+
+    /// Where on its start lane the ego is wanted, from the configured start.
+    fn wanted(&self) -> Wanted {
+        let edge = &self.start.route[0];
+        // Followers on the edge before this one are invisible to the gap search; stay clear.
+        let has_upstream = self
+            .scenario
+            .net
+            .connections
+            .iter()
+            .any(|(_, to)| to == edge);
+        Wanted {
+            desired: self.start.depart_pos,
+            search: self.cfg.ego.insert_search_m,
+            min_pos: if has_upstream {
+                UPSTREAM_CLEARANCE_M.min(self.start.depart_pos)
+            } else {
+                0.0
+            },
+            lane_len: self.scenario.net.edges.get(edge).map_or(0.0, |e| e.length),
+            ego_len: EGO_LENGTH_M,
+            speed: self.start.depart_speed,
+        }
+    }
+
+    /// Queues the ego at `pos` and steps once; whether SUMO inserted it. A refused ego is
+    /// taken out of the queue again.
+    fn try_insert_at(&mut self, pos: f64, attempt: u32) -> Result<bool> {
+        self.sim.add_vehicle(&VehicleInsert {
+            id: EGO_ID.into(),
+            vtype: "ego".into(),
+            route: self.start.route.clone(),
+            lane: self.start.depart_lane,
+            pos,
+            speed: self.start.depart_speed,
+        })?;
+        let f = self.sim.step()?;
+        let inserted = f.departed.iter().any(|v| v == EGO_ID);
+        tracing::debug!(attempt, pos, inserted, "ego insertion");
+        if !inserted {
+            // SUMO judged it unsafe after all. Removing a queued vehicle takes effect in the
+            // next step; adding it again before that step would lose the new one too.
+            self.sim.remove_vehicle(EGO_ID)?;
+            self.sim.step()?;
+        }
+        Ok(inserted)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A 2 km lane, a 5 m ego entering at 25 m/s.
+    fn wanted(desired: f64, min_pos: f64, search: f64) -> Wanted {
+        Wanted {
+            desired,
+            search,
+            min_pos,
+            lane_len: 2000.0,
+            ego_len: 5.0,
+            speed: 25.0,
+        }
+    }
 
     fn occ(pos: f64, speed: f64) -> Occupant {
         Occupant {
@@ -108,16 +225,7 @@ mod tests {
     #[test]
     fn an_empty_lane_takes_the_configured_spot() {
         assert_eq!(
-            candidates(
-                &[],
-                400.0,
-                0.0,
-                2000.0,
-                5.0,
-                25.0,
-                300.0,
-                GapRule::default()
-            ),
+            candidates(&[], &wanted(400.0, 0.0, 300.0), GapRule::default()),
             [400.0]
         );
     }
@@ -126,7 +234,7 @@ mod tests {
     fn a_blocked_spot_moves_to_the_nearest_safe_gap() {
         let r = GapRule::default();
         // A car right at the desired spot; the nearest free spot is behind or ahead of it.
-        let c = candidates(&[occ(402.0, 25.0)], 400.0, 0.0, 2000.0, 5.0, 25.0, 300.0, r);
+        let c = candidates(&[occ(402.0, 25.0)], &wanted(400.0, 0.0, 300.0), r);
         assert_eq!(c.len(), 2);
         // Behind it: its back (397) minus the room the ego needs.
         let behind_it = 397.0 - r.ahead(25.0, 25.0);
@@ -141,17 +249,7 @@ mod tests {
         let cars: Vec<_> = (0..100)
             .map(|i| occ(100.0 + 8.0 * f64::from(i), 25.0))
             .collect();
-        assert!(candidates(
-            &cars,
-            400.0,
-            0.0,
-            2000.0,
-            5.0,
-            25.0,
-            100.0,
-            GapRule::default()
-        )
-        .is_empty());
+        assert!(candidates(&cars, &wanted(400.0, 0.0, 100.0), GapRule::default()).is_empty());
     }
 
     #[test]
@@ -174,16 +272,7 @@ mod tests {
 
     #[test]
     fn the_lane_start_is_avoided() {
-        let c = candidates(
-            &[],
-            50.0,
-            150.0,
-            2000.0,
-            5.0,
-            25.0,
-            300.0,
-            GapRule::default(),
-        );
+        let c = candidates(&[], &wanted(50.0, 150.0, 300.0), GapRule::default());
         assert_eq!(c, [150.0]);
     }
 }

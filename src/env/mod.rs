@@ -9,8 +9,10 @@ pub mod actions;
 pub mod config;
 pub mod episode;
 pub mod insert;
+mod merge;
 pub mod observation;
 pub mod reward;
+mod step;
 pub mod ttc_grid;
 pub mod vector;
 
@@ -22,9 +24,7 @@ pub use episode::{StepRecord, Termination};
 pub use observation::Observation;
 
 use crate::scenario::{EgoStart, Scenario};
-use crate::sim::{
-    EgoState, Frame, SimError, SimInfo, Simulator, VehicleInsert, VehicleState, EGO_ID,
-};
+use crate::sim::{EgoState, SimError, SimInfo, Simulator, VehicleState, EGO_ID};
 
 #[derive(Debug, thiserror::Error)]
 pub enum EnvError {
@@ -45,12 +45,6 @@ pub enum EnvError {
 }
 
 pub type Result<T> = std::result::Result<T, EnvError>;
-
-/// How far from the start of an edge with an upstream neighbour the ego may be inserted.
-const UPSTREAM_CLEARANCE_M: f64 = 150.0;
-
-/// After SUMO refuses to insert the ego at a spot, candidates this close to it are skipped.
-const REFUSED_SPOT_RADIUS_M: f64 = 30.0;
 
 /// Which start of the scenario's ego file an environment uses.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, clap::ValueEnum)]
@@ -152,12 +146,12 @@ impl Env {
         self.sim.as_mut()
     }
 
-    /// Policy steps in one episode (one per simulated second).
     /// The ego and the vehicles around it after the last step (`None` before an episode).
     pub fn surroundings(&self) -> Option<(&EgoState, &[VehicleState])> {
         self.ep.as_ref().map(|e| (&e.ego, e.neighbours.as_slice()))
     }
 
+    /// Policy steps in one episode (one per simulated second).
     pub fn max_steps(&self) -> u32 {
         self.scenario.ego.episode.duration_s.ceil() as u32
     }
@@ -240,82 +234,6 @@ impl Env {
         })
     }
 
-    /// Finds the nearest safe gap around the configured start, queues the ego there, and steps
-    /// until SUMO has inserted it. Returns (lane id, position, attempts).
-    fn insert_ego(&mut self) -> Result<(String, f64, u32)> {
-        let edge = self.start.route[0].clone();
-        let lane_id = format!("{edge}_{}", self.start.depart_lane);
-        let lane_len = self.scenario.net.edges.get(&edge).map_or(0.0, |e| e.length);
-        // Followers on the edge before this one are invisible to the gap search; stay clear.
-        let has_upstream = self
-            .scenario
-            .net
-            .connections
-            .iter()
-            .any(|(_, to)| *to == edge);
-        let min_pos = if has_upstream {
-            UPSTREAM_CLEARANCE_M.min(self.start.depart_pos)
-        } else {
-            0.0
-        };
-        let c = &self.cfg.ego;
-        // Spots SUMO refused; a refusal usually has a reason our gap rule cannot see (a
-        // neighbour half-way through a lane change into the lane), so look elsewhere next.
-        let mut refused: Vec<f64> = Vec::new();
-        for attempt in 1..=c.insert_attempts {
-            let occ = self.sim.lane_occupants(&lane_id)?;
-            let cands = insert::candidates(
-                &occ,
-                self.start.depart_pos,
-                min_pos,
-                lane_len,
-                5.0,
-                self.start.depart_speed,
-                c.insert_search_m,
-                insert::GapRule::default(),
-            );
-            let pick = cands.iter().copied().find(|p| {
-                refused
-                    .iter()
-                    .all(|r| (p - r).abs() > REFUSED_SPOT_RADIUS_M)
-            });
-            let Some(pos) = pick else {
-                // Nowhere safe right now; let the traffic move on.
-                self.sim.step()?;
-                continue;
-            };
-            self.sim.add_vehicle(&VehicleInsert {
-                id: EGO_ID.into(),
-                vtype: "ego".into(),
-                route: self.start.route.clone(),
-                lane: self.start.depart_lane,
-                pos,
-                speed: self.start.depart_speed,
-            })?;
-            let f = self.sim.step()?;
-            tracing::debug!(
-                attempt,
-                pos,
-                inserted = f.departed.iter().any(|v| v == EGO_ID),
-                "ego insertion"
-            );
-            if f.departed.iter().any(|v| v == EGO_ID) {
-                return Ok((lane_id, pos, attempt));
-            }
-            // SUMO judged it unsafe after all. Removing a queued vehicle takes effect in the
-            // next step; adding it again before that step would lose the new one too.
-            self.sim.remove_vehicle(EGO_ID)?;
-            self.sim.step()?;
-            refused.push(pos);
-        }
-        Err(EnvError::NoGap {
-            lane: lane_id,
-            pos: self.start.depart_pos,
-            attempts: c.insert_attempts,
-            search: c.insert_search_m,
-        })
-    }
-
     /// Lanes of `road`, or of `fallback` on internal junction edges that the net file
     /// does not list.
     fn lanes_of(&self, road: &str, fallback: &str) -> u32 {
@@ -381,115 +299,6 @@ impl Env {
         )
     }
 
-    fn goal_reached(&self, ego: &EgoState) -> bool {
-        let Some(g) = &self.scenario.ego.episode.goal else {
-            return false;
-        };
-        let route = &self.start.route;
-        let (Some(gi), Some(ei)) = (
-            route.iter().position(|e| *e == g.edge),
-            route.iter().position(|e| *e == ego.road),
-        ) else {
-            return false;
-        };
-        ei > gi || (ei == gi && ego.lane_pos >= g.pos)
-    }
-
-    /// Whether the goal or the merge area may be reached within `horizon_s`: then every step
-    /// is looked at (goal, stuck-on-the-ramp checks); otherwise a policy step's simulation
-    /// steps run in one call. Conservative: the ego's speed is bounded by its current speed
-    /// and the fastest target (it keeps SUMO's acceleration limits, speed mode 6), and
-    /// junction-internal lengths are left out of distances.
-    fn watch_every_step(&self, ego: &EgoState, horizon_s: f64) -> bool {
-        let goal = self.scenario.ego.episode.goal.as_ref();
-        let merge = self.scenario.ego.merge.as_ref();
-        if goal.is_none() && merge.is_none() {
-            return false;
-        }
-        let route = &self.start.route;
-        let Some(ei) = route.iter().position(|e| *e == ego.road) else {
-            // A junction's internal edge: no distances from here.
-            return true;
-        };
-        let vmax = self
-            .cfg
-            .actions
-            .target_speeds
-            .iter()
-            .fold(ego.speed, |a, b| a.max(*b));
-        let reach = (vmax + 1.0) * horizon_s + 1.0;
-        let edges = &self.scenario.net.edges;
-        let len = |e: &str| edges.get(e).map_or(0.0, |i| i.length);
-        // Distance along the route from the ego to `pos` on route edge `ti`.
-        let distance_to = |ti: usize, pos: f64| -> f64 {
-            if ti < ei {
-                return f64::INFINITY;
-            }
-            if ti == ei {
-                return pos - ego.lane_pos;
-            }
-            let mut d = len(&route[ei]) - ego.lane_pos;
-            for e in &route[ei + 1..ti] {
-                d += len(e);
-            }
-            d + pos
-        };
-        if let Some(g) = goal {
-            if let Some(gi) = route.iter().position(|e| *e == g.edge) {
-                if distance_to(gi, g.pos) <= reach {
-                    return true;
-                }
-            }
-        }
-        if let Some(m) = merge {
-            let watched = |e: &str| {
-                m.ramp_edges.iter().any(|r| r == e)
-                    || m.acceleration_lanes
-                        .iter()
-                        .any(|l| l.rsplit_once('_').is_some_and(|(edge, _)| edge == e))
-            };
-            for (ti, e) in route.iter().enumerate().skip(ei) {
-                if watched(e) {
-                    return ti == ei || distance_to(ti, 0.0) <= reach;
-                }
-            }
-        }
-        false
-    }
-
-    fn on_acceleration_lane(&self, ego: &EgoState) -> bool {
-        self.scenario.ego.merge.as_ref().is_some_and(|m| {
-            let id = format!("{}_{}", ego.road, ego.lane);
-            m.acceleration_lanes.contains(&id)
-        })
-    }
-
-    fn not_merged(&self, ego: &EgoState) -> bool {
-        self.on_acceleration_lane(ego)
-            || self
-                .scenario
-                .ego
-                .merge
-                .as_ref()
-                .is_some_and(|m| m.ramp_edges.contains(&ego.road))
-    }
-
-    fn merging_speed(&self, ego: &EgoState, neighbours: &[VehicleState], target: f64) -> f64 {
-        let Some(m) = &self.scenario.ego.merge else {
-            return 0.0;
-        };
-        let on = |road: &str, lane: i32| m.acceleration_lanes.contains(&format!("{road}_{lane}"));
-        let mut sum: f64 = neighbours
-            .iter()
-            .filter(|v| on(&v.road, v.lane) && v.allowed_speed > 0.0)
-            .map(|v| (v.allowed_speed - v.speed) / v.allowed_speed)
-            .sum();
-        if on(&ego.road, ego.lane) && target > 0.0 {
-            sum += (target - ego.speed) / target;
-        }
-        sum
-    }
-
     /// Applies `action` for one policy step (1 s of simulated time).
     pub fn step(&mut self, action: Action) -> Result<StepOutcome> {
         let mut ep = self
@@ -507,148 +316,25 @@ impl Env {
         result
     }
 
+    /// One policy step as highway-env's `AbstractEnv.step` reads (src/env/step.rs has the
+    /// stages): act, simulate a second, decide whether the episode ended, observe, reward, and
+    /// record.
     fn step_inner(&mut self, ep: &mut EpisodeState, action: Action) -> Result<StepOutcome> {
-        let speeds = &self.cfg.actions.target_speeds;
-        let new_idx = actions::next_speed_index(speeds, ep.target_idx, ep.ego.speed, action);
-        if new_idx != ep.target_idx {
-            let target = speeds[new_idx];
-            self.sim.set_ego_speed(target)?;
-            ep.target_idx = new_idx;
-        }
-        let target_lane = if ep.ego.road.starts_with(':') {
-            // On a junction's internal edge a lane change cannot be requested.
-            None
-        } else {
-            actions::target_lane(action, ep.ego.lane, ep.lanes)
-        };
-        if let Some(t) = target_lane {
-            self.sim
-                .change_ego_lane(t as u8, self.cfg.actions.lane_change_hold_s)?;
-        }
-
-        let substeps = self.scenario.substeps_per_second();
-        let dt = self.sim.info().step_length;
-        let mut collision_kind = None;
-        let mut done = None;
-        let mut last: Option<Frame> = None;
-        let mut left = substeps;
-        while left > 0 && done.is_none() {
-            // Goal and merge checks look at every step. Elsewhere only a collision or the ego
-            // leaving ends a policy step early, and the backend watches for those itself, so
-            // the remaining steps go in one call (the same trajectory, fewer reads).
-            let ego = last
-                .as_ref()
-                .and_then(|f| f.ego.as_ref())
-                .unwrap_or(&ep.ego);
-            let n = if self.watch_every_step(ego, f64::from(left) * dt) {
-                1
-            } else {
-                left
-            };
-            let (ran, f) = self.sim.advance(n)?;
-            left = left.saturating_sub(ran.max(1));
-            if let Some(c) = f.collisions.iter().find(|c| c.involves(EGO_ID)) {
-                collision_kind = Some(c.kind.clone());
-                done = Some(Termination::Collision);
-                break;
-            }
-            let Some(ego) = &f.ego else {
-                done = Some(if f.teleported.iter().any(|v| v == EGO_ID) {
-                    Termination::Teleported
-                } else if f.arrived.iter().any(|v| v == EGO_ID) {
-                    Termination::RouteEnd
-                } else {
-                    Termination::Removed
-                });
-                break;
-            };
-            if self.goal_reached(ego) {
-                done = Some(Termination::RouteEnd);
-            } else if self.on_acceleration_lane(ego) && ego.speed < 0.5 {
-                ep.stuck_s += dt;
-                if ep.stuck_s >= self.cfg.ego.merge_stuck_s {
-                    done = Some(Termination::MergeFailed);
-                }
-            } else {
-                ep.stuck_s = 0.0;
-            }
-            last = Some(f);
-        }
-        if let Some(f) = last {
-            if let Some(e) = f.ego {
-                ep.lanes = self.lanes_of(&e.road, &ep.ego.road);
-                ep.ego = e;
-            }
-            ep.neighbours = f.neighbours;
-        }
+        let acted = self.apply_action(ep, action)?;
+        let ended = self.simulate(ep)?;
         ep.steps += 1;
-        if done.is_none() && ep.steps >= self.max_steps() {
-            done = Some(if self.not_merged(&ep.ego) {
-                Termination::MergeFailed
-            } else {
-                Termination::TimeLimit
-            });
-        }
+        let (done, collision_kind) = match ended {
+            Some(e) => (Some(e.why), e.collision_kind),
+            None => (self.time_limit(ep), None),
+        };
         ep.done = done;
-
-        let (obs, exact) = self.observe(&ep.ego, &ep.neighbours, ep.lanes, speeds[ep.target_idx]);
-        let crashed = done == Some(Termination::Collision);
-        let n = speeds.len();
-        let input = reward::RewardInput {
-            crashed,
-            right_lane: reward::right_lane_fraction(
-                ep.ego.lane,
-                ep.lanes,
-                self.scenario.aux_lanes_on(&ep.ego.road),
-            ),
-            forward_speed: ep.ego.speed,
-            speed_index_fraction: if n > 1 {
-                ep.target_idx as f64 / (n - 1) as f64
-            } else {
-                1.0
-            },
-            lane_change: action.is_lane_change(),
-            merging_speed: self.merging_speed(&ep.ego, &ep.neighbours, speeds[ep.target_idx]),
-        };
-        let r = if self.scenario.ego.merge.is_some() {
-            reward::merge(&self.cfg.merge_reward, &input)
-        } else {
-            reward::highway(&self.cfg.reward, &input)
-        };
-        let record = StepRecord {
-            episode: ep.number,
-            seed: ep.seed,
-            step: ep.steps,
-            time: self.sim.time(),
-            speed: ep.ego.speed,
-            lane: ep.ego.lane,
-            road: ep.ego.road.clone(),
-            x: ep.ego.x,
-            y: ep.ego.y,
-            obs_speed: obs.speed,
-            obs_ttc_left: obs.ttc[0],
-            obs_ttc_current: obs.ttc[1],
-            obs_ttc_right: obs.ttc[2],
-            ttc_left: exact[0],
-            ttc_current: exact[1],
-            ttc_right: exact[2],
-            action: action.index() as u8,
-            target_speed: speeds[ep.target_idx],
-            lc_commanded: action.is_lane_change(),
-            lc_executed: target_lane.is_some(),
-            reward: r,
-            collision: crashed,
-            collision_kind,
-            nearby: observation::nearby(
-                &ep.ego,
-                &ep.neighbours,
-                self.cfg.observation.nearby_radius_m,
-            ),
-            done,
-        };
+        let target = self.cfg.actions.target_speeds[ep.target_idx];
+        let (obs, exact) = self.observe(&ep.ego, &ep.neighbours, ep.lanes, target);
+        let reward = self.reward(ep, action);
+        let record = self.record(ep, &acted, collision_kind, (&obs, exact), reward);
         Ok(StepOutcome {
             observation: obs,
-            reward: r,
+            reward,
             done,
             record,
         })
