@@ -251,25 +251,9 @@ pub fn replay_observed(
 ) -> Result<Replayed, ReplayError> {
     let cfg = RunConfig::read(&opts.run)?;
     let entry = cfg.net_entry(&opts.run, &opts.net)?;
-    let run_sumo = cfg.sumo_version.clone();
     let net = crate::eval::net_dir_name(&entry);
     let file = opts.run.join("eval").join(&net).join("episodes.csv");
-    let recorded = records::episode_steps(&file, opts.episode)?;
-    let bad = |message: String| ReplayError::Record {
-        file: file.clone(),
-        episode: opts.episode,
-        message,
-    };
-    let seed = recorded[0]
-        .seed
-        .ok_or_else(|| bad("no seed recorded (a training episode?)".into()))?;
-    if opts.from_step as usize > recorded.len() {
-        return Err(bad(format!(
-            "--from-step {} is past its last step, {}",
-            opts.from_step,
-            recorded.len()
-        )));
-    }
+    let (recorded, seed) = recorded_episode(&file, opts)?;
     let scenario = Scenario::load(&entry, root)?;
     let fcd = opts
         .record_fcd
@@ -289,16 +273,7 @@ pub fn replay_observed(
     let mut env = Env::new(Box::new(sim), scenario, cfg.env, cfg.ego_start)?;
     let result = drive(&mut env, opts, (&file, &recorded), seed, observe);
     let finished = env.sim_mut().finish();
-    let termination = result.map_err(|e| match (e, &run_sumo) {
-        (ReplayError::Differs(mut d), Some(v)) if *v != sumo.version => {
-            d.note = format!(
-                " (the run used SUMO {v}, this replay SUMO {}: pass the run's with --sumo-home)",
-                sumo.version
-            );
-            ReplayError::Differs(d)
-        }
-        (e, _) => e,
-    })?;
+    let termination = result.map_err(|e| name_other_sumo(e, cfg.sumo_version.as_deref(), sumo))?;
     finished?;
     if let (Some(tmp), Some(path)) = (&fcd_tmp, &fcd) {
         std::fs::rename(tmp, path).map_err(|source| ReplayError::Write {
@@ -312,6 +287,45 @@ pub fn replay_observed(
         termination,
         fcd,
     })
+}
+
+/// Episode `opts.episode`'s records in `file` and its seed; `--from-step` must lie within it.
+fn recorded_episode(
+    file: &Path,
+    opts: &ReplayOptions,
+) -> Result<(Vec<StepRecord>, u64), ReplayError> {
+    let recorded = records::episode_steps(file, opts.episode)?;
+    let bad = |message: String| ReplayError::Record {
+        file: file.to_path_buf(),
+        episode: opts.episode,
+        message,
+    };
+    let seed = recorded[0]
+        .seed
+        .ok_or_else(|| bad("no seed recorded (a training episode?)".into()))?;
+    if opts.from_step as usize > recorded.len() {
+        return Err(bad(format!(
+            "--from-step {} is past its last step, {}",
+            opts.from_step,
+            recorded.len()
+        )));
+    }
+    Ok((recorded, seed))
+}
+
+/// A difference found by a SUMO other than the run's own names both versions: the likeliest
+/// cause, and how to replay with the run's.
+fn name_other_sumo(e: ReplayError, run_sumo: Option<&str>, sumo: &SumoInstall) -> ReplayError {
+    match (e, run_sumo) {
+        (ReplayError::Differs(mut d), Some(v)) if v != sumo.version => {
+            d.note = format!(
+                " (the run used SUMO {v}, this replay SUMO {}: pass the run's with --sumo-home)",
+                sumo.version
+            );
+            ReplayError::Differs(d)
+        }
+        (e, _) => e,
+    }
 }
 
 /// Steps `env` through the recorded actions from the seeded start, comparing every step.

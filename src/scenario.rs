@@ -355,67 +355,73 @@ pub fn parse_net(path: &Path) -> Result<NetInfo> {
         detail: e.to_string(),
     })?;
     let mut net = NetInfo::default();
-    for e in doc
-        .root_element()
-        .children()
-        .filter(|n| n.has_tag_name("edge"))
-    {
-        if e.attribute("function") == Some("internal") {
-            continue;
-        }
-        let Some(id) = e.attribute("id") else {
-            continue;
-        };
-        let lanes: Vec<_> = e.children().filter(|n| n.has_tag_name("lane")).collect();
-        for l in &lanes {
-            if let (Some(lid), Some(shape)) = (l.attribute("id"), l.attribute("shape")) {
-                net.lane_shapes.insert(lid.to_owned(), parse_shape(shape));
-            }
-        }
-        let num = |n: &roxmltree::Node, a: &str| {
-            n.attribute(a)
-                .and_then(|v| v.parse::<f64>().ok())
-                .unwrap_or(0.0)
-        };
-        let (length, speed) = lanes
-            .first()
-            .map(|l| (num(l, "length"), num(l, "speed")))
-            .unwrap_or((0.0, 0.0));
-        let width = lanes
-            .first()
-            .and_then(|l| l.attribute("width"))
-            .and_then(|v| v.parse::<f64>().ok())
-            .unwrap_or(3.2);
-        net.edges.insert(
-            id.to_owned(),
-            EdgeInfo {
-                lanes: lanes.len() as u32,
-                length,
-                speed,
-                width,
-                from: e.attribute("from").unwrap_or_default().to_owned(),
-                to: e.attribute("to").unwrap_or_default().to_owned(),
-            },
-        );
+    let children = || doc.root_element().children();
+    for e in children().filter(|n| n.has_tag_name("edge")) {
+        add_edge(&mut net, e);
     }
-    for c in doc
-        .root_element()
-        .children()
-        .filter(|n| n.has_tag_name("connection"))
-    {
-        if let (Some(f), Some(t)) = (c.attribute("from"), c.attribute("to")) {
-            if !f.starts_with(':') && !t.starts_with(':') {
-                net.connections.insert((f.to_owned(), t.to_owned()));
-            } else if f.starts_with(':') && !t.starts_with(':') {
-                let lane = |a: &str| c.attribute(a).and_then(|v| v.parse::<i32>().ok());
-                if let (Some(fl), Some(tl)) = (lane("fromLane"), lane("toLane")) {
-                    net.internal_lanes
-                        .insert(format!("{f}_{fl}"), (t.to_owned(), tl));
-                }
-            }
-        }
+    for c in children().filter(|n| n.has_tag_name("connection")) {
+        add_connection(&mut net, c);
     }
     Ok(net)
+}
+
+/// A net's `<edge>`: its lanes' shapes and what the harness needs of it. Junction-internal
+/// edges are left out, as are edges without an id.
+fn add_edge(net: &mut NetInfo, e: roxmltree::Node) {
+    if e.attribute("function") == Some("internal") {
+        return;
+    }
+    let Some(id) = e.attribute("id") else {
+        return;
+    };
+    let lanes: Vec<_> = e.children().filter(|n| n.has_tag_name("lane")).collect();
+    for l in &lanes {
+        if let (Some(lid), Some(shape)) = (l.attribute("id"), l.attribute("shape")) {
+            net.lane_shapes.insert(lid.to_owned(), parse_shape(shape));
+        }
+    }
+    let num = |n: &roxmltree::Node, a: &str| {
+        n.attribute(a)
+            .and_then(|v| v.parse::<f64>().ok())
+            .unwrap_or(0.0)
+    };
+    let (length, speed) = lanes
+        .first()
+        .map(|l| (num(l, "length"), num(l, "speed")))
+        .unwrap_or((0.0, 0.0));
+    let width = lanes
+        .first()
+        .and_then(|l| l.attribute("width"))
+        .and_then(|v| v.parse::<f64>().ok())
+        .unwrap_or(3.2);
+    net.edges.insert(
+        id.to_owned(),
+        EdgeInfo {
+            lanes: lanes.len() as u32,
+            length,
+            speed,
+            width,
+            from: e.attribute("from").unwrap_or_default().to_owned(),
+            to: e.attribute("to").unwrap_or_default().to_owned(),
+        },
+    );
+}
+
+/// A net's `<connection>`: between two normal edges an edge-to-edge link; from a junction's
+/// internal lane, the lane it leads into.
+fn add_connection(net: &mut NetInfo, c: roxmltree::Node) {
+    let (Some(f), Some(t)) = (c.attribute("from"), c.attribute("to")) else {
+        return;
+    };
+    if !f.starts_with(':') && !t.starts_with(':') {
+        net.connections.insert((f.to_owned(), t.to_owned()));
+    } else if f.starts_with(':') && !t.starts_with(':') {
+        let lane = |a: &str| c.attribute(a).and_then(|v| v.parse::<i32>().ok());
+        if let (Some(fl), Some(tl)) = (lane("fromLane"), lane("toLane")) {
+            net.internal_lanes
+                .insert(format!("{f}_{fl}"), (t.to_owned(), tl));
+        }
+    }
 }
 
 /// SUMO's `shape` attribute: "x,y x,y ..."; unreadable points are skipped.
@@ -459,13 +465,9 @@ pub fn parse_ego_file(path: &Path) -> Result<EgoFile> {
 }
 
 fn check_start(path: &Path, field: &str, s: &EgoStart, net: &NetInfo) -> Result<()> {
-    let invalid = |f: &str, detail: String| ScenarioError::Invalid {
-        path: path.to_path_buf(),
-        field: format!("{field}.{f}"),
-        detail,
-    };
+    let bad = |f: &str, detail: String| invalid(path, &format!("{field}.{f}"), detail);
     let Some(first) = s.route.first() else {
-        return Err(invalid(
+        return Err(bad(
             "route",
             "is empty; list the edges the ego drives".into(),
         ));
@@ -474,7 +476,7 @@ fn check_start(path: &Path, field: &str, s: &EgoStart, net: &NetInfo) -> Result<
         if !net.edges.contains_key(e) {
             let mut known: Vec<&String> = net.edges.keys().collect();
             known.sort();
-            return Err(invalid(
+            return Err(bad(
                 "route",
                 format!("edge {e:?} (entry {i}) is not in the network; its edges: {known:?}"),
             ));
@@ -482,7 +484,7 @@ fn check_start(path: &Path, field: &str, s: &EgoStart, net: &NetInfo) -> Result<
     }
     for w in s.route.windows(2) {
         if !net.connections.contains(&(w[0].clone(), w[1].clone())) {
-            return Err(invalid(
+            return Err(bad(
                 "route",
                 format!("edge {:?} is not connected to {:?}", w[0], w[1]),
             ));
@@ -490,7 +492,7 @@ fn check_start(path: &Path, field: &str, s: &EgoStart, net: &NetInfo) -> Result<
     }
     let edge = &net.edges[first];
     if s.depart_lane >= edge.lanes {
-        return Err(invalid(
+        return Err(bad(
             "depart_lane",
             format!(
                 "{} but edge {first:?} has {} lane(s) (0 = rightmost)",
@@ -499,7 +501,7 @@ fn check_start(path: &Path, field: &str, s: &EgoStart, net: &NetInfo) -> Result<
         ));
     }
     if !(0.0..=edge.length).contains(&s.depart_pos) {
-        return Err(invalid(
+        return Err(bad(
             "depart_pos",
             format!(
                 "{} is outside edge {first:?} (0 ..= {} m)",
@@ -508,7 +510,7 @@ fn check_start(path: &Path, field: &str, s: &EgoStart, net: &NetInfo) -> Result<
         ));
     }
     if !(0.0..=70.0).contains(&s.depart_speed) {
-        return Err(invalid(
+        return Err(bad(
             "depart_speed",
             format!("{} m/s; expected 0 ..= 70", s.depart_speed),
         ));
@@ -525,77 +527,98 @@ pub fn validate_ego(path: &Path, ego: &EgoFile, net: &NetInfo) -> Result<()> {
     if let Some(r) = &ego.ego.ramp {
         check_start(path, "ego.ramp", r, net)?;
     }
-    let invalid = |f: &str, detail: String| ScenarioError::Invalid {
+    check_durations(path, &ego.episode)?;
+    if let Some(m) = &ego.merge {
+        check_merge(path, m, net)?;
+    }
+    if let Some(g) = &ego.episode.goal {
+        check_goal(path, g, &ego.ego.route, net)?;
+    }
+    Ok(())
+}
+
+fn invalid(path: &Path, field: &str, detail: String) -> ScenarioError {
+    ScenarioError::Invalid {
         path: path.to_path_buf(),
-        field: f.to_owned(),
+        field: field.to_owned(),
         detail,
-    };
+    }
+}
+
+fn check_durations(path: &Path, episode: &EpisodeSection) -> Result<()> {
     // An episode's steps are kept in memory, one per second: a day is the most either
     // duration can sensibly be.
-    let (d, w) = (ego.episode.duration_s, ego.episode.warmup_s);
+    let (d, w) = (episode.duration_s, episode.warmup_s);
     if !(d > 0.0 && d <= MAX_EPISODE_S) {
         return Err(invalid(
+            path,
             "episode.duration_s",
             format!("{d}; expected seconds in (0, {MAX_EPISODE_S}]"),
         ));
     }
     if !(0.0..=MAX_EPISODE_S).contains(&w) {
         return Err(invalid(
+            path,
             "episode.warmup_s",
             format!("{w}; expected seconds in [0, {MAX_EPISODE_S}]"),
         ));
     }
-    if let Some(m) = &ego.merge {
-        for (i, lane) in m.acceleration_lanes.iter().enumerate() {
-            let ok = lane.rsplit_once('_').is_some_and(|(edge, idx)| {
-                net.edges
-                    .get(edge)
-                    .zip(idx.parse::<u32>().ok())
-                    .is_some_and(|(e, k)| k < e.lanes)
-            });
-            if !ok {
-                return Err(invalid(
-                    "merge.acceleration_lanes",
-                    format!(
-                        "lane {lane:?} (entry {i}) is not in the network (expected EDGE_INDEX)"
-                    ),
-                ));
-            }
-        }
-        for e in &m.ramp_edges {
-            if !net.edges.contains_key(e) {
-                return Err(invalid(
-                    "merge.ramp_edges",
-                    format!("edge {e:?} is not in the network"),
-                ));
-            }
+    Ok(())
+}
+
+fn check_merge(path: &Path, m: &MergeSection, net: &NetInfo) -> Result<()> {
+    for (i, lane) in m.acceleration_lanes.iter().enumerate() {
+        let ok = lane.rsplit_once('_').is_some_and(|(edge, idx)| {
+            net.edges
+                .get(edge)
+                .zip(idx.parse::<u32>().ok())
+                .is_some_and(|(e, k)| k < e.lanes)
+        });
+        if !ok {
+            return Err(invalid(
+                path,
+                "merge.acceleration_lanes",
+                format!("lane {lane:?} (entry {i}) is not in the network (expected EDGE_INDEX)"),
+            ));
         }
     }
-    if let Some(g) = &ego.episode.goal {
-        let Some(edge) = net.edges.get(&g.edge) else {
+    for e in &m.ramp_edges {
+        if !net.edges.contains_key(e) {
             return Err(invalid(
-                "episode.goal.edge",
-                format!("edge {:?} is not in the network", g.edge),
-            ));
-        };
-        if !ego.ego.route.contains(&g.edge) {
-            return Err(invalid(
-                "episode.goal.edge",
-                format!(
-                    "edge {:?} is not on the ego's route {:?}",
-                    g.edge, ego.ego.route
-                ),
+                path,
+                "merge.ramp_edges",
+                format!("edge {e:?} is not in the network"),
             ));
         }
-        if !(0.0..=edge.length).contains(&g.pos) {
-            return Err(invalid(
-                "episode.goal.pos",
-                format!(
-                    "{} is outside edge {:?} (0 ..= {} m)",
-                    g.pos, g.edge, edge.length
-                ),
-            ));
-        }
+    }
+    Ok(())
+}
+
+/// The goal must lie on the ego's (main) route, inside its edge.
+fn check_goal(path: &Path, g: &Goal, route: &[String], net: &NetInfo) -> Result<()> {
+    let Some(edge) = net.edges.get(&g.edge) else {
+        return Err(invalid(
+            path,
+            "episode.goal.edge",
+            format!("edge {:?} is not in the network", g.edge),
+        ));
+    };
+    if !route.contains(&g.edge) {
+        return Err(invalid(
+            path,
+            "episode.goal.edge",
+            format!("edge {:?} is not on the ego's route {route:?}", g.edge),
+        ));
+    }
+    if !(0.0..=edge.length).contains(&g.pos) {
+        return Err(invalid(
+            path,
+            "episode.goal.pos",
+            format!(
+                "{} is outside edge {:?} (0 ..= {} m)",
+                g.pos, g.edge, edge.length
+            ),
+        ));
     }
     Ok(())
 }
