@@ -2,7 +2,7 @@
 //! configuration per eval net across seeds: mean, sample spread and a pooled Wilson CI.
 
 use std::cmp::Ordering;
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
 
 use super::read::{Cell, Family, Metrics, PaperValues};
 
@@ -75,6 +75,23 @@ impl Configuration {
             .or_else(|| self.key.llm.clone())
             .unwrap_or_else(|| "-".into())
     }
+
+    /// Its shaping scheme, `none` for a hybrid configuration that does not name one.
+    pub fn scheme_name(&self) -> String {
+        self.key.scheme.clone().unwrap_or_else(|| "none".into())
+    }
+}
+
+/// The distinct shaping schemes of `configs`, in the paper's order.
+pub fn schemes_of(configs: &[&Configuration]) -> Vec<String> {
+    let mut schemes: Vec<String> = configs
+        .iter()
+        .map(|c| c.scheme_name())
+        .collect::<BTreeSet<_>>()
+        .into_iter()
+        .collect();
+    schemes.sort_by(|a, b| scheme_order(a, b));
+    schemes
 }
 
 /// Groups `cells` (each cell once) into configurations, sorted by key.

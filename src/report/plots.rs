@@ -10,7 +10,7 @@ use plotters::coord::types::RangedCoordf64;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
-use super::aggregate::{net_order, scheme_order, Configuration, NetSummary};
+use super::aggregate::{net_order, schemes_of, Configuration, NetSummary};
 use super::read::Family;
 use super::tables::{net_label, steps_label};
 use super::ReportError;
@@ -291,37 +291,7 @@ where
             continue;
         }
         any = true;
-        let col = family_colour(f);
-        let label = match f {
-            Family::Rl => "RL-only",
-            Family::Llm => "LLM-only",
-            Family::Hybrid => "Hybrid RL+LLM",
-            Family::Baseline => "Baseline",
-        };
-        let style = col.filled();
-        match f {
-            Family::Rl => ch
-                .draw_series(pts.iter().map(|p| Circle::new(*p, 7, style)))?
-                .label(label)
-                .legend(move |(x, y)| Circle::new((x, y), 7, style)),
-            Family::Llm => ch
-                .draw_series(pts.iter().map(|p| TriangleMarker::new(*p, 9, style)))?
-                .label(label)
-                .legend(move |(x, y)| TriangleMarker::new((x, y), 9, style)),
-            Family::Hybrid => ch
-                .draw_series(
-                    pts.iter()
-                        .map(|p| EmptyElement::at(*p) + Rectangle::new([(-6, -6), (6, 6)], style)),
-                )?
-                .label(label)
-                .legend(move |(x, y)| Rectangle::new([(x - 6, y - 6), (x + 6, y + 6)], style)),
-            Family::Baseline => {
-                let s = col.stroke_width(3);
-                ch.draw_series(pts.iter().map(|p| Cross::new(*p, 7, s)))?
-                    .label(label)
-                    .legend(move |(x, y)| Cross::new((x, y), 7, s))
-            }
-        };
+        family_points(&mut ch, f, &pts)?;
     }
     if any {
         legend(&mut ch, SeriesLabelPosition::LowerLeft)?;
@@ -329,6 +299,61 @@ where
         no_data(&area, "no results")?;
     }
     Ok(())
+}
+
+/// One family's points of the trade-off figure with its legend entry, in its colour and with
+/// its own marker.
+fn family_points<'a, DB: DrawingBackend + 'a>(
+    ch: &mut Chart<'a, DB>,
+    f: Family,
+    pts: &[(f64, f64)],
+) -> DrawResult
+where
+    DB::ErrorType: 'static,
+{
+    let col = family_colour(f);
+    let label = match f {
+        Family::Rl => "RL-only",
+        Family::Llm => "LLM-only",
+        Family::Hybrid => "Hybrid RL+LLM",
+        Family::Baseline => "Baseline",
+    };
+    let style = col.filled();
+    match f {
+        Family::Rl => ch
+            .draw_series(pts.iter().map(|p| Circle::new(*p, 7, style)))?
+            .label(label)
+            .legend(move |(x, y)| Circle::new((x, y), 7, style)),
+        Family::Llm => ch
+            .draw_series(pts.iter().map(|p| TriangleMarker::new(*p, 9, style)))?
+            .label(label)
+            .legend(move |(x, y)| TriangleMarker::new((x, y), 9, style)),
+        Family::Hybrid => ch
+            .draw_series(
+                pts.iter()
+                    .map(|p| EmptyElement::at(*p) + Rectangle::new([(-6, -6), (6, 6)], style)),
+            )?
+            .label(label)
+            .legend(move |(x, y)| Rectangle::new([(x - 6, y - 6), (x + 6, y + 6)], style)),
+        Family::Baseline => {
+            let s = col.stroke_width(3);
+            ch.draw_series(pts.iter().map(|p| Cross::new(*p, 7, s)))?
+                .label(label)
+                .legend(move |(x, y)| Cross::new((x, y), 7, s))
+        }
+    };
+    Ok(())
+}
+
+/// A panel of the schemes figure: its title, the value it shows and the top of its y axis.
+type SchemePanel = (&'static str, fn(&NetSummary) -> f64, f64);
+
+/// The hybrid configurations as the schemes figure lays them out: a slot per scheme on the
+/// x axis, a bar per model in each.
+struct ByScheme<'a> {
+    hy: Vec<&'a Configuration>,
+    schemes: Vec<String>,
+    models: Vec<String>,
 }
 
 /// Per shaping scheme and model: every (steps, eval net) value as a small ring and their mean
@@ -349,54 +374,62 @@ where
         no_data(&area, "no hybrid results")?;
         return Ok(());
     }
-    let scheme_of = |c: &Configuration| c.key.scheme.clone().unwrap_or_else(|| "none".into());
-    let mut schemes: Vec<String> = hy
-        .iter()
-        .map(|c| scheme_of(c))
-        .collect::<BTreeSet<_>>()
-        .into_iter()
-        .collect();
-    schemes.sort_by(|a, b| scheme_order(a, b));
-    let models: Vec<String> = hy
-        .iter()
-        .map(|c| c.llm_display())
-        .collect::<BTreeSet<_>>()
-        .into_iter()
-        .collect();
-    let lc_max = hy
+    let by = ByScheme {
+        schemes: schemes_of(&hy),
+        models: hy
+            .iter()
+            .map(|c| c.llm_display())
+            .collect::<BTreeSet<_>>()
+            .into_iter()
+            .collect(),
+        hy,
+    };
+    let lc_max = by
+        .hy
         .iter()
         .flat_map(|c| c.nets.iter().map(|n| n.lc.mean))
         .fold(1.0_f64, f64::max);
-    type Metric = fn(&NetSummary) -> f64;
-    let panels: [(&str, Metric, f64); 3] = [
+    let panels: [SchemePanel; 3] = [
         // Headroom above 100 % for the legend, so it never hides a point at the top.
         (
             "Success rate (%)",
             |n| n.sr.mean,
-            108.0 + 6.0 * models.len() as f64,
+            108.0 + 6.0 * by.models.len() as f64,
         ),
         ("Lane changes per episode", |n| n.lc.mean, lc_max * 1.1),
         ("Speed score", |n| n.speed.mean, 1.02),
     ];
-    let n = schemes.len() as f64;
-    let slot = 0.8 / models.len() as f64;
-    let names = schemes.clone();
-    let fmt = move |x: &f64| {
-        let i = x.round();
-        if (x - i).abs() < 1e-6 && i >= 0.0 {
-            names.get(i as usize).cloned().unwrap_or_default()
-        } else {
-            String::new()
-        }
-    };
-    for (pi, (area, (name, metric, y_max))) in
-        area.split_evenly((1, 3)).iter().zip(panels).enumerate()
+    for (pi, (area, panel)) in area.split_evenly((1, 3)).iter().zip(panels).enumerate() {
+        by.panel(area, panel, pi == 0)?;
+    }
+    Ok(())
+}
+
+impl ByScheme<'_> {
+    /// One metric's panel; the first (`sr`) carries the legend.
+    fn panel<DB: DrawingBackend>(
+        &self,
+        area: &DrawingArea<DB, Shift>,
+        (name, metric, y_max): SchemePanel,
+        sr: bool,
+    ) -> DrawResult
+    where
+        DB::ErrorType: 'static,
     {
-        let y_fmt = panel_axis_fmt(pi == 0, y_max);
+        let n = self.schemes.len() as f64;
+        let fmt = |x: &f64| {
+            let i = x.round();
+            if (x - i).abs() < 1e-6 && i >= 0.0 {
+                self.schemes.get(i as usize).cloned().unwrap_or_default()
+            } else {
+                String::new()
+            }
+        };
+        let y_fmt = panel_axis_fmt(sr, y_max);
         let mut ch = chart(area, name, -0.5..n - 0.5, 0.0..y_max)?;
         ch.configure_mesh()
             .disable_x_mesh()
-            .x_labels(schemes.len())
+            .x_labels(self.schemes.len())
             .x_label_formatter(&fmt)
             .x_desc("Shaping scheme")
             .y_desc(name)
@@ -404,44 +437,70 @@ where
             .label_style(("sans-serif", 17))
             .axis_desc_style(("sans-serif", 18))
             .draw()?;
-        for (mi, model) in models.iter().enumerate() {
-            let col = palette(mi);
-            let off = (mi as f64 - (models.len() as f64 - 1.0) / 2.0) * slot;
-            let mut rings = Vec::new();
-            let mut bars = Vec::new();
-            for (si, scheme) in schemes.iter().enumerate() {
-                let vals: Vec<f64> = hy
-                    .iter()
-                    .filter(|c| &c.llm_display() == model && &scheme_of(c) == scheme)
-                    .flat_map(|c| c.nets.iter().map(metric))
-                    .collect();
-                if vals.is_empty() {
-                    continue;
-                }
-                let x = si as f64 + off;
-                let mean = vals.iter().sum::<f64>() / vals.len() as f64;
-                bars.push(Rectangle::new(
-                    [(x - slot * 0.4, 0.0), (x + slot * 0.4, mean)],
-                    col.mix(0.45).filled(),
-                ));
-                rings.extend(
-                    vals.into_iter()
-                        .map(|v| Circle::new((x, v), 5, col.stroke_width(2))),
-                );
-            }
-            ch.draw_series(bars)?
-                .label(model.as_str())
-                .legend(move |(x, y)| {
-                    Rectangle::new([(x - 7, y - 7), (x + 7, y + 7)], col.filled())
-                });
-            ch.draw_series(rings)?;
+        for mi in 0..self.models.len() {
+            self.model_bars(&mut ch, mi, metric)?;
         }
-        if pi == 0 {
+        if sr {
             legend(&mut ch, SeriesLabelPosition::UpperMiddle)?;
         }
+        Ok(())
     }
-    Ok(())
+
+    /// Model `mi`'s bars (with its legend entry) and rings, each scheme's slot offset by the
+    /// model's place among the models.
+    fn model_bars<'a, DB: DrawingBackend + 'a>(
+        &self,
+        ch: &mut Chart<'a, DB>,
+        mi: usize,
+        metric: fn(&NetSummary) -> f64,
+    ) -> DrawResult
+    where
+        DB::ErrorType: 'static,
+    {
+        let model = &self.models[mi];
+        let slot = 0.8 / self.models.len() as f64;
+        let col = palette(mi);
+        let off = (mi as f64 - (self.models.len() as f64 - 1.0) / 2.0) * slot;
+        let mut rings = Vec::new();
+        let mut bars = Vec::new();
+        for (si, scheme) in self.schemes.iter().enumerate() {
+            let vals: Vec<f64> = self
+                .hy
+                .iter()
+                .filter(|c| &c.llm_display() == model && &c.scheme_name() == scheme)
+                .flat_map(|c| c.nets.iter().map(metric))
+                .collect();
+            if vals.is_empty() {
+                continue;
+            }
+            let x = si as f64 + off;
+            let mean = vals.iter().sum::<f64>() / vals.len() as f64;
+            bars.push(Rectangle::new(
+                [(x - slot * 0.4, 0.0), (x + slot * 0.4, mean)],
+                col.mix(0.45).filled(),
+            ));
+            rings.extend(
+                vals.into_iter()
+                    .map(|v| Circle::new((x, v), 5, col.stroke_width(2))),
+            );
+        }
+        ch.draw_series(bars)?
+            .label(model.as_str())
+            .legend(move |(x, y)| Rectangle::new([(x - 7, y - 7), (x + 7, y + 7)], col.filled()));
+        ch.draw_series(rings)?;
+        Ok(())
+    }
 }
+
+/// (eval net, training net): the key of one line in the RL-over-steps figure.
+type RlKey = (String, Option<String>);
+
+/// What the RL-over-steps figure shows of a summary: ours, the spread across seeds, the
+/// paper's.
+type RlMetric = fn(&NetSummary) -> (f64, Option<f64>, Option<f64>);
+
+/// A panel of the RL-over-steps figure: its title, its metric and the top of its y axis.
+type RlPanel = (&'static str, RlMetric, f64);
 
 /// RL-only over training steps: success rate and speed score per eval net, with the spread
 /// across seeds as a vertical bar where there are several and the paper's value as a ring.
@@ -453,27 +512,11 @@ where
     DB::ErrorType: 'static,
 {
     let area = root.titled("RL-only over training steps", title_font())?;
-    // (eval net, train net) -> [(steps, summary)]
-    type Points<'a> = Vec<(f64, &'a NetSummary)>;
-    let mut series: BTreeMap<(String, Option<String>), Points> = BTreeMap::new();
-    for c in configs.iter().filter(|c| c.key.family == Family::Rl) {
-        let Some(steps) = c.key.train_steps else {
-            continue;
-        };
-        for n in &c.nets {
-            series
-                .entry((n.net.clone(), c.key.train_net.clone()))
-                .or_default()
-                .push((steps as f64, n));
-        }
-    }
+    let series = rl_series(configs);
     if series.is_empty() {
         no_data(&area, "no RL-only results")?;
         return Ok(());
     }
-    let mut keys: Vec<(String, Option<String>)> = series.keys().cloned().collect();
-    keys.sort_by(|a, b| net_order(&a.0, &b.0).then_with(|| a.1.cmp(&b.1)));
-    let several_train = keys.iter().map(|k| &k.1).collect::<BTreeSet<_>>().len() > 1;
     let (lo, hi) = series
         .values()
         .flatten()
@@ -482,10 +525,8 @@ where
         });
     // Pad so that points at the ends are not on the axes, and one step count still has a range.
     let pad = ((hi - lo) * 0.1).max(hi * 0.1).max(1.0);
-    let fmt = |x: &f64| steps_label(Some(x.round().max(0.0) as u64));
-    // (ours, spread across seeds, the paper's)
-    type Metric = fn(&NetSummary) -> (f64, Option<f64>, Option<f64>);
-    let panels: [(&str, Metric, f64); 2] = [
+    let x = (lo - pad).max(0.0)..hi + pad;
+    let panels: [RlPanel; 2] = [
         (
             "Success rate (%)",
             |n| (n.sr.mean, n.sr.std, n.paper.sr),
@@ -497,65 +538,108 @@ where
             1.02,
         ),
     ];
-    for (pi, (area, (name, metric, y_max))) in
-        area.split_evenly((1, 2)).iter().zip(panels).enumerate()
-    {
-        let y_fmt = panel_axis_fmt(pi == 0, y_max);
-        let mut ch = chart(area, name, (lo - pad).max(0.0)..hi + pad, 0.0..y_max)?;
-        ch.configure_mesh()
-            .x_labels(6)
-            .x_label_formatter(&fmt)
-            .x_desc("Training steps")
-            .y_desc(name)
-            .y_label_formatter(&y_fmt)
-            .label_style(("sans-serif", 17))
-            .axis_desc_style(("sans-serif", 18))
-            .draw()?;
-        let mut any_paper = false;
-        for (i, key) in keys.iter().enumerate() {
-            let Some(points) = series.get(key) else {
-                continue;
-            };
-            let mut points = points.clone();
-            points.sort_by(|a, b| a.0.total_cmp(&b.0));
-            let col = palette(i);
-            let label = match (&key.1, several_train) {
-                (Some(t), true) => format!("{} (trained on {t})", net_label(&key.0)),
-                _ => net_label(&key.0),
-            };
-            let xy: Vec<(f64, f64)> = points.iter().map(|(s, n)| (*s, metric(n).0)).collect();
-            ch.draw_series(LineSeries::new(xy.clone(), col.stroke_width(3)))?
-                .label(label)
-                .legend(move |(x, y)| {
-                    PathElement::new(vec![(x - 12, y), (x + 12, y)], col.stroke_width(3))
-                });
-            ch.draw_series(xy.iter().map(|p| Circle::new(*p, 6, col.filled())))?;
-            ch.draw_series(points.iter().filter_map(|(s, n)| {
-                let (m, std, _) = metric(n);
-                std.map(|sd| {
-                    PathElement::new(vec![(*s, m - sd), (*s, m + sd)], col.stroke_width(2))
-                })
-            }))?;
-            let paper: Vec<(f64, f64)> = points
-                .iter()
-                .filter_map(|(s, n)| metric(n).2.map(|p| (*s, p)))
-                .collect();
-            any_paper |= !paper.is_empty();
-            ch.draw_series(
-                paper
-                    .iter()
-                    .map(|p| Circle::new(*p, 8, col.stroke_width(2))),
-            )?;
-        }
-        // One legend entry for all the paper's markers, after the nets.
-        if any_paper {
-            ch.draw_series(std::iter::empty::<Circle<(f64, f64), i32>>())?
-                .label("paper")
-                .legend(|(x, y)| Circle::new((x, y), 7, BLACK.stroke_width(2)));
-        }
-        if pi == 0 {
-            legend(&mut ch, SeriesLabelPosition::LowerRight)?;
-        }
+    for (pi, (area, panel)) in area.split_evenly((1, 2)).iter().zip(panels).enumerate() {
+        rl_panel(area, &series, x.clone(), panel, pi == 0)?;
     }
     Ok(())
+}
+
+/// The RL-only results: per (eval net, training net) the (training steps, summary) points.
+fn rl_series(configs: &[Configuration]) -> BTreeMap<RlKey, Vec<(f64, &NetSummary)>> {
+    let mut series: BTreeMap<RlKey, Vec<(f64, &NetSummary)>> = BTreeMap::new();
+    for c in configs.iter().filter(|c| c.key.family == Family::Rl) {
+        let Some(steps) = c.key.train_steps else {
+            continue;
+        };
+        for n in &c.nets {
+            series
+                .entry((n.net.clone(), c.key.train_net.clone()))
+                .or_default()
+                .push((steps as f64, n));
+        }
+    }
+    series
+}
+
+/// One metric's panel of the RL-over-steps figure: a line per eval net (and training net,
+/// where there are several), then one legend entry for all the paper's markers; the first
+/// panel (`sr`) carries the legend.
+fn rl_panel<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    series: &BTreeMap<RlKey, Vec<(f64, &NetSummary)>>,
+    x: std::ops::Range<f64>,
+    (name, metric, y_max): RlPanel,
+    sr: bool,
+) -> DrawResult
+where
+    DB::ErrorType: 'static,
+{
+    let mut keys: Vec<&RlKey> = series.keys().collect();
+    keys.sort_by(|a, b| net_order(&a.0, &b.0).then_with(|| a.1.cmp(&b.1)));
+    let several_train = keys.iter().map(|k| &k.1).collect::<BTreeSet<_>>().len() > 1;
+    let fmt = |x: &f64| steps_label(Some(x.round().max(0.0) as u64));
+    let y_fmt = panel_axis_fmt(sr, y_max);
+    let mut ch = chart(area, name, x, 0.0..y_max)?;
+    ch.configure_mesh()
+        .x_labels(6)
+        .x_label_formatter(&fmt)
+        .x_desc("Training steps")
+        .y_desc(name)
+        .y_label_formatter(&y_fmt)
+        .label_style(("sans-serif", 17))
+        .axis_desc_style(("sans-serif", 18))
+        .draw()?;
+    let mut any_paper = false;
+    for (i, key) in keys.iter().enumerate() {
+        let label = match (&key.1, several_train) {
+            (Some(t), true) => format!("{} (trained on {t})", net_label(&key.0)),
+            _ => net_label(&key.0),
+        };
+        let mut points = series[*key].clone();
+        points.sort_by(|a, b| a.0.total_cmp(&b.0));
+        any_paper |= rl_line(&mut ch, (label, palette(i)), &points, metric)?;
+    }
+    if any_paper {
+        ch.draw_series(std::iter::empty::<Circle<(f64, f64), i32>>())?
+            .label("paper")
+            .legend(|(x, y)| Circle::new((x, y), 7, BLACK.stroke_width(2)));
+    }
+    if sr {
+        legend(&mut ch, SeriesLabelPosition::LowerRight)?;
+    }
+    Ok(())
+}
+
+/// One net's line over training steps with its dots, its spread across seeds as vertical bars
+/// and the paper's values as rings; whether there were any of the paper's.
+fn rl_line<'a, DB: DrawingBackend + 'a>(
+    ch: &mut Chart<'a, DB>,
+    (label, col): (String, RGBColor),
+    points: &[(f64, &NetSummary)],
+    metric: RlMetric,
+) -> Result<bool, Box<dyn Error + Send + Sync>>
+where
+    DB::ErrorType: 'static,
+{
+    let xy: Vec<(f64, f64)> = points.iter().map(|(s, n)| (*s, metric(n).0)).collect();
+    ch.draw_series(LineSeries::new(xy.clone(), col.stroke_width(3)))?
+        .label(label)
+        .legend(move |(x, y)| {
+            PathElement::new(vec![(x - 12, y), (x + 12, y)], col.stroke_width(3))
+        });
+    ch.draw_series(xy.iter().map(|p| Circle::new(*p, 6, col.filled())))?;
+    ch.draw_series(points.iter().filter_map(|(s, n)| {
+        let (m, std, _) = metric(n);
+        std.map(|sd| PathElement::new(vec![(*s, m - sd), (*s, m + sd)], col.stroke_width(2)))
+    }))?;
+    let paper: Vec<(f64, f64)> = points
+        .iter()
+        .filter_map(|(s, n)| metric(n).2.map(|p| (*s, p)))
+        .collect();
+    ch.draw_series(
+        paper
+            .iter()
+            .map(|p| Circle::new(*p, 8, col.stroke_width(2))),
+    )?;
+    Ok(!paper.is_empty())
 }

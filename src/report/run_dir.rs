@@ -81,6 +81,14 @@ impl Series {
             dots: false,
         }
     }
+
+    /// A line with a dot at every point.
+    pub fn dotted(label: &str, colour: RGBColor, points: Vec<(f64, f64)>) -> Self {
+        Series {
+            dots: true,
+            ..Series::new(label, colour, points)
+        }
+    }
 }
 
 /// The smallest range holding every value of `series`, padded, and never empty.
@@ -148,54 +156,7 @@ fn rolling(values: &[f64], n: usize) -> Vec<f64> {
 impl TrainFigure<'_> {
     fn panels(&self) -> Vec<Panel> {
         let x: Vec<f64> = self.rows.iter().map(|r| r.end_step as f64).collect();
-        let xy = |v: Vec<f64>| x.iter().copied().zip(v).collect::<Vec<_>>();
-        let returns: Vec<f64> = self.rows.iter().map(|r| r.episode_return).collect();
-        let success: Vec<f64> = self
-            .rows
-            .iter()
-            .map(|r| f64::from(u8::from(r.termination.is_some_and(|t| t.is_success()))))
-            .collect();
-        let mut ret = Series::new(
-            "episode return",
-            RGBColor(150, 190, 225),
-            xy(returns.clone()),
-        );
-        ret.dots = true;
-        let mut panels = vec![
-            (
-                "Return",
-                None,
-                vec![
-                    ret,
-                    Series::new(
-                        &format!("mean of the last {ROLLING}"),
-                        palette(1),
-                        xy(rolling(&returns, ROLLING)),
-                    ),
-                ],
-            ),
-            (
-                "Success (%)",
-                Some(-2.0..102.0),
-                vec![Series::new(
-                    &format!("success over the last {ROLLING} episodes"),
-                    palette(2),
-                    xy(rolling(&success, ROLLING)
-                        .iter()
-                        .map(|v| 100.0 * v)
-                        .collect()),
-                )],
-            ),
-            (
-                "Length (steps)",
-                None,
-                vec![Series::new(
-                    "length",
-                    palette(3),
-                    xy(self.rows.iter().map(|r| f64::from(r.length)).collect()),
-                )],
-            ),
-        ];
+        let mut panels = self.episode_panels(&x);
         let eps = self
             .schedule
             .as_ref()
@@ -223,13 +184,56 @@ impl TrainFigure<'_> {
                 vec![Series::new(
                     "LLM shaping's part of the return",
                     palette(6),
-                    xy(shaping),
+                    along(&x, shaping),
                 )],
             ));
             let scores = self.dots("mean LLM score of the episode", palette(7), |r| r.llm_score);
             panels.push(("LLM score (0-10)", None, vec![scores]));
         }
         panels
+    }
+
+    /// What every episode has, against its last training step `x`: the return (with its
+    /// rolling mean), the rolling success rate and the length.
+    fn episode_panels(&self, x: &[f64]) -> Vec<Panel> {
+        let returns: Vec<f64> = self.rows.iter().map(|r| r.episode_return).collect();
+        let success: Vec<f64> = self
+            .rows
+            .iter()
+            .map(|r| f64::from(u8::from(r.termination.is_some_and(|t| t.is_success()))))
+            .collect();
+        let ret = Series::dotted(
+            "episode return",
+            RGBColor(150, 190, 225),
+            along(x, returns.clone()),
+        );
+        let mean = Series::new(
+            &format!("mean of the last {ROLLING}"),
+            palette(1),
+            along(x, rolling(&returns, ROLLING)),
+        );
+        let success = rolling(&success, ROLLING)
+            .iter()
+            .map(|v| 100.0 * v)
+            .collect();
+        let lengths = self.rows.iter().map(|r| f64::from(r.length)).collect();
+        vec![
+            ("Return", None, vec![ret, mean]),
+            (
+                "Success (%)",
+                Some(-2.0..102.0),
+                vec![Series::new(
+                    &format!("success over the last {ROLLING} episodes"),
+                    palette(2),
+                    along(x, success),
+                )],
+            ),
+            (
+                "Length (steps)",
+                None,
+                vec![Series::new("length", palette(3), along(x, lengths))],
+            ),
+        ]
     }
 
     /// A per-episode value that not every episode has (the loss before learning starts, the
@@ -245,10 +249,13 @@ impl TrainFigure<'_> {
             .iter()
             .filter_map(|r| value(r).map(|v| (r.end_step as f64, v)))
             .collect();
-        let mut s = Series::new(label, color, points);
-        s.dots = true;
-        s
+        Series::dotted(label, color, points)
     }
+}
+
+/// `values` paired with `x`, point by point.
+fn along(x: &[f64], values: Vec<f64>) -> Vec<(f64, f64)> {
+    x.iter().copied().zip(values).collect()
 }
 
 impl Drawing for TrainFigure<'_> {

@@ -3,7 +3,7 @@
 
 use std::collections::BTreeSet;
 
-use super::aggregate::{net_order, scheme_order, Configuration, NetSummary, Stat};
+use super::aggregate::{net_order, schemes_of, Configuration, NetSummary, Stat};
 use super::read::Family;
 
 /// A rendered-agnostic table: a header of plain columns, optionally grouped under spanning
@@ -331,18 +331,10 @@ fn group_label(c: &Configuration) -> String {
 /// tab:hybrid_all_rewards).
 pub fn hybrid_table(configs: &[Configuration]) -> Table {
     let hy = of_family(configs, Family::Hybrid);
-    let scheme_of = |c: &Configuration| c.key.scheme.clone().unwrap_or_else(|| "none".into());
-    let mut schemes: Vec<String> = hy
-        .iter()
-        .map(|c| scheme_of(c))
-        .collect::<BTreeSet<_>>()
-        .into_iter()
-        .collect();
-    schemes.sort_by(|a, b| scheme_order(a, b));
+    let schemes = schemes_of(&hy);
     let by_train = several_train_nets(&hy);
-    // A row is everything but the scheme; BTreeSet gives steps and models a stable order.
-    type RowKey = (Option<u64>, Option<String>, String, Option<String>);
-    let row_keys: BTreeSet<RowKey> = hy
+    // BTreeSet gives steps and models a stable order.
+    let row_keys: BTreeSet<HybridRowKey> = hy
         .iter()
         .map(|c| {
             (
@@ -355,36 +347,11 @@ pub fn hybrid_table(configs: &[Configuration]) -> Table {
         .collect();
     let mut rows = Vec::new();
     for net in nets_of(&hy) {
-        for (steps, train_net, label, llm) in &row_keys {
-            let cell = |scheme: &str| {
-                hy.iter().find(|c| {
-                    c.key.train_steps == *steps
-                        && &c.key.train_net == train_net
-                        && &c.key.llm == llm
-                        && scheme_of(c) == scheme
-                })
-            };
-            if !schemes
+        rows.extend(
+            row_keys
                 .iter()
-                .any(|s| cell(s).and_then(|c| c.net(&net)).is_some())
-            {
-                continue;
-            }
-            let mut row = vec![net_label(&net)];
-            if by_train {
-                row.push(train_net.clone().unwrap_or_else(|| "-".into()));
-            }
-            row.extend([steps_label(*steps), label.clone()]);
-            for scheme in &schemes {
-                match cell(scheme).and_then(|c| c.net(&net)) {
-                    Some(s) => {
-                        row.extend([sr_text(s), sr_paper_text(s), lc_text(s), speed_text(s)])
-                    }
-                    None => row.extend(["-".to_string(), "-".into(), "-".into(), "-".into()]),
-                }
-            }
-            rows.push(row);
-        }
+                .filter_map(|key| hybrid_row(&hy, &schemes, &net, key, by_train)),
+        );
     }
     let mut lead = vec!["Environment".to_string()];
     if by_train {
@@ -406,6 +373,47 @@ pub fn hybrid_table(configs: &[Configuration]) -> Table {
             .to_vec(),
         rows,
     }
+}
+
+/// A row of the hybrid table is everything that names a configuration but its scheme:
+/// (training steps, training net, the LLM as shown, the LLM).
+type HybridRowKey = (Option<u64>, Option<String>, String, Option<String>);
+
+/// The hybrid table's row of `key` on `net`: its label columns, then each scheme's values
+/// (`-` where a scheme has none); `None` where no scheme has results.
+fn hybrid_row(
+    hy: &[&Configuration],
+    schemes: &[String],
+    net: &str,
+    (steps, train_net, label, llm): &HybridRowKey,
+    by_train: bool,
+) -> Option<Vec<String>> {
+    let cell = |scheme: &str| {
+        hy.iter()
+            .find(|c| {
+                c.key.train_steps == *steps
+                    && &c.key.train_net == train_net
+                    && &c.key.llm == llm
+                    && c.scheme_name() == scheme
+            })
+            .and_then(|c| c.net(net))
+    };
+    let cells: Vec<Option<&NetSummary>> = schemes.iter().map(|s| cell(s)).collect();
+    if cells.iter().all(Option::is_none) {
+        return None;
+    }
+    let mut row = vec![net_label(net)];
+    if by_train {
+        row.push(train_net.clone().unwrap_or_else(|| "-".into()));
+    }
+    row.extend([steps_label(*steps), label.clone()]);
+    for c in cells {
+        match c {
+            Some(s) => row.extend([sr_text(s), sr_paper_text(s), lc_text(s), speed_text(s)]),
+            None => row.extend(["-".to_string(), "-".into(), "-".into(), "-".into()]),
+        }
+    }
+    Some(row)
 }
 
 /// Baselines (idle, random): rows agent x eval net.
