@@ -2,11 +2,7 @@
 
 mod common;
 
-use common::bin;
-
-fn pinned_home() -> String {
-    common::pinned_home().display().to_string()
-}
+use common::{bin, pinned_home};
 
 #[test]
 fn main_job_evaluates_and_records_the_sumo_version() {
@@ -25,11 +21,7 @@ fn main_job_evaluates_and_records_the_sumo_version() {
         .arg(out_dir.path())
         .output()
         .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    common::ok(&out);
     let stdout = String::from_utf8_lossy(&out.stdout);
     assert!(
         stdout.contains("| SR |") && stdout.contains("| LC |") && stdout.contains("| speed |"),
@@ -95,11 +87,7 @@ fn discovery_order_flag_then_env() {
         .env("SUMO_HOME", "/nonexistent")
         .output()
         .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    common::ok(&out);
     assert!(String::from_utf8_lossy(&out.stdout).contains("1.28.0 (Flag)"));
     let out = bin()
         .args(["sumo"])
@@ -136,11 +124,7 @@ fn eval_on_eval_nets_needs_no_net() {
         .arg(out_dir.path())
         .output()
         .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    common::ok(&out);
     for net in ["highway-fast", "merge"] {
         let m: serde_json::Value = serde_json::from_slice(
             &std::fs::read(out_dir.path().join("eval").join(net).join("metrics.json")).unwrap(),
@@ -181,11 +165,7 @@ fn the_paper_profile_sets_the_papers_flags_and_explicit_flags_win() {
             .arg(out_dir.path())
             .output()
             .unwrap();
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
+        common::ok(&out);
         let text = std::fs::read_to_string(out_dir.path().join("config.toml")).unwrap();
         text.parse::<toml::Table>().unwrap()
     };
@@ -234,7 +214,8 @@ fn the_paper_profile_sets_the_papers_flags_and_explicit_flags_win() {
 fn bench_python_without_the_package_names_the_interpreter_and_the_script() {
     let out = bin()
         .args(["bench", "--python", "/nonexistent/python3", "--runs", "1"])
-        .args(["--sumo-home", &pinned_home()])
+        .arg("--sumo-home")
+        .arg(pinned_home())
         .output()
         .unwrap();
     assert!(!out.status.success());

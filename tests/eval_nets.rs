@@ -7,18 +7,6 @@ mod common;
 use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
 
-fn files(dir: &Path) -> BTreeSet<PathBuf> {
-    let mut v = BTreeSet::new();
-    for e in std::fs::read_dir(dir).into_iter().flatten().flatten() {
-        let p = e.path();
-        if p.is_dir() {
-            v.extend(files(&p));
-        }
-        v.insert(p);
-    }
-    v
-}
-
 /// A copy of the shipped nets in `dir` (the same file names as sumo_nets/).
 fn copy_nets(dir: &Path) {
     std::fs::create_dir_all(dir).unwrap();
@@ -56,7 +44,10 @@ fn eval_nets_given_as_paths_stay_in_the_cell_apart_and_reach_the_report() {
         ),
     )
     .unwrap();
-    let outside: BTreeSet<PathBuf> = files(&a).into_iter().chain(files(&b)).collect();
+    let outside: BTreeSet<PathBuf> = common::files_under(&a)
+        .into_iter()
+        .chain(common::files_under(&b))
+        .collect();
     let out = work.join("out");
     let r = common::bin()
         .arg("sweep")
@@ -76,7 +67,10 @@ fn eval_nets_given_as_paths_stay_in_the_cell_apart_and_reach_the_report() {
         String::from_utf8_lossy(&r.stderr)
     );
     // Nothing written beside the nets, nothing in the working directory but the sweep's.
-    let after: BTreeSet<PathBuf> = files(&a).into_iter().chain(files(&b)).collect();
+    let after: BTreeSet<PathBuf> = common::files_under(&a)
+        .into_iter()
+        .chain(common::files_under(&b))
+        .collect();
     assert_eq!(after, outside);
     let top: BTreeSet<PathBuf> = std::fs::read_dir(&work)
         .unwrap()
@@ -112,7 +106,7 @@ fn eval_nets_given_as_paths_stay_in_the_cell_apart_and_reach_the_report() {
         .arg(&report)
         .output()
         .unwrap();
-    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    common::ok(&r);
     let csv = std::fs::read_to_string(report.join("results.csv")).unwrap();
     let mut rows = csv::Reader::from_reader(csv.as_bytes());
     let col = rows

@@ -11,8 +11,10 @@ mod common;
 use std::collections::BTreeMap;
 use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Output};
+use std::process::{Child, Command};
 use std::time::{Duration, Instant};
+
+use common::ok;
 
 use rand::{Rng, SeedableRng};
 use sumo_llm_rl::agent::train;
@@ -21,11 +23,8 @@ use sumo_llm_rl::env::ObsMode;
 /// The binary with the pinned SUMO, in a process group of its own (so that a kill reaches
 /// its children too).
 fn bin() -> Command {
-    let mut c = common::bin();
-    c.arg("--sumo-home")
-        .arg(common::pinned_home())
-        .arg("--quiet")
-        .process_group(0);
+    let mut c = common::pinned_bin();
+    c.process_group(0);
     c
 }
 
@@ -45,12 +44,6 @@ fn train_args(out: &Path, steps: u64) -> Vec<String> {
     ]
     .map(String::from)
     .to_vec()
-}
-
-fn ok(out: &Output) -> String {
-    let err = String::from_utf8_lossy(&out.stderr).into_owned();
-    assert!(out.status.success(), "{err}");
-    err
 }
 
 /// Kills `child` and everything in its process group, and reaps it.

@@ -180,11 +180,7 @@ fn the_llm_only_agent_drives_counts_its_calls_and_hits_its_cache() {
             .arg(out_dir.path().join(name))
             .output()
             .unwrap();
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
+        common::ok(&out);
         serde_json::from_slice(
             &std::fs::read(
                 out_dir
@@ -474,7 +470,7 @@ fn an_llm_that_dies_stops_training_with_a_checkpoint_and_the_run_resumes() {
         .arg("--resume")
         .output()
         .unwrap();
-    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    common::ok(&r);
     let meta: serde_json::Value =
         serde_json::from_slice(&std::fs::read(out.join("model.json")).unwrap()).unwrap();
     assert_eq!(meta["steps"], 40);
@@ -503,7 +499,7 @@ fn on_llm_error_fallback_trains_on_and_counts_the_fallbacks() {
         .args(["--on-llm-error", "fallback", "--llm-retries", "0"])
         .output()
         .unwrap();
-    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    common::ok(&r);
     let j: serde_json::Value =
         serde_json::from_slice(&std::fs::read(out.join("train-llm.json")).unwrap()).unwrap();
     let llm = &j["llm"];
@@ -541,7 +537,7 @@ fn concurrent_scoring_gives_every_transition_its_own_score_in_order() {
             .arg(&cache)
             .output()
             .unwrap();
-        assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+        common::ok(&r);
         let j: serde_json::Value =
             serde_json::from_slice(&std::fs::read(out.join("train-llm.json")).unwrap()).unwrap();
         assert_eq!(j["concurrency"], n.parse::<u64>().unwrap());
@@ -584,11 +580,7 @@ fn shaped_training_for_each_scheme_is_deterministic() {
             .arg(&dir)
             .output()
             .unwrap();
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
+        common::ok(&out);
         dir
     };
     let train = |scheme: &str, name: &str| train_for(scheme, name, "25");

@@ -9,18 +9,7 @@ mod common;
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
-use common::{bin, pinned_home};
-
-fn run_ok(cmd: &mut std::process::Command) -> String {
-    let out = cmd.output().unwrap();
-    assert!(
-        out.status.success(),
-        "{cmd:?}: {}{}",
-        String::from_utf8_lossy(&out.stdout),
-        String::from_utf8_lossy(&out.stderr)
-    );
-    String::from_utf8_lossy(&out.stdout).into_owned()
-}
+use common::{bin, pinned_home, run};
 
 /// One short DQN run on highway-fast (1,500 steps: learning starts at 1,000, so the loss
 /// column fills), evaluated for 3 episodes, shared by the tests that read it.
@@ -28,21 +17,19 @@ fn trained_run() -> &'static Path {
     static DIR: OnceLock<tempfile::TempDir> = OnceLock::new();
     DIR.get_or_init(|| {
         let d = tempfile::tempdir().unwrap();
-        run_ok(
-            bin()
-                .args([
-                    "--net",
-                    "highway-fast",
-                    "--steps",
-                    "1500",
-                    "--episodes",
-                    "3",
-                ])
-                .args(["--quiet", "--sumo-home"])
-                .arg(pinned_home())
-                .arg("--out")
-                .arg(d.path()),
-        );
+        run(bin()
+            .args([
+                "--net",
+                "highway-fast",
+                "--steps",
+                "1500",
+                "--episodes",
+                "3",
+            ])
+            .args(["--quiet", "--sumo-home"])
+            .arg(pinned_home())
+            .arg("--out")
+            .arg(d.path()));
         d
     })
     .path()
@@ -53,14 +40,12 @@ fn random_run() -> &'static Path {
     static DIR: OnceLock<tempfile::TempDir> = OnceLock::new();
     DIR.get_or_init(|| {
         let d = tempfile::tempdir().unwrap();
-        run_ok(
-            bin()
-                .args(["--net", "highway", "--agent", "random", "--episodes", "4"])
-                .args(["--quiet", "--sumo-home"])
-                .arg(pinned_home())
-                .arg("--out")
-                .arg(d.path()),
-        );
+        run(bin()
+            .args(["--net", "highway", "--agent", "random", "--episodes", "4"])
+            .args(["--quiet", "--sumo-home"])
+            .arg(pinned_home())
+            .arg("--out")
+            .arg(d.path()));
         d
     })
     .path()
@@ -246,7 +231,7 @@ fn a_replay_reproduces_a_collision_exactly_and_records_sumos_fcd() {
     let &(episode, steps) = collided(&csv)
         .first()
         .expect("a random policy on highway collides in one of 4 episodes");
-    let out = run_ok(replay_cmd(dir, episode).arg("--record-fcd"));
+    let out = run(replay_cmd(dir, episode).arg("--record-fcd"));
     assert!(
         out.contains(&format!("{steps} steps replayed, every one equal"))
             && out.contains("collision"),
@@ -323,7 +308,7 @@ fn a_tampered_record_makes_the_replay_name_the_first_differing_step() {
         "{err}"
     );
     // The untampered record replays.
-    run_ok(&mut replay_cmd(dir, 0));
+    run(&mut replay_cmd(dir, 0));
     // An episode that is not there is named.
     let out = replay_cmd(dir, 99).output().unwrap();
     let err = String::from_utf8_lossy(&out.stderr);
@@ -354,7 +339,7 @@ fn show_draws_an_episode_its_neighbours_and_an_animation_with_a_frame_per_step()
         .arg(dir);
         c
     };
-    let out = run_ok(&mut show());
+    let out = run(&mut show());
     let neighbours = net.join(format!("neighbours-{k}.csv"));
     assert!(out.contains(&neighbours.display().to_string()), "{out}");
     let mut r = csv::Reader::from_path(&neighbours).unwrap();
@@ -406,7 +391,7 @@ fn show_draws_an_episode_its_neighbours_and_an_animation_with_a_frame_per_step()
     png_size(&net.join(format!("spacetime-{k}.png")));
 
     // A second look reads the neighbours recorded the first time; a damaged file is named.
-    let out = run_ok(&mut show());
+    let out = run(&mut show());
     assert!(!out.contains("neighbours-"), "{out}");
     let text = read(&neighbours);
     std::fs::write(&neighbours, text.replacen(",", ",x", 12)).unwrap();
@@ -436,13 +421,11 @@ fn the_sweep_report_draws_learning_curves_over_seeds_and_lists_replayable_worst_
         ),
     )
     .unwrap();
-    run_ok(
-        bin()
-            .arg("sweep")
-            .arg(&grid)
-            .args(["--jobs", "2", "--quiet", "--sumo-home"])
-            .arg(pinned_home()),
-    );
+    run(bin()
+        .arg("sweep")
+        .arg(&grid)
+        .args(["--jobs", "2", "--quiet", "--sumo-home"])
+        .arg(pinned_home()));
     let report = out.join("report");
     let svg = read(&report.join("fig_learning.svg"));
     let mut rl: Vec<String> = std::fs::read_dir(out.join("cells"))
@@ -485,21 +468,19 @@ fn the_sweep_report_draws_learning_curves_over_seeds_and_lists_replayable_worst_
         .skip(1)
         .filter(|a| *a != "--gui")
         .collect();
-    let out = run_ok(bin().args(&args).arg("--sumo-home").arg(pinned_home()));
+    let out = run(bin().args(&args).arg("--sumo-home").arg(pinned_home()));
     assert!(out.contains("every one equal"), "{out}");
 }
 
 #[test]
 fn record_neighbours_during_evaluation_writes_what_show_would_replay() {
     let d = tempfile::tempdir().unwrap();
-    run_ok(
-        bin()
-            .args(["--net", "highway", "--agent", "random", "--episodes", "2"])
-            .args(["--record", "neighbours", "--quiet", "--sumo-home"])
-            .arg(pinned_home())
-            .arg("--out")
-            .arg(d.path()),
-    );
+    run(bin()
+        .args(["--net", "highway", "--agent", "random", "--episodes", "2"])
+        .args(["--record", "neighbours", "--quiet", "--sumo-home"])
+        .arg(pinned_home())
+        .arg("--out")
+        .arg(d.path()));
     let net = d.path().join("eval/highway");
     let recorded =
         sumo_llm_rl::report::records::read_neighbours(&net.join("neighbours.csv")).unwrap();
@@ -527,7 +508,7 @@ fn record_neighbours_during_evaluation_writes_what_show_would_replay() {
     .arg(pinned_home())
     .arg("--run")
     .arg(d.path());
-    run_ok(&mut show);
+    run(&mut show);
     let replayed =
         sumo_llm_rl::report::records::read_neighbours(&net.join("neighbours-1.csv")).unwrap();
     let ep1: Vec<_> = recorded.into_iter().filter(|r| r.episode == 1).collect();

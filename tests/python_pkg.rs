@@ -24,11 +24,7 @@ fn python_value(python: &Path, expr: &str) -> String {
         .args(["-c", &format!("print({expr})")])
         .output()
         .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    common::ok(&out);
     String::from_utf8(out.stdout).unwrap().trim().to_owned()
 }
 
@@ -165,7 +161,7 @@ fn episodes_replay_the_binarys_eval_step_for_step() {
         .arg(&run)
         .output()
         .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    common::ok(&o);
     let r = check("replay", &[&run]);
     for net in ["highway", "highway-fast", "merge"] {
         assert!(r[net].as_u64().unwrap() >= 3, "{r}");
@@ -199,7 +195,7 @@ fn sb3_dqn_trains_through_the_package_and_evaluates_in_our_eval() {
             .arg(&ours)
             .output()
             .unwrap();
-        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        common::ok(&o);
         let run = dir.path().join(format!("{name}-eval"));
         let o = common::bin()
             .args(["eval", "--model"])
@@ -211,7 +207,7 @@ fn sb3_dqn_trains_through_the_package_and_evaluates_in_our_eval() {
             .arg(&run)
             .output()
             .unwrap();
-        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        common::ok(&o);
         let m: serde_json::Value = serde_json::from_slice(
             &std::fs::read(run.join("eval/highway-fast/metrics.json")).unwrap(),
         )

@@ -45,7 +45,7 @@ fn sb3_models_import_with_their_q_values_and_bad_ones_are_named() {
     for name in ["paper", "small"] {
         let out = dir.path().join(format!("{name}-ours"));
         let o = import(&dir.path().join(format!("{name}.zip")), &out);
-        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        common::ok(&o);
         let (dqn, meta) = load_checkpoint(&out, ObsMode::Paper).unwrap();
         assert_eq!(meta.steps, 400, "SB3's num_timesteps");
         let reference = &made.models[name];
@@ -105,7 +105,7 @@ fn sb3_models_import_with_their_q_values_and_bad_ones_are_named() {
         .arg(&run)
         .output()
         .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    common::ok(&o);
     let m: serde_json::Value =
         serde_json::from_slice(&std::fs::read(run.join("eval/highway-fast/metrics.json")).unwrap())
             .unwrap();

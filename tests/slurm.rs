@@ -215,7 +215,7 @@ fn the_emitted_job_array_runs_the_smoke_grid_and_the_shards_merge() {
         .current_dir(common::root())
         .output()
         .unwrap();
-    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    common::ok(&r);
 
     // Submitted as is; --wait returns when every array task has ended.
     let mut job = cluster
@@ -278,7 +278,7 @@ fn the_emitted_job_array_runs_the_smoke_grid_and_the_shards_merge() {
         .arg(&report)
         .output()
         .unwrap();
-    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    common::ok(&r);
     let tables = std::fs::read_to_string(report.join("tables.md")).unwrap();
     assert!(tables.contains("7 finished cells"), "{tables}");
     assert!(tables.contains("SmolLM2-135M"), "{tables}");
@@ -431,22 +431,10 @@ fn a_script_under_paths_with_spaces_quotes_and_shell_syntax_runs_them_inert() {
         !r.status.success() && err.contains("not a task number"),
         "{err}"
     );
-    let pwned: Vec<_> = walk(tmp.path())
+    let pwned: Vec<_> = common::files_under(tmp.path())
         .into_iter()
         .filter(|p| p.file_name().is_some_and(|n| n == "PWNED"))
         .collect();
     assert!(pwned.is_empty(), "the shell ran part of a path: {pwned:?}");
     assert!(!common::root().join("PWNED").exists());
-}
-
-fn walk(dir: &Path) -> Vec<PathBuf> {
-    let mut v = Vec::new();
-    for e in std::fs::read_dir(dir).into_iter().flatten().flatten() {
-        let p = e.path();
-        if p.is_dir() {
-            v.extend(walk(&p));
-        }
-        v.push(p);
-    }
-    v
 }

@@ -113,7 +113,7 @@ fn a_killed_sweep_resumes_and_finishes_every_cell_exactly_once() {
     );
 
     let r = sweep_cmd(&grid, &out).output().unwrap();
-    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    common::ok(&r);
     let stdout = String::from_utf8_lossy(&r.stdout);
     assert!(
         stdout.contains("1 finished now, 2 finished before, 0 failed"),
@@ -289,7 +289,7 @@ fn the_shipped_grids_expand_as_documented() {
         .current_dir(&root)
         .output()
         .unwrap();
-    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    common::ok(&r);
     let s = String::from_utf8_lossy(&r.stdout);
     assert!(s.contains("5 of 16 cells"), "{s}");
     let dir = tempfile::tempdir().unwrap();
@@ -303,7 +303,7 @@ fn the_shipped_grids_expand_as_documented() {
         .current_dir(&root)
         .output()
         .unwrap();
-    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    common::ok(&r);
     let text = std::fs::read_to_string(&script).unwrap();
     assert!(
         text.contains("#SBATCH --array=1-2") && text.contains("--shard $K/2"),

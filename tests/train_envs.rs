@@ -101,15 +101,11 @@ fn train(dir: &Path, (envs, steps): (&str, &str), extra: &[&str]) -> std::proces
 
 const TWO: (&str, &str) = ("2", "800");
 
-fn ok(o: &std::process::Output) {
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-}
-
 #[test]
 fn two_environments_train_deterministically_and_resume_only_as_two() {
     let (a, b) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
-    ok(&train(a.path(), TWO, &[]));
-    ok(&train(b.path(), TWO, &[]));
+    common::ok(&train(a.path(), TWO, &[]));
+    common::ok(&train(b.path(), TWO, &[]));
     let read = |d: &Path, f: &str| std::fs::read(d.join(f)).unwrap();
     assert_eq!(read(a.path(), "train.csv"), read(b.path(), "train.csv"));
     assert_eq!(
@@ -141,7 +137,7 @@ fn two_environments_train_deterministically_and_resume_only_as_two() {
         err.contains("--envs 2") && err.contains("--envs 1"),
         "{err}"
     );
-    ok(&train(a.path(), ("2", "1000"), &["--resume"]));
+    common::ok(&train(a.path(), ("2", "1000"), &["--resume"]));
     let meta: serde_json::Value = serde_json::from_slice(&read(a.path(), "model.json")).unwrap();
     assert_eq!(meta["steps"], 1000);
     assert!(

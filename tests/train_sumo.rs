@@ -4,18 +4,9 @@
 mod common;
 
 use std::path::Path;
-use std::process::Command;
-
-fn bin() -> Command {
-    let mut c = common::bin();
-    c.arg("--sumo-home")
-        .arg(common::pinned_home())
-        .arg("--quiet");
-    c
-}
 
 fn train_and_eval(dir: &Path) -> serde_json::Value {
-    let out = bin()
+    let out = common::pinned_bin()
         .args([
             "train",
             "--net",
@@ -29,11 +20,7 @@ fn train_and_eval(dir: &Path) -> serde_json::Value {
         .arg(dir)
         .output()
         .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    common::ok(&out);
     for f in [
         "model.safetensors",
         "model.json",
@@ -54,7 +41,7 @@ fn train_and_eval(dir: &Path) -> serde_json::Value {
     );
 
     let eval_dir = dir.join("evaluation");
-    let out = bin()
+    let out = common::pinned_bin()
         .args([
             "eval",
             "--net",
@@ -68,11 +55,7 @@ fn train_and_eval(dir: &Path) -> serde_json::Value {
         .arg(&eval_dir)
         .output()
         .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    common::ok(&out);
     let m: serde_json::Value = serde_json::from_slice(
         &std::fs::read(eval_dir.join("eval/highway-fast/metrics.json")).unwrap(),
     )
@@ -110,7 +93,7 @@ fn short_training_run_writes_everything_and_is_reproducible() {
 #[test]
 fn resume_continues_from_the_checkpoint() {
     let d = tempfile::tempdir().unwrap();
-    let out = bin()
+    let out = common::pinned_bin()
         .args([
             "train",
             "--net",
@@ -124,12 +107,8 @@ fn resume_continues_from_the_checkpoint() {
         .arg(d.path())
         .output()
         .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let out = bin()
+    common::ok(&out);
+    let out = common::pinned_bin()
         .args([
             "train",
             "--net",
@@ -144,16 +123,12 @@ fn resume_continues_from_the_checkpoint() {
         .arg(d.path())
         .output()
         .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    common::ok(&out);
     let meta: serde_json::Value =
         serde_json::from_slice(&std::fs::read(d.path().join("model.json")).unwrap()).unwrap();
     assert_eq!(meta["steps"], 900);
     // A different configuration is refused by name.
-    let out = bin()
+    let out = common::pinned_bin()
         .args([
             "train",
             "--net",
@@ -171,7 +146,7 @@ fn resume_continues_from_the_checkpoint() {
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("model.json"));
     // A bad override names the key.
-    let out = bin()
+    let out = common::pinned_bin()
         .args(["train", "--net", "highway-fast", "--dqn", "gama=0.9"])
         .output()
         .unwrap();

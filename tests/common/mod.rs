@@ -23,6 +23,21 @@ pub fn pinned_home() -> PathBuf {
     pinned().home.clone().expect("the pinned SUMO has a home")
 }
 
+/// The binary under test on the pinned SUMO, without progress bars.
+pub fn pinned_bin() -> std::process::Command {
+    let mut c = bin();
+    c.arg("--sumo-home").arg(pinned_home()).arg("--quiet");
+    c
+}
+
+/// Fails the test, showing the standard error, unless `out` is a success; returns that
+/// standard error (progress messages and warnings).
+pub fn ok(out: &std::process::Output) -> String {
+    let err = String::from_utf8_lossy(&out.stderr).into_owned();
+    assert!(out.status.success(), "{err}");
+    err
+}
+
 /// The backend the environment tests run on: `SUMO_LLM_RL_BACKEND=libsumo` (with
 /// `--features libsumo`; run with `--test-threads 1`, libsumo being one simulation per
 /// process) or traci (default).
@@ -34,8 +49,8 @@ pub fn backend() -> sumo_llm_rl::sim::Backend {
     }
 }
 
-/// Runs a set-up command, failing the test with its output if it fails.
-pub fn run(cmd: &mut std::process::Command) {
+/// Runs a command, failing the test with its output if it fails; returns its standard output.
+pub fn run(cmd: &mut std::process::Command) -> String {
     let out = cmd.output().unwrap_or_else(|e| panic!("{cmd:?}: {e}"));
     assert!(
         out.status.success(),
@@ -43,6 +58,20 @@ pub fn run(cmd: &mut std::process::Command) {
         String::from_utf8_lossy(&out.stdout),
         String::from_utf8_lossy(&out.stderr)
     );
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}
+
+/// Every file and directory below `dir`, each directory's contents before it.
+pub fn files_under(dir: &Path) -> Vec<PathBuf> {
+    let mut v = Vec::new();
+    for e in std::fs::read_dir(dir).into_iter().flatten().flatten() {
+        let p = e.path();
+        if p.is_dir() {
+            v.extend(files_under(&p));
+        }
+        v.push(p);
+    }
+    v
 }
 
 pub fn root() -> PathBuf {
