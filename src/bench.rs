@@ -6,13 +6,17 @@
 //! cancels loading the network and the warm-up itself. Rates are SUMO steps per second
 //! (a policy step is 1 s = 10 SUMO steps on highway and merge, 5 on highway-fast).
 
+use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::Instant;
 
+use crate::agent::llm_policy::ReadMode;
 use crate::agent::{Policy, RandomPolicy};
-use crate::env::{Env, EnvConfig, EnvError, StartKind};
-use crate::provision::SumoInstall;
-use crate::scenario::Scenario;
+use crate::env::{Env, EnvConfig, EnvError, Observation, StartKind};
+use crate::llm::client::{Constraint, LlmClient, LlmError};
+use crate::llm::prompt::Template;
+use crate::provision::{Discovery, ProvisionError, SumoInstall};
+use crate::scenario::{Scenario, ScenarioError};
 use crate::sim::traci::{launch_options, TraciSim};
 use crate::sim::SimError;
 
@@ -33,11 +37,164 @@ pub enum BenchError {
     Env(#[from] EnvError),
     #[error(transparent)]
     Sim(#[from] SimError),
+    #[error(transparent)]
+    Scenario(#[from] ScenarioError),
+    #[error(transparent)]
+    Llm(#[from] LlmError),
+    #[error("finding SUMO")]
+    FindSumo(#[source] ProvisionError),
     #[error("bare sumo run failed: {0}")]
     Bare(String),
+    #[error("locating our own binary")]
+    Exe(#[source] std::io::Error),
+    #[error("running the bench of one net")]
+    Spawn(#[source] std::io::Error),
+    #[error("bench of {net} failed ({status})")]
+    Child {
+        net: String,
+        status: std::process::ExitStatus,
+    },
     /// Anything else a measurement ran into (the agent, the learner, the LLM).
     #[error("{0}")]
     Run(String),
+}
+
+/// What `bench` measures.
+#[derive(Debug, Clone)]
+pub enum Measure {
+    /// One table per net: bare SUMO, each backend built in, the DQN, the vector environment.
+    Nets,
+    /// Shaped training against RL-only with an LLM, on the first net (default highway-fast).
+    Llm(LlmBench),
+    /// The Python package's rows (`python/bench.py` under this interpreter), on the first net.
+    Python(PathBuf),
+}
+
+/// The LLM of [`Measure::Llm`] and how it is asked.
+#[derive(Debug, Clone)]
+pub struct LlmBench {
+    /// `ollama:MODEL[@URL]` or `openai:MODEL@URL`, parsed once the header is printed.
+    pub spec: String,
+    pub allow_insecure_key: bool,
+    pub constraint: Constraint,
+    pub timeout_s: f64,
+    pub retries: u32,
+    /// The directory with `shaping.txt`.
+    pub prompts: PathBuf,
+    pub mode: ReadMode,
+    /// Policy steps of each training.
+    pub steps: u64,
+}
+
+/// Everything the `bench` command takes.
+#[derive(Debug, Clone)]
+pub struct BenchOptions {
+    pub root: PathBuf,
+    pub sumo: Discovery,
+    /// Nets to measure; empty: every net in `sumo_nets/`.
+    pub nets: Vec<String>,
+    /// Seeds (runs) per measurement.
+    pub runs: u64,
+    pub measure: Measure,
+}
+
+/// The `bench` command: what `opts.measure` asks for, printed as Markdown tables.
+pub fn run(opts: &BenchOptions) -> Result<(), BenchError> {
+    let sumo = opts.sumo.find().map_err(BenchError::FindSumo)?;
+    let first_net = opts.nets.first().map_or("highway-fast", String::as_str);
+    match &opts.measure {
+        Measure::Python(python) => {
+            let rows = python_rows(python, &opts.root, &sumo, first_net, opts.runs)?;
+            print!("{}", format_python_rows(&rows));
+            Ok(())
+        }
+        // With an LLM, only the LLM benchmark runs (the SUMO rows are measured without it).
+        Measure::Llm(llm) => {
+            print_header(&sumo, opts.runs);
+            run_llm(&sumo, &opts.root, first_net, llm)
+        }
+        Measure::Nets => {
+            print_header(&sumo, opts.runs);
+            run_nets(&sumo, opts)
+        }
+    }
+}
+
+fn print_header(sumo: &SumoInstall, runs: u64) {
+    // The DQN's update rate is one of each net's rows (measured in that net's process).
+    println!(
+        "bench: SUMO {} at {}; each measurement {} times (seeds 0..{}), the best kept; \
+         DQN 4-256-256-5, batch 64, candle on {} thread(s)",
+        sumo.version,
+        sumo.sumo().display(),
+        runs.max(1),
+        runs.max(1),
+        std::env::var("RAYON_NUM_THREADS").unwrap_or_else(|_| "?".into())
+    );
+}
+
+fn run_llm(sumo: &SumoInstall, root: &Path, net: &str, llm: &LlmBench) -> Result<(), BenchError> {
+    let mut spec: crate::llm::client::LlmSpec = llm.spec.parse()?;
+    spec.allow_insecure_key = llm.allow_insecure_key;
+    let model = spec.model.clone();
+    let decoding = crate::llm::client::Decoding {
+        constraint: llm.constraint,
+        ..Default::default()
+    };
+    let timeout = std::time::Duration::from_secs_f64(llm.timeout_s);
+    let mut client = LlmClient::connect(spec, decoding, timeout)?;
+    client.retry.retries = llm.retries;
+    let scenario = Scenario::load(net, root)?;
+    let rows = bench_llm(sumo, &scenario, &llm.prompts, client, llm.mode, llm.steps)?;
+    println!("{}", format_llm_table(net, &model, &rows));
+    Ok(())
+}
+
+/// Every net's table and vector rows; with libsumo built in, one child process per net,
+/// since libsumo runs one scenario per process.
+fn run_nets(sumo: &SumoInstall, opts: &BenchOptions) -> Result<(), BenchError> {
+    let names = if opts.nets.is_empty() {
+        crate::scenario::available_nets(&opts.root)
+    } else {
+        opts.nets.clone()
+    };
+    if cfg!(feature = "libsumo") && names.len() > 1 {
+        return run_children(&names, opts);
+    }
+    let mut backends = vec![crate::sim::Backend::Traci];
+    if cfg!(feature = "libsumo") {
+        backends.push(crate::sim::Backend::Libsumo);
+    }
+    let runs = opts.runs.max(1);
+    for n in &names {
+        let scenario = Scenario::load(n, &opts.root)?;
+        let b = bench_net(sumo, &scenario, runs, &backends)?;
+        println!("{}", format_table(&b));
+        let rows = bench_vector(sumo, &scenario, runs, &VEC_SIZES)?;
+        println!("{}", format_vector_rows(b.bare.steps_per_s(), &rows));
+    }
+    Ok(())
+}
+
+/// `bench --nets NET` of this binary for each net in turn.
+fn run_children(names: &[String], opts: &BenchOptions) -> Result<(), BenchError> {
+    let exe = std::env::current_exe().map_err(BenchError::Exe)?;
+    for n in names {
+        let mut cmd = Command::new(&exe);
+        crate::traci::launcher::die_with_parent(&mut cmd);
+        cmd.args(["bench", "--nets", n, "--runs", &opts.runs.to_string()]);
+        if let Some(h) = &opts.sumo.sumo_home_flag {
+            cmd.arg("--sumo-home").arg(h);
+        }
+        let status = cmd.status().map_err(BenchError::Spawn)?;
+        if !status.success() {
+            return Err(BenchError::Child {
+                net: n.clone(),
+                status,
+            });
+        }
+    }
+    Ok(())
 }
 
 /// Seconds bare SUMO spends simulating from 0 to `end`: its own account (simulated time over
@@ -147,6 +304,39 @@ pub struct NetBench {
 /// taken over the same stretch of traffic.
 const TRAIN_STEPS: u64 = 500;
 
+/// The stretch of simulated time every measurement of a net covers: from the end of the
+/// warm-up, `TRAIN_STEPS` seconds.
+#[derive(Debug, Clone, Copy)]
+struct Interval {
+    warm: f64,
+    end: f64,
+    /// SUMO's step length, seconds.
+    dt: f64,
+    /// SUMO steps from `warm` to `end`.
+    sim_steps: u64,
+}
+
+impl Interval {
+    fn of(scenario: &Scenario) -> Interval {
+        let warm = scenario.ego.episode.warmup_s;
+        let span = TRAIN_STEPS as f64;
+        let dt = scenario.step_length;
+        Interval {
+            warm,
+            end: warm + span,
+            dt,
+            sim_steps: (span / dt).round() as u64,
+        }
+    }
+}
+
+/// The fastest resets of one backend seen so far, seconds (infinite: none yet).
+#[derive(Debug, Clone, Copy)]
+struct FastestResets {
+    seeded: f64,
+    continued: f64,
+}
+
 /// Runs every measurement of one net `reps` times, interleaved (bare SUMO, then each backend),
 /// and keeps the best of each.
 pub fn bench_net(
@@ -155,9 +345,7 @@ pub fn bench_net(
     reps: u64,
     backends: &[crate::sim::Backend],
 ) -> Result<NetBench, BenchError> {
-    let warm = scenario.ego.episode.warmup_s;
-    let span = TRAIN_STEPS as f64;
-    let dt = scenario.step_length;
+    let iv = Interval::of(scenario);
     let mut out = NetBench {
         net: scenario.name.clone(),
         substeps: scenario.substeps_per_second(),
@@ -178,93 +366,29 @@ pub fn bench_net(
             ..BackendBench::default()
         });
     }
-    let mut bare_full = Best::default();
-    let mut bare_base = Best::default();
-    let mut seeded = vec![f64::INFINITY; envs.len()];
-    let mut continued = vec![f64::INFINITY; envs.len()];
-    let sim_steps = (span / dt).round() as u64;
-    for rep in 0..reps.max(1) {
-        let seed = rep;
-        bare_full.add(1, bare_run(sumo, scenario, seed, warm + span)?);
-        bare_base.add(1, bare_run(sumo, scenario, seed, warm)?);
+    let (mut bare_full, mut bare_base) = (Best::default(), Best::default());
+    let none_yet = FastestResets {
+        seeded: f64::INFINITY,
+        continued: f64::INFINITY,
+    };
+    let mut resets = vec![none_yet; envs.len()];
+    for seed in 0..reps.max(1) {
+        bare_full.add(1, bare_run(sumo, scenario, seed, iv.end)?);
+        bare_base.add(1, bare_run(sumo, scenario, seed, iv.warm)?);
         for (k, env) in envs.iter_mut().enumerate() {
-            let b = &mut out.backends[k];
-            env.load_traffic(seed)?;
-            let t = Instant::now();
-            env.sim_mut().run_until(warm + span)?;
-            b.alone.add(sim_steps, t.elapsed().as_secs_f64());
-            let t = Instant::now();
-            let info = env.reset(seed)?;
-            seeded[k] = seeded[k].min(t.elapsed().as_secs_f64());
-            let mut policy = RandomPolicy::new(seed);
-            policy.begin_episode(seed);
-            let mut obs = info.observation;
-            let (mut steps, mut secs) = (0u64, 0.0);
-            let (mut cont_s, mut conts) = (0.0, 0u32);
-            while env.sim_mut().time() < warm + span {
-                let a = policy
-                    .act(&obs)
-                    .map_err(|e| BenchError::Run(e.to_string()))?;
-                let before = env.sim_mut().time();
-                let t = Instant::now();
-                let o = env.step(a)?;
-                secs += t.elapsed().as_secs_f64();
-                steps += ((env.sim_mut().time() - before) / dt).round() as u64;
-                obs = o.observation;
-                if o.done.is_some() {
-                    let t = Instant::now();
-                    obs = env.reset_continue()?.observation;
-                    cont_s += t.elapsed().as_secs_f64();
-                    conts += 1;
-                }
-            }
-            b.env.add(steps, secs);
-            if conts > 0 {
-                continued[k] = continued[k].min(cont_s / f64::from(conts));
-            }
-
-            // End-to-end DQN training: the paper's hyperparameters, learning from the start so
-            // that every 4 environment steps carry 4 gradient steps, as in the bulk of a run;
-            // in SB3's order, then with the gradient steps overlapped with the simulation.
-            for overlap in [false, true] {
-                let cfg = crate::agent::dqn::DqnConfig {
-                    learning_starts: 64,
-                    overlap,
-                    ..Default::default()
-                };
-                let mut dqn =
-                    crate::agent::dqn::Dqn::new(cfg).map_err(|e| BenchError::Run(e.to_string()))?;
-                let mut adapter = crate::agent::train::EnvAdapter::new(env, seed);
-                let t = Instant::now();
-                crate::agent::train::train(
-                    &mut dqn,
-                    &mut adapter,
-                    TRAIN_STEPS,
-                    None,
-                    &indicatif::ProgressBar::hidden(),
-                )
-                .map_err(|e| BenchError::Run(format!("training on {}: {e}", b.backend)))?;
-                let secs = t.elapsed().as_secs_f64();
-                // From the end of the seed's warm-up (the adapter's first reset).
-                let steps = ((env.sim_mut().time() - warm) / dt).round().max(0.0) as u64;
-                if overlap {
-                    b.train_overlap.add(steps, secs);
-                } else {
-                    b.train.add(steps, secs);
-                }
-            }
+            measure_backend(env, &mut out.backends[k], &mut resets[k], seed, iv)?;
         }
     }
     out.bare = Best {
-        steps: sim_steps,
+        steps: iv.sim_steps,
         seconds: (bare_full.seconds - bare_base.seconds).max(1e-9),
     };
-    let episode_sim = out.bare.seconds * scenario.ego.episode.duration_s / span;
-    for (k, b) in out.backends.iter_mut().enumerate() {
+    let episode_sim = out.bare.seconds * scenario.ego.episode.duration_s / TRAIN_STEPS as f64;
+    for (b, r) in out.backends.iter_mut().zip(&resets) {
         b.resets = ResetCosts {
-            seeded: seeded[k],
-            continued: if continued[k].is_finite() {
-                continued[k]
+            seeded: r.seeded,
+            continued: if r.continued.is_finite() {
+                r.continued
             } else {
                 0.0
             },
@@ -274,86 +398,192 @@ pub fn bench_net(
     Ok(out)
 }
 
+/// One repetition of a backend's rows with `seed`: SUMO alone over the interval, a seeded
+/// reset, the environment with random actions, DQN training without and with overlap.
+fn measure_backend(
+    env: &mut Env,
+    b: &mut BackendBench,
+    resets: &mut FastestResets,
+    seed: u64,
+    iv: Interval,
+) -> Result<(), BenchError> {
+    env.load_traffic(seed)?;
+    let t = Instant::now();
+    env.sim_mut().run_until(iv.end)?;
+    b.alone.add(iv.sim_steps, t.elapsed().as_secs_f64());
+    let t = Instant::now();
+    let info = env.reset(seed)?;
+    resets.seeded = resets.seeded.min(t.elapsed().as_secs_f64());
+    let (steps, secs, continued) = random_steps(env, info.observation, seed, iv)?;
+    b.env.add(steps, secs);
+    if let Some(c) = continued {
+        resets.continued = resets.continued.min(c);
+    }
+    for overlap in [false, true] {
+        let (steps, secs) = time_training(env, seed, overlap, iv, &b.backend)?;
+        if overlap {
+            b.train_overlap.add(steps, secs);
+        } else {
+            b.train.add(steps, secs);
+        }
+    }
+    Ok(())
+}
+
+/// The environment with random actions up to the interval's end: SUMO steps, seconds in
+/// `step` (resets excluded) and the mean time of a continued reset, if any happened.
+fn random_steps(
+    env: &mut Env,
+    first: Observation,
+    seed: u64,
+    iv: Interval,
+) -> Result<(u64, f64, Option<f64>), BenchError> {
+    let mut policy = RandomPolicy::new(seed);
+    policy.begin_episode(seed);
+    let mut obs = first;
+    let (mut steps, mut secs) = (0u64, 0.0);
+    let (mut cont_s, mut conts) = (0.0, 0u32);
+    while env.sim_mut().time() < iv.end {
+        let a = policy
+            .act(&obs)
+            .map_err(|e| BenchError::Run(e.to_string()))?;
+        let before = env.sim_mut().time();
+        let t = Instant::now();
+        let o = env.step(a)?;
+        secs += t.elapsed().as_secs_f64();
+        steps += ((env.sim_mut().time() - before) / iv.dt).round() as u64;
+        obs = o.observation;
+        if o.done.is_some() {
+            let t = Instant::now();
+            obs = env.reset_continue()?.observation;
+            cont_s += t.elapsed().as_secs_f64();
+            conts += 1;
+        }
+    }
+    let continued = (conts > 0).then(|| cont_s / f64::from(conts));
+    Ok((steps, secs, continued))
+}
+
+/// End-to-end DQN training for `TRAIN_STEPS`: the paper's hyperparameters, learning from the
+/// start so that every 4 environment steps carry 4 gradient steps, as in the bulk of a run;
+/// in SB3's order, or with the gradient steps overlapped with the simulation. SUMO steps
+/// from the end of the seed's warm-up (the adapter's first reset) and seconds.
+fn time_training(
+    env: &mut Env,
+    seed: u64,
+    overlap: bool,
+    iv: Interval,
+    backend: &str,
+) -> Result<(u64, f64), BenchError> {
+    let cfg = crate::agent::dqn::DqnConfig {
+        learning_starts: 64,
+        overlap,
+        ..Default::default()
+    };
+    let mut dqn = crate::agent::dqn::Dqn::new(cfg).map_err(|e| BenchError::Run(e.to_string()))?;
+    let mut adapter = crate::agent::train::EnvAdapter::new(env, seed);
+    let t = Instant::now();
+    crate::agent::train::train(
+        &mut dqn,
+        &mut adapter,
+        TRAIN_STEPS,
+        None,
+        &indicatif::ProgressBar::hidden(),
+    )
+    .map_err(|e| BenchError::Run(format!("training on {backend}: {e}")))?;
+    let secs = t.elapsed().as_secs_f64();
+    let steps = ((env.sim_mut().time() - iv.warm) / iv.dt).round().max(0.0) as u64;
+    Ok((steps, secs))
+}
+
 /// One net's measurements as a Markdown table, rates as SUMO steps per second and as a ratio
 /// to bare SUMO, then the resets.
 pub fn format_table(b: &NetBench) -> String {
-    let bare = b.bare.steps_per_s();
-    let ratio = |r: f64| {
-        if bare > 0.0 {
-            format!("{:.2}", r / bare)
-        } else {
-            "-".into()
-        }
-    };
     let mut out = format!(
         "\n### {}\n\n| measurement | SUMO steps/s | x bare sumo |\n|---|---:|---:|\n",
         b.net
     );
-    let mut row = |label: String, rate: f64| {
-        out.push_str(&format!("| {label} | {rate:.0} | {} |\n", ratio(rate)));
-    };
-    row(
-        format!("bare sumo (no client), {} steps", b.bare.steps),
-        bare,
-    );
+    let bare = b.bare.steps_per_s();
+    for (label, rate) in rate_rows(b) {
+        let ratio = if bare > 0.0 {
+            format!("{:.2}", rate / bare)
+        } else {
+            "-".into()
+        };
+        out.push_str(&format!("| {label} | {rate:.0} | {ratio} |\n"));
+    }
+    out.push('\n');
     for be in &b.backends {
-        row(
+        out.push_str(&reset_line(be));
+    }
+    out
+}
+
+/// The table's rows: label and SUMO steps per second.
+fn rate_rows(b: &NetBench) -> Vec<(String, f64)> {
+    let mut rows = vec![(
+        format!("bare sumo (no client), {} steps", b.bare.steps),
+        b.bare.steps_per_s(),
+    )];
+    for be in &b.backends {
+        rows.push((
             format!(
                 "sumo alone in the {} backend (no ego, one call for the interval)",
                 be.backend
             ),
             be.alone.steps_per_s(),
-        );
+        ));
     }
     for be in &b.backends {
-        row(
+        rows.push((
             format!("env ({}), random actions, resets excluded", be.backend),
             be.env.steps_per_s(),
-        );
+        ));
     }
     // One gradient step per policy step (4 every 4 environment steps).
-    row(
+    rows.push((
         format!(
             "DQN gradient updates alone: {:.0}/s, one per policy step of {} SUMO steps",
             b.updates_per_s, b.substeps
         ),
         b.updates_per_s * f64::from(b.substeps),
-    );
+    ));
     for be in &b.backends {
-        row(
+        rows.push((
             format!("DQN training end to end ({})", be.backend),
             be.train.steps_per_s(),
-        );
-        row(
+        ));
+        rows.push((
             format!(
                 "DQN training end to end ({}), gradient steps overlapped (`--dqn overlap=true`)",
                 be.backend
             ),
             be.train_overlap.steps_per_s(),
-        );
-    }
-    out.push('\n');
-    for be in &b.backends {
-        let c = &be.resets;
-        let pct = |x: f64| {
-            if c.episode_sim > 0.0 {
-                format!("{:.0} %", 100.0 * x / c.episode_sim)
-            } else {
-                "-".into()
-            }
-        };
-        out.push_str(&format!(
-            "reset ({}): with a seed (restart, warm-up) {:.1} ms ({} of one episode's bare \
-             simulation, {:.1} ms), continuing the traffic {:.1} ms ({})\n",
-            be.backend,
-            1e3 * c.seeded,
-            pct(c.seeded),
-            1e3 * c.episode_sim,
-            1e3 * c.continued,
-            pct(c.continued),
         ));
     }
-    out
+    rows
+}
+
+/// A backend's reset times, each also as a share of one episode's bare simulation.
+fn reset_line(be: &BackendBench) -> String {
+    let c = &be.resets;
+    let pct = |x: f64| {
+        if c.episode_sim > 0.0 {
+            format!("{:.0} %", 100.0 * x / c.episode_sim)
+        } else {
+            "-".into()
+        }
+    };
+    format!(
+        "reset ({}): with a seed (restart, warm-up) {:.1} ms ({} of one episode's bare \
+         simulation, {:.1} ms), continuing the traffic {:.1} ms ({})\n",
+        be.backend,
+        1e3 * c.seeded,
+        pct(c.seeded),
+        1e3 * c.episode_sim,
+        1e3 * c.continued,
+        pct(c.continued),
+    )
 }
 
 /// DQN gradient updates per second (batch 64, the paper's network), without SUMO.
@@ -390,23 +620,29 @@ pub struct LlmBenchRow {
     pub wait_s: f64,
 }
 
+/// How one shaped training of [`bench_llm`] asks its LLM.
+struct Scoring<'a> {
+    client: &'a LlmClient,
+    template: &'a Template,
+    mode: ReadMode,
+    /// Requests in flight (0: sequential).
+    workers: usize,
+    /// The answer cache, if any.
+    cache: Option<&'a Path>,
+}
+
 /// Shaped training against RL-only training for `steps` policy steps on `scenario`, with the
 /// LLM `client`: sequential and concurrent scoring, without a cache, with a fresh cache and
 /// with the cache the previous run filled.
 pub fn bench_llm(
     sumo: &SumoInstall,
     scenario: &Scenario,
-    prompts: &std::path::Path,
-    client: crate::llm::client::LlmClient,
-    mode: crate::agent::llm_policy::ReadMode,
+    prompts: &Path,
+    client: LlmClient,
+    mode: ReadMode,
     steps: u64,
 ) -> Result<Vec<LlmBenchRow>, BenchError> {
-    use crate::agent::dqn::{Dqn, DqnConfig};
-    use crate::agent::llm_scorer::LlmScorer;
-    use crate::agent::shaping::{LlmShaper, Scheme};
-    use crate::agent::train::{self, EnvAdapter, Shaper};
-    use crate::llm::cached::{CachedLlm, OnLlmError};
-    use crate::llm::prompt::{PromptKind, Template};
+    use crate::llm::prompt::PromptKind;
 
     let other = |e: &dyn std::fmt::Display| BenchError::Run(e.to_string());
     let template = Template::load(PromptKind::Shaping, prompts).map_err(|e| other(&e))?;
@@ -421,11 +657,6 @@ pub fn bench_llm(
     env.reset(0)?;
     let cache_dir = tempfile::tempdir().map_err(|e| other(&e))?;
     let cache_path = cache_dir.path().join("bench-cache.sqlite");
-    let cfg = DqnConfig {
-        learning_starts: 64,
-        ..Default::default()
-    };
-    let mut rows = Vec::new();
     // (label, concurrency, cache); None concurrency = RL-only.
     let setups: [(&str, Option<usize>, bool); 5] = [
         ("RL-only (no LLM)", None, false),
@@ -438,48 +669,72 @@ pub fn bench_llm(
             true,
         ),
     ];
+    let mut rows = Vec::new();
     for (label, concurrency, cached) in setups {
-        let mut dqn = Dqn::new(cfg.clone()).map_err(|e| other(&e))?;
-        let mut adapter = EnvAdapter::new(&mut env, 0);
-        let bar = indicatif::ProgressBar::hidden();
-        let t = Instant::now();
-        let (requests, calls, wait_s) = match concurrency {
-            None => {
-                train::train(&mut dqn, &mut adapter, steps, None, &bar).map_err(|e| other(&e))?;
-                (0, 0, 0.0)
-            }
-            Some(n) => {
-                let cache = if cached {
-                    Some(crate::llm::cache::AnswerCache::open(&cache_path).map_err(|e| other(&e))?)
-                } else {
-                    None
-                };
-                let llm = CachedLlm::new(client.clone(), cache).with_workers(n);
-                let mut scorer = LlmScorer::new(llm, template.clone(), mode, OnLlmError::Stop);
-                let mut shaper = LlmShaper::new(&mut scorer, Scheme::Dense, n);
-                train::train_shaped(
-                    &mut dqn,
-                    &mut adapter,
-                    Some(&mut shaper as &mut dyn Shaper),
-                    steps,
-                    None,
-                    &bar,
-                )
-                .map_err(|e| other(&e))?;
-                let s = scorer.llm.stats.report();
-                (s.requests, s.calls, s.wait_s)
-            }
-        };
-        rows.push(LlmBenchRow {
-            setup: label.to_owned(),
-            steps,
-            wall_s: t.elapsed().as_secs_f64(),
-            requests,
-            calls,
-            wait_s,
+        let scoring = concurrency.map(|workers| Scoring {
+            client: &client,
+            template: &template,
+            mode,
+            workers,
+            cache: cached.then_some(cache_path.as_path()),
         });
+        let mut row = llm_setup_run(&mut env, scoring, steps)?;
+        row.setup = label.to_owned();
+        rows.push(row);
     }
     Ok(rows)
+}
+
+/// One row of [`bench_llm`]: a training of `steps` policy steps, RL-only without `scoring`;
+/// its `setup` is left for the caller to name.
+fn llm_setup_run(
+    env: &mut Env,
+    scoring: Option<Scoring>,
+    steps: u64,
+) -> Result<LlmBenchRow, BenchError> {
+    use crate::agent::dqn::{Dqn, DqnConfig};
+    use crate::agent::llm_scorer::LlmScorer;
+    use crate::agent::shaping::{LlmShaper, Scheme};
+    use crate::agent::train::{self, EnvAdapter, Shaper};
+    use crate::llm::cached::{CachedLlm, OnLlmError};
+
+    let other = |e: &dyn std::fmt::Display| BenchError::Run(e.to_string());
+    let cfg = DqnConfig {
+        learning_starts: 64,
+        ..Default::default()
+    };
+    let mut dqn = Dqn::new(cfg).map_err(|e| other(&e))?;
+    let mut adapter = EnvAdapter::new(env, 0);
+    let bar = indicatif::ProgressBar::hidden();
+    let t = Instant::now();
+    let (requests, calls, wait_s) = match scoring {
+        None => {
+            train::train(&mut dqn, &mut adapter, steps, None, &bar).map_err(|e| other(&e))?;
+            (0, 0, 0.0)
+        }
+        Some(sc) => {
+            let cache = match sc.cache {
+                Some(p) => Some(crate::llm::cache::AnswerCache::open(p).map_err(|e| other(&e))?),
+                None => None,
+            };
+            let llm = CachedLlm::new(sc.client.clone(), cache).with_workers(sc.workers);
+            let mut scorer = LlmScorer::new(llm, sc.template.clone(), sc.mode, OnLlmError::Stop);
+            let mut shaper = LlmShaper::new(&mut scorer, Scheme::Dense, sc.workers);
+            let shaper = Some(&mut shaper as &mut dyn Shaper);
+            train::train_shaped(&mut dqn, &mut adapter, shaper, steps, None, &bar)
+                .map_err(|e| other(&e))?;
+            let s = scorer.llm.stats.report();
+            (s.requests, s.calls, s.wait_s)
+        }
+    };
+    Ok(LlmBenchRow {
+        setup: String::new(),
+        steps,
+        wall_s: t.elapsed().as_secs_f64(),
+        requests,
+        calls,
+        wait_s,
+    })
 }
 
 /// The LLM benchmark as a Markdown table, wall time relative to the RL-only run.
@@ -647,8 +902,8 @@ pub struct PythonRow {
 /// Runs `python/bench.py` under `python` on `net` (`runs` random episodes for the
 /// environment rows, 1000 x `runs` steps for each SB3 loop) and reads its JSON rows.
 pub fn python_rows(
-    python: &std::path::Path,
-    root: &std::path::Path,
+    python: &Path,
+    root: &Path,
     sumo: &SumoInstall,
     net: &str,
     runs: u64,

@@ -4,7 +4,7 @@
 //!
 //! Layers, each depending only on those below it:
 //! `cli` -> `sweep` / `bench` / `eval` -> `agent` -> `env` -> `sim` -> `traci` (wire codec, connection,
-//! launcher), with `scenario`, `provision` (finding and installing SUMO) and `fsutil` below.
+//! launcher), with `scenario`, `provision` (finding and installing SUMO), `fsutil` and `named` below.
 
 pub mod agent;
 pub mod bench;
@@ -13,6 +13,7 @@ pub mod env;
 pub mod eval;
 pub mod fsutil;
 pub mod llm;
+pub mod named;
 pub mod provision;
 pub mod replay;
 pub mod report;

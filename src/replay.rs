@@ -122,8 +122,8 @@ impl RunConfig {
             .try_into()
             .map_err(|e| bad(format!("field `env`: {e}")))?;
         let ego_start = match table.get("ego_start").and_then(|v| v.as_str()) {
-            Some(s) => clap::ValueEnum::from_str(s, false)
-                .map_err(|_| bad(format!("field `ego_start`: {s:?} is neither main nor ramp")))?,
+            Some(s) => crate::named::Named::from_name(s)
+                .ok_or_else(|| bad(format!("field `ego_start`: {s:?} is neither main nor ramp")))?,
             None => StartKind::default(),
         };
         let eval_nets = table

@@ -54,7 +54,7 @@ pub enum RunError {
 
 pub type Result<T> = std::result::Result<T, RunError>;
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, Serialize, serde::Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum AgentKind {
     /// DQN trained on the training net (the paper's RL-only agent).
@@ -87,9 +87,7 @@ impl AgentKind {
 }
 
 /// A set of defaults for the flags that differ from the paper.
-#[derive(
-    Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum, Serialize, serde::Deserialize,
-)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Profile {
     /// Ours (see the README's Differences table).

@@ -8,6 +8,7 @@ use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 use sumo_llm_rl::env::vector::VecEnvSpec;
 use sumo_llm_rl::env::{EnvConfig, ObsMode, StartKind};
+use sumo_llm_rl::named::Named;
 use sumo_llm_rl::provision::{self, Discovery};
 use sumo_llm_rl::scenario::Scenario;
 use sumo_llm_rl::sim::Backend;
@@ -30,16 +31,12 @@ pub struct Args {
     pub sumo_log: Option<PathBuf>,
 }
 
-/// A value of one of the crate's command-line enums, by the name the binary's flag takes.
-fn choice<T: clap::ValueEnum>(what: &str, name: &str) -> PyResult<T> {
-    T::from_str(name, false).map_err(|_| {
-        let names: Vec<String> = T::value_variants()
-            .iter()
-            .filter_map(|v| v.to_possible_value().map(|p| p.get_name().to_owned()))
-            .collect();
+/// A value of one of the crate's named enums, by the name the binary's flag takes.
+fn choice<T: Named>(what: &str, name: &str) -> PyResult<T> {
+    T::from_name(name).ok_or_else(|| {
         PyValueError::new_err(format!(
             "{what}={name:?}: expected one of {}",
-            names.join(", ")
+            T::names().join(", ")
         ))
     })
 }

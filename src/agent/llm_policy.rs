@@ -11,9 +11,7 @@ use crate::llm::parse::{parse_action, parse_action_paper, Parsed};
 use crate::llm::prompt::{action_prompt, Template};
 
 /// How an answer is read.
-#[derive(
-    Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, serde::Deserialize, clap::ValueEnum,
-)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum ReadMode {
     /// The authors' reading: the whole answer, stripped, as one number (Python's `int()` for

@@ -13,7 +13,7 @@ use super::train::{RlStep, Shaper, TrainError, Transition};
 use crate::env::{Action, Observation};
 use crate::llm::cached::Ticket;
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Scheme {
     /// `r + 0.1 s`

@@ -63,7 +63,7 @@ pub trait RlEnv {
 }
 
 /// How training episodes start.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum TrainResets {
     /// Keep the traffic running and re-insert the ego (no warm-up per episode; default).

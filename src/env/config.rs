@@ -7,7 +7,7 @@ use std::path::Path;
 use serde::{Deserialize, Serialize};
 
 /// How observation values are presented to agents.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum ObsMode {
     /// highway-env's TTC grid as the authors decoded it: the ego's target speed against every
@@ -19,6 +19,18 @@ pub enum ObsMode {
     Geometric,
     /// The geometric TTC and the speed, continuous.
     Exact,
+}
+
+impl crate::named::Named for ObsMode {
+    const ALL: &'static [Self] = &[ObsMode::Paper, ObsMode::Geometric, ObsMode::Exact];
+
+    fn name(self) -> &'static str {
+        match self {
+            ObsMode::Paper => "paper",
+            ObsMode::Geometric => "geometric",
+            ObsMode::Exact => "exact",
+        }
+    }
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

@@ -53,12 +53,23 @@ const UPSTREAM_CLEARANCE_M: f64 = 150.0;
 const REFUSED_SPOT_RADIUS_M: f64 = 30.0;
 
 /// Which start of the scenario's ego file an environment uses.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize)]
 #[serde(rename_all = "snake_case")]
 pub enum StartKind {
     #[default]
     Main,
     Ramp,
+}
+
+impl crate::named::Named for StartKind {
+    const ALL: &'static [Self] = &[StartKind::Main, StartKind::Ramp];
+
+    fn name(self) -> &'static str {
+        match self {
+            StartKind::Main => "main",
+            StartKind::Ramp => "ramp",
+        }
+    }
 }
 
 /// Where the ego went in at the start of an episode.

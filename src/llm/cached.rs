@@ -40,9 +40,7 @@ pub enum CachedError {
 pub const STOP_GRACE: Duration = Duration::from_secs(2);
 
 /// What to do when a request still fails after its retries.
-#[derive(
-    Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, serde::Deserialize, clap::ValueEnum,
-)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum OnLlmError {
     /// Stop the run (a training run saves its checkpoint first).

@@ -149,17 +149,7 @@ impl FromStr for LlmSpec {
 }
 
 /// How the server is made to produce a valid answer, where it can.
-#[derive(
-    Debug,
-    Clone,
-    Copy,
-    PartialEq,
-    Eq,
-    Default,
-    serde::Serialize,
-    serde::Deserialize,
-    clap::ValueEnum,
-)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum Constraint {
     /// Free text, parsed afterwards (the paper's).

@@ -142,9 +142,7 @@ pub struct VehicleInsert {
 }
 
 /// Which simulator implementation runs a scenario.
-#[derive(
-    Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, serde::Deserialize, clap::ValueEnum,
-)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Backend {
     /// SUMO as a child process over our TraCI client (TCP).
@@ -160,6 +158,14 @@ impl Backend {
             Backend::Traci => "traci",
             Backend::Libsumo => "libsumo",
         }
+    }
+}
+
+impl crate::named::Named for Backend {
+    const ALL: &'static [Self] = &[Backend::Traci, Backend::Libsumo];
+
+    fn name(self) -> &'static str {
+        Backend::name(self)
     }
 }
 

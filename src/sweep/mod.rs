@@ -1,7 +1,9 @@
 //! Headless batch sweeps: a grid of cells from a TOML file ([`grid`]), run in parallel and
 //! resumably ([`runner`]), optionally as one shard of many or as a Slurm job array
-//! ([`slurm`]). The report module turns the results into the paper's tables and figures.
+//! ([`slurm`]); [`command`] is the `sweep` command around them. The report module turns the
+//! results into the paper's tables and figures.
 
+pub mod command;
 pub mod grid;
 pub mod runner;
 pub mod slurm;

@@ -1,0 +1,285 @@
+//! The flags and subcommands, as clap parses them; what they mean is mapped onto the
+//! library's option structs in the sibling modules.
+
+use std::path::PathBuf;
+
+use clap::{Args, Parser, Subcommand};
+
+use super::values::{
+    AgentKind, Backend, Constraint, ObsMode, OnLlmError, Profile, ReadMode, RecordKind, Scheme,
+    StartKind, TrainResets,
+};
+
+#[derive(Debug, Parser)]
+#[command(
+    name = "sumo-llm-rl",
+    version,
+    about = "SUMO + RL + local LLMs for highway driving"
+)]
+pub struct Cli {
+    /// Scenario: a name in sumo_nets/ (e.g. merge.sumocfg, highway) or a path to a .sumocfg.
+    #[arg(long, global = true)]
+    pub net: Option<String>,
+    /// Agent: `rl` trains a DQN on --net and evaluates it; `idle` and `random` only evaluate.
+    #[arg(long, global = true, value_enum, default_value_t = AgentKind::Rl)]
+    pub agent: AgentKind,
+    /// The paper's protocol: train on highway-fast, evaluate on highway, highway-fast, merge,
+    /// with `--profile paper`.
+    #[arg(long, global = true)]
+    pub paper: bool,
+    /// Defaults for the flags where ours differ from the paper: `paper` gives the paper's
+    /// (observation, training resets, LLM reading, no scoring lag); explicit flags win.
+    #[arg(long, global = true, value_enum)]
+    pub profile: Option<Profile>,
+    /// Training steps (rl).
+    #[arg(long, global = true, default_value_t = 20_000)]
+    pub steps: u64,
+    /// Nets to evaluate on (comma-separated); default: the training net.
+    #[arg(long, global = true, value_delimiter = ',')]
+    pub eval_nets: Vec<String>,
+    /// Evaluation episodes per net, episode i seeded with i (default 100; 10 for idle/random).
+    #[arg(long, global = true)]
+    pub episodes: Option<u64>,
+    /// Seed of the agent (network, exploration) and of the first training reset.
+    #[arg(long, global = true, default_value_t = 42)]
+    pub seed: u64,
+    /// DQN hyperparameters (TOML, keys of DqnConfig); default: configs/dqn.toml.
+    #[arg(long, global = true, value_name = "FILE")]
+    pub dqn_config: Option<PathBuf>,
+    /// Override one DQN hyperparameter, e.g. `--dqn learning_rate=5e-4` (repeatable).
+    #[arg(long = "dqn", global = true, value_name = "KEY=VALUE")]
+    pub dqn_overrides: Vec<String>,
+    /// The simulator backend: `traci` (SUMO as a child over TCP; default) or `libsumo` (SUMO
+    /// in this process; needs a build with `--features libsumo`).
+    #[arg(long, global = true, value_enum, default_value_t = Backend::Traci)]
+    pub backend: Backend,
+    /// The LLM of the llm agent: `ollama:MODEL[@URL]` (default URL http://127.0.0.1:11434) or
+    /// `openai:MODEL@URL` (API key from $SUMO_LLM_RL_API_KEY).
+    #[arg(long, global = true, value_name = "SPEC")]
+    pub llm: Option<String>,
+    /// How LLM answers are read: `paper` (the authors': the whole answer as one number, no
+    /// token cap; the paper profile's), `text` (lenient: the first number; default) or
+    /// `logprobs`.
+    #[arg(long, global = true, value_enum)]
+    pub llm_mode: Option<ReadMode>,
+    /// Send $SUMO_LLM_RL_API_KEY even over plain http to a host other than this machine
+    /// (by default the key goes only to https URLs and loopback hosts).
+    #[arg(long, global = true)]
+    pub llm_allow_insecure_key: bool,
+    /// Seconds to wait for one LLM answer.
+    #[arg(long, global = true, default_value_t = 60.0)]
+    pub llm_timeout: f64,
+    /// LLM scoring requests in flight while training goes on (shaped agent). A transition
+    /// enters the replay buffer this many steps after it happened, whatever the latencies,
+    /// so results stay deterministic. 0 scores each step before the next (the paper's;
+    /// --paper's default). Default 4.
+    #[arg(long, global = true, value_name = "N")]
+    pub llm_concurrency: Option<usize>,
+    /// Retries of an LLM request after a connection error, a timeout, HTTP 429 or 5xx
+    /// (exponential backoff from 0.5 s).
+    #[arg(long, global = true, default_value_t = 3)]
+    pub llm_retries: u32,
+    /// When an LLM request still fails after its retries: `stop` the run (training saves its
+    /// checkpoint first; resume with --resume) or use the `fallback` answer (IDLE, score 0),
+    /// counted in the metrics.
+    #[arg(long, global = true, value_enum, default_value_t = OnLlmError::Stop)]
+    pub on_llm_error: OnLlmError,
+    /// Constrain the LLM's answers: `none` (the paper's), `json-schema` (an integer in range;
+    /// Ollama and OpenAI-compatible servers) or `grammar` (GBNF; llama.cpp server).
+    #[arg(long, global = true, value_enum, default_value_t = Constraint::None)]
+    pub llm_constraint: Constraint,
+    /// The LLM answer cache (SQLite, safe to share between runs); default `<out>/llm-cache.sqlite`.
+    #[arg(long, global = true, value_name = "FILE")]
+    pub llm_cache: Option<PathBuf>,
+    /// Shaping scheme of the shaped agent.
+    #[arg(long, global = true, value_enum, default_value_t = Scheme::Dense)]
+    pub scheme: Scheme,
+    /// Directory with the prompt templates action.txt and shaping.txt (default: prompts/).
+    #[arg(long, global = true, value_name = "DIR")]
+    pub prompts: Option<PathBuf>,
+    /// Save a checkpoint every N training steps (and at the end; 0: at the end only).
+    #[arg(long, global = true, default_value_t = 5_000)]
+    pub checkpoint_every: u64,
+    /// How training episodes start: `continue` the running traffic (default) or `seeded` fresh
+    /// warmed-up traffic per episode (highway-env's behaviour, slower; the paper profile's).
+    #[arg(long, global = true, value_enum)]
+    pub train_resets: Option<TrainResets>,
+    /// Environments (SUMOs) to train on at once, Stable-Baselines3's `n_envs`: one
+    /// transition per environment per vector step, `train_freq` counted in vector steps.
+    /// TraCI only; the rl agent only. Default 1 (no vector).
+    #[arg(long, global = true, value_name = "N", default_value_t = 1)]
+    pub envs: usize,
+    /// Continue training from the checkpoint in --out.
+    #[arg(long, global = true)]
+    pub resume: bool,
+    /// Environment settings (TOML); default: configs/env.toml.
+    #[arg(long, global = true, value_name = "FILE")]
+    pub env_config: Option<PathBuf>,
+    /// Override the observation mode of the environment settings.
+    #[arg(long, global = true, value_enum)]
+    pub obs_mode: Option<ObsMode>,
+    /// Extra per-step records of evaluations: `neighbours` writes eval/<net>/neighbours.csv
+    /// (ids, lane, position, speed of the vehicles around the ego), which `show` draws.
+    #[arg(long, global = true, value_enum, value_delimiter = ',')]
+    pub record: Vec<RecordKind>,
+    /// Where the ego starts (merge: `ramp` puts it on the on-ramp).
+    #[arg(long, global = true, value_enum, default_value_t = StartKind::Main)]
+    pub ego_start: StartKind,
+    /// SUMO installation to use (a SUMO home with bin/sumo, or a directory holding sumo).
+    #[arg(long, global = true, value_name = "DIR")]
+    pub sumo_home: Option<PathBuf>,
+    /// Fail instead of installing the pinned SUMO into .venv when none is found.
+    #[arg(long, global = true)]
+    pub no_provision: bool,
+    /// Run sumo-gui instead of sumo.
+    #[arg(long, global = true)]
+    pub gui: bool,
+    /// Output directory (default: runs/<net>-<agent>-<timestamp>/).
+    #[arg(long, global = true, value_name = "DIR")]
+    pub out: Option<PathBuf>,
+    /// No progress bars; only results.
+    #[arg(long, short, global = true)]
+    pub quiet: bool,
+    #[command(subcommand)]
+    pub command: Option<Cmd>,
+}
+
+#[derive(Debug, Subcommand)]
+pub enum Cmd {
+    /// Train the DQN on --net (no evaluation).
+    Train,
+    /// Evaluate a trained model (or idle/random) on --net or --eval-nets.
+    Eval {
+        /// A checkpoint directory or its model.safetensors.
+        #[arg(long)]
+        model: Option<PathBuf>,
+        /// Environments (SUMOs) evaluating at once; every episode's results are those of
+        /// --jobs 1 (episode i seeded with i whichever runs it). TraCI only; not the llm agent.
+        #[arg(long, default_value_t = 1)]
+        jobs: usize,
+    },
+    /// Turn a Stable-Baselines3 DQN model (a `model.save()` zip, e.g. the paper's own trained
+    /// in highway-env) into our checkpoint in --out, for `eval --model`.
+    ImportSb3 {
+        /// The SB3 model zip.
+        model: PathBuf,
+    },
+    /// Network files: rebuild the committed .net.xml from their plain-XML sources.
+    Nets {
+        #[command(subcommand)]
+        action: NetsCmd,
+    },
+    /// Speed of bare SUMO against our TraCI client and the environment, per net.
+    Bench(BenchArgs),
+    /// Run a grid of cells from a sweep file (e.g. configs/paper.toml) headless, in
+    /// parallel and resumably; the same command continues a killed sweep.
+    Sweep(SweepArgs),
+    /// Turn sweep results (one or more directories, e.g. Slurm shards) into the paper's
+    /// tables (Markdown, LaTeX), figures (SVG, PNG) and a CSV.
+    Report {
+        /// Sweep output directories.
+        #[arg(required = true)]
+        dirs: Vec<PathBuf>,
+    },
+    /// Re-simulate an evaluation episode of a run (--net: its eval net) from its seed and
+    /// recorded actions, checking every step against episodes.csv; --gui shows it in
+    /// sumo-gui, the ego tracked, pausing before a collision.
+    Replay {
+        /// The run directory.
+        #[arg(long)]
+        run: PathBuf,
+        /// The episode number (its seed is recorded).
+        #[arg(long)]
+        episode: u64,
+        /// With --gui: run the steps before S at full speed.
+        #[arg(long, default_value_t = 0, value_name = "S")]
+        from_step: u32,
+        /// Write SUMO's FCD output of the episode to eval/<net>/replay-<K>.fcd.xml.
+        #[arg(long)]
+        record_fcd: bool,
+    },
+    /// Figures of one evaluation episode of a run (--net: its eval net): time series,
+    /// space-time diagram and an animated top-down view (SVG), into eval/<net>/.
+    Show {
+        /// The run directory.
+        #[arg(long)]
+        run: PathBuf,
+        /// The episode number.
+        #[arg(long)]
+        episode: u64,
+        /// The animation's pace against real time (one step is a second).
+        #[arg(long, default_value_t = 2.0)]
+        speedup: f64,
+    },
+    /// Print where SUMO was found and its version.
+    Sumo,
+    /// Install the pinned SUMO into the project's .venv if it is not there yet (what tests
+    /// and CI use, whatever else is on PATH).
+    Provision,
+}
+
+// The flags of `bench`. No doc comment: clap would take it for the subcommand's about.
+#[derive(Debug, Args)]
+pub struct BenchArgs {
+    /// Nets to measure (comma-separated); default: all in sumo_nets/.
+    #[arg(long, value_delimiter = ',')]
+    pub nets: Vec<String>,
+    /// Seeds (runs) per measurement.
+    #[arg(long, default_value_t = 3)]
+    pub runs: u64,
+    /// Policy steps of each training in the LLM benchmark (which runs when --llm is
+    /// given: shaped training against RL-only, with and without the cache).
+    #[arg(long, default_value_t = 300)]
+    pub llm_steps: u64,
+    /// Time the Python package instead (`python/bench.py` under this interpreter, which
+    /// must have the package installed): its environment against the crate's, and SB3's
+    /// DQN through it against a plain Python TraCI environment, on the first of --nets.
+    #[arg(long, value_name = "PYTHON")]
+    pub python: Option<PathBuf>,
+}
+
+// The flags of `sweep` (no doc comment, as for `BenchArgs`).
+#[derive(Debug, Args)]
+pub struct SweepArgs {
+    /// The sweep file.
+    pub config: PathBuf,
+    /// Cells running at once (default: the number of cores).
+    #[arg(long)]
+    pub jobs: Option<usize>,
+    /// Run only the K-th of N disjoint parts of the grid, e.g. 2/4.
+    #[arg(long, value_name = "K/N")]
+    pub shard: Option<String>,
+    /// Replace the URL of every LLM in the grid (e.g. another host's Ollama).
+    #[arg(long, value_name = "URL")]
+    pub llm_url: Option<String>,
+    /// List the cells and exit.
+    #[arg(long)]
+    pub dry_run: bool,
+    /// Write an sbatch job-array script (one task per shard) instead of running.
+    #[arg(long, value_name = "FILE")]
+    pub emit_slurm: Option<PathBuf>,
+    /// Shards (array tasks) of the Slurm script.
+    #[arg(long, default_value_t = 4)]
+    pub shards: usize,
+    /// CPUs per array task (also its --jobs).
+    #[arg(long, default_value_t = 2)]
+    pub slurm_cpus: usize,
+    /// Memory per array task.
+    #[arg(long, default_value = "8G")]
+    pub slurm_mem: String,
+    /// Time limit per array task.
+    #[arg(long, default_value = "24:00:00")]
+    pub slurm_time: String,
+    #[arg(long)]
+    pub slurm_partition: Option<String>,
+}
+
+#[derive(Debug, Subcommand)]
+pub enum NetsCmd {
+    /// Regenerate sumo_nets/*.net.xml with netconvert from the *.netccfg files.
+    Build {
+        /// Only check that the committed files are up to date; change nothing.
+        #[arg(long)]
+        check: bool,
+    },
+}

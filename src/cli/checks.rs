@@ -1,0 +1,118 @@
+//! Checks of flag values clap cannot make (ranges, combinations), before anything is read or
+//! started; each error names the flag, its value and what it accepts.
+
+use anyhow::{bail, Result};
+
+use super::args::{Cli, Cmd, SweepArgs};
+use super::values::{AgentKind, Backend};
+
+/// Longest wait for one LLM answer: a server silent for a day is dead, and
+/// `Duration::from_secs_f64` has no value for much longer waits.
+pub const MAX_LLM_TIMEOUT_S: f64 = 86_400.0;
+/// LLM requests in flight at once: each holds a worker thread and a server slot.
+pub const MAX_LLM_CONCURRENCY: usize = 1024;
+/// Retries of one LLM request: the backoff caps at 30 s, so this is most of an hour.
+pub const MAX_LLM_RETRIES: u32 = 100;
+/// Most environments `eval --jobs` runs at once: each is a SUMO process; beyond it a typo.
+const MAX_EVAL_JOBS: usize = 256;
+
+/// Checks the numeric flags before anything is read or started; the error names the flag,
+/// its value and the accepted range.
+pub fn validate_flags(cli: &Cli) -> Result<()> {
+    let t = cli.llm_timeout;
+    if !(t.is_finite() && t > 0.0 && t <= MAX_LLM_TIMEOUT_S) {
+        bail!("--llm-timeout {t}: expected seconds in (0, {MAX_LLM_TIMEOUT_S}]");
+    }
+    if let Some(e) = cli.episodes {
+        if !(1..=crate::eval::MAX_EPISODES).contains(&e) {
+            bail!(
+                "--episodes {e}: expected 1 ..= {} evaluation episodes per net",
+                crate::eval::MAX_EPISODES
+            );
+        }
+    }
+    if let Some(n) = cli.llm_concurrency.filter(|n| *n > MAX_LLM_CONCURRENCY) {
+        bail!("--llm-concurrency {n}: expected 0 ..= {MAX_LLM_CONCURRENCY} requests in flight");
+    }
+    if cli.llm_retries > MAX_LLM_RETRIES {
+        bail!(
+            "--llm-retries {}: expected 0 ..= {MAX_LLM_RETRIES}",
+            cli.llm_retries
+        );
+    }
+    match &cli.command {
+        Some(Cmd::Sweep(s)) => check_sweep_counts(s),
+        Some(Cmd::Bench(b)) if b.runs == 0 || b.llm_steps == 0 => {
+            bail!(
+                "bench --runs {} --llm-steps {}: both must be >= 1",
+                b.runs,
+                b.llm_steps
+            );
+        }
+        _ => Ok(()),
+    }
+}
+
+fn check_sweep_counts(s: &SweepArgs) -> Result<()> {
+    for (flag, n) in [
+        ("--jobs", s.jobs.unwrap_or(1)),
+        ("--shards", s.shards),
+        ("--slurm-cpus", s.slurm_cpus),
+    ] {
+        if n == 0 {
+            bail!("{flag} 0: expected an integer >= 1");
+        }
+    }
+    Ok(())
+}
+
+/// `eval --jobs`: in range, and only where every worker can hold its own copy of the policy
+/// and its own SUMO.
+pub fn check_eval_jobs(cli: &Cli, jobs: usize) -> Result<()> {
+    if !(1..=MAX_EVAL_JOBS).contains(&jobs) {
+        bail!("--jobs {jobs}: expected 1 ..= {MAX_EVAL_JOBS} environments at once");
+    }
+    if jobs > 1 && cli.backend == Backend::Libsumo {
+        bail!("--jobs {jobs} needs --backend traci: libsumo runs one simulation per process");
+    }
+    if jobs > 1 && cli.agent == AgentKind::Llm {
+        bail!("--jobs {jobs}: the llm agent evaluates with one environment (its LLM statistics are per client); use --jobs 1");
+    }
+    if jobs > 1 && cli.gui {
+        bail!("--jobs {jobs}: --gui opens one sumo-gui; use --jobs 1");
+    }
+    Ok(())
+}
+
+/// `--envs`: in range, and only where N environments can train at once (each its own SUMO
+/// over TraCI, no LLM shaping, no GUI), with the step count in whole vector steps.
+pub fn check_train_envs(cli: &Cli) -> Result<()> {
+    let n = cli.envs;
+    if !(1..=MAX_EVAL_JOBS).contains(&n) {
+        bail!("--envs {n}: expected 1 ..= {MAX_EVAL_JOBS} environments at once");
+    }
+    if n == 1 {
+        return Ok(());
+    }
+    if cli.backend == Backend::Libsumo {
+        bail!("--envs {n} needs --backend traci: libsumo runs one simulation per process");
+    }
+    if cli.agent != AgentKind::Rl {
+        bail!(
+            "--envs {n}: the {} agent trains with one environment (its LLM scores one \
+             transition stream); use --envs 1",
+            crate::run::AgentKind::from(cli.agent).name()
+        );
+    }
+    if cli.gui {
+        bail!("--envs {n}: --gui opens one sumo-gui; use --envs 1");
+    }
+    if !cli.steps.is_multiple_of(n as u64) {
+        bail!(
+            "--steps {} with --envs {n}: expected a multiple of {n} (each vector step adds one \
+             transition per environment)",
+            cli.steps
+        );
+    }
+    Ok(())
+}

@@ -1,0 +1,103 @@
+//! The flags of `sweep`, `bench` and `replay` mapped onto those commands' option structs.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result};
+use clap::Parser;
+
+use super::args::{BenchArgs, Cli, SweepArgs};
+use super::checks::validate_flags;
+use super::discovery;
+use super::spec::prompts_dir;
+use crate::bench::{BenchOptions, LlmBench, Measure};
+use crate::sweep::command::{Mode, SweepOptions};
+use crate::sweep::grid::Cell;
+use crate::sweep::slurm::SlurmOptions;
+
+pub fn sweep(cli: &Cli, root: &Path, s: &SweepArgs) -> SweepOptions {
+    let mode = match &s.emit_slurm {
+        Some(script) => Mode::EmitSlurm {
+            script: script.clone(),
+            options: SlurmOptions {
+                shards: s.shards,
+                cpus: s.slurm_cpus,
+                mem: s.slurm_mem.clone(),
+                time: s.slurm_time.clone(),
+                partition: s.slurm_partition.clone(),
+                job_name: String::new(),
+            },
+        },
+        None if s.dry_run => Mode::DryRun,
+        None => Mode::Run,
+    };
+    SweepOptions {
+        config: s.config.clone(),
+        root: root.to_path_buf(),
+        out: cli.out.clone(),
+        jobs: s.jobs,
+        shard: s.shard.clone(),
+        llm_url: s.llm_url.clone(),
+        mode,
+        sumo: discovery(cli),
+        quiet: cli.quiet,
+        check_cell: check_cell_flags,
+    }
+}
+
+/// Parses a cell's flags as its `eval` child will and checks them, so a bad value in a
+/// sweep's `args` fails the sweep before any cell starts.
+fn check_cell_flags(c: &Cell) -> std::result::Result<(), String> {
+    let mut argv: Vec<String> = ["sumo-llm-rl", "eval", "--agent", &c.agent]
+        .map(String::from)
+        .into();
+    argv.extend(["--episodes".into(), c.episodes.to_string()]);
+    argv.extend(c.args.iter().cloned());
+    Cli::try_parse_from(&argv)
+        .map_err(|e| e.render().to_string())
+        .and_then(|cli| validate_flags(&cli).map_err(|e| e.to_string()))
+}
+
+pub fn bench(cli: &Cli, root: &Path, b: &BenchArgs) -> BenchOptions {
+    let measure = match (&b.python, &cli.llm) {
+        (Some(python), _) => Measure::Python(python.clone()),
+        (None, Some(spec)) => Measure::Llm(LlmBench {
+            spec: spec.clone(),
+            allow_insecure_key: cli.llm_allow_insecure_key,
+            constraint: cli.llm_constraint.into(),
+            timeout_s: cli.llm_timeout,
+            retries: cli.llm_retries,
+            prompts: prompts_dir(cli, root),
+            mode: cli.llm_mode.map(Into::into).unwrap_or_default(),
+            steps: b.llm_steps,
+        }),
+        (None, None) => Measure::Nets,
+    };
+    BenchOptions {
+        root: root.to_path_buf(),
+        sumo: discovery(cli),
+        nets: b.nets.clone(),
+        runs: b.runs,
+        measure,
+    }
+}
+
+pub fn replay(
+    cli: &Cli,
+    run: &Path,
+    episode: u64,
+    from_step: u32,
+    record_fcd: bool,
+) -> Result<crate::replay::ReplayOptions> {
+    let net = cli
+        .net
+        .clone()
+        .context("replay needs --net: the evaluation net of the episode (eval/<net>/)")?;
+    Ok(crate::replay::ReplayOptions {
+        run: PathBuf::from(run),
+        net,
+        episode,
+        gui: cli.gui,
+        from_step,
+        record_fcd,
+    })
+}
