@@ -245,8 +245,29 @@ fn train_rl(sumo: &SumoInstall, root: &Path, spec: &RunSpec) -> Result<(Dqn, tra
         _ => None,
     };
     let train_net = Scenario::load(net, root)?.name;
+    let (mut dqn, mut plan) = checkpoint_plan(spec, train_net)?;
+    let bar = steps_bar(spec.steps, dqn.steps, spec.quiet);
+    let Some(env) = env.as_mut() else {
+        let log = train_vector(sumo, root, net, spec, &mut dqn, &mut plan, &bar)?;
+        bar.finish_and_clear();
+        return Ok((dqn, log));
+    };
+    let mut adapter = EnvAdapter::with_resets(env, spec.seed, spec.train_resets);
+    let log = if spec.agent == AgentKind::Shaped {
+        train_shaped_agent(spec, &mut dqn, &mut adapter, &mut plan, &bar)?
+    } else {
+        train::train(&mut dqn, &mut adapter, spec.steps, Some(&mut plan), &bar)?
+    };
+    bar.finish_and_clear();
+    Ok((dqn, log))
+}
+
+/// The learner and its checkpoint plan: from the checkpoint in `spec.out` when resuming
+/// (with the rows of `train.csv` written before), else new; the plan's metadata describes
+/// this run.
+fn checkpoint_plan(spec: &RunSpec, train_net: String) -> Result<(Dqn, CheckpointPlan)> {
     let mut earlier = Vec::new();
-    let (mut dqn, meta) = if resuming(spec) {
+    let (dqn, meta) = if resuming(spec) {
         let (dqn, meta) = train::load_checkpoint(&spec.out, spec.env.observation.mode)?;
         earlier = train::resumed_rows(&spec.out, &meta)?;
         (dqn, meta)
@@ -279,61 +300,49 @@ fn train_rl(sumo: &SumoInstall, root: &Path, spec: &RunSpec) -> Result<(Dqn, tra
     plan.meta.agent = Some(spec.agent.name().into());
     plan.meta.scheme = (spec.agent == AgentKind::Shaped).then_some(spec.scheme);
     plan.meta.envs = Some(spec.envs as u64);
-    let bar = steps_bar(spec.steps, dqn.steps, spec.quiet);
-    let Some(env) = env.as_mut() else {
-        let log = train_vector(sumo, root, net, spec, &mut dqn, &mut plan, &bar)?;
-        bar.finish_and_clear();
-        return Ok((dqn, log));
-    };
-    let mut adapter = EnvAdapter::with_resets(env, spec.seed, spec.train_resets);
-    let log = if spec.agent == AgentKind::Shaped {
-        let mut scorer = crate::agent::llm_scorer::LlmScorer::new(
-            cached_llm(spec)?.with_workers(spec.llm_concurrency),
-            crate::llm::prompt::Template::load(
-                crate::llm::prompt::PromptKind::Shaping,
-                &spec.prompts,
-            )?,
-            spec.llm_mode,
-            spec.on_llm_error,
-        );
-        let started = std::time::Instant::now();
-        let mut shaper =
-            crate::agent::shaping::LlmShaper::new(&mut scorer, spec.scheme, spec.llm_concurrency);
-        let result = train::train_shaped(
-            &mut dqn,
-            &mut adapter,
-            Some(&mut shaper),
-            spec.steps,
-            Some(&mut plan),
-            &bar,
-        );
-        // Written whether training finished or stopped: what was spent is worth knowing.
-        let wall_s = result
-            .as_ref()
-            .map_or(started.elapsed().as_secs_f64(), |l| l.wall_s);
-        let stats = scorer.llm.stats.report();
-        let mut json = serde_json::json!({
-            "llm": stats,
-            "scheme": spec.scheme,
-            "concurrency": spec.llm_concurrency,
-            "finished": result.is_ok(),
-            "train_steps": dqn.steps,
-            "train_wall_s": wall_s,
-            "llm_calls_per_step": if dqn.steps > 0 { stats.calls as f64 / dqn.steps as f64 } else { 0.0 },
-            "llm_wait_s": stats.wait_s,
-            "llm_wait_share": if wall_s > 0.0 { stats.wait_s / wall_s } else { 0.0 },
-        });
-        json["earlier"] = earlier_llm_stats(&spec.out.join("train-llm.json"), spec.resume);
-        write(
-            &spec.out.join("train-llm.json"),
-            json.to_string().as_bytes(),
-        )?;
-        result?
-    } else {
-        train::train(&mut dqn, &mut adapter, spec.steps, Some(&mut plan), &bar)?
-    };
-    bar.finish_and_clear();
-    Ok((dqn, log))
+    Ok((dqn, plan))
+}
+
+/// The shaped agent's training, its LLM's statistics written to `train-llm.json` whether it
+/// finished or stopped: what was spent is worth knowing.
+fn train_shaped_agent(
+    spec: &RunSpec,
+    dqn: &mut Dqn,
+    adapter: &mut EnvAdapter,
+    plan: &mut CheckpointPlan,
+    bar: &ProgressBar,
+) -> Result<train::TrainLog> {
+    let mut scorer = crate::agent::llm_scorer::LlmScorer::new(
+        cached_llm(spec)?.with_workers(spec.llm_concurrency),
+        crate::llm::prompt::Template::load(crate::llm::prompt::PromptKind::Shaping, &spec.prompts)?,
+        spec.llm_mode,
+        spec.on_llm_error,
+    );
+    let started = std::time::Instant::now();
+    let mut shaper =
+        crate::agent::shaping::LlmShaper::new(&mut scorer, spec.scheme, spec.llm_concurrency);
+    let result = train::train_shaped(dqn, adapter, Some(&mut shaper), spec.steps, Some(plan), bar);
+    let wall_s = result
+        .as_ref()
+        .map_or(started.elapsed().as_secs_f64(), |l| l.wall_s);
+    let stats = scorer.llm.stats.report();
+    let mut json = serde_json::json!({
+        "llm": stats,
+        "scheme": spec.scheme,
+        "concurrency": spec.llm_concurrency,
+        "finished": result.is_ok(),
+        "train_steps": dqn.steps,
+        "train_wall_s": wall_s,
+        "llm_calls_per_step": if dqn.steps > 0 { stats.calls as f64 / dqn.steps as f64 } else { 0.0 },
+        "llm_wait_s": stats.wait_s,
+        "llm_wait_share": if wall_s > 0.0 { stats.wait_s / wall_s } else { 0.0 },
+    });
+    json["earlier"] = earlier_llm_stats(&spec.out.join("train-llm.json"), spec.resume);
+    write(
+        &spec.out.join("train-llm.json"),
+        json.to_string().as_bytes(),
+    )?;
+    Ok(result?)
 }
 
 /// `--envs N` (N > 1): RL-only DQN training on a vector of N TraCI environments.
@@ -563,64 +572,81 @@ pub fn execute(
     }
     let mut policy = policy_for(spec, trained)?;
     for net in &spec.eval_nets {
-        // Not the scenario's file stem: two nets may share one, and the report finds the
-        // results by this name.
-        let name = eval::net_dir_name(net);
-        let bar = eval::episode_bar(spec.episodes, &format!("eval {name}"), spec.quiet);
-        let (logs, info) = if spec.jobs > 1 {
-            eval_parallel(sumo, root, net, spec, &bar)?
-        } else {
-            let mut env = make_env(sumo, root, net, spec)?;
-            let logs = eval::run_episodes(
-                &mut env,
-                policy.as_mut(),
-                0,
-                spec.episodes,
-                spec.record_neighbours,
-                &bar,
-            )?;
-            (logs, env.sim_info().clone())
-        };
-        bar.finish_and_clear();
-        let m = eval::metrics::compute(&logs);
-        let dir = spec.out.join("eval").join(&name);
-        std::fs::create_dir_all(&dir).map_err(|error| RunError::Write {
-            path: dir.clone(),
-            error,
-        })?;
-        eval::write_episodes_csv(&dir.join("episodes.csv"), &logs).map_err(|error| {
-            RunError::Write {
-                path: dir.join("episodes.csv"),
-                error,
-            }
-        })?;
-        if spec.record_neighbours {
-            let path = dir.join("neighbours.csv");
-            eval::write_neighbours_csv(&path, &logs)
-                .map_err(|error| RunError::Write { path, error })?;
-        }
-        let mf = MetricsFile {
-            net: &name,
-            agent: spec.agent.name(),
-            train_net: spec.train_net.as_deref().filter(|_| spec.agent.trains()),
-            train_steps: spec.agent.trains().then_some(spec.steps),
-            seed: spec.seed,
-            backend: info.backend,
-            sumo_version: &info.sumo_version,
-            traci_api: info.api_version,
-            metrics: &m,
-            llm: policy.stats(),
-        };
-        let json = serde_json::to_string_pretty(&mf)
-            .map_err(|e| RunError::Usage(format!("cannot serialise metrics: {e}")))?;
-        write(&dir.join("metrics.json"), json.as_bytes())?;
-        summary.evals.push((name, m));
+        summary
+            .evals
+            .push(eval_net(sumo, root, spec, net, policy.as_mut())?);
     }
     write(
         &spec.out.join("summary.md"),
         summary_table(spec, &summary).as_bytes(),
     )?;
     Ok(summary)
+}
+
+/// Evaluates `policy` on `net` and writes `eval/<name>/` (episodes, metrics, neighbours);
+/// returns the name and the metrics.
+fn eval_net(
+    sumo: &SumoInstall,
+    root: &Path,
+    spec: &RunSpec,
+    net: &str,
+    policy: &mut dyn Policy,
+) -> Result<(String, Metrics)> {
+    // Not the scenario's file stem: two nets may share one, and the report finds the
+    // results by this name.
+    let name = eval::net_dir_name(net);
+    let bar = eval::episode_bar(spec.episodes, &format!("eval {name}"), spec.quiet);
+    let (logs, info) = if spec.jobs > 1 {
+        eval_parallel(sumo, root, net, spec, &bar)?
+    } else {
+        let mut env = make_env(sumo, root, net, spec)?;
+        let logs = eval::run_episodes(
+            &mut env,
+            policy,
+            0,
+            spec.episodes,
+            spec.record_neighbours,
+            &bar,
+        )?;
+        (logs, env.sim_info().clone())
+    };
+    bar.finish_and_clear();
+    let m = eval::metrics::compute(&logs);
+    let dir = spec.out.join("eval").join(&name);
+    write_eval_records(spec, &dir, &logs)?;
+    let mf = MetricsFile {
+        net: &name,
+        agent: spec.agent.name(),
+        train_net: spec.train_net.as_deref().filter(|_| spec.agent.trains()),
+        train_steps: spec.agent.trains().then_some(spec.steps),
+        seed: spec.seed,
+        backend: info.backend,
+        sumo_version: &info.sumo_version,
+        traci_api: info.api_version,
+        metrics: &m,
+        llm: policy.stats(),
+    };
+    let json = serde_json::to_string_pretty(&mf)
+        .map_err(|e| RunError::Usage(format!("cannot serialise metrics: {e}")))?;
+    write(&dir.join("metrics.json"), json.as_bytes())?;
+    Ok((name, m))
+}
+
+/// `episodes.csv` and, with `--record neighbours`, `neighbours.csv` in `dir`.
+fn write_eval_records(spec: &RunSpec, dir: &Path, logs: &[EpisodeLog]) -> Result<()> {
+    std::fs::create_dir_all(dir).map_err(|error| RunError::Write {
+        path: dir.to_path_buf(),
+        error,
+    })?;
+    eval::write_episodes_csv(&dir.join("episodes.csv"), logs).map_err(|error| RunError::Write {
+        path: dir.join("episodes.csv"),
+        error,
+    })?;
+    if spec.record_neighbours {
+        let path = dir.join("neighbours.csv");
+        eval::write_neighbours_csv(&path, logs).map_err(|error| RunError::Write { path, error })?;
+    }
+    Ok(())
 }
 
 /// `eval --jobs N`: N workers, each with its own SUMO and its own copy of the policy, take

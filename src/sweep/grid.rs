@@ -335,7 +335,6 @@ impl SweepFile {
     /// Every cell of the grid, sorted by name.
     pub fn cells(&self, path: &Path) -> Result<Vec<Cell>, GridError> {
         let mut cells: Vec<(usize, Cell)> = Vec::new();
-        let s = &self.sweep;
         for (gi, g) in self.group.iter().enumerate() {
             let group = gi + 1;
             let bad = |detail: &str| GridError::Group {
@@ -344,71 +343,11 @@ impl SweepFile {
                 family: g.family.name().into(),
                 detail: detail.to_owned(),
             };
-            let seeds = g.seeds.clone().unwrap_or_else(|| s.seeds.clone());
+            let seeds = g.seeds.clone().unwrap_or_else(|| self.sweep.seeds.clone());
             if seeds.is_empty() {
                 return Err(bad("no seeds"));
             }
-            let (agents, llms, schemes, steps): Axes = match g.family {
-                Family::Rl => {
-                    if !g.llms.is_empty() || !g.schemes.is_empty() || !g.agents.is_empty() {
-                        return Err(bad("rl groups take steps only (no llms, schemes, agents)"));
-                    }
-                    (
-                        vec!["rl".into()],
-                        vec![None],
-                        vec![None],
-                        opt_steps(&g.steps)
-                            .ok_or_else(|| bad("rl needs steps = [...], each >= 1"))?,
-                    )
-                }
-                Family::Llm => {
-                    if g.llms.is_empty() {
-                        return Err(bad("llm needs llms = [...]"));
-                    }
-                    if !g.schemes.is_empty() || !g.steps.is_empty() || !g.agents.is_empty() {
-                        return Err(bad("llm groups take llms only (no schemes, steps, agents)"));
-                    }
-                    (
-                        vec!["llm".into()],
-                        g.llms.iter().cloned().map(Some).collect(),
-                        vec![None],
-                        vec![None],
-                    )
-                }
-                Family::Hybrid => {
-                    if g.llms.is_empty() || g.schemes.is_empty() {
-                        return Err(bad("hybrid needs llms = [...] and schemes = [...]"));
-                    }
-                    if !g.agents.is_empty() {
-                        return Err(bad("hybrid groups take no agents"));
-                    }
-                    (
-                        vec!["shaped".into()],
-                        g.llms.iter().cloned().map(Some).collect(),
-                        g.schemes.iter().copied().map(Some).collect(),
-                        opt_steps(&g.steps)
-                            .ok_or_else(|| bad("hybrid needs steps = [...], each >= 1"))?,
-                    )
-                }
-                Family::Baseline => {
-                    if g.agents.is_empty() {
-                        return Err(bad("baseline needs agents = [\"idle\", \"random\"]"));
-                    }
-                    if let Some(a) = g
-                        .agents
-                        .iter()
-                        .find(|a| !matches!(a.as_str(), "idle" | "random"))
-                    {
-                        return Err(bad(&format!(
-                            "unknown baseline agent {a:?} (idle or random)"
-                        )));
-                    }
-                    if !g.llms.is_empty() || !g.schemes.is_empty() || !g.steps.is_empty() {
-                        return Err(bad("baseline groups take agents only"));
-                    }
-                    (g.agents.clone(), vec![None], vec![None], vec![None])
-                }
-            };
+            let (agents, llms, schemes, steps) = axes(g, &bad)?;
             for agent in &agents {
                 for llm in &llms {
                     for scheme in &schemes {
@@ -504,6 +443,71 @@ impl SweepFile {
             paper,
         }
     }
+}
+
+/// The lists group `g` is crossed over, as its family takes them; `bad` makes the error for
+/// a list it lacks or should not have.
+fn axes(g: &Group, bad: &dyn Fn(&str) -> GridError) -> Result<Axes, GridError> {
+    let axes: Axes = match g.family {
+        Family::Rl => {
+            if !g.llms.is_empty() || !g.schemes.is_empty() || !g.agents.is_empty() {
+                return Err(bad("rl groups take steps only (no llms, schemes, agents)"));
+            }
+            (
+                vec!["rl".into()],
+                vec![None],
+                vec![None],
+                opt_steps(&g.steps).ok_or_else(|| bad("rl needs steps = [...], each >= 1"))?,
+            )
+        }
+        Family::Llm => {
+            if g.llms.is_empty() {
+                return Err(bad("llm needs llms = [...]"));
+            }
+            if !g.schemes.is_empty() || !g.steps.is_empty() || !g.agents.is_empty() {
+                return Err(bad("llm groups take llms only (no schemes, steps, agents)"));
+            }
+            (
+                vec!["llm".into()],
+                g.llms.iter().cloned().map(Some).collect(),
+                vec![None],
+                vec![None],
+            )
+        }
+        Family::Hybrid => {
+            if g.llms.is_empty() || g.schemes.is_empty() {
+                return Err(bad("hybrid needs llms = [...] and schemes = [...]"));
+            }
+            if !g.agents.is_empty() {
+                return Err(bad("hybrid groups take no agents"));
+            }
+            (
+                vec!["shaped".into()],
+                g.llms.iter().cloned().map(Some).collect(),
+                g.schemes.iter().copied().map(Some).collect(),
+                opt_steps(&g.steps).ok_or_else(|| bad("hybrid needs steps = [...], each >= 1"))?,
+            )
+        }
+        Family::Baseline => {
+            if g.agents.is_empty() {
+                return Err(bad("baseline needs agents = [\"idle\", \"random\"]"));
+            }
+            if let Some(a) = g
+                .agents
+                .iter()
+                .find(|a| !matches!(a.as_str(), "idle" | "random"))
+            {
+                return Err(bad(&format!(
+                    "unknown baseline agent {a:?} (idle or random)"
+                )));
+            }
+            if !g.llms.is_empty() || !g.schemes.is_empty() || !g.steps.is_empty() {
+                return Err(bad("baseline groups take agents only"));
+            }
+            (g.agents.clone(), vec![None], vec![None], vec![None])
+        }
+    };
+    Ok(axes)
 }
 
 fn opt_steps(steps: &[u64]) -> Option<Vec<Option<u64>>> {

@@ -168,89 +168,127 @@ pub fn run(cells: &[Cell], opts: &RunOptions) -> Result<Vec<CellOutcome>, SweepE
     for c in cells {
         prepare(&opts.out, c)?;
     }
-    let bar = if opts.quiet {
-        ProgressBar::hidden()
-    } else {
-        let b = ProgressBar::new(cells.len() as u64);
-        b.set_style(
-            ProgressStyle::with_template(
-                "sweep [{bar:30}] {pos}/{len} cells {elapsed_precise} ETA {eta} {msg}",
-            )
-            .unwrap_or_else(|_| ProgressStyle::default_bar())
-            .progress_chars("=> "),
-        );
-        b
+    let pool = Pool {
+        opts,
+        bar: progress_bar(cells.len(), opts.quiet),
+        queue: Mutex::new(cells.iter().cloned().collect()),
+        outcomes: Mutex::new(Vec::new()),
+        running: Mutex::new(Vec::new()),
+        failed: Mutex::new(0),
     };
-    // Scoped threads borrow these directly.
-    let queue: Mutex<VecDeque<Cell>> = Mutex::new(cells.iter().cloned().collect());
-    let outcomes: Mutex<Vec<CellOutcome>> = Mutex::new(Vec::new());
-    let running: Mutex<Vec<String>> = Mutex::new(Vec::new());
-    let failed = Mutex::new(0usize);
-    let status = |running: &Mutex<Vec<String>>, failed: &Mutex<usize>| {
-        let r = running.lock().map(|r| r.join(", ")).unwrap_or_default();
-        let f = failed.lock().map(|f| *f).unwrap_or(0);
-        format!("failed {f}; running: {r}")
-    };
+    // Scoped threads borrow the pool directly.
     std::thread::scope(|s| {
         for _ in 0..opts.jobs.max(1) {
-            s.spawn(|| loop {
-                let Some((cell, more)) = queue
-                    .lock()
-                    .ok()
-                    .and_then(|mut q| q.pop_front().map(|c| (c, !q.is_empty())))
-                else {
-                    return;
-                };
-                // A cell another sweep is running waits at the back of the queue; when it is
-                // the last, this worker waits for it (then finds it done, or takes it over).
-                let path = cell_dir(&opts.out, &cell).join(CELL_LOCK);
-                let cell_lock = match try_lock(&path, !more) {
-                    Ok(Some(l)) => l,
-                    Ok(None) => {
-                        if let Ok(mut q) = queue.lock() {
-                            q.push_back(cell);
-                        }
-                        std::thread::sleep(std::time::Duration::from_millis(100));
-                        continue;
-                    }
-                    Err(e) => {
-                        push_outcome(&outcomes, failed_to_lock(&cell, opts, e));
-                        bar.inc(1);
-                        continue;
-                    }
-                };
-                if let Ok(mut r) = running.lock() {
-                    r.push(cell.name.clone());
-                }
-                bar.set_message(status(&running, &failed));
-                let o = run_cell(&cell, opts);
-                if o.status == "failed" {
-                    if let Ok(mut f) = failed.lock() {
-                        *f += 1;
-                    }
-                    bar.println(format!(
-                        "cell {} failed: {} (log: {})",
-                        o.name,
-                        o.detail.as_deref().unwrap_or("?"),
-                        o.log.display()
-                    ));
-                }
-                if let Ok(mut r) = running.lock() {
-                    r.retain(|n| *n != cell.name);
-                }
-                drop(cell_lock);
-                bar.inc(1);
-                bar.set_message(status(&running, &failed));
-                push_outcome(&outcomes, o);
-            });
+            s.spawn(|| pool.work());
         }
     });
-    bar.finish_and_clear();
-    let mut v = outcomes
+    pool.bar.finish_and_clear();
+    let mut v = pool
+        .outcomes
         .into_inner()
         .map_err(|_| SweepError::Busy("a sweep worker panicked".into()))?;
     v.sort_by(|a, b| a.name.cmp(&b.name));
     Ok(v)
+}
+
+fn progress_bar(cells: usize, quiet: bool) -> ProgressBar {
+    if quiet {
+        return ProgressBar::hidden();
+    }
+    let b = ProgressBar::new(cells as u64);
+    b.set_style(
+        ProgressStyle::with_template(
+            "sweep [{bar:30}] {pos}/{len} cells {elapsed_precise} ETA {eta} {msg}",
+        )
+        .unwrap_or_else(|_| ProgressStyle::default_bar())
+        .progress_chars("=> "),
+    );
+    b
+}
+
+/// What the workers of [`run`] share: the cells left, the outcomes so far, the cells running
+/// and the failures (for the progress bar's message).
+struct Pool<'a> {
+    opts: &'a RunOptions,
+    bar: ProgressBar,
+    queue: Mutex<VecDeque<Cell>>,
+    outcomes: Mutex<Vec<CellOutcome>>,
+    running: Mutex<Vec<String>>,
+    failed: Mutex<usize>,
+}
+
+impl Pool<'_> {
+    /// One worker: takes cells from the queue until it is empty.
+    fn work(&self) {
+        let opts = self.opts;
+        loop {
+            let Some((cell, more)) = self
+                .queue
+                .lock()
+                .ok()
+                .and_then(|mut q| q.pop_front().map(|c| (c, !q.is_empty())))
+            else {
+                return;
+            };
+            // A cell another sweep is running waits at the back of the queue; when it is
+            // the last, this worker waits for it (then finds it done, or takes it over).
+            let path = cell_dir(&opts.out, &cell).join(CELL_LOCK);
+            let cell_lock = match try_lock(&path, !more) {
+                Ok(Some(l)) => l,
+                Ok(None) => {
+                    if let Ok(mut q) = self.queue.lock() {
+                        q.push_back(cell);
+                    }
+                    std::thread::sleep(std::time::Duration::from_millis(100));
+                    continue;
+                }
+                Err(e) => {
+                    push_outcome(&self.outcomes, failed_to_lock(&cell, opts, e));
+                    self.bar.inc(1);
+                    continue;
+                }
+            };
+            let o = self.run_locked(&cell);
+            drop(cell_lock);
+            self.bar.inc(1);
+            self.bar.set_message(self.status());
+            push_outcome(&self.outcomes, o);
+        }
+    }
+
+    /// Runs a cell whose lock this worker holds, showing it as running meanwhile.
+    fn run_locked(&self, cell: &Cell) -> CellOutcome {
+        if let Ok(mut r) = self.running.lock() {
+            r.push(cell.name.clone());
+        }
+        self.bar.set_message(self.status());
+        let o = run_cell(cell, self.opts);
+        if o.status == "failed" {
+            if let Ok(mut f) = self.failed.lock() {
+                *f += 1;
+            }
+            self.bar.println(format!(
+                "cell {} failed: {} (log: {})",
+                o.name,
+                o.detail.as_deref().unwrap_or("?"),
+                o.log.display()
+            ));
+        }
+        if let Ok(mut r) = self.running.lock() {
+            r.retain(|n| *n != cell.name);
+        }
+        o
+    }
+
+    fn status(&self) -> String {
+        let r = self
+            .running
+            .lock()
+            .map(|r| r.join(", "))
+            .unwrap_or_default();
+        let f = self.failed.lock().map(|f| *f).unwrap_or(0);
+        format!("failed {f}; running: {r}")
+    }
 }
 
 fn push_outcome(outcomes: &Mutex<Vec<CellOutcome>>, o: CellOutcome) {
