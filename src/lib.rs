@@ -19,7 +19,7 @@
 //! [`env::EnvConfig`] and [`agent::dqn::DqnConfig`] read from `configs/`, and actions; what
 //! flows up is [`env::StepOutcome`]s (observation, reward, termination and the per-step record),
 //! then episodes, metrics and result files. [`provision`] finds or installs SUMO, [`fsutil`]
-//! writes every result atomically, and [`report`], [`replay`] and [`show`] read run
+//! writes every result atomically, [`named`] gives the library's enums their names, and [`report`], [`replay`] and [`show`] read run
 //! directories back.
 
 pub mod agent;
