@@ -19,8 +19,8 @@
 //! [`env::EnvConfig`] and [`agent::dqn::DqnConfig`] read from `configs/`, and actions; what
 //! flows up is [`env::StepOutcome`]s (observation, reward, termination and the per-step record),
 //! then episodes, metrics and result files. [`provision`] finds or installs SUMO, [`fsutil`]
-//! writes every result atomically, [`named`] gives the library's enums their names, and [`report`], [`replay`] and [`show`] read run
-//! directories back.
+//! writes every result atomically, [`named`] gives the library's enums their names, and
+//! [`report`], [`replay`] and [`show`] read run directories back.
 
 pub mod agent;
 pub mod bench;
