@@ -362,7 +362,7 @@ pub fn dqn_updates_per_s(n: u32) -> Result<f64, BenchError> {
     let mut dqn = Dqn::new(DqnConfig::default()).map_err(|e| BenchError::Run(e.to_string()))?;
     for i in 0..2_000u32 {
         let f = i as f32;
-        dqn.buffer.push(
+        dqn.record(
             [20.0 + f % 10.0, 10.0, 5.0, 1.0],
             (i % 5) as usize,
             0.5,

@@ -17,8 +17,8 @@ use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use indicatif::{ProgressBar, ProgressStyle};
 use serde::Serialize;
 
-use crate::agent::dqn::{Dqn, DqnConfig};
-use crate::agent::train::{self, CheckpointMeta, CheckpointPlan, DqnPolicy, EnvAdapter};
+use crate::agent::dqn::{Dqn, DqnConfig, DqnPolicy};
+use crate::agent::train::{self, CheckpointMeta, CheckpointPlan, EnvAdapter};
 use crate::agent::{IdlePolicy, Policy, RandomPolicy};
 use crate::env::{Env, EnvConfig, StartKind};
 use crate::eval::{self, metrics::Metrics, EpisodeLog};
@@ -281,7 +281,7 @@ fn train_rl(sumo: &SumoInstall, root: &Path, spec: &RunSpec) -> Result<(Dqn, tra
     plan.meta.agent = Some(spec.agent.name().into());
     plan.meta.scheme = (spec.agent == AgentKind::Shaped).then_some(spec.scheme);
     plan.meta.envs = Some(spec.envs as u64);
-    let bar = steps_bar(spec.steps, dqn.steps, spec.quiet);
+    let bar = steps_bar(spec.steps, dqn.steps(), spec.quiet);
     let Some(env) = env.as_mut() else {
         let log = train_vector(sumo, root, net, spec, &mut dqn, &mut plan, &bar)?;
         bar.finish_and_clear();
@@ -319,9 +319,9 @@ fn train_rl(sumo: &SumoInstall, root: &Path, spec: &RunSpec) -> Result<(Dqn, tra
             "scheme": spec.scheme,
             "concurrency": spec.llm_concurrency,
             "finished": result.is_ok(),
-            "train_steps": dqn.steps,
+            "train_steps": dqn.steps(),
             "train_wall_s": wall_s,
-            "llm_calls_per_step": if dqn.steps > 0 { stats.calls as f64 / dqn.steps as f64 } else { 0.0 },
+            "llm_calls_per_step": if dqn.steps() > 0 { stats.calls as f64 / dqn.steps() as f64 } else { 0.0 },
             "llm_wait_s": stats.wait_s,
             "llm_wait_share": if wall_s > 0.0 { stats.wait_s / wall_s } else { 0.0 },
         });

@@ -73,12 +73,12 @@ fn dqn_finds_the_optimal_policy_of_a_tiny_mdp() {
     assert_eq!(log.steps, 4_000);
     for p in 0..CELLS - 1 {
         let e = Corridor { pos: p, t: 0 };
-        let a = dqn.q.greedy(&e.obs(), &dqn.device).unwrap();
+        let a = dqn.q().greedy(&e.obs(), dqn.device()).unwrap();
         assert_eq!(
             a,
             3,
             "cell {p}: Q = {:?}",
-            dqn.q.q_values(&e.obs(), &dqn.device).unwrap()
+            dqn.q().q_values(&e.obs(), dqn.device()).unwrap()
         );
     }
     // The greedy policy walks straight to the goal: 4 steps.
@@ -86,7 +86,7 @@ fn dqn_finds_the_optimal_policy_of_a_tiny_mdp() {
     let mut o = e.reset().unwrap();
     let mut steps = 0;
     loop {
-        let s = e.step(dqn.q.greedy(&o, &dqn.device).unwrap()).unwrap();
+        let s = e.step(dqn.q().greedy(&o, dqn.device()).unwrap()).unwrap();
         steps += 1;
         o = s.obs;
         if s.terminated || s.truncated {
@@ -141,8 +141,11 @@ fn the_first_learning_starts_actions_are_uniform_and_ignore_the_network() {
             ..c.clone()
         })
         .unwrap();
-        dqn.q.copy_from(&other.q).unwrap();
-        let greedy = dqn.q.greedy(&[25.0, 10.0, 5.0, 1.0], &dqn.device).unwrap();
+        dqn.q().copy_from(other.q()).unwrap();
+        let greedy = dqn
+            .q()
+            .greedy(&[25.0, 10.0, 5.0, 1.0], dqn.device())
+            .unwrap();
         let mut env = Recorder { actions: vec![] };
         train::train(
             &mut dqn,
@@ -182,7 +185,9 @@ fn training_is_deterministic() {
         let mut dqn = Dqn::new(cfg()).unwrap();
         let mut env = Corridor { pos: 0, t: 0 };
         train::train(&mut dqn, &mut env, 1_500, None, &ProgressBar::hidden()).unwrap();
-        dqn.q.q_values(&[0.0, 1.0, 0.0, 0.0], &dqn.device).unwrap()
+        dqn.q()
+            .q_values(&[0.0, 1.0, 0.0, 0.0], dqn.device())
+            .unwrap()
     };
     assert_eq!(run(), run());
 }
@@ -225,18 +230,18 @@ fn checkpoints_round_trip_and_resume_continues_the_count() {
     )
     .unwrap();
     let probe = [0.0, 0.0, 1.0, 0.0];
-    let q = dqn.q.q_values(&probe, &dqn.device).unwrap();
+    let q = dqn.q().q_values(&probe, dqn.device()).unwrap();
     let (back, m) = load_checkpoint(d.path(), ObsMode::Paper).unwrap();
     assert_eq!(m.steps, 1_200);
     assert!(m.episodes > 0);
     assert_eq!(
-        back.q.q_values(&probe, &back.device).unwrap(),
+        back.q().q_values(&probe, back.device()).unwrap(),
         q,
         "identical Q-values"
     );
     assert_eq!(
-        back.target.q_values(&probe, &back.device).unwrap(),
-        dqn.target.q_values(&probe, &dqn.device).unwrap()
+        back.target().q_values(&probe, back.device()).unwrap(),
+        dqn.target().q_values(&probe, dqn.device()).unwrap()
     );
     // Resume: continues from 1200 to 2000.
     let mut resumed = back;
@@ -325,10 +330,10 @@ fn overlapped_training_is_deterministic_learns_and_takes_as_many_gradient_steps(
         let q: Vec<Vec<f32>> = (0..CELLS - 1)
             .map(|p| {
                 let e = Corridor { pos: p, t: 0 };
-                dqn.q.q_values(&e.obs(), &dqn.device).unwrap()
+                dqn.q().q_values(&e.obs(), dqn.device()).unwrap()
             })
             .collect();
-        (q, dqn.gradient_steps_done, log.episodes.len())
+        (q, dqn.gradient_steps(), log.episodes.len())
     };
     let (a, grads_a, _) = run(true, 4_000, 200);
     let (b, grads_b, _) = run(true, 4_000, 200);
@@ -344,4 +349,56 @@ fn overlapped_training_is_deterministic_learns_and_takes_as_many_gradient_steps(
     }
     // Without gradient steps the lag changes nothing: the same run either way.
     assert_eq!(run(true, 600, 1_000), run(false, 600, 1_000));
+}
+
+/// The DQN's public surface, driven by a loop written out here as CleanRL's `dqn.py` reads
+/// (act until the next training step, store, learn if due), trains to the same bytes as
+/// `train::train`, sequentially and overlapped: the training loop uses nothing else.
+#[test]
+fn a_loop_over_the_public_surface_trains_the_same_weights_as_train() {
+    let weights = |dqn: &Dqn, name: &str| {
+        let d = tempfile::tempdir().unwrap();
+        let p = d.path().join(name);
+        dqn.save_weights(&p).unwrap();
+        std::fs::read(p).unwrap()
+    };
+    for overlap in [false, true] {
+        let c = DqnConfig { overlap, ..cfg() };
+        let total = 1_500;
+        let mut by_train = Dqn::new(c.clone()).unwrap();
+        let mut env = Corridor { pos: 0, t: 0 };
+        train::train(&mut by_train, &mut env, total, None, &ProgressBar::hidden()).unwrap();
+
+        let mut dqn = Dqn::new(c.clone()).unwrap();
+        let mut env = Corridor { pos: 0, t: 0 };
+        let mut obs = None;
+        let mut staged = Vec::new();
+        while dqn.steps() < total {
+            let from = dqn.steps();
+            let end = ((from / c.train_freq + 1) * c.train_freq).min(total);
+            let (_, _phase) = dqn
+                .act_while_learning(|actor| {
+                    while actor.steps() < end {
+                        let o = obs.unwrap_or_else(|| env.reset().unwrap());
+                        let a = actor.act(&o, total).unwrap();
+                        let s = env.step(a).unwrap();
+                        obs = (!(s.terminated || s.truncated)).then_some(s.obs);
+                        staged.push((o, a, s.reward as f32, s.obs, s.terminated));
+                        actor.count_steps(1);
+                    }
+                })
+                .unwrap();
+            for (o, a, r, next, terminal) in staged.drain(..) {
+                dqn.record(o, a, r, next, terminal);
+            }
+            dqn.learn_if_due(from, 1).unwrap();
+        }
+        dqn.finish_training().unwrap();
+        assert_eq!(dqn.gradient_steps(), by_train.gradient_steps());
+        assert_eq!(
+            weights(&dqn, "hand.safetensors"),
+            weights(&by_train, "train.safetensors"),
+            "overlap {overlap}"
+        );
+    }
 }

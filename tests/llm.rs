@@ -660,12 +660,12 @@ fn an_overflowing_logprob_never_poisons_the_weights() {
     let (dqn, _) =
         sumo_llm_rl::agent::train::load_checkpoint(&out, sumo_llm_rl::env::ObsMode::Paper).unwrap();
     assert!(
-        dqn.gradient_steps_done > 0,
+        dqn.gradient_steps() > 0,
         "training must have updated the weights"
     );
     let q = dqn
-        .q
-        .q_values(&[25.0, 3.0, 5.0, 10.0], &dqn.device)
+        .q()
+        .q_values(&[25.0, 3.0, 5.0, 10.0], dqn.device())
         .unwrap();
     assert!(q.iter().all(|v| v.is_finite()), "{q:?}");
     let csv = std::fs::read_to_string(out.join("train.csv")).unwrap();

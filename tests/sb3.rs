@@ -10,7 +10,7 @@ use std::path::Path;
 
 use indicatif::ProgressBar;
 use serde::Deserialize;
-use sumo_llm_rl::agent::dqn::{Dqn, DqnConfig, Trace};
+use sumo_llm_rl::agent::dqn::{Dqn, DqnConfig};
 use sumo_llm_rl::agent::train::{self, load_checkpoint, RlStep, RlVecEnv, RlVecStep};
 use sumo_llm_rl::env::ObsMode;
 
@@ -51,12 +51,12 @@ fn sb3_models_import_with_their_q_values_and_bad_ones_are_named() {
         let reference = &made.models[name];
         let mut worst = 0f32;
         for (k, obs) in made.observations.iter().enumerate() {
-            let ours = dqn.q.q_values(obs, &dqn.device).unwrap();
+            let ours = dqn.q().q_values(obs, dqn.device()).unwrap();
             for (a, b) in ours.iter().zip(&reference.q[k]) {
                 worst = worst.max((a - b).abs());
             }
             assert_eq!(
-                dqn.q.greedy(obs, &dqn.device).unwrap(),
+                dqn.q().greedy(obs, dqn.device()).unwrap(),
                 reference.actions[k],
                 "{name}: greedy action of observation {k}"
             );
@@ -65,8 +65,8 @@ fn sb3_models_import_with_their_q_values_and_bad_ones_are_named() {
         // The target network came along (it differs from the online one after training).
         let o = [25.0, 3.0, 4.0, 5.0];
         assert_ne!(
-            dqn.q.q_values(&o, &dqn.device).unwrap(),
-            dqn.target.q_values(&o, &dqn.device).unwrap(),
+            dqn.q().q_values(&o, dqn.device()).unwrap(),
+            dqn.target().q_values(&o, dqn.device()).unwrap(),
             "{name}: the target network is SB3's, not a copy"
         );
     }
@@ -217,14 +217,14 @@ fn vector_training_counts_steps_updates_and_episodes_as_sb3_does() {
     for n in [1usize, 2, 3] {
         let theirs = &sb3[&n.to_string()];
         let mut dqn = Dqn::new(cfg.clone()).unwrap();
-        dqn.trace = Some(Trace::default());
+        dqn.start_trace();
         let mut env = Fixed {
             k: vec![0; n],
             t: vec![0; n],
         };
         let log =
             train::train_vec(&mut dqn, &mut env, total, None, &ProgressBar::hidden()).unwrap();
-        let trace = dqn.trace.take().unwrap();
+        let trace = dqn.take_trace().unwrap();
         assert_eq!(
             trace.phases, theirs.phases,
             "{n} envs: (steps, gradient steps, target updates) per rollout"
@@ -262,7 +262,7 @@ fn vector_training_counts_steps_updates_and_episodes_as_sb3_does() {
             .enumerate()
             .all(|(i, e)| e.episode == i as u64));
         assert_eq!(
-            dqn.buffer.len(),
+            dqn.replay_len(),
             theirs.buffer,
             "{n} envs: transitions stored"
         );

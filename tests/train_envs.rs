@@ -54,8 +54,8 @@ fn single_and_vector_of_one(cfg: DqnConfig, resets: TrainResets, steps: u64) {
     let b = train::train_vec(&mut vec1, &mut v, steps, None, &hidden).unwrap();
     assert!(a.episodes.len() > 10, "{} episodes", a.episodes.len());
     assert_eq!(a.episodes, b.episodes, "{resets:?}: the episodes");
-    assert_eq!(single.gradient_steps_done, vec1.gradient_steps_done);
-    assert!(single.gradient_steps_done > 0);
+    assert_eq!(single.gradient_steps(), vec1.gradient_steps());
+    assert!(single.gradient_steps() > 0);
     assert_eq!(
         weights(&single, dir.path(), "a.safetensors"),
         weights(&vec1, dir.path(), "b.safetensors"),

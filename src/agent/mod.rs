@@ -1,12 +1,17 @@
 //! Agents: anything that maps an observation to one of the five meta-actions. The reference
-//! policies live here; the DQN and the LLM policies build on the same trait.
+//! policies live here; the DQN and the LLM policies build on the same trait. Training the DQN
+//! is `train` (the loop) with `rl_env`, `rollout`, `checkpoint` and `train_log` beside it.
 
+pub mod checkpoint;
 pub mod dqn;
 pub mod llm_policy;
 pub mod llm_scorer;
+pub mod rl_env;
+mod rollout;
 pub mod sb3;
 pub mod shaping;
 pub mod train;
+pub mod train_log;
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;

@@ -137,30 +137,9 @@ fn layers(
     prefix: &str,
     path: &Path,
 ) -> Result<Vec<(Tensor, Tensor)>, Sb3Error> {
-    let mut found: BTreeMap<usize, (Option<Tensor>, Option<Tensor>)> = BTreeMap::new();
-    for (name, tensor) in t {
-        let Some(rest) = name.strip_prefix(prefix).and_then(|r| r.strip_prefix('.')) else {
-            continue;
-        };
-        let (idx, kind) = rest
-            .split_once('.')
-            .ok_or_else(|| err(path, format!("unexpected tensor {name}")))?;
-        let idx: usize = idx.parse().map_err(|_| {
-            err(
-                path,
-                format!("unexpected tensor {name}: not a Sequential layer"),
-            )
-        })?;
-        let slot = found.entry(idx).or_default();
-        match kind {
-            "weight" => slot.0 = Some(tensor.clone()),
-            "bias" => slot.1 = Some(tensor.clone()),
-            _ => return Err(err(path, format!("unexpected tensor {name}"))),
-        }
-    }
     let mut out = Vec::new();
     let mut width = OBS_DIM;
-    for (idx, (w, b)) in found {
+    for (idx, (w, b)) in layer_tensors(t, prefix, path)? {
         let (Some(w), Some(b)) = (w, b) else {
             return Err(err(
                 path,
@@ -194,6 +173,40 @@ fn layers(
         ));
     }
     Ok(out)
+}
+
+/// Each layer's weight and bias as found, by layer index.
+type LayerSlots = BTreeMap<usize, (Option<Tensor>, Option<Tensor>)>;
+
+/// The tensors named `<prefix>.<index>.weight|bias`, by layer index; any other name under
+/// `prefix` is an error.
+fn layer_tensors(
+    t: &HashMap<String, Tensor>,
+    prefix: &str,
+    path: &Path,
+) -> Result<LayerSlots, Sb3Error> {
+    let mut found = LayerSlots::new();
+    for (name, tensor) in t {
+        let Some(rest) = name.strip_prefix(prefix).and_then(|r| r.strip_prefix('.')) else {
+            continue;
+        };
+        let (idx, kind) = rest
+            .split_once('.')
+            .ok_or_else(|| err(path, format!("unexpected tensor {name}")))?;
+        let idx: usize = idx.parse().map_err(|_| {
+            err(
+                path,
+                format!("unexpected tensor {name}: not a Sequential layer"),
+            )
+        })?;
+        let slot = found.entry(idx).or_default();
+        match kind {
+            "weight" => slot.0 = Some(tensor.clone()),
+            "bias" => slot.1 = Some(tensor.clone()),
+            _ => return Err(err(path, format!("unexpected tensor {name}"))),
+        }
+    }
+    Ok(found)
 }
 
 /// The tensors of `policy.pth`, read by candle's PyTorch pickle reader from a temporary copy.
@@ -234,6 +247,32 @@ fn policy_tensors(bytes: &[u8], path: &Path) -> Result<HashMap<String, Tensor>, 
 /// (`model.safetensors` and `model.json`), for `obs_mode` (the authors': paper).
 pub fn import(zip_path: &Path, out: &Path, obs_mode: ObsMode) -> Result<Imported, TrainError> {
     let path = zip_path;
+    let model = read_model(path)?;
+    let nets = networks(&model.tensors, path)?;
+    let cfg = DqnConfig {
+        hidden: nets.hidden.clone(),
+        ..DqnConfig::default()
+    };
+    let mut dqn = Dqn::new(cfg.clone())?;
+    dqn.load_tensors(&nets.named, path)?;
+    let meta = checkpoint_meta(&model.data, cfg, obs_mode, path);
+    save_checkpoint(out, &dqn, &meta)?;
+    Ok(Imported {
+        hidden: nets.hidden,
+        num_timesteps: meta.steps,
+        sb3_version: model.sb3_version,
+        has_target: nets.has_target,
+    })
+}
+
+/// What a model zip holds: `data` (checked), the SB3 version, the tensors of `policy.pth`.
+struct Model {
+    data: Value,
+    sb3_version: Option<String>,
+    tensors: HashMap<String, Tensor>,
+}
+
+fn read_model(path: &Path) -> Result<Model, Sb3Error> {
     let file = std::fs::File::open(path).map_err(|e| err(path, format!("cannot open: {e}")))?;
     let mut zip = zip::ZipArchive::new(std::io::BufReader::new(file)).map_err(|e| {
         err(
@@ -249,19 +288,34 @@ pub fn import(zip_path: &Path, out: &Path, obs_mode: ObsMode) -> Result<Imported
         .ok()
         .map(|v| String::from_utf8_lossy(&v).trim().to_owned());
     let policy = entry(&mut zip, "policy.pth", MAX_POLICY_BYTES, path)?;
-    let tensors = policy_tensors(&policy, path)?;
-    let online = layers(&tensors, "q_net.q_net", path)?;
+    Ok(Model {
+        data,
+        sb3_version,
+        tensors: policy_tensors(&policy, path)?,
+    })
+}
+
+/// The model's networks as our checkpoint's named tensors.
+struct Networks {
+    hidden: Vec<usize>,
+    /// `q.<layer>.weight|bias`, and `target.<layer>...` when the model has a target network.
+    named: HashMap<String, Tensor>,
+    has_target: bool,
+}
+
+fn networks(tensors: &HashMap<String, Tensor>, path: &Path) -> Result<Networks, Sb3Error> {
+    let online = layers(tensors, "q_net.q_net", path)?;
     let target = tensors
         .keys()
         .any(|k| k.starts_with("q_net_target."))
-        .then(|| layers(&tensors, "q_net_target.q_net", path))
+        .then(|| layers(tensors, "q_net_target.q_net", path))
         .transpose()?;
     if let Some(t) = &target {
         if t.iter()
             .map(|(w, _)| w.dims().to_vec())
             .ne(online.iter().map(|(w, _)| w.dims().to_vec()))
         {
-            return Err(err(path, "q_net_target differs in shape from q_net").into());
+            return Err(err(path, "q_net_target differs in shape from q_net"));
         }
     }
     let hidden: Vec<usize> = online[..online.len() - 1]
@@ -275,30 +329,30 @@ pub fn import(zip_path: &Path, out: &Path, obs_mode: ObsMode) -> Result<Imported
             named.insert(format!("{prefix}.{i}.bias"), b.clone());
         }
     }
-    let cfg = DqnConfig {
-        hidden: hidden.clone(),
-        ..DqnConfig::default()
-    };
-    let mut dqn = Dqn::new(cfg.clone())?;
-    dqn.load_tensors(&named, path)?;
-    let num_timesteps = data
-        .get("num_timesteps")
-        .and_then(Value::as_u64)
-        .unwrap_or(0);
-    dqn.steps = num_timesteps;
-    let meta = CheckpointMeta {
+    Ok(Networks {
+        hidden,
+        named,
+        has_target: target.is_some(),
+    })
+}
+
+/// `model.json` for the imported model: SB3's counters from `data`, our defaults for the
+/// hyperparameters it does not carry.
+fn checkpoint_meta(
+    data: &Value,
+    config: DqnConfig,
+    obs_mode: ObsMode,
+    path: &Path,
+) -> CheckpointMeta {
+    let count = |key: &str| data.get(key).and_then(Value::as_u64);
+    let num_timesteps = count("num_timesteps").unwrap_or(0);
+    CheckpointMeta {
         format: CHECKPOINT_FORMAT,
-        config: cfg,
+        config,
         steps: num_timesteps,
-        total_steps: data
-            .get("_total_timesteps")
-            .and_then(Value::as_u64)
-            .unwrap_or(num_timesteps),
-        gradient_steps: data.get("_n_updates").and_then(Value::as_u64).unwrap_or(0),
-        episodes: data
-            .get("_episode_num")
-            .and_then(Value::as_u64)
-            .unwrap_or(0),
+        total_steps: count("_total_timesteps").unwrap_or(num_timesteps),
+        gradient_steps: count("_n_updates").unwrap_or(0),
+        episodes: count("_episode_num").unwrap_or(0),
         obs_mode,
         train_net: format!(
             "sb3:{}",
@@ -310,12 +364,5 @@ pub fn import(zip_path: &Path, out: &Path, obs_mode: ObsMode) -> Result<Imported
         agent: None,
         scheme: None,
         envs: None,
-    };
-    save_checkpoint(out, &dqn, &meta)?;
-    Ok(Imported {
-        hidden,
-        num_timesteps,
-        sb3_version,
-        has_target: target.is_some(),
-    })
+    }
 }

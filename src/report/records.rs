@@ -3,8 +3,6 @@
 
 use std::path::{Path, PathBuf};
 
-use serde::Deserialize;
-
 use super::ReportError;
 use crate::env::{StepRecord, Termination};
 
@@ -115,25 +113,13 @@ pub fn summarise(steps: &[StepRecord]) -> Vec<EpisodeSummary> {
     out
 }
 
-/// A row of `train.csv`, read without the training code: `loss` is absent in older logs.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
-pub struct TrainRow {
-    pub episode: u64,
-    pub end_step: u64,
-    pub length: u32,
-    pub episode_return: f64,
-    pub env_return: f64,
-    pub termination: Option<Termination>,
-    #[serde(default)]
-    pub loss: Option<f64>,
-    /// Mean LLM score of the episode (shaped runs; absent in older logs).
-    #[serde(default)]
-    pub llm_score: Option<f64>,
-}
+/// A row of `train.csv`: the training loop's own row type, which lives apart from the
+/// training code so that reading a log needs none of it.
+pub use crate::agent::train_log::TrainEpisode as TrainRow;
 
 /// `dir/train.csv`, or `None` when the run did not train.
 pub fn read_train(dir: &Path) -> Result<Option<Vec<TrainRow>>, ReportError> {
-    let path = dir.join("train.csv");
+    let path = dir.join(crate::agent::train_log::TRAIN_CSV);
     if !path.is_file() {
         return Ok(None);
     }

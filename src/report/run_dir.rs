@@ -209,7 +209,9 @@ impl TrainFigure<'_> {
             Some(-0.02..1.02),
             vec![Series::new("epsilon", palette(4), eps)],
         ));
-        let loss = self.dots("mean TD loss of the episode", palette(5), |r| r.loss);
+        let loss = self.dots("mean TD loss of the episode", palette(5), |r| {
+            r.loss.map(f64::from)
+        });
         panels.push(("TD loss", None, vec![loss]));
         if self.shaped {
             let shaping = self

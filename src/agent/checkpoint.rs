@@ -1,0 +1,224 @@
+//! Checkpoints: the weights (`model.safetensors`) and their description (`model.json`),
+//! written atomically during and after training, read back to evaluate or resume; and the
+//! rows of `train.csv` a resumed run keeps.
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use super::dqn::{Dqn, DqnConfig};
+use super::train::{Result, TrainError};
+use super::train_log::{read_train_csv, write_train_csv, TrainEpisode, TRAIN_CSV};
+use crate::env::ObsMode;
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CheckpointMeta {
+    pub format: u32,
+    pub config: DqnConfig,
+    pub steps: u64,
+    pub total_steps: u64,
+    pub gradient_steps: u64,
+    pub episodes: u64,
+    pub obs_mode: ObsMode,
+    pub train_net: String,
+    /// Rows of `train.csv` this checkpoint covers (absent in older checkpoints).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub logged_episodes: Option<u64>,
+    /// The agent that trained it (`rl`, `shaped`; absent in older and imported checkpoints).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub agent: Option<String>,
+    /// The shaping scheme (shaped agent).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub scheme: Option<super::shaping::Scheme>,
+    /// Environments trained on at once (`--envs`; absent in older checkpoints: 1).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub envs: Option<u64>,
+}
+
+pub const CHECKPOINT_FORMAT: u32 = 1;
+pub const WEIGHTS_FILE: &str = "model.safetensors";
+pub const META_FILE: &str = "model.json";
+
+/// Saves weights and metadata (each atomically; the metadata last, so a metadata file always
+/// describes complete weights).
+pub fn save_checkpoint(dir: &Path, dqn: &Dqn, meta: &CheckpointMeta) -> Result<()> {
+    std::fs::create_dir_all(dir).map_err(|e| TrainError::Checkpoint {
+        path: dir.to_path_buf(),
+        detail: e.to_string(),
+    })?;
+    dqn.save_weights(&dir.join(WEIGHTS_FILE))?;
+    write_meta(dir, meta)
+}
+
+/// Writes `model.json` atomically.
+fn write_meta(dir: &Path, meta: &CheckpointMeta) -> Result<()> {
+    let json = serde_json::to_string_pretty(meta).map_err(|e| TrainError::Other(e.to_string()))?;
+    crate::fsutil::write_atomic(&dir.join(META_FILE), json.as_bytes()).map_err(|e| {
+        TrainError::Checkpoint {
+            path: dir.join(META_FILE),
+            detail: e.to_string(),
+        }
+    })
+}
+
+/// Reads a checkpoint's metadata, checking it is one of ours.
+pub fn read_meta(dir_or_file: &Path) -> Result<(PathBuf, CheckpointMeta)> {
+    let dir = if dir_or_file.is_dir() {
+        dir_or_file.to_path_buf()
+    } else {
+        dir_or_file.parent().unwrap_or(Path::new(".")).to_path_buf()
+    };
+    let meta_path = dir.join(META_FILE);
+    let text = std::fs::read_to_string(&meta_path).map_err(|e| TrainError::Checkpoint {
+        path: meta_path.clone(),
+        detail: format!("cannot read the checkpoint metadata: {e}"),
+    })?;
+    let meta: CheckpointMeta = serde_json::from_str(&text).map_err(|e| TrainError::Checkpoint {
+        path: meta_path.clone(),
+        detail: format!("not a valid checkpoint description: {e}"),
+    })?;
+    if meta.format != CHECKPOINT_FORMAT {
+        return Err(TrainError::Checkpoint {
+            path: meta_path,
+            detail: format!(
+                "format {} (this build reads format {CHECKPOINT_FORMAT})",
+                meta.format
+            ),
+        });
+    }
+    // Checked before any network or buffer is sized from it.
+    meta.config.validate().map_err(|e| TrainError::Checkpoint {
+        path: meta_path.clone(),
+        detail: e.to_string(),
+    })?;
+    Ok((dir, meta))
+}
+
+/// Loads a checkpoint into a fresh learner, checking it fits `obs_mode`.
+pub fn load_checkpoint(dir_or_file: &Path, obs_mode: ObsMode) -> Result<(Dqn, CheckpointMeta)> {
+    let (dir, meta) = read_meta(dir_or_file)?;
+    if meta.obs_mode != obs_mode {
+        return Err(TrainError::Checkpoint {
+            path: dir.join(META_FILE),
+            detail: format!(
+                "trained with observation mode {:?}, but this run uses {:?} (pass --obs-mode)",
+                meta.obs_mode, obs_mode
+            ),
+        });
+    }
+    let mut dqn = Dqn::new(meta.config.clone())?;
+    dqn.load_weights(&dir.join(WEIGHTS_FILE))?;
+    dqn.resume_at(meta.steps, meta.gradient_steps);
+    Ok((dqn, meta))
+}
+
+/// Where and how often to checkpoint.
+#[derive(Debug, Clone)]
+pub struct CheckpointPlan {
+    pub dir: PathBuf,
+    pub every: u64,
+    pub meta: CheckpointMeta,
+    /// Keep `train.csv` in `dir` in step with the checkpoints (each save rewrites it with every
+    /// row so far, before the metadata that says how many rows it covers).
+    pub train_csv: bool,
+    /// The rows of earlier processes, from [`resumed_rows`]; the log continues after them.
+    pub earlier: Vec<TrainEpisode>,
+}
+
+impl CheckpointPlan {
+    /// Saves `dqn` with the metadata brought up to date (`episodes` ended so far; `rows`, the
+    /// log so far) and, with
+    /// `train_csv`, the episode log first: a kill between the two leaves a log with rows the
+    /// older metadata does not cover, which a resume drops.
+    pub(super) fn save(&mut self, dqn: &Dqn, episodes: u64, rows: &[TrainEpisode]) -> Result<()> {
+        self.meta.steps = dqn.steps();
+        self.meta.gradient_steps = dqn.gradient_steps();
+        self.meta.episodes = episodes;
+        self.meta.logged_episodes = Some(rows.len() as u64);
+        std::fs::create_dir_all(&self.dir).map_err(|e| TrainError::Checkpoint {
+            path: self.dir.clone(),
+            detail: e.to_string(),
+        })?;
+        dqn.save_weights(&self.dir.join(WEIGHTS_FILE))?;
+        if self.train_csv {
+            let path = self.dir.join(TRAIN_CSV);
+            write_train_csv(&path, rows).map_err(|e| TrainError::Checkpoint {
+                path,
+                detail: e.to_string(),
+            })?;
+        }
+        write_meta(&self.dir, &self.meta)
+    }
+
+    /// [`CheckpointPlan::save`] at the end of a stretch of steps from `from` that reached a
+    /// multiple of `every`, unless that is the end of training (which saves anyway).
+    pub(super) fn save_if_due(
+        &mut self,
+        dqn: &Dqn,
+        (from, total): (u64, u64),
+        episodes: u64,
+        rows: &[TrainEpisode],
+    ) -> Result<()> {
+        // Stretches end at checkpoints, so with one environment this is a multiple.
+        let due = self.every > 0 && dqn.steps() / self.every > from / self.every;
+        if due && dqn.steps() < total {
+            self.save(dqn, episodes, rows)?;
+        }
+        Ok(())
+    }
+}
+
+fn log_error(path: &Path, detail: String) -> TrainError {
+    TrainError::Checkpoint {
+        path: path.to_path_buf(),
+        detail,
+    }
+}
+
+/// The rows of `dir/train.csv` that the checkpoint `meta` covers: the first
+/// `logged_episodes` (episodes 0, 1, ... in order), dropping the rows written after it, which
+/// the resumed run does again. Older checkpoints, which do not say, keep the rows up to their
+/// step. Missing or renumbered rows are an error, since continuing would lose them.
+pub fn resumed_rows(dir: &Path, meta: &CheckpointMeta) -> Result<Vec<TrainEpisode>> {
+    let path = dir.join(TRAIN_CSV);
+    let Some(n) = meta.logged_episodes else {
+        if !path.is_file() {
+            return Ok(Vec::new());
+        }
+        let mut rows = read_train_csv(&path)?;
+        rows.retain(|r| r.end_step <= meta.steps);
+        return Ok(rows);
+    };
+    if n == 0 {
+        return Ok(Vec::new());
+    }
+    let mut rows = read_train_csv(&path)?;
+    if (rows.len() as u64) < n {
+        return Err(log_error(
+            &path,
+            format!(
+                "has {} episodes, but the checkpoint in {} covers {n}; the log was changed \
+                 or truncated after the checkpoint was written",
+                rows.len(),
+                dir.display()
+            ),
+        ));
+    }
+    rows.truncate(n as usize);
+    if let Some((i, r)) = rows
+        .iter()
+        .enumerate()
+        .find(|(i, r)| r.episode != *i as u64)
+    {
+        return Err(log_error(
+            &path,
+            format!(
+                "row {}: episode {} where episode {i} was expected",
+                i + 1,
+                r.episode
+            ),
+        ));
+    }
+    Ok(rows)
+}

@@ -1,0 +1,84 @@
+//! The gradient step: a minibatch from the replay buffer, the Huber TD loss against the
+//! target network, clipping by global norm, and the fused Adam update.
+
+use candle_core::{Device, Tensor};
+use rand_chacha::ChaCha8Rng;
+
+use super::adam::Adam;
+use super::network::QNetwork;
+use super::replay::{Batch, ReplayBuffer};
+use super::{DqnConfig, DqnError, Result, OBS_DIM};
+
+/// What a training phase reads and writes, borrowed apart from [`super::Actor`] so the two
+/// can run on two threads.
+pub(super) struct Learner<'a> {
+    pub(super) q: &'a QNetwork,
+    pub(super) target: &'a QNetwork,
+    pub(super) opt: &'a mut Adam,
+    pub(super) buffer: &'a ReplayBuffer,
+    pub(super) rng: &'a mut ChaCha8Rng,
+    pub(super) batch: &'a mut Batch,
+    pub(super) cfg: &'a DqnConfig,
+    pub(super) device: &'a Device,
+    pub(super) gradient_steps: &'a mut u64,
+}
+
+impl Learner<'_> {
+    /// `n` gradient steps; the mean loss.
+    pub(super) fn train(&mut self, n: u32) -> Result<f32> {
+        let mut sum = 0.0;
+        for _ in 0..n {
+            sum += self.step()?;
+        }
+        Ok(sum / n.max(1) as f32)
+    }
+
+    /// One gradient step on a sampled minibatch; returns the loss.
+    pub(super) fn step(&mut self) -> Result<f32> {
+        let (cfg, d) = (self.cfg, self.device);
+        let n = cfg.batch_size;
+        if self.buffer.is_empty() {
+            return Err(DqnError::EmptyBuffer);
+        }
+        self.buffer.sample_into(n, self.rng, self.batch);
+        let b = &*self.batch;
+        check_finite(b)?;
+        let obs = Tensor::from_slice(&b.obs, (n, OBS_DIM), d)?;
+        let next = Tensor::from_slice(&b.next_obs, (n, OBS_DIM), d)?;
+        let actions = Tensor::from_slice(&b.actions, (n, 1), d)?;
+        let rewards = Tensor::from_slice(&b.rewards, n, d)?;
+        let dones = Tensor::from_slice(&b.dones, n, d)?;
+        // y = r + gamma (1 - done) max_a' Q_target(s', a')
+        let next_q = self.target.forward(&next)?.max(1)?.detach();
+        let not_done = (1.0 - dones)?;
+        let y = (rewards + (next_q * not_done)?.affine(cfg.gamma, 0.0)?)?;
+        let q_sa = self.q.forward(&obs)?.gather(&actions, 1)?.squeeze(1)?;
+        let loss = candle_nn::loss::huber(&q_sa, &y, cfg.huber_delta)?;
+        let grads = loss.backward()?;
+        // Clip by global norm, as torch's clip_grad_norm_.
+        let norm = self.opt.squared_grad_norm(&grads)?.sqrt();
+        let max = cfg.max_grad_norm as f32;
+        let scale = if norm > max { max / (norm + 1e-6) } else { 1.0 };
+        self.opt.step(&grads, scale)?;
+        *self.gradient_steps += 1;
+        Ok(loss.to_scalar::<f32>()?)
+    }
+}
+
+/// Refuses a minibatch holding a reward or observation that is not finite, before it can
+/// reach the loss and, through Adam, every weight.
+fn check_finite(b: &Batch) -> Result<()> {
+    let bad = |what, xs: &[f32]| {
+        xs.iter()
+            .copied()
+            .find(|x| !x.is_finite())
+            .map(|value| DqnError::NonFinite { what, value })
+    };
+    match bad("reward", &b.rewards)
+        .or_else(|| bad("observation", &b.obs))
+        .or_else(|| bad("observation", &b.next_obs))
+    {
+        Some(e) => Err(e),
+        None => Ok(()),
+    }
+}

@@ -1,0 +1,173 @@
+//! What the training loop steps: the [`RlEnv`] and [`RlVecEnv`] traits, and their adapters
+//! over the driving environment and the vector of them, which decide how each training
+//! episode starts (the seeded first reset, then continued or fresh traffic).
+
+use super::dqn::OBS_DIM;
+use super::train::{training_seed, Result, TrainError, TrainResets};
+use crate::env::vector::{EpisodeStart, VecEnv};
+use crate::env::{Action, Env, Termination};
+
+/// One environment step as the learner sees it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RlStep {
+    pub obs: [f32; OBS_DIM],
+    pub reward: f64,
+    /// The episode ended in a way that does not bootstrap (collision, goal, failure).
+    pub terminated: bool,
+    /// The episode was cut by its time limit (bootstraps, as SB3 handles timeouts).
+    pub truncated: bool,
+    pub termination: Option<Termination>,
+    /// The environment's own reward (differs from `reward` when it is shaped).
+    pub env_reward: f64,
+}
+
+/// What the training loop needs from an environment.
+pub trait RlEnv {
+    fn reset(&mut self) -> Result<[f32; OBS_DIM]>;
+    fn step(&mut self, action: usize) -> Result<RlStep>;
+}
+
+/// The driving environment for training: the first reset uses `seed`; later ones follow
+/// `resets`.
+pub struct EnvAdapter<'a> {
+    pub env: &'a mut Env,
+    pub seed: u64,
+    pub resets: TrainResets,
+    episodes: u64,
+}
+
+impl<'a> EnvAdapter<'a> {
+    pub fn new(env: &'a mut Env, seed: u64) -> Self {
+        Self::with_resets(env, seed, TrainResets::Continue)
+    }
+
+    pub fn with_resets(env: &'a mut Env, seed: u64, resets: TrainResets) -> Self {
+        EnvAdapter {
+            env,
+            seed,
+            resets,
+            episodes: 0,
+        }
+    }
+}
+
+impl RlEnv for EnvAdapter<'_> {
+    fn reset(&mut self) -> Result<[f32; OBS_DIM]> {
+        let k = self.episodes;
+        self.episodes += 1;
+        let info = match (k, self.resets) {
+            (0, _) => self.env.reset(self.seed)?,
+            (_, TrainResets::Continue) => self.env.reset_continue()?,
+            (_, TrainResets::Seeded) => self.env.reset(training_seed(self.seed, k))?,
+        };
+        Ok(info.observation.to_array())
+    }
+
+    fn step(&mut self, action: usize) -> Result<RlStep> {
+        let a = Action::from_index(action)
+            .ok_or_else(|| TrainError::Other(format!("action {action} is not one of 0..4")))?;
+        let out = self.env.step(a)?;
+        Ok(RlStep {
+            obs: out.observation.to_array(),
+            reward: out.reward,
+            terminated: out.done.is_some_and(|d| d != Termination::TimeLimit),
+            truncated: out.done == Some(Termination::TimeLimit),
+            termination: out.done,
+            env_reward: out.reward,
+        })
+    }
+}
+
+/// One environment's part of a vector step (SB3's `VecEnv`, same-step autoreset).
+#[derive(Debug, Clone, PartialEq)]
+pub struct RlVecStep {
+    /// The step; on an episode's end `step.obs` is its last observation (SB3's
+    /// `terminal_observation`), which goes into the replay buffer.
+    pub step: RlStep,
+    /// The observation to act on next: the next episode's first after an end.
+    pub next_obs: [f32; OBS_DIM],
+}
+
+/// What vector training needs: `n` environments stepped together, each resetting itself in
+/// the step that ends its episode.
+pub trait RlVecEnv {
+    fn num_envs(&self) -> usize;
+    /// The first observation of every environment.
+    fn reset(&mut self) -> Result<Vec<[f32; OBS_DIM]>>;
+    fn step(&mut self, actions: &[usize]) -> Result<Vec<RlVecStep>>;
+}
+
+/// How environment `i` of `n` begins its `k`-th training episode (both from 0). Environment
+/// 0 follows [`EnvAdapter`] (the first episode on `seed`, later ones as `resets` says), so
+/// one environment trains as without a vector. The others take their first episode, and with
+/// `--train-resets seeded` every episode, from [`training_seed`] at index `k n + i`: never an
+/// evaluation seed, and distinct between environments and episodes while `k n + i` < 100,000.
+pub fn episode_start(seed: u64, resets: TrainResets, n: usize, i: usize, k: u64) -> EpisodeStart {
+    let index = k * n as u64 + i as u64;
+    match (index, k, resets) {
+        (0, _, _) => EpisodeStart::Seed(seed),
+        (_, 0, _) | (_, _, TrainResets::Seeded) => EpisodeStart::Seed(training_seed(seed, index)),
+        (_, _, TrainResets::Continue) => EpisodeStart::Continue,
+    }
+}
+
+/// A vector of driving environments for training, started as [`episode_start`] says.
+pub struct VecEnvAdapter {
+    env: VecEnv,
+    actions: Vec<Action>,
+}
+
+impl VecEnvAdapter {
+    pub fn new(env: VecEnv, seed: u64, resets: TrainResets) -> Self {
+        let n = env.len();
+        let plan = Box::new(move |i, k| episode_start(seed, resets, n, i, k));
+        VecEnvAdapter {
+            env: env.with_starts(plan),
+            actions: Vec::with_capacity(n),
+        }
+    }
+}
+
+impl RlVecEnv for VecEnvAdapter {
+    fn num_envs(&self) -> usize {
+        self.env.len()
+    }
+
+    fn reset(&mut self) -> Result<Vec<[f32; OBS_DIM]>> {
+        Ok(self
+            .env
+            .reset()?
+            .iter()
+            .map(|r| r.observation.to_array())
+            .collect())
+    }
+
+    fn step(&mut self, actions: &[usize]) -> Result<Vec<RlVecStep>> {
+        self.actions.clear();
+        for &a in actions {
+            let a = Action::from_index(a)
+                .ok_or_else(|| TrainError::Other(format!("action {a} is not one of 0..4")))?;
+            self.actions.push(a);
+        }
+        let out = self.env.step(&self.actions)?;
+        let steps = out.infos.into_iter().zip(out.observations).zip(out.rewards);
+        Ok(steps
+            .map(|((info, next), reward)| {
+                let last = info.final_observation.as_ref().unwrap_or(&next);
+                RlVecStep {
+                    step: RlStep {
+                        obs: last.to_array(),
+                        reward,
+                        terminated: info
+                            .termination
+                            .is_some_and(|d| d != Termination::TimeLimit),
+                        truncated: info.termination == Some(Termination::TimeLimit),
+                        termination: info.termination,
+                        env_reward: reward,
+                    },
+                    next_obs: next.to_array(),
+                }
+            })
+            .collect())
+    }
+}
