@@ -17,8 +17,8 @@ use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use indicatif::{ProgressBar, ProgressStyle};
 use serde::Serialize;
 
-use crate::agent::dqn::{Dqn, DqnConfig};
-use crate::agent::train::{self, CheckpointMeta, CheckpointPlan, DqnPolicy, EnvAdapter};
+use crate::agent::dqn::{Dqn, DqnConfig, DqnPolicy};
+use crate::agent::train::{self, CheckpointMeta, CheckpointPlan, EnvAdapter};
 use crate::agent::{IdlePolicy, Policy, RandomPolicy};
 use crate::env::{Env, EnvConfig, StartKind};
 use crate::eval::{self, metrics::Metrics, EpisodeLog};
@@ -331,9 +331,9 @@ fn train_shaped_agent(
         "scheme": spec.scheme,
         "concurrency": spec.llm_concurrency,
         "finished": result.is_ok(),
-        "train_steps": dqn.steps,
+        "train_steps": dqn.steps(),
         "train_wall_s": wall_s,
-        "llm_calls_per_step": if dqn.steps > 0 { stats.calls as f64 / dqn.steps as f64 } else { 0.0 },
+        "llm_calls_per_step": if dqn.steps() > 0 { stats.calls as f64 / dqn.steps() as f64 } else { 0.0 },
         "llm_wait_s": stats.wait_s,
         "llm_wait_share": if wall_s > 0.0 { stats.wait_s / wall_s } else { 0.0 },
     });
