@@ -29,6 +29,7 @@ pub mod env;
 pub mod eval;
 pub mod fsutil;
 pub mod llm;
+pub mod named;
 pub mod provision;
 pub mod replay;
 pub mod report;

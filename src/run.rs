@@ -246,7 +246,7 @@ fn train_rl(sumo: &SumoInstall, root: &Path, spec: &RunSpec) -> Result<(Dqn, tra
     };
     let train_net = Scenario::load(net, root)?.name;
     let (mut dqn, mut plan) = checkpoint_plan(spec, train_net)?;
-    let bar = steps_bar(spec.steps, dqn.steps, spec.quiet);
+    let bar = steps_bar(spec.steps, dqn.steps(), spec.quiet);
     let Some(env) = env.as_mut() else {
         let log = train_vector(sumo, root, net, spec, &mut dqn, &mut plan, &bar)?;
         bar.finish_and_clear();
