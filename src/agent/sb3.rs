@@ -14,8 +14,9 @@ use std::path::{Path, PathBuf};
 use candle_core::{DType, Tensor};
 use serde_json::Value;
 
+use super::checkpoint::{save_checkpoint, CheckpointMeta, CHECKPOINT_FORMAT};
 use super::dqn::{Dqn, DqnConfig, N_ACTIONS, OBS_DIM};
-use super::train::{save_checkpoint, CheckpointMeta, TrainError, CHECKPOINT_FORMAT};
+use super::train::TrainError;
 use crate::env::ObsMode;
 
 /// The largest `data` and `policy.pth` entries read (SB3's are a few kB and about 0.5 MB for

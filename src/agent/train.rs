@@ -17,12 +17,10 @@ use crate::env::EnvError;
 
 pub use super::checkpoint::{
     load_checkpoint, read_meta, resumed_rows, save_checkpoint, CheckpointMeta, CheckpointPlan,
-    CHECKPOINT_FORMAT, META_FILE, WEIGHTS_FILE,
+    CHECKPOINT_FORMAT, META_FILE,
 };
-pub use super::rl_env::{
-    episode_start, EnvAdapter, RlEnv, RlStep, RlVecEnv, RlVecStep, VecEnvAdapter,
-};
-pub use super::train_log::{read_train_csv, write_train_csv, TrainEpisode, TRAIN_CSV};
+pub use super::rl_env::{EnvAdapter, RlEnv, RlStep, RlVecEnv, RlVecStep, VecEnvAdapter};
+pub use super::train_log::{read_train_csv, TrainEpisode, TRAIN_CSV};
 
 #[derive(Debug, thiserror::Error)]
 pub enum TrainError {
@@ -105,6 +103,8 @@ pub trait Shaper {
     }
 }
 
+/// What a training run did: its episodes (the rows of `train.csv`, earlier processes' first),
+/// its steps and where its time went.
 #[derive(Debug, Clone, Default, Serialize)]
 pub struct TrainLog {
     pub episodes: Vec<TrainEpisode>,
