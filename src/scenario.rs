@@ -49,6 +49,17 @@ pub enum ScenarioError {
     },
     #[error("netconvert failed for {config}: {detail}")]
     Netconvert { config: PathBuf, detail: String },
+    #[error("no *.netccfg in {}", dir.display())]
+    NoNetconvertConfigs { dir: PathBuf },
+    /// Reading or writing a net file, or making the temporary directory, in `what`.
+    #[error("{what}")]
+    Io {
+        what: String,
+        #[source]
+        error: std::io::Error,
+    },
+    #[error("out of date (run `cargo run -- nets build`): {}", stale.join(", "))]
+    Stale { stale: Vec<String> },
 }
 
 type Result<T> = std::result::Result<T, ScenarioError>;
@@ -650,6 +661,45 @@ pub fn run_netconvert(netconvert: &Path, config: &Path, output: Option<&Path>) -
             config: config.to_path_buf(),
             detail: format!("{}: {}", out.status, String::from_utf8_lossy(&out.stderr)),
         });
+    }
+    Ok(())
+}
+
+/// `nets build`: every `*.netccfg` in `sumo_nets/` through `netconvert` (of SUMO `version`)
+/// into a temporary file, compared with its committed `.net.xml` and written over it where
+/// they differ, or with `check`, only listed (an error naming the stale files); one line per
+/// net on stdout.
+pub fn rebuild_nets(netconvert: &Path, version: &str, root: &Path, check: bool) -> Result<()> {
+    let dir = nets_dir(root);
+    let configs = netconvert_configs(&dir);
+    if configs.is_empty() {
+        return Err(ScenarioError::NoNetconvertConfigs { dir });
+    }
+    let io = |what: String| move |error| ScenarioError::Io { what, error };
+    let tmp = tempfile::tempdir().map_err(io("creating a temporary directory".into()))?;
+    let mut stale = Vec::new();
+    for cfg in &configs {
+        let name = cfg
+            .file_stem()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        let committed = dir.join(format!("{name}.net.xml"));
+        let fresh = tmp.path().join(format!("{name}.net.xml"));
+        run_netconvert(netconvert, cfg, Some(&fresh))?;
+        let new = fs::read_to_string(&fresh).map_err(io(format!("reading {}", fresh.display())))?;
+        let old = fs::read_to_string(&committed).unwrap_or_default();
+        if strip_generated_header(&new) == strip_generated_header(&old) {
+            println!("{}: up to date", committed.display());
+        } else if check {
+            stale.push(committed.display().to_string());
+        } else {
+            crate::fsutil::write_atomic(&committed, new.as_bytes())
+                .map_err(io(format!("writing {}", committed.display())))?;
+            println!("{}: rebuilt with netconvert {version}", committed.display());
+        }
+    }
+    if !stale.is_empty() {
+        return Err(ScenarioError::Stale { stale });
     }
     Ok(())
 }

@@ -125,50 +125,15 @@ fn stopped(detail: &str, steps: u64, dir: &Path) -> anyhow::Error {
     )
 }
 
-/// `nets build [--check]`: every `*.netccfg` through netconvert, compared with (or written
-/// over) its committed `.net.xml`.
+/// `nets build [--check]`.
 pub fn nets_build(cli: &Cli, root: &Path, check: bool) -> Result<()> {
     let sumo = find_sumo(cli)?;
-    let dir = scenario::nets_dir(root);
-    let configs = scenario::netconvert_configs(&dir);
-    if configs.is_empty() {
-        bail!("no *.netccfg in {}", dir.display());
-    }
-    let tmp = tempfile::tempdir().context("creating a temporary directory")?;
-    let mut stale = Vec::new();
-    for cfg in &configs {
-        let name = cfg
-            .file_stem()
-            .map(|s| s.to_string_lossy().into_owned())
-            .unwrap_or_default();
-        let committed = dir.join(format!("{name}.net.xml"));
-        let fresh = tmp.path().join(format!("{name}.net.xml"));
-        scenario::run_netconvert(&sumo.netconvert(), cfg, Some(&fresh))?;
-        let new = std::fs::read_to_string(&fresh)
-            .with_context(|| format!("reading {}", fresh.display()))?;
-        let old = std::fs::read_to_string(&committed).unwrap_or_default();
-        let same = scenario::strip_generated_header(&new) == scenario::strip_generated_header(&old);
-        if same {
-            println!("{}: up to date", committed.display());
-        } else if check {
-            stale.push(committed.display().to_string());
-        } else {
-            crate::fsutil::write_atomic(&committed, new.as_bytes())
-                .with_context(|| format!("writing {}", committed.display()))?;
-            println!(
-                "{}: rebuilt with netconvert {}",
-                committed.display(),
-                sumo.version
-            );
-        }
-    }
-    if !stale.is_empty() {
-        bail!(
-            "out of date (run `cargo run -- nets build`): {}",
-            stale.join(", ")
-        );
-    }
-    Ok(())
+    Ok(scenario::rebuild_nets(
+        &sumo.netconvert(),
+        &sumo.version,
+        root,
+        check,
+    )?)
 }
 
 /// `import-sb3 MODEL`: the SB3 zip as our checkpoint in `--out`.

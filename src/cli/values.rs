@@ -162,3 +162,32 @@ flag_values! {
 pub enum RecordKind {
     Neighbours,
 }
+
+#[cfg(test)]
+mod tests {
+    use clap::ValueEnum;
+
+    use crate::named::Named;
+
+    /// The flag's value names are the ones the Python package and `config.toml` are read
+    /// with (the library's `Named`), variant by variant.
+    fn same_names<C: ValueEnum + Into<L>, L: Named>() {
+        let flags: Vec<String> = C::value_variants()
+            .iter()
+            .map(|v| v.to_possible_value().unwrap().get_name().to_owned())
+            .collect();
+        let mapped: Vec<&str> = C::value_variants()
+            .iter()
+            .map(|v| Into::<L>::into(v.clone()).name())
+            .collect();
+        assert_eq!(flags, mapped);
+        assert_eq!(mapped, L::names());
+    }
+
+    #[test]
+    fn named_enums_take_the_flags_names() {
+        same_names::<super::Backend, crate::sim::Backend>();
+        same_names::<super::StartKind, crate::env::StartKind>();
+        same_names::<super::ObsMode, crate::env::ObsMode>();
+    }
+}
