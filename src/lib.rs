@@ -4,7 +4,8 @@
 //!
 //! Layers, each depending only on those below it:
 //! `cli` -> `sweep` / `bench` / `eval` -> `agent` -> `env` -> `sim` -> `traci` (wire codec, connection,
-//! launcher), with `scenario`, `provision` (finding and installing SUMO), `fsutil` and `named` below.
+//! launcher), with `scenario`, `provision` (finding and installing SUMO), `fsutil` and
+//! `named` (enums by name) below.
 
 pub mod agent;
 pub mod bench;
