@@ -679,7 +679,7 @@ pub fn bench_llm(
             cache: cached.then_some(cache_path.as_path()),
         });
         let mut row = llm_setup_run(&mut env, scoring, steps)?;
-        row.setup = label.to_owned();
+        label.clone_into(&mut row.setup);
         rows.push(row);
     }
     Ok(rows)
@@ -739,7 +739,7 @@ fn llm_setup_run(
 
 /// The LLM benchmark as a Markdown table, wall time relative to the RL-only run.
 pub fn format_llm_table(net: &str, model: &str, rows: &[LlmBenchRow]) -> String {
-    let base = rows.first().map(|r| r.wall_s).unwrap_or(0.0);
+    let base = rows.first().map_or(0.0, |r| r.wall_s);
     let mut out = format!(
         "\n### shaped training on {net} with {model}\n\n\
          | setup | policy steps | wall s | x RL-only | LLM requests | LLM calls | calls per step | waiting for the LLM |\n\

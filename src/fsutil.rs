@@ -21,8 +21,7 @@ fn parent_dir(path: &Path) -> &Path {
 fn temp_path(path: &Path) -> PathBuf {
     let name = path
         .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_else(|| "out".into());
+        .map_or_else(|| "out".into(), |n| n.to_string_lossy().into_owned());
     let n = TMP_COUNTER.fetch_add(1, Ordering::Relaxed);
     let mut tmp = format!(".{name}.tmp-{}-{n}", std::process::id());
     if let Some(ext) = path.extension() {

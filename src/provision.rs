@@ -200,8 +200,7 @@ impl Discovery {
 pub fn project_root() -> PathBuf {
     std::env::var_os("SUMO_LLM_RL_ROOT")
         .filter(|s| !s.is_empty())
-        .map(PathBuf::from)
-        .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")))
+        .map_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")), PathBuf::from)
 }
 
 fn which_in(name: &str, path: &OsString) -> Option<PathBuf> {

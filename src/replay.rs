@@ -209,7 +209,7 @@ pub fn first_difference(
         .map(|(k, v)| {
             let other = b
                 .get(k.as_str())
-                .map_or("nothing".into(), |o| o.to_string());
+                .map_or("nothing".into(), std::string::ToString::to_string);
             (k.clone(), v.to_string(), other)
         })
 }

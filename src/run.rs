@@ -741,9 +741,7 @@ pub fn summary_table(spec: &RunSpec, s: &RunSummary) -> String {
             m.success_rate_paper,
             m.lane_changes_commanded,
             m.speed_score,
-            m.speed_score_success
-                .map(|v| format!("{v:.2}"))
-                .unwrap_or_else(|| "-".into()),
+            m.speed_score_success.map_or_else(|| "-".into(), |v| format!("{v:.2}")),
             m.mean_speed,
             c.rear_end + c.lane_change + c.other
         ));

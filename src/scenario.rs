@@ -288,7 +288,7 @@ pub fn available_nets(root: &Path) -> Vec<String> {
     let mut v: Vec<String> = fs::read_dir(nets_dir(root))
         .into_iter()
         .flatten()
-        .filter_map(|e| e.ok())
+        .filter_map(std::result::Result::ok)
         .filter_map(|e| {
             let n = e.file_name().to_string_lossy().into_owned();
             n.ends_with(".sumocfg").then_some(n)
@@ -398,8 +398,7 @@ fn add_edge(net: &mut NetInfo, e: roxmltree::Node) {
     };
     let (length, speed) = lanes
         .first()
-        .map(|l| (num(l, "length"), num(l, "speed")))
-        .unwrap_or((0.0, 0.0));
+        .map_or((0.0, 0.0), |l| (num(l, "length"), num(l, "speed")));
     let width = lanes
         .first()
         .and_then(|l| l.attribute("width"))
@@ -782,7 +781,7 @@ mod tests {
     fn ego(route: &[&str], lane: u32, pos: f64) -> EgoFile {
         EgoFile {
             ego: EgoSection {
-                route: route.iter().map(|s| s.to_string()).collect(),
+                route: route.iter().map(std::string::ToString::to_string).collect(),
                 depart_lane: lane,
                 depart_pos: pos,
                 depart_speed: 25.0,

@@ -27,7 +27,7 @@ fn every_value_type_round_trips() {
         Value::Double(-0.125),
         Value::String("veh.0 ü".into()),
         Value::String(String::new()),
-        Value::StringList(vec!["a".into(), "".into(), "ccc".into()]),
+        Value::StringList(vec!["a".into(), String::new(), "ccc".into()]),
         Value::DoubleList(vec![1.0, -2.5, f64::MAX]),
         Value::Compound(vec![
             Value::Int(2),

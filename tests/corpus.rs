@@ -4,6 +4,9 @@
 //! flag, field, file or value), and no panic or abort. Almost every case fails before SUMO
 //! starts; the checkpoint cases stop when the checkpoint is read, before a simulation.
 
+// A test here is one table of cases or one scripted scene list, read top to bottom.
+#![allow(clippy::too_many_lines)]
+
 mod common;
 
 use std::fs;
@@ -29,7 +32,7 @@ const FORBIDDEN: [&str; 4] = [
 ];
 
 fn strings(args: &[&str]) -> Vec<String> {
-    args.iter().map(|s| s.to_string()).collect()
+    args.iter().map(std::string::ToString::to_string).collect()
 }
 
 /// The temporary directory the crafted files live in, and where every run writes.
@@ -552,10 +555,10 @@ fn checkpoint_cases(fx: &Fixture) -> Vec<Case> {
         },
     );
     add("safetensors empty", "model.safetensors", &|d| {
-        fs::write(weights(d), b"").unwrap()
+        fs::write(weights(d), b"").unwrap();
     });
     add("safetensors missing", "model.safetensors", &|d| {
-        fs::remove_file(weights(d)).unwrap()
+        fs::remove_file(weights(d)).unwrap();
     });
     add("wrong tensor shapes", "q.0.weight", &|d| {
         edit(
@@ -588,7 +591,7 @@ fn checkpoint_cases(fx: &Fixture) -> Vec<Case> {
         fs::write(meta(d), format!("{{\"format\": {deep}}}")).unwrap();
     });
     add("model.json not JSON", "model.json", &|d| {
-        fs::write(meta(d), b"\xff\xfe{").unwrap()
+        fs::write(meta(d), b"\xff\xfe{").unwrap();
     });
     add("model.json other format", "format 99", &|d| {
         edit(&meta(d), "\"format\": 1", "\"format\": 99");
@@ -695,16 +698,16 @@ fn report_cases(fx: &Fixture) -> Vec<Case> {
     };
     let metrics = |c: &Path| c.join("eval/highway/metrics.json");
     add("report cell.json not JSON", "cell.json", &|c| {
-        fs::write(c.join("cell.json"), "{").unwrap()
+        fs::write(c.join("cell.json"), "{").unwrap();
     });
     add("report cell.json wrong type", "seed", &|c| {
-        edit(&c.join("cell.json"), "\"seed\": 42", "\"seed\": -42")
+        edit(&c.join("cell.json"), "\"seed\": 42", "\"seed\": -42");
     });
     add("report done.json an array", "done.json", &|c| {
-        fs::write(c.join("done.json"), "[]").unwrap()
+        fs::write(c.join("done.json"), "[]").unwrap();
     });
     add("report metrics missing", "merge", &|c| {
-        fs::remove_file(c.join("eval/merge/metrics.json")).unwrap()
+        fs::remove_file(c.join("eval/merge/metrics.json")).unwrap();
     });
     add("report metrics huge number", "metrics.json", &|c| {
         edit(&metrics(c), "\"episodes\": 100", "\"episodes\": 1e999");

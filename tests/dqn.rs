@@ -376,7 +376,7 @@ fn a_loop_over_the_public_surface_trains_the_same_weights_as_train() {
         while dqn.steps() < total {
             let from = dqn.steps();
             let end = ((from / c.train_freq + 1) * c.train_freq).min(total);
-            let (_, _phase) = dqn
+            let ((), _phase) = dqn
                 .act_while_learning(|actor| {
                     while actor.steps() < end {
                         let o = obs.unwrap_or_else(|| env.reset().unwrap());

@@ -148,7 +148,7 @@ fn geometric_ttc_for_leader_side_leader_side_follower_exact_and_quantised() {
 fn grid_by_hand(ego: &VehicleState, target: f64, o: &VehicleState) -> f64 {
     let centre = |v: &VehicleState| v.x - v.length / 2.0;
     let d = centre(o) - centre(ego);
-    let m = (o.length + ego.length) / 2.0;
+    let m = f64::midpoint(o.length, ego.length);
     let t = [d, d - m, d + m]
         .iter()
         .map(|p| p / (target - o.speed))

@@ -4,6 +4,9 @@
 //! front bumpers, y up, lanes counted from the right) goes through our paper TTC. Every
 //! expected value comes from highway-env.
 
+// A test here is one table of cases or one scripted scene list, read top to bottom.
+#![allow(clippy::too_many_lines)]
+
 mod common;
 
 use serde::Deserialize;

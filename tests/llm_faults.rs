@@ -206,7 +206,7 @@ fn the_api_key_goes_only_to_https_or_loopback_unless_allowed() {
             s,
             200,
             r#"{"choices":[{"message":{"role":"assistant","content":"2"}}]}"#,
-        )
+        );
     });
     let spec: LlmSpec = format!("openai:m@{url}").parse().unwrap();
     let c = LlmClient::connect_with_key(spec, Decoding::default(), t * 30, key).unwrap();

@@ -394,7 +394,7 @@ fn show_draws_an_episode_its_neighbours_and_an_animation_with_a_frame_per_step()
     let out = run(&mut show());
     assert!(!out.contains("neighbours-"), "{out}");
     let text = read(&neighbours);
-    std::fs::write(&neighbours, text.replacen(",", ",x", 12)).unwrap();
+    std::fs::write(&neighbours, text.replacen(',', ",x", 12)).unwrap();
     let out = show().output().unwrap();
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(

@@ -112,7 +112,7 @@ fn alive(pid: u32) -> bool {
     match std::fs::read_to_string(format!("/proc/{pid}/stat")) {
         Ok(stat) => !matches!(
             stat.rsplit_once(") ").and_then(|(_, r)| r.chars().next()),
-            Some('Z') | Some('X') | None
+            Some('Z' | 'X') | None
         ),
         Err(_) => false,
     }

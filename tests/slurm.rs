@@ -5,6 +5,9 @@
 //! shards against the test LLM, waits for both array tasks, and checks the merged report.
 //! Needs root (the daemons and apt).
 
+// A test here is one table of cases or one scripted scene list, read top to bottom.
+#![allow(clippy::too_many_lines)]
+
 mod common;
 
 use std::path::{Path, PathBuf};
@@ -239,7 +242,7 @@ fn the_emitted_job_array_runs_the_smoke_grid_and_the_shards_merge() {
     };
     let logs: Vec<String> = std::fs::read_dir(&out)
         .unwrap()
-        .filter_map(|e| e.ok())
+        .filter_map(std::result::Result::ok)
         .filter(|e| e.file_name().to_string_lossy().starts_with("slurm-"))
         .map(|e| std::fs::read_to_string(e.path()).unwrap_or_default())
         .collect();

@@ -56,7 +56,7 @@ async fn time_advances_by_the_step_length() {
     for k in 1..=5 {
         c.simulation_step(0.0).await.unwrap();
         let t = c.time().await.unwrap();
-        assert!((t - k as f64 * dt).abs() < 1e-9, "step {k}: t = {t}");
+        assert!((t - f64::from(k) * dt).abs() < 1e-9, "step {k}: t = {t}");
     }
     c.simulation_step(10.0).await.unwrap();
     assert!((c.time().await.unwrap() - 10.0).abs() < 1e-9);
@@ -147,7 +147,7 @@ async fn unknown_vehicle_returns_sumos_own_error() {
             assert!(
                 message.contains("no-such-vehicle") && message.contains("not known"),
                 "{message}"
-            )
+            );
         }
         other => panic!("expected SUMO's error, got {other:?}"),
     }
@@ -461,7 +461,7 @@ async fn parallel_launches_get_distinct_ports() {
         ports.push(p.port());
         keep.push((p, c));
     }
-    ports.sort();
+    ports.sort_unstable();
     ports.dedup();
     assert_eq!(ports.len(), 4);
 }

@@ -46,7 +46,7 @@ impl LlmPolicy {
 }
 
 impl Policy for LlmPolicy {
-    fn name(&self) -> &str {
+    fn name(&self) -> &'static str {
         "llm"
     }
 

@@ -68,16 +68,17 @@ impl LlmScorer {
             }
             // The expectation is smooth in the model's beliefs, which is the point of this
             // mode.
-            Reply::Distribution(p) => match expected_score(&p) {
-                Some(s) => s,
-                None => {
+            Reply::Distribution(p) => {
+                if let Some(s) = expected_score(&p) {
+                    s
+                } else {
                     // A server's logprobs can overflow (a logprob of 1000 is e^1000 = inf,
                     // and inf / inf = NaN): such an answer says nothing, like unreadable text.
                     tracing::warn!(?p, "LLM score distribution is not a distribution; using 0");
                     self.llm.stats.fallbacks += 1;
                     0.0
                 }
-            },
+            }
         })
     }
 

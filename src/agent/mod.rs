@@ -47,7 +47,7 @@ pub trait Policy {
 pub struct IdlePolicy;
 
 impl Policy for IdlePolicy {
-    fn name(&self) -> &str {
+    fn name(&self) -> &'static str {
         "idle"
     }
 
@@ -73,7 +73,7 @@ impl RandomPolicy {
 }
 
 impl Policy for RandomPolicy {
-    fn name(&self) -> &str {
+    fn name(&self) -> &'static str {
         "random"
     }
 

@@ -28,7 +28,7 @@ impl Scheme {
     pub fn shape(self, r: f64, s: f64) -> f64 {
         match self {
             Scheme::Dense => r + 0.1 * s,
-            Scheme::Averaged => (r + 0.1 * s) / 2.0,
+            Scheme::Averaged => f64::midpoint(r, 0.1 * s),
             Scheme::Centered => (r + 0.5 * (s - 5.0) / 5.0 + 0.5) / 2.0,
         }
     }

@@ -352,17 +352,18 @@ fn stopped(
         }
     });
     let steps = dqn.steps();
-    match by_shaper {
-        true => TrainError::Shaper {
+    if by_shaper {
+        TrainError::Shaper {
             detail,
             steps,
             checkpoint,
-        },
-        false => TrainError::Simulation {
+        }
+    } else {
+        TrainError::Simulation {
             detail,
             steps,
             checkpoint,
-        },
+        }
     }
 }
 

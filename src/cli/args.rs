@@ -1,6 +1,9 @@
 //! The flags and subcommands, as clap parses them; what they mean is mapped onto the
 //! library's option structs in the sibling modules.
 
+// The doc comments here are clap's help text, where `<net>` is a placeholder, not HTML.
+#![allow(rustdoc::invalid_html_tags)]
+
 use std::path::PathBuf;
 
 use clap::{Args, Parser, Subcommand};

@@ -168,8 +168,7 @@ pub fn report(cli: &Cli, dirs: &[PathBuf]) -> Result<()> {
         [one] => one.join("report"),
         _ => dirs[0]
             .parent()
-            .map(|p| p.join("report"))
-            .unwrap_or_else(|| PathBuf::from("report")),
+            .map_or_else(|| PathBuf::from("report"), |p| p.join("report")),
     });
     let s = crate::report::report(dirs, &out)?;
     println!(

@@ -1,6 +1,6 @@
-//! The command line: flags and subcommands ([`args`]) and their values ([`values`]), checked
-//! ([`checks`]) and mapped onto the library's option structs ([`spec`], [`options`]), then one
-//! call per command; the binary's error edge (`anyhow`).
+//! The command line: flags and subcommands (`args`) and their values (`values`), checked
+//! (`checks`) and mapped onto the library's option structs (`spec`, `options`), then one call
+//! per command; the binary's error edge (`anyhow`).
 
 mod args;
 mod checks;

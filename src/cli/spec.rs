@@ -141,7 +141,7 @@ fn nets(cli: &Cli, root: &Path, trains: bool) -> Result<(Option<String>, Vec<Str
         }
     };
     if !cli.eval_nets.is_empty() {
-        eval_nets = cli.eval_nets.clone();
+        eval_nets.clone_from(&cli.eval_nets);
     }
     for n in train_net.iter().chain(&eval_nets) {
         Scenario::load(n, root)?;
@@ -204,8 +204,7 @@ fn dqn_config(cli: &Cli, root: &Path) -> Result<DqnConfig> {
     }
     let where_ = path
         .as_ref()
-        .map(|p| p.display().to_string())
-        .unwrap_or_else(|| "--dqn".into());
+        .map_or_else(|| "--dqn".into(), |p| p.display().to_string());
     let context = || format!("DQN settings ({where_} and --dqn flags)");
     // `--seed` is set on the result: a u64 over i64::MAX has no TOML integer.
     let mut cfg = DqnConfig::deserialize(toml::Value::Table(table)).with_context(context)?;
@@ -232,8 +231,8 @@ pub fn llm_spec(cli: &Cli, s: &str) -> Result<crate::llm::client::LlmSpec> {
 }
 
 fn net_label(net: &str) -> String {
-    Path::new(net)
-        .file_name()
-        .map(|n| n.to_string_lossy().trim_end_matches(".sumocfg").to_owned())
-        .unwrap_or_else(|| net.to_owned())
+    Path::new(net).file_name().map_or_else(
+        || net.to_owned(),
+        |n| n.to_string_lossy().trim_end_matches(".sumocfg").to_owned(),
+    )
 }

@@ -129,7 +129,7 @@ flag_values! {
         /// Keep the traffic running and re-insert the ego (no warm-up per episode; default).
         Continue,
         /// Fresh warmed-up traffic every episode (like highway-env's random placements; costs
-        /// one warm-up per episode), from seeds that evaluation never uses ([`training_seed`]).
+        /// one warm-up per episode), from seeds that evaluation never uses (`training_seed`).
         Seeded,
     }
 }

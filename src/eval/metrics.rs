@@ -254,7 +254,7 @@ mod tests {
         assert_eq!(m.lane_changes_commanded, 1.0);
         assert_eq!(m.lane_changes_executed, 0.5);
         // Per-episode means include the initial observation: (25+90)/4 = 28.75 and (25+20)/2 = 22.5
-        let v = (28.75 + 22.5) / 2.0;
+        let v = f64::midpoint(28.75, 22.5);
         assert!((m.speed_score - (v - 20.0) / 10.0).abs() < 1e-12);
         assert_eq!(m.speed_score_success, Some(0.875));
         assert_eq!(m.collisions_by_kind.rear_end, 1);

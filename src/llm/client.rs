@@ -564,7 +564,7 @@ impl LlmClient {
                     body["response_format"] = json!({
                         "type": "json_schema",
                         "json_schema": {"name": "answer", "schema": answers.json_schema()},
-                    })
+                    });
                 }
             }
         }
@@ -631,7 +631,9 @@ impl LlmClient {
                 top.len()
             )));
         }
-        p.iter_mut().for_each(|x| *x /= sum);
+        for x in &mut p {
+            *x /= sum;
+        }
         // Only 10 is a two-digit answer we use; it is worth a request only when "1" matters.
         if answers.max >= 10 && p[1] > 1e-4 {
             let next = self.first_tokens(prompt, Some("1"), answers)?;

@@ -145,7 +145,7 @@ impl Template {
         for p in &self.pieces {
             match p {
                 Piece::Text(t) => out.push_str(t),
-                Piece::Slot(k) => out.push_str(values.get(*k).map(String::as_str).unwrap_or("")),
+                Piece::Slot(k) => out.push_str(values.get(*k).map_or("", String::as_str)),
             }
         }
         out

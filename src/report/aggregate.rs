@@ -152,13 +152,12 @@ fn summarise(key: ConfigKey, cells: &[&Cell]) -> Configuration {
 fn net_summary(net: &str, runs: &[(&Cell, &Metrics)]) -> NetSummary {
     let col = |f: fn(&Metrics) -> f64| runs.iter().map(|(_, m)| f(m)).collect::<Vec<_>>();
     let episodes: u64 = runs.iter().map(|(_, m)| m.episodes).sum();
-    let sr_ci = match runs {
-        [(_, m)] => (m.success_ci95[0] * 100.0, m.success_ci95[1] * 100.0),
-        _ => {
-            let successes: u64 = runs.iter().map(|(_, m)| m.successes()).sum();
-            let (lo, hi) = wilson(successes, episodes);
-            (lo * 100.0, hi * 100.0)
-        }
+    let sr_ci = if let [(_, m)] = runs {
+        (m.success_ci95[0] * 100.0, m.success_ci95[1] * 100.0)
+    } else {
+        let successes: u64 = runs.iter().map(|(_, m)| m.successes()).sum();
+        let (lo, hi) = wilson(successes, episodes);
+        (lo * 100.0, hi * 100.0)
     };
     let executed: Option<Vec<f64>> = runs.iter().map(|(_, m)| m.lane_changes_executed).collect();
     let no_collision: Option<Vec<f64>> = runs

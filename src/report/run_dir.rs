@@ -202,7 +202,12 @@ impl TrainFigure<'_> {
         let success: Vec<f64> = self
             .rows
             .iter()
-            .map(|r| f64::from(u8::from(r.termination.is_some_and(|t| t.is_success()))))
+            .map(|r| {
+                f64::from(u8::from(
+                    r.termination
+                        .is_some_and(super::super::env::episode::Termination::is_success),
+                ))
+            })
             .collect();
         let ret = Series::dotted(
             "episode return",
@@ -546,7 +551,7 @@ fn links(dir: &Path, nets: &[(String, PathBuf)]) -> String {
         "sumo.log",
     ]
     .iter()
-    .map(|s| s.to_string())
+    .map(std::string::ToString::to_string)
     .collect();
     for (name, _) in nets {
         for f in ["episodes.csv", "metrics.json"] {
@@ -608,8 +613,7 @@ fn report_html(
 ) -> Result<String, ReportError> {
     let title = dir
         .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_else(|| "run".into());
+        .map_or_else(|| "run".into(), |n| n.to_string_lossy().into_owned());
     let mut h = format!(
         "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>{0}</title>\n\
          <style>body{{font-family:sans-serif;max-width:1200px;margin:auto;padding:1em}}\

@@ -173,7 +173,7 @@ fn with_paper(ours: String, paper: Option<String>) -> String {
 /// A percentage: whole numbers as such (100 episodes give whole percents), else one decimal.
 fn pct(v: f64) -> String {
     if (v - v.round()).abs() < 1e-6 {
-        format!("{:.0}", v)
+        format!("{v:.0}")
     } else {
         format!("{v:.1}")
     }
@@ -293,7 +293,7 @@ pub fn llm_table(configs: &[Configuration]) -> Table {
             for c in &models {
                 match c.net(net) {
                     Some(s) => {
-                        row.extend([sr_text(s), sr_paper_text(s), lc_text(s), speed_text(s)])
+                        row.extend([sr_text(s), sr_paper_text(s), lc_text(s), speed_text(s)]);
                     }
                     None => row.extend(["-".to_string(), "-".into(), "-".into(), "-".into()]),
                 }

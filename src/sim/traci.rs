@@ -657,23 +657,20 @@ impl TraciSim {
     fn step_reading(&mut self, context: bool) -> Result<Frame> {
         let dt = self.info.step_length;
         let next = self.time + dt;
-        let subs = match (context, self.watching) {
-            (true, Some(range)) => {
-                let reqs = [
-                    context_window(range, next - dt / 2.0, next + dt / 2.0),
-                    protocol::simulation_step(0.0),
-                ];
-                self.batch(&reqs)?
-                    .into_iter()
-                    .find_map(|r| match r {
-                        Reply::Step(s) => Some(s),
-                        _ => None,
-                    })
-                    .ok_or_else(|| {
-                        SimError::Subscription("simulationStep sent no step reply".into())
-                    })?
-            }
-            _ => call!(self, |c| c.simulation_step(0.0)),
+        let subs = if let (true, Some(range)) = (context, self.watching) {
+            let reqs = [
+                context_window(range, next - dt / 2.0, next + dt / 2.0),
+                protocol::simulation_step(0.0),
+            ];
+            self.batch(&reqs)?
+                .into_iter()
+                .find_map(|r| match r {
+                    Reply::Step(s) => Some(s),
+                    _ => None,
+                })
+                .ok_or_else(|| SimError::Subscription("simulationStep sent no step reply".into()))?
+        } else {
+            call!(self, |c| c.simulation_step(0.0))
         };
         let f = frame_from(&subs, next)?;
         self.time = f.time;

@@ -118,11 +118,10 @@ fn load(opts: &SweepOptions) -> Result<Grid> {
     }
     let root = &opts.root;
     let out = opts.out.clone().unwrap_or_else(|| {
-        file.sweep
-            .out
-            .clone()
-            .map(|o| if o.is_absolute() { o } else { root.join(o) })
-            .unwrap_or_else(|| root.join("runs").join(&file.sweep.name))
+        file.sweep.out.clone().map_or_else(
+            || root.join("runs").join(&file.sweep.name),
+            |o| if o.is_absolute() { o } else { root.join(o) },
+        )
     });
     let exe = std::env::current_exe().map_err(CommandError::Exe)?;
     Ok(Grid {
@@ -232,11 +231,9 @@ fn run_cells(
         common_args.extend(["--sumo-home".to_string(), absolute(h).display().to_string()]);
     }
     common_args.push("--no-provision".into());
-    let jobs = opts.jobs.unwrap_or_else(|| {
-        std::thread::available_parallelism()
-            .map(|n| n.get())
-            .unwrap_or(1)
-    });
+    let jobs = opts
+        .jobs
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, std::num::NonZero::get));
     let out = &grid.out;
     if !opts.quiet {
         eprintln!(

@@ -353,7 +353,10 @@ impl SweepFile {
                     for scheme in &schemes {
                         for st in &steps {
                             for &seed in &seeds {
-                                cells.push((group, self.cell(g, agent, llm, *scheme, *st, seed)));
+                                cells.push((
+                                    group,
+                                    self.cell(g, agent, llm.as_deref(), *scheme, *st, seed),
+                                ));
                             }
                         }
                     }
@@ -380,13 +383,13 @@ impl SweepFile {
         &self,
         g: &Group,
         agent: &str,
-        llm: &Option<String>,
+        llm: Option<&str>,
         scheme: Option<Scheme>,
         steps: Option<u64>,
         seed: u64,
     ) -> Cell {
         let s = &self.sweep;
-        let label = llm.as_deref().map(|l| llm_label(self, l));
+        let label = llm.map(|l| llm_label(self, l));
         let mut parts: Vec<String> = vec![g.family.name().into()];
         if g.family == Family::Baseline {
             parts.push(agent.to_owned());
@@ -431,7 +434,7 @@ impl SweepFile {
             name: parts.join("-"),
             family: g.family,
             agent: agent.to_owned(),
-            llm: llm.clone(),
+            llm: llm.map(str::to_owned),
             llm_label: label,
             scheme,
             train_steps: steps,

@@ -106,7 +106,7 @@ fn try_lock(path: &Path, wait: bool) -> Result<Option<Lock>, SweepError> {
         }
         let e = std::io::Error::last_os_error();
         match e.kind() {
-            std::io::ErrorKind::Interrupted => continue,
+            std::io::ErrorKind::Interrupted => {}
             std::io::ErrorKind::WouldBlock => return Ok(None),
             _ => {
                 return Err(SweepError::Io {
@@ -286,7 +286,7 @@ impl Pool<'_> {
             .lock()
             .map(|r| r.join(", "))
             .unwrap_or_default();
-        let f = self.failed.lock().map(|f| *f).unwrap_or(0);
+        let f = self.failed.lock().map_or(0, |f| *f);
         format!("failed {f}; running: {r}")
     }
 }
@@ -390,7 +390,7 @@ fn log_tail(log: &Path, n: usize) -> Vec<String> {
     let lines: Vec<&str> = text.lines().collect();
     lines[lines.len().saturating_sub(n)..]
         .iter()
-        .map(|s| s.to_string())
+        .map(std::string::ToString::to_string)
         .collect()
 }
 
@@ -462,7 +462,7 @@ fn run_phases(cell: &Cell, opts: &RunOptions, dir: &Path, log: &Path) -> Result<
         // metrics.json in eval/ always has its episodes.csv beside it.
         let produced = std::fs::read_dir(run_dir.join("eval"))
             .ok()
-            .and_then(|mut d| d.find_map(|e| e.ok()).map(|e| e.path()))
+            .and_then(|mut d| d.find_map(std::result::Result::ok).map(|e| e.path()))
             .ok_or_else(|| format!("eval {net}: no results in {}", run_dir.display()))?;
         std::fs::create_dir_all(&final_dir).map_err(|e| e.to_string())?;
         for f in ["episodes.csv", "metrics.json"] {

@@ -109,7 +109,7 @@ async fn read_exact_timeout(
 }
 
 fn io_or_closed(context: &'static str, e: std::io::Error) -> TraciError {
-    use std::io::ErrorKind::*;
+    use std::io::ErrorKind::{BrokenPipe, ConnectionAborted, ConnectionReset, UnexpectedEof};
     match e.kind() {
         UnexpectedEof | ConnectionReset | BrokenPipe | ConnectionAborted => TraciError::Closed,
         _ => TraciError::Io { context, error: e },

@@ -127,4 +127,4 @@ pub const FILTER_TYPE_LATERAL_DIST: u8 = 0x0b;
 
 /// SUMO's "no value" double; as a subscription's begin and end it means "from now, forever"
 /// (what the Python client sends by default).
-pub const INVALID_DOUBLE_VALUE: f64 = -1073741824.0;
+pub const INVALID_DOUBLE_VALUE: f64 = -1_073_741_824.0;

@@ -371,7 +371,7 @@ async fn connect_to(proc: &mut SumoProcess, opts: &LaunchOptions) -> Result<Clie
             let timeout = remaining.min(Duration::from_secs(1));
             match Client::connect(addr, timeout, opts.io_timeout).await {
                 Ok(c) => return check_ours(proc, c),
-                Err(TraciError::Io { .. }) | Err(TraciError::Timeout { .. }) => {}
+                Err(TraciError::Io { .. } | TraciError::Timeout { .. }) => {}
                 Err(error) => return Err(handshake_failed(proc, error)),
             }
         }

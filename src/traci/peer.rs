@@ -195,7 +195,7 @@ mod tests {
             assert_eq!(e.remote, SocketAddr::new(lo, 0x1F90));
         }
         assert_eq!(e.state, ESTABLISHED);
-        assert_eq!(e.inode, 1234567);
+        assert_eq!(e.inode, 1_234_567);
         let v6 = parse_endpoint("0000000000000000FFFF00000100007F:1F90").unwrap();
         if cfg!(target_endian = "little") {
             assert_eq!(v6.ip().to_canonical(), lo);

@@ -44,7 +44,7 @@ pub fn ok(out: &std::process::Output) -> String {
 pub fn backend() -> sumo_llm_rl::sim::Backend {
     match std::env::var("SUMO_LLM_RL_BACKEND").as_deref() {
         Ok("libsumo") => sumo_llm_rl::sim::Backend::Libsumo,
-        Ok("traci") | Ok("") | Err(_) => sumo_llm_rl::sim::Backend::Traci,
+        Ok("traci" | "") | Err(_) => sumo_llm_rl::sim::Backend::Traci,
         Ok(other) => panic!("SUMO_LLM_RL_BACKEND={other:?}: expected traci or libsumo"),
     }
 }

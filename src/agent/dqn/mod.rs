@@ -342,7 +342,7 @@ impl DqnPolicy {
 }
 
 impl super::Policy for DqnPolicy {
-    fn name(&self) -> &str {
+    fn name(&self) -> &'static str {
         "rl"
     }
 

@@ -41,7 +41,7 @@ impl Dqn {
                 })
             });
             let acted = act(&mut actor);
-            (acted, job.map(|j| j.join()))
+            (acted, job.map(std::thread::ScopedJoinHandle::join))
         });
         match job {
             Some(Ok((loss, seconds))) => Ok((
@@ -77,13 +77,12 @@ impl Dqn {
     /// Copies the online network into the acting copy (made on first use), so the actor
     /// keeps the weights from before the phase that is about to run.
     fn copy_for_acting(&mut self) -> Result<()> {
-        match &self.acting_copy {
-            Some(a) => a.copy_from(&self.q)?,
-            None => {
-                let copy = QNetwork::like(&self.q, &self.device)?;
-                copy.copy_from(&self.q)?;
-                self.acting_copy = Some(copy);
-            }
+        if let Some(a) = &self.acting_copy {
+            a.copy_from(&self.q)?
+        } else {
+            let copy = QNetwork::like(&self.q, &self.device)?;
+            copy.copy_from(&self.q)?;
+            self.acting_copy = Some(copy);
         }
         Ok(())
     }
