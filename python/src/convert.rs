@@ -76,6 +76,9 @@ pub fn step_info(py: Python<'_>, record: &sumo_llm_rl::env::StepRecord) -> PyRes
     let info = to_py(py, record)?;
     let d = info.downcast_bound::<PyDict>(py)?;
     d.del_item("episode")?;
-    d.set_item("termination", record.done.map(|t| t.name()))?;
+    d.set_item(
+        "termination",
+        record.done.map(sumo_llm_rl::env::Termination::name),
+    )?;
     Ok(info)
 }

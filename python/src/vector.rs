@@ -103,7 +103,11 @@ impl NativeVecEnv {
             .iter()
             .map(|i| info(py, i))
             .collect::<PyResult<_>>()?;
-        let obs = out.observations.iter().map(|o| o.to_array()).collect();
+        let obs = out
+            .observations
+            .iter()
+            .map(sumo_llm_rl::env::Observation::to_array)
+            .collect();
         Ok((obs, out.rewards, out.terminated, out.truncated, infos))
     }
 

@@ -168,7 +168,9 @@ impl LibsumoSim {
 
     fn start_inner(sumo: &SumoInstall, opts: LaunchOptions) -> Result<LibsumoSim> {
         {
-            let mut first = SCENARIO.lock().unwrap_or_else(|e| e.into_inner());
+            let mut first = SCENARIO
+                .lock()
+                .unwrap_or_else(std::sync::PoisonError::into_inner);
             match first.as_ref() {
                 Some(p) if *p != opts.config => {
                     return Err(SimError::Other(format!(
@@ -339,7 +341,9 @@ fn warnings_file(log: Option<&Path>) -> Option<Pending> {
 /// After a load: the previous error log is closed, so its warnings move into their run log.
 fn warnings_switch(next: Option<Pending>) {
     let done = {
-        let mut current = WARNINGS.lock().unwrap_or_else(|e| e.into_inner());
+        let mut current = WARNINGS
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner);
         std::mem::replace(&mut *current, next)
     };
     if let Some(done) = done {

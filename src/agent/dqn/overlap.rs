@@ -78,7 +78,7 @@ impl Dqn {
     /// keeps the weights from before the phase that is about to run.
     fn copy_for_acting(&mut self) -> Result<()> {
         if let Some(a) = &self.acting_copy {
-            a.copy_from(&self.q)?
+            a.copy_from(&self.q)?;
         } else {
             let copy = QNetwork::like(&self.q, &self.device)?;
             copy.copy_from(&self.q)?;
