@@ -153,10 +153,9 @@ fn check_env_spaces_seeding_and_errors() {
 fn episodes_replay_the_binarys_eval_step_for_step() {
     let dir = tempfile::tempdir().unwrap();
     let run = dir.path().join("run");
-    let o = common::bin()
-        .args(["eval", "--agent", "random", "--episodes", "3", "--quiet"])
-        .args(["--eval-nets", "highway,highway-fast,merge", "--sumo-home"])
-        .arg(common::pinned_home())
+    let o = common::pinned_bin()
+        .args(["eval", "--agent", "random", "--episodes", "3"])
+        .args(["--eval-nets", "highway,highway-fast,merge"])
         .arg("--out")
         .arg(&run)
         .output()
@@ -197,21 +196,7 @@ fn sb3_dqn_trains_through_the_package_and_evaluates_in_our_eval() {
             .unwrap();
         common::ok(&o);
         let run = dir.path().join(format!("{name}-eval"));
-        let o = common::bin()
-            .args(["eval", "--model"])
-            .arg(&ours)
-            .args(["--eval-nets", "highway-fast", "--episodes", "2", "--quiet"])
-            .arg("--sumo-home")
-            .arg(common::pinned_home())
-            .arg("--out")
-            .arg(&run)
-            .output()
-            .unwrap();
-        common::ok(&o);
-        let m: serde_json::Value = serde_json::from_slice(
-            &std::fs::read(run.join("eval/highway-fast/metrics.json")).unwrap(),
-        )
-        .unwrap();
+        let m = common::eval_model(&ours, "highway-fast", 2, &run);
         assert_eq!(m["episodes"], 2, "{name}");
     }
 }

@@ -94,21 +94,8 @@ fn sb3_models_import_with_their_q_values_and_bad_ones_are_named() {
         assert!(!err.contains("panicked"), "{err}");
     }
     // Sim-to-sim: the imported highway-env-style policy drives on SUMO.
-    let run = dir.path().join("eval");
-    let o = common::bin()
-        .args(["eval", "--model"])
-        .arg(dir.path().join("paper-ours"))
-        .args(["--eval-nets", "highway-fast", "--episodes", "2", "--quiet"])
-        .arg("--sumo-home")
-        .arg(common::pinned_home())
-        .arg("--out")
-        .arg(&run)
-        .output()
-        .unwrap();
-    common::ok(&o);
-    let m: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(run.join("eval/highway-fast/metrics.json")).unwrap())
-            .unwrap();
+    let paper_ours = dir.path().join("paper-ours");
+    let m = common::eval_model(&paper_ours, "highway-fast", 2, &dir.path().join("eval"));
     assert_eq!(m["episodes"], 2);
 }
 

@@ -124,7 +124,7 @@ flag_values! {
 }
 
 flag_values! {
-    /// `--train-resets`. The help shows the library's doc link as written (`[...]`).
+    /// `--train-resets`.
     TrainResets => crate::agent::train::TrainResets {
         /// Keep the traffic running and re-insert the ego (no warm-up per episode; default).
         Continue,

@@ -30,6 +30,22 @@ pub fn pinned_bin() -> std::process::Command {
     c
 }
 
+/// Evaluates the checkpoint `model` on `net` for `episodes` episodes into `out` with the
+/// pinned SUMO, and returns that net's `metrics.json`.
+pub fn eval_model(model: &Path, net: &str, episodes: u32, out: &Path) -> serde_json::Value {
+    let o = pinned_bin()
+        .args(["eval", "--model"])
+        .arg(model)
+        .args(["--eval-nets", net, "--episodes", &episodes.to_string()])
+        .arg("--out")
+        .arg(out)
+        .output()
+        .unwrap();
+    ok(&o);
+    let path = out.join("eval").join(net).join("metrics.json");
+    serde_json::from_slice(&std::fs::read(&path).unwrap()).unwrap()
+}
+
 /// Fails the test, showing the standard error, unless `out` is a success; returns that
 /// standard error (progress messages and warnings).
 pub fn ok(out: &std::process::Output) -> String {
