@@ -268,33 +268,64 @@ fn a_hanging_pip_times_out_and_releases_the_lock() {
     assert!(err.contains("SUMO_LLM_RL_PIP_TIMEOUT=\"soon\""), "{err}");
 }
 
+/// The `site-packages` directory `python3 -m venv` makes here (`lib/python3.X/...`), asked of
+/// the machine's own `python3` rather than written down, so the test follows its version.
+fn venv_site_packages(venv: &Path) -> PathBuf {
+    let out = common::run(std::process::Command::new("python3").args([
+        "-c",
+        "import sys; print(f'python{sys.version_info[0]}.{sys.version_info[1]}')",
+    ]));
+    venv.join("lib").join(out.trim()).join("site-packages")
+}
+
+/// A stand-in for another SUMO release in `.venv`: a `sumo` that answers `--version` as
+/// Debian's SUMO 1.15 does. Only the version check is under test, and getting a real other
+/// release would take a system package or another 250 MB from PyPI.
+fn fake_sumo_home(site: &Path, banner: &str) {
+    let bin = site.join("sumo").join("bin");
+    std::fs::create_dir_all(&bin).unwrap();
+    std::fs::create_dir_all(site.join("sumo").join("data")).unwrap();
+    let sumo = bin.join("sumo");
+    std::fs::write(&sumo, format!("#!/bin/sh\nprintf '{banner}\\n'\n")).unwrap();
+    use std::os::unix::fs::PermissionsExt;
+    std::fs::set_permissions(&sumo, std::fs::Permissions::from_mode(0o755)).unwrap();
+}
+
 #[test]
 fn a_venv_with_another_sumo_version_is_named_not_used() {
-    // Debian's SUMO (1.15, which `.ci/run` also tests against) as the `.venv`'s SUMO.
-    let debian = Path::new("/usr/share/sumo");
-    assert!(
-        debian.join("bin").join("sumo").is_file(),
-        "this test needs Debian's sumo package (/usr/share/sumo)"
-    );
     let root = root_with_hanging_pip();
-    let site = root.path().join(".venv/lib/python3.11/site-packages");
+    let site = venv_site_packages(&root.path().join(".venv"));
+    fake_sumo_home(&site, "Eclipse SUMO sumo Version 1.15.0");
+    other_version_is_named(root.path(), "1.15.0");
+}
+
+/// The same with a real other release: Debian's SUMO, which `.ci/run` installs.
+#[test]
+#[ignore = "needs Debian's sumo package (/usr/share/sumo); .ci/run runs it with --ignored"]
+fn a_venv_with_debians_sumo_is_named_not_used() {
+    let debian = Path::new("/usr/share/sumo");
+    assert!(debian.join("bin").join("sumo").is_file(), "no {debian:?}");
+    let root = root_with_hanging_pip();
+    let site = venv_site_packages(&root.path().join(".venv"));
     std::fs::create_dir_all(&site).unwrap();
     std::os::unix::fs::symlink(debian, site.join("sumo")).unwrap();
+    // 1.15 on Debian 12; whatever the distribution ships elsewhere (GitHub's runner: 1.18).
+    let version = sumo_llm_rl::provision::sumo_version(&debian.join("bin").join("sumo")).unwrap();
+    other_version_is_named(root.path(), &version);
+}
 
-    let (ok, text) = in_root(root.path(), &["sumo", "--no-provision"]);
+/// `root`'s `.venv` holds SUMO `version`: refused by name without provisioning, replaced (here
+/// the pip hangs) with it.
+fn other_version_is_named(root: &Path, version: &str) {
+    let named = format!("holds SUMO {version}, not the pinned 1.28.0");
+    let (ok, text) = in_root(root, &["sumo", "--no-provision"]);
     assert!(!ok, "{text}");
-    assert!(
-        text.contains("holds SUMO 1.15.0, not the pinned 1.28.0"),
-        "{text}"
-    );
+    assert!(text.contains(&named), "{text}");
     assert!(text.contains("--no-provision"), "{text}");
 
     // Provisioning allowed: it says so and installs over it (here the pip hangs).
-    let (ok, text) = in_root(root.path(), &["sumo"]);
+    let (ok, text) = in_root(root, &["sumo"]);
     assert!(!ok, "{text}");
-    assert!(
-        text.contains("holds SUMO 1.15.0, not the pinned 1.28.0"),
-        "{text}"
-    );
+    assert!(text.contains(&named), "{text}");
     assert!(text.contains("did not finish within 2 s"), "{text}");
 }
