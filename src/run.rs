@@ -22,6 +22,7 @@ use crate::agent::train::{self, CheckpointMeta, CheckpointPlan, EnvAdapter};
 use crate::agent::{IdlePolicy, Policy, RandomPolicy};
 use crate::env::{Env, EnvConfig, StartKind};
 use crate::eval::{self, metrics::Metrics, EpisodeLog};
+use crate::llm::cached::LlmStats;
 use crate::provision::SumoInstall;
 use crate::scenario::Scenario;
 
@@ -130,8 +131,9 @@ pub struct RunSpec {
     pub llm_mode: crate::agent::llm_policy::ReadMode,
     pub llm_decoding: crate::llm::client::Decoding,
     pub llm_timeout_s: f64,
-    /// Scoring requests in flight during training (0: sequential, the paper's).
-    pub llm_concurrency: usize,
+    /// Scoring requests in flight at once during training (0: each scored before the next
+    /// step); results do not depend on it.
+    pub llm_in_flight: usize,
     pub llm_retries: u32,
     pub on_llm_error: crate::llm::cached::OnLlmError,
     /// Directory with action.txt and shaping.txt.
@@ -252,9 +254,24 @@ fn train_rl(sumo: &SumoInstall, root: &Path, spec: &RunSpec) -> Result<(Dqn, tra
         bar.finish_and_clear();
         return Ok((dqn, log));
     };
-    let mut adapter = EnvAdapter::with_resets(env, spec.seed, spec.train_resets);
+    let started = plan
+        .meta
+        .env_episodes
+        .as_ref()
+        .map_or(0, |e| e.iter().sum());
+    let mut adapter =
+        EnvAdapter::with_resets(env, spec.seed, spec.train_resets).resumed_after(started);
     let log = if spec.agent == AgentKind::Shaped {
-        train_shaped_agent(spec, &mut dqn, &mut adapter, &mut plan, &bar)?
+        train_shaped_agent(spec, &mut dqn, &mut plan, |dqn, shaper, plan| {
+            train::train_shaped(
+                dqn,
+                &mut adapter,
+                Some(shaper),
+                spec.steps,
+                Some(plan),
+                &bar,
+            )
+        })?
     } else {
         train::train(&mut dqn, &mut adapter, spec.steps, Some(&mut plan), &bar)?
     };
@@ -286,6 +303,8 @@ fn checkpoint_plan(spec: &RunSpec, train_net: String) -> Result<(Dqn, Checkpoint
             agent: None,
             scheme: None,
             envs: None,
+            env_episodes: None,
+            llm: None,
         };
         (dqn, meta)
     };
@@ -300,28 +319,74 @@ fn checkpoint_plan(spec: &RunSpec, train_net: String) -> Result<(Dqn, Checkpoint
     plan.meta.agent = Some(spec.agent.name().into());
     plan.meta.scheme = (spec.agent == AgentKind::Shaped).then_some(spec.scheme);
     plan.meta.envs = Some(spec.envs as u64);
+    plan.meta.llm = (spec.agent == AgentKind::Shaped).then(|| llm_settings(spec));
     Ok((dqn, plan))
 }
 
-/// The shaped agent's training, its LLM's statistics written to `train-llm.json` whether it
-/// finished or stopped: what was spent is worth knowing.
+/// The shaping LLM's settings that a resume must repeat, by name: what scores the
+/// transitions (model, URL, reading mode, decoding, constraint, prompts).
+fn llm_settings(spec: &RunSpec) -> std::collections::BTreeMap<String, String> {
+    let (backend, model, url) = spec.llm.as_ref().map_or_else(
+        || (String::new(), String::new(), String::new()),
+        |l| (by_name(&l.backend), l.model.clone(), l.url.clone()),
+    );
+    let d = &spec.llm_decoding;
+    let decoding = if d.sampled {
+        "sampled".to_owned()
+    } else {
+        format!(
+            "deterministic (temperature {}, seed {})",
+            d.temperature, d.seed
+        )
+    };
+    [
+        ("backend", backend),
+        ("model", model),
+        ("url", url),
+        ("mode", by_name(&spec.llm_mode)),
+        ("constraint", by_name(&d.constraint)),
+        (
+            "decoding",
+            format!("{decoding}, max_tokens {}", d.max_tokens),
+        ),
+        ("prompts", spec.prompts.display().to_string()),
+    ]
+    .into_iter()
+    .map(|(k, v)| (k.to_owned(), v))
+    .collect()
+}
+
+/// A value's serialised name (`logprobs`, `json_schema`), for settings compared by name.
+fn by_name<T: Serialize>(v: &T) -> String {
+    match serde_json::to_value(v) {
+        Ok(serde_json::Value::String(s)) => s,
+        Ok(other) => other.to_string(),
+        Err(_) => String::new(),
+    }
+}
+
+/// The shaped agent's training (`train` runs it with the shaper), its LLM's statistics
+/// written to `train-llm.json` whether it finished or stopped: what was spent is worth
+/// knowing.
 fn train_shaped_agent(
     spec: &RunSpec,
     dqn: &mut Dqn,
-    adapter: &mut EnvAdapter,
     plan: &mut CheckpointPlan,
-    bar: &ProgressBar,
+    train: impl FnOnce(
+        &mut Dqn,
+        &mut dyn train::Shaper,
+        &mut CheckpointPlan,
+    ) -> train::Result<train::TrainLog>,
 ) -> Result<train::TrainLog> {
     let mut scorer = crate::agent::llm_scorer::LlmScorer::new(
-        cached_llm(spec)?.with_workers(spec.llm_concurrency),
+        cached_llm(spec)?.with_workers(spec.llm_in_flight),
         crate::llm::prompt::Template::load(crate::llm::prompt::PromptKind::Shaping, &spec.prompts)?,
         spec.llm_mode,
         spec.on_llm_error,
     );
     let started = std::time::Instant::now();
-    let mut shaper =
-        crate::agent::shaping::LlmShaper::new(&mut scorer, spec.scheme, spec.llm_concurrency);
-    let result = train::train_shaped(dqn, adapter, Some(&mut shaper), spec.steps, Some(plan), bar);
+    let mut shaper = crate::agent::shaping::LlmShaper::new(&mut scorer, spec.scheme);
+    let result = train(dqn, &mut shaper, plan);
     let wall_s = result
         .as_ref()
         .map_or(started.elapsed().as_secs_f64(), |l| l.wall_s);
@@ -329,7 +394,8 @@ fn train_shaped_agent(
     let mut json = serde_json::json!({
         "llm": stats,
         "scheme": spec.scheme,
-        "concurrency": spec.llm_concurrency,
+        "in_flight": spec.llm_in_flight,
+        "envs": spec.envs,
         "finished": result.is_ok(),
         "train_steps": dqn.steps(),
         "train_wall_s": wall_s,
@@ -355,9 +421,9 @@ fn train_vector(
     plan: &mut CheckpointPlan,
     bar: &ProgressBar,
 ) -> Result<train::TrainLog> {
-    if spec.agent != AgentKind::Rl || spec.gui {
+    if !matches!(spec.agent, AgentKind::Rl | AgentKind::Shaped) || spec.gui {
         return Err(RunError::Usage(format!(
-            "--envs {} trains the rl agent without --gui; use --envs 1",
+            "--envs {} trains the rl and shaped agents without --gui; use --envs 1",
             spec.envs
         )));
     }
@@ -370,7 +436,15 @@ fn train_vector(
         log: Some(spec.out.join("sumo.log")),
     };
     let vector = crate::env::vector::launch(vspec, spec.envs, spec.seed)?;
-    let mut adapter = train::VecEnvAdapter::new(vector, spec.seed, spec.train_resets);
+    let started = plan.meta.env_episodes.clone().unwrap_or_default();
+    let mut adapter =
+        train::VecEnvAdapter::resumed_after(vector, spec.seed, spec.train_resets, started);
+    if spec.agent == AgentKind::Shaped {
+        return train_shaped_agent(spec, dqn, plan, |dqn, shaper, plan| {
+            let total = spec.steps;
+            train::train_vec_shaped(dqn, &mut adapter, Some(shaper), total, Some(plan), bar)
+        });
+    }
     Ok(train::train_vec(
         dqn,
         &mut adapter,
@@ -454,6 +528,7 @@ fn check_resume(root: &Path, spec: &RunSpec) -> Result<()> {
             spec.envs
         )));
     }
+    check_resume_llm(&dir, &meta, spec)?;
     if meta.config != spec.dqn {
         return Err(RunError::Usage(format!(
             "{} was trained with other DQN settings than this run's; resume with the same \
@@ -465,11 +540,28 @@ fn check_resume(root: &Path, spec: &RunSpec) -> Result<()> {
     Ok(())
 }
 
+/// A shaped resume must score with what the checkpoint scored with: the first setting that
+/// differs is named with both values. Checkpoints that do not record it are not compared.
+fn check_resume_llm(dir: &Path, meta: &CheckpointMeta, spec: &RunSpec) -> Result<()> {
+    let (Some(theirs), AgentKind::Shaped) = (&meta.llm, spec.agent) else {
+        return Ok(());
+    };
+    let ours = llm_settings(spec);
+    for (name, value) in theirs {
+        let asked = ours.get(name).map_or("(none)", String::as_str);
+        if asked != value {
+            return Err(RunError::Usage(format!(
+                "checkpoint in {} was shaped with LLM {name} {value:?}, but this run asks for \
+                 {asked:?}; resume with the same LLM settings or use another --out",
+                dir.display()
+            )));
+        }
+    }
+    Ok(())
+}
+
 fn scheme_name(s: crate::agent::shaping::Scheme) -> String {
-    serde_json::to_value(s)
-        .ok()
-        .and_then(|v| v.as_str().map(str::to_owned))
-        .unwrap_or_else(|| format!("{s:?}"))
+    by_name(&s)
 }
 
 /// The LLM client with its cache (`--llm-cache`, default `<out>/llm-cache.sqlite`).
@@ -596,8 +688,11 @@ fn eval_net(
     // results by this name.
     let name = eval::net_dir_name(net);
     let bar = eval::episode_bar(spec.episodes, &format!("eval {name}"), spec.quiet);
+    let mut llm = None;
     let (logs, info) = if spec.jobs > 1 {
-        eval_parallel(sumo, root, net, spec, &bar)?
+        let (logs, info, stats) = eval_parallel(sumo, root, net, spec, &bar)?;
+        llm = stats.map(|s| serde_json::to_value(s.report()).unwrap_or_default());
+        (logs, info)
     } else {
         let mut env = make_env(sumo, root, net, spec)?;
         let logs = eval::run_episodes(
@@ -624,7 +719,7 @@ fn eval_net(
         sumo_version: &info.sumo_version,
         traci_api: info.api_version,
         metrics: &m,
-        llm: policy.stats(),
+        llm: llm.or_else(|| policy.stats()),
     };
     let json = serde_json::to_string_pretty(&mf)
         .map_err(|e| RunError::Usage(format!("cannot serialise metrics: {e}")))?;
@@ -649,20 +744,25 @@ fn write_eval_records(spec: &RunSpec, dir: &Path, logs: &[EpisodeLog]) -> Result
     Ok(())
 }
 
-/// `eval --jobs N`: N workers, each with its own SUMO and its own copy of the policy, take
-/// the next episode number in turn; episode `i` is seeded with `i` whoever runs it, and the
-/// policy is reset for it (`begin_episode`), so every episode equals its `--jobs 1` run.
+/// What the workers of [`eval_parallel`] return: the episodes, the simulation, and the LLM
+/// statistics (the llm agent; each worker has its own client, added up).
+type Evaluated = (Vec<EpisodeLog>, crate::sim::SimInfo, Option<LlmStats>);
+
+/// `eval --jobs N`: N workers, each with its own SUMO and its own copy of the policy (the llm
+/// agent: its own client on the shared answer cache), take the next episode number in turn;
+/// episode `i` is seeded with `i` whoever runs it, and the policy is reset for it
+/// (`begin_episode`), so every episode equals its `--jobs 1` run.
 fn eval_parallel(
     sumo: &SumoInstall,
     root: &Path,
     net: &str,
     spec: &RunSpec,
     bar: &ProgressBar,
-) -> Result<(Vec<EpisodeLog>, crate::sim::SimInfo)> {
+) -> Result<Evaluated> {
     let next = AtomicU64::new(0);
     let failed = AtomicBool::new(false);
     let jobs = spec.jobs.min(spec.episodes.max(1) as usize);
-    let worker = || -> Result<(Vec<EpisodeLog>, crate::sim::SimInfo)> {
+    let worker = || -> Result<Evaluated> {
         let run = || {
             let mut env = make_env(sumo, root, net, spec)?;
             let mut policy = policy_for(spec, None)?;
@@ -681,7 +781,8 @@ fn eval_parallel(
                 )?);
                 bar.inc(1);
             }
-            Ok((logs, env.sim_info().clone()))
+            let stats = policy.llm_stats().cloned();
+            Ok((logs, env.sim_info().clone(), stats))
         };
         let r = run();
         if r.is_err() {
@@ -701,15 +802,18 @@ fn eval_parallel(
             .collect()
     });
     let mut logs = Vec::with_capacity(spec.episodes.min(eval::MAX_EPISODES) as usize);
-    let mut info = None;
+    let (mut info, mut llm) = (None, None::<LlmStats>);
     for r in results {
-        let (l, i) = r?;
+        let (l, i, stats) = r?;
         logs.extend(l);
         info = Some(i);
+        if let Some(s) = stats {
+            llm.get_or_insert_with(LlmStats::default).merge(&s);
+        }
     }
     logs.sort_by_key(|l| l.episode);
     let info = info.ok_or_else(|| RunError::Usage("no evaluation worker ran".into()))?;
-    Ok((logs, info))
+    Ok((logs, info, llm))
 }
 
 /// The table printed at the end of a run (Markdown).

@@ -179,7 +179,8 @@ fn the_paper_profile_sets_the_papers_flags_and_explicit_flags_win() {
     let paper = run(&["--profile", "paper"]);
     for (key, want) in [
         ("profile", "\"paper\""),
-        ("llm_concurrency", "0"),
+        ("llm_in_flight", "16"),
+        ("llm_decoding.sampled", "true"),
         ("llm_mode", "\"paper\""),
         ("train_resets", "\"seeded\""),
         ("llm_decoding.max_tokens", "0"),
@@ -190,22 +191,27 @@ fn the_paper_profile_sets_the_papers_flags_and_explicit_flags_win() {
     let ours = run(&[]);
     for (key, want) in [
         ("profile", "\"default\""),
-        ("llm_concurrency", "4"),
+        ("llm_in_flight", "16"),
         ("llm_mode", "\"text\""),
         ("train_resets", "\"continue\""),
         ("llm_decoding.max_tokens", "8"),
     ] {
         assert_eq!(get(&ours, key), want, "{key}");
     }
+    // Our decoding is deterministic: the field is left out (cache keys stay as they were).
+    assert!(ours["llm_decoding"].get("sampled").is_none(), "{ours}");
     let mixed = run(&[
         "--profile",
         "paper",
-        "--llm-concurrency",
+        "--llm-in-flight",
         "3",
+        "--llm-decoding",
+        "deterministic",
         "--obs-mode",
         "geometric",
     ]);
-    assert_eq!(get(&mixed, "llm_concurrency"), "3");
+    assert_eq!(get(&mixed, "llm_in_flight"), "3");
+    assert!(mixed["llm_decoding"].get("sampled").is_none(), "{mixed}");
     assert_eq!(get(&mixed, "env.observation.mode"), "\"geometric\"");
     assert_eq!(get(&mixed, "llm_mode"), "\"paper\"");
 }

@@ -128,9 +128,9 @@ fn flag_cases(fx: &Fixture) -> Vec<Case> {
             "--llm-timeout",
         ),
         case(
-            "llm concurrency huge",
-            eval_with(fx, "highway-fast", &["--llm-concurrency", "1000000000000"]),
-            "--llm-concurrency",
+            "llm requests in flight huge",
+            eval_with(fx, "highway-fast", &["--llm-in-flight", "1000000000000"]),
+            "--llm-in-flight",
         ),
         case(
             "llm retries huge",
@@ -502,6 +502,8 @@ fn checkpoint(fx: &Fixture, name: &str) -> PathBuf {
         agent: None,
         scheme: None,
         envs: None,
+        env_episodes: None,
+        llm: None,
     };
     save_checkpoint(&dir, &dqn, &meta).unwrap();
     dir

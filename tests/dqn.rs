@@ -206,6 +206,8 @@ fn meta(steps: u64) -> CheckpointMeta {
         agent: None,
         scheme: None,
         envs: None,
+        env_episodes: None,
+        llm: None,
     }
 }
 

@@ -440,7 +440,7 @@ fn an_llm_that_dies_stops_training_with_a_checkpoint_and_the_run_resumes() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("run");
     let r = shaped_cmd(&format!("openai:m@{url}"), "40", &out)
-        .args(["--llm-concurrency", "0", "--llm-retries", "1"])
+        .args(["--llm-in-flight", "0", "--llm-retries", "1"])
         .output()
         .unwrap();
     assert!(!r.status.success());
@@ -518,13 +518,12 @@ fn on_llm_error_fallback_trains_on_and_counts_the_fallbacks() {
 }
 
 #[test]
-fn concurrent_scoring_gives_every_transition_its_own_score_in_order() {
-    // Before learning starts the trajectory does not depend on the replay buffer, so the
-    // shaped episode returns must be the same whether scores arrive at once or 4 steps late.
-    // llama.cpp's answer to one prompt can change with its prompt-cache state
-    // (docs/llm-test-server.md), so the reference is the sequential run reading the concurrent
-    // run's answers from the shared cache: every transition scored by the answer to its own
-    // prompt.
+fn scores_in_flight_train_the_bytes_of_sequential_scoring_with_the_real_llm() {
+    // Every stretch's scores are awaited before the next gradient step, so the weights and
+    // the episode log do not depend on how many requests were in flight. llama.cpp's answer
+    // to one prompt can change with its prompt-cache state (docs/llm-test-server.md), so the
+    // reference is the sequential run reading the concurrent run's answers from the shared
+    // cache: every transition scored by the answer to its own prompt.
     let server = common::llm::start();
     let model = client_for(&server).spec.model.clone();
     let dir = tempfile::tempdir().unwrap();
@@ -532,8 +531,8 @@ fn concurrent_scoring_gives_every_transition_its_own_score_in_order() {
     let cache = dir.path().join("shared-cache.sqlite");
     let run = |n: &str| {
         let out = dir.path().join(format!("c{n}"));
-        let r = shaped_cmd(&llm, "30", &out)
-            .args(["--llm-concurrency", n, "--dqn", "learning_starts=1000"])
+        let r = shaped_cmd(&llm, "60", &out)
+            .args(["--llm-in-flight", n, "--dqn", "learning_starts=20"])
             .arg("--llm-cache")
             .arg(&cache)
             .output()
@@ -541,18 +540,24 @@ fn concurrent_scoring_gives_every_transition_its_own_score_in_order() {
         common::ok(&r);
         let j: serde_json::Value =
             serde_json::from_slice(&std::fs::read(out.join("train-llm.json")).unwrap()).unwrap();
-        assert_eq!(j["concurrency"], n.parse::<u64>().unwrap());
-        (std::fs::read_to_string(out.join("train.csv")).unwrap(), j)
+        assert_eq!(j["in_flight"], n.parse::<u64>().unwrap());
+        let weights = std::fs::read(out.join("model.safetensors")).unwrap();
+        (
+            std::fs::read_to_string(out.join("train.csv")).unwrap(),
+            weights,
+            j,
+        )
     };
-    let (concurrent, live) = run("4");
+    let (concurrent, w_concurrent, live) = run("4");
     assert!(concurrent.lines().count() > 1, "{concurrent}");
     assert!(live["llm"]["calls"].as_u64().unwrap() > 0, "{live}");
-    let (sequential, cached) = run("0");
+    let (sequential, w_sequential, cached) = run("0");
     assert_eq!(
         cached["llm"]["calls"], 0,
         "the reference reads every answer from the cache"
     );
     assert_eq!(sequential, concurrent);
+    assert!(w_sequential == w_concurrent, "the weights differ");
 }
 
 #[test]

@@ -307,3 +307,122 @@ fn a_stop_after_an_error_leaves_hanging_requests_behind_without_retrying_them() 
         .count();
     assert_eq!(chats, 4);
 }
+
+const TWO: &str = r#"{"choices":[{"message":{"role":"assistant","content":"2"}}]}"#;
+
+fn text(prompt: &str) -> Query {
+    Query::Text {
+        prompt: prompt.into(),
+        answers: AnswerSet::ACTION,
+    }
+}
+
+#[test]
+fn answers_that_arrive_after_a_failure_are_kept_in_the_cache() {
+    // "fail" is refused at once; the others are answered a little later, after the caller
+    // has already seen the failure and stopped (a fault a real server gives on no demand).
+    let (url, seen) = serve(|req, s| {
+        if req.body.contains("fail") {
+            reply(s, 500, r#"{"error":"boom"}"#);
+        } else {
+            std::thread::sleep(Duration::from_millis(300));
+            reply(s, 200, TWO);
+        }
+    });
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("cache.sqlite");
+    let cache = sumo_llm_rl::llm::cache::AnswerCache::open(&path).unwrap();
+    let mut llm = CachedLlm::new(client(&url, 30), Some(cache)).with_workers(4);
+    let first = llm.begin(text("fail")).unwrap();
+    let rest: Vec<_> = (0..3)
+        .map(|i| llm.begin(text(&format!("p{i}"))).unwrap())
+        .collect();
+    let e = llm.finish(first).unwrap_err();
+    assert!(matches!(e, CachedError::Llm(_)), "{e}");
+    // The run stops: the three tickets are never finished.
+    drop(rest);
+    drop(llm);
+    let answered = seen
+        .lock()
+        .unwrap()
+        .iter()
+        .filter(|r| r.body.contains("\"p"))
+        .count();
+    assert_eq!(answered, 3);
+    let cache = sumo_llm_rl::llm::cache::AnswerCache::open(&path).unwrap();
+    assert_eq!(
+        cache.len().unwrap(),
+        3,
+        "the answers that arrived are cached"
+    );
+}
+
+#[test]
+fn requests_add_up_when_a_shared_prompt_fails_first() {
+    // The first request of the prompt fails, every later one is answered: the duplicate in
+    // flight finds no answer in the cache and asks again itself.
+    let calls = Arc::new(AtomicUsize::new(0));
+    let counted = calls.clone();
+    let (url, _) = serve(move |_, s| {
+        if counted.fetch_add(1, Ordering::SeqCst) == 0 {
+            std::thread::sleep(Duration::from_millis(100));
+            reply(s, 500, r#"{"error":"boom"}"#);
+        } else {
+            reply(s, 200, TWO);
+        }
+    });
+    let dir = tempfile::tempdir().unwrap();
+    let cache = sumo_llm_rl::llm::cache::AnswerCache::open(&dir.path().join("c.sqlite")).unwrap();
+    let mut llm = CachedLlm::new(client(&url, 30), Some(cache)).with_workers(2);
+    let a = llm.begin(text("same")).unwrap();
+    let b = llm.begin(text("same")).unwrap();
+    assert!(llm.finish(a).is_err());
+    assert!(llm.finish(b).is_ok());
+    let s = llm.stats.report();
+    assert_eq!(s.requests, 2, "{s:?}");
+    assert_eq!(s.requests, s.cache_hits + s.calls + s.errors, "{s:?}");
+    assert_eq!((s.cache_hits, s.calls, s.errors), (0, 1, 1), "{s:?}");
+}
+
+#[test]
+fn sampled_decoding_sends_no_temperature_or_seed_and_reads_no_cache() {
+    let (url, seen) = serve(|_, s| reply(s, 200, TWO));
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("cache.sqlite");
+    let spec: LlmSpec = format!("openai:m@{url}").parse().unwrap();
+    let decoding = Decoding {
+        sampled: true,
+        ..Decoding::default()
+    };
+    let c = LlmClient::connect_with_key(spec, decoding, Duration::from_secs(10), None).unwrap();
+    let cache = sumo_llm_rl::llm::cache::AnswerCache::open(&path).unwrap();
+    let mut llm = CachedLlm::new(c, Some(cache)).with_workers(2);
+    for _ in 0..3 {
+        let t = llm.begin(text("same prompt")).unwrap();
+        llm.finish(t).unwrap();
+    }
+    // A fresh sample per call: three calls, none answered by the cache.
+    let s = llm.stats.report();
+    assert_eq!((s.calls, s.cache_hits), (3, 0), "{s:?}");
+    let bodies: Vec<serde_json::Value> = seen
+        .lock()
+        .unwrap()
+        .iter()
+        .filter(|r| r.path == "/v1/chat/completions")
+        .map(|r| serde_json::from_str(&r.body).unwrap())
+        .collect();
+    assert_eq!(bodies.len(), 3);
+    for b in &bodies {
+        assert!(
+            b.get("temperature").is_none() && b.get("seed").is_none(),
+            "{b}"
+        );
+    }
+    // Deterministic decoding sends both, as before.
+    let (url, seen) = serve(|_, s| reply(s, 200, TWO));
+    client(&url, 10).complete("p", AnswerSet::ACTION).unwrap();
+    let body: serde_json::Value =
+        serde_json::from_str(&seen.lock().unwrap().last().unwrap().body).unwrap();
+    assert_eq!(body["temperature"], 0.0);
+    assert_eq!(body["seed"], 42);
+}

@@ -172,3 +172,32 @@ fn what_many_environments_cannot_do_is_refused_by_flag() {
         assert!(!err.contains("panicked"), "{err}");
     }
 }
+
+#[test]
+fn a_resumed_training_continues_the_seed_sequence_where_it_left_off() {
+    // Episode k of a training is always the same traffic, whether the process began at 0 or
+    // resumed after k episodes; a resume never replays episode 0's.
+    let scenario = common::scenario("highway-fast");
+    let start = || {
+        let sim = sumo_llm_rl::sim::start(
+            Backend::Traci,
+            common::sumo(),
+            &scenario.sumocfg,
+            SEED,
+            false,
+        )
+        .unwrap();
+        Env::new(sim, scenario.clone(), EnvConfig::default(), StartKind::Main).unwrap()
+    };
+    use sumo_llm_rl::agent::train::RlEnv;
+    for resets in [TrainResets::Seeded, TrainResets::Continue] {
+        let mut env = start();
+        let mut fresh = EnvAdapter::with_resets(&mut env, SEED, TrainResets::Seeded);
+        let first: Vec<_> = (0..4).map(|_| fresh.reset().unwrap()).collect();
+        assert_ne!(first[0], first[3]);
+        let mut env = start();
+        let mut resumed = EnvAdapter::with_resets(&mut env, SEED, resets).resumed_after(3);
+        assert_eq!(resumed.reset().unwrap(), first[3], "{resets:?}");
+        assert_eq!(resumed.episodes_started(), vec![4]);
+    }
+}

@@ -34,6 +34,14 @@ pub struct CheckpointMeta {
     /// Environments trained on at once (`--envs`; absent in older checkpoints: 1).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub envs: Option<u64>,
+    /// Episodes begun in each environment, so that a resume continues the training seeds
+    /// where this checkpoint left them (absent in older checkpoints).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub env_episodes: Option<Vec<u64>>,
+    /// The shaping LLM's settings by name (model, URL, reading mode, decoding, constraint,
+    /// prompts), which a resume must repeat (shaped agent).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub llm: Option<std::collections::BTreeMap<String, String>>,
 }
 
 pub const CHECKPOINT_FORMAT: u32 = 1;
@@ -131,10 +139,16 @@ impl CheckpointPlan {
     /// log so far) and, with
     /// `train_csv`, the episode log first: a kill between the two leaves a log with rows the
     /// older metadata does not cover, which a resume drops.
-    pub(super) fn save(&mut self, dqn: &Dqn, episodes: u64, rows: &[TrainEpisode]) -> Result<()> {
+    pub(super) fn save(
+        &mut self,
+        dqn: &Dqn,
+        (episodes, started): (u64, Vec<u64>),
+        rows: &[TrainEpisode],
+    ) -> Result<()> {
         self.meta.steps = dqn.steps();
         self.meta.gradient_steps = dqn.gradient_steps();
         self.meta.episodes = episodes;
+        self.meta.env_episodes = (!started.is_empty()).then_some(started);
         self.meta.logged_episodes = Some(rows.len() as u64);
         std::fs::create_dir_all(&self.dir).map_err(|e| TrainError::Checkpoint {
             path: self.dir.clone(),
@@ -157,7 +171,7 @@ impl CheckpointPlan {
         &mut self,
         dqn: &Dqn,
         (from, total): (u64, u64),
-        episodes: u64,
+        episodes: (u64, Vec<u64>),
         rows: &[TrainEpisode],
     ) -> Result<()> {
         // Stretches end at checkpoints, so with one environment this is a multiple.

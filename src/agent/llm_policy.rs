@@ -93,4 +93,8 @@ impl Policy for LlmPolicy {
     fn stats(&self) -> Option<serde_json::Value> {
         serde_json::to_value(self.llm.stats.report()).ok()
     }
+
+    fn llm_stats(&self) -> Option<&crate::llm::cached::LlmStats> {
+        Some(&self.llm.stats)
+    }
 }

@@ -40,6 +40,10 @@ pub trait Policy {
     fn stats(&self) -> Option<serde_json::Value> {
         None
     }
+    /// The LLM's statistics, for adding up those of several evaluation workers.
+    fn llm_stats(&self) -> Option<&crate::llm::cached::LlmStats> {
+        None
+    }
 }
 
 /// Always IDLE: keeps the lane and the initial 25 m/s target.

@@ -25,6 +25,11 @@ pub struct RlStep {
 pub trait RlEnv {
     fn reset(&mut self) -> Result<[f32; OBS_DIM]>;
     fn step(&mut self, action: usize) -> Result<RlStep>;
+    /// Episodes begun so far, counting those of the run this one resumed (one entry; empty
+    /// where the environment does not plan its starts).
+    fn episodes_started(&self) -> Vec<u64> {
+        Vec::new()
+    }
 }
 
 /// The driving environment for training: the first reset uses `seed`; later ones follow
@@ -33,7 +38,10 @@ pub struct EnvAdapter<'a> {
     pub env: &'a mut Env,
     pub seed: u64,
     pub resets: TrainResets,
+    /// Episodes begun, earlier processes' included.
     episodes: u64,
+    /// Whether this process has reset the environment yet.
+    reset_here: bool,
 }
 
 impl<'a> EnvAdapter<'a> {
@@ -47,7 +55,16 @@ impl<'a> EnvAdapter<'a> {
             seed,
             resets,
             episodes: 0,
+            reset_here: false,
         }
+    }
+
+    /// This adapter continuing a training that had begun `episodes` episodes (a resume):
+    /// the next episode is the `episodes`-th of the seed sequence.
+    #[must_use]
+    pub fn resumed_after(mut self, episodes: u64) -> Self {
+        self.episodes = episodes;
+        self
     }
 }
 
@@ -55,12 +72,21 @@ impl RlEnv for EnvAdapter<'_> {
     fn reset(&mut self) -> Result<[f32; OBS_DIM]> {
         let k = self.episodes;
         self.episodes += 1;
-        let info = match (k, self.resets) {
-            (0, _) => self.env.reset(self.seed)?,
-            (_, TrainResets::Continue) => self.env.reset_continue()?,
-            (_, TrainResets::Seeded) => self.env.reset(training_seed(self.seed, k))?,
+        let first_here = !std::mem::replace(&mut self.reset_here, true);
+        let info = match (k, first_here, self.resets) {
+            (0, _, _) => self.env.reset(self.seed)?,
+            // A resumed process has no traffic to continue: fresh traffic from the episode's
+            // own training seed, so the sequence goes on instead of starting again.
+            (_, true, _) | (_, _, TrainResets::Seeded) => {
+                self.env.reset(training_seed(self.seed, k))?
+            }
+            (_, false, TrainResets::Continue) => self.env.reset_continue()?,
         };
         Ok(info.observation.to_array())
+    }
+
+    fn episodes_started(&self) -> Vec<u64> {
+        vec![self.episodes]
     }
 
     fn step(&mut self, action: usize) -> Result<RlStep> {
@@ -95,6 +121,11 @@ pub trait RlVecEnv {
     /// The first observation of every environment.
     fn reset(&mut self) -> Result<Vec<[f32; OBS_DIM]>>;
     fn step(&mut self, actions: &[usize]) -> Result<Vec<RlVecStep>>;
+    /// Episodes begun in each environment, counting those of the run this one resumed (empty
+    /// where the vector does not plan its starts).
+    fn episodes_started(&self) -> Vec<u64> {
+        Vec::new()
+    }
 }
 
 /// How environment `i` of `n` begins its `k`-th training episode (both from 0). Environment
@@ -102,12 +133,22 @@ pub trait RlVecEnv {
 /// one environment trains as without a vector. The others take their first episode, and with
 /// `--train-resets seeded` every episode, from [`training_seed`] at index `k n + i`: never an
 /// evaluation seed, and distinct between environments and episodes while `k n + i` < 100,000.
-pub fn episode_start(seed: u64, resets: TrainResets, n: usize, i: usize, k: u64) -> EpisodeStart {
+/// The first episode of a resumed process (`first_here`, `k` > 0) has no traffic to continue
+/// and takes its training seed too.
+pub fn episode_start(
+    seed: u64,
+    resets: TrainResets,
+    (n, i): (usize, usize),
+    k: u64,
+    first_here: bool,
+) -> EpisodeStart {
     let index = k * n as u64 + i as u64;
-    match (index, k, resets) {
+    match (index, k == 0 || first_here, resets) {
         (0, _, _) => EpisodeStart::Seed(seed),
-        (_, 0, _) | (_, _, TrainResets::Seeded) => EpisodeStart::Seed(training_seed(seed, index)),
-        (_, _, TrainResets::Continue) => EpisodeStart::Continue,
+        (_, true, _) | (_, _, TrainResets::Seeded) => {
+            EpisodeStart::Seed(training_seed(seed, index))
+        }
+        (_, false, TrainResets::Continue) => EpisodeStart::Continue,
     }
 }
 
@@ -115,15 +156,29 @@ pub fn episode_start(seed: u64, resets: TrainResets, n: usize, i: usize, k: u64)
 pub struct VecEnvAdapter {
     env: VecEnv,
     actions: Vec<Action>,
+    /// Episodes each environment had begun in the runs this one resumed.
+    earlier: Vec<u64>,
 }
 
 impl VecEnvAdapter {
     pub fn new(env: VecEnv, seed: u64, resets: TrainResets) -> Self {
+        Self::resumed_after(env, seed, resets, Vec::new())
+    }
+
+    /// [`VecEnvAdapter::new`] continuing a training whose environment `i` had begun
+    /// `earlier[i]` episodes (a resume; missing entries: 0).
+    pub fn resumed_after(env: VecEnv, seed: u64, resets: TrainResets, earlier: Vec<u64>) -> Self {
         let n = env.len();
-        let plan = Box::new(move |i, k| episode_start(seed, resets, n, i, k));
+        let mut earlier = earlier;
+        earlier.resize(n, 0);
+        let from = earlier.clone();
+        let plan = Box::new(move |i: usize, k: u64| {
+            episode_start(seed, resets, (n, i), from[i] + k, k == 0)
+        });
         VecEnvAdapter {
             env: env.with_starts(plan),
             actions: Vec::with_capacity(n),
+            earlier,
         }
     }
 }
@@ -131,6 +186,11 @@ impl VecEnvAdapter {
 impl RlVecEnv for VecEnvAdapter {
     fn num_envs(&self) -> usize {
         self.env.len()
+    }
+
+    fn episodes_started(&self) -> Vec<u64> {
+        let begun = self.env.episodes_begun();
+        self.earlier.iter().zip(begun).map(|(a, b)| a + b).collect()
     }
 
     fn reset(&mut self) -> Result<Vec<[f32; OBS_DIM]>> {
@@ -169,5 +229,33 @@ impl RlVecEnv for VecEnvAdapter {
                 }
             })
             .collect())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_resumed_vector_continues_every_environments_seeds() {
+        let (seed, n) = (7, 3);
+        for resets in [TrainResets::Seeded, TrainResets::Continue] {
+            // Environment 1's fourth episode, in a process that began it: fresh traffic only
+            // when seeded.
+            let later = episode_start(seed, resets, (n, 1), 3, false);
+            let expected = match resets {
+                TrainResets::Seeded => EpisodeStart::Seed(training_seed(seed, 3 * 3 + 1)),
+                TrainResets::Continue => EpisodeStart::Continue,
+            };
+            assert_eq!(later, expected);
+            // The same episode first in a resumed process: its own training seed, never
+            // the first episode's.
+            let resumed = episode_start(seed, resets, (n, 1), 3, true);
+            assert_eq!(resumed, EpisodeStart::Seed(training_seed(seed, 3 * 3 + 1)));
+            assert_eq!(
+                episode_start(seed, resets, (n, 0), 0, true),
+                EpisodeStart::Seed(seed)
+            );
+        }
     }
 }

@@ -22,6 +22,15 @@ impl Envs<'_> {
             Envs::Many(v) => v.num_envs().max(1) as u64,
         }
     }
+
+    /// Episodes begun in each environment (this process's and the ones it resumed after),
+    /// for the checkpoint a resume continues the training seeds from.
+    pub(super) fn episodes_started(&self) -> Vec<u64> {
+        match self {
+            Envs::One(e) => e.episodes_started(),
+            Envs::Many(v) => v.episodes_started(),
+        }
+    }
 }
 
 /// Why a stretch stopped early.
@@ -66,7 +75,7 @@ impl Rollout {
     ) -> Result<(), StepFailure> {
         match envs {
             Envs::One(env) => self.run_single(actor, &mut **env, shaper, (end, total), progress),
-            Envs::Many(env) => self.run_vector(actor, &mut **env, (end, total), progress),
+            Envs::Many(env) => self.run_vector(actor, &mut **env, shaper, (end, total), progress),
         }
     }
 
@@ -111,11 +120,13 @@ impl Rollout {
     }
 
     /// [`Rollout::run`] on a vector: acts in every environment at once until the step count
-    /// reaches `end` (or passes it, when `end` is not a multiple of their number).
-    fn run_vector(
+    /// reaches `end` (or passes it, when `end` is not a multiple of their number), each
+    /// transition through the shaper if any, in environment order.
+    fn run_vector<'s>(
         &mut self,
         actor: &mut Actor<'_>,
         env: &mut dyn RlVecEnv,
+        mut shaper: Option<&mut (dyn Shaper + 's)>,
         (end, total): (u64, u64),
         progress: &ProgressBar,
     ) -> Result<(), StepFailure> {
@@ -139,14 +150,18 @@ impl Rollout {
                     self.episodes_ended += 1;
                 }
                 let o = std::mem::replace(&mut self.vec_obs[i], s.next_obs);
-                self.staged.push(Transition {
+                let t = Transition {
                     obs: o,
                     action: a,
                     step: s.step,
                     end_step: actor.steps(),
                     env: i,
                     llm_score: None,
-                });
+                };
+                match shaper.as_deref_mut() {
+                    Some(sh) => sh.push(t, &mut self.staged).map_err(StepFailure::Shaper)?,
+                    None => self.staged.push(t),
+                }
             }
             progress.inc(n);
         }

@@ -365,5 +365,7 @@ fn checkpoint_meta(
         agent: None,
         scheme: None,
         envs: None,
+        env_episodes: None,
+        llm: None,
     }
 }

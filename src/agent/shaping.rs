@@ -64,24 +64,24 @@ fn observation_of(o: &[f32; OBS_DIM]) -> Observation {
 }
 
 /// Shapes rewards with an LLM's scores. Each transition's scoring request starts when the
-/// transition happens; the transition is released `lag` transitions later (waiting for its
-/// score if it is not there yet), so up to `lag` requests overlap with the simulation and the
-/// replay buffer sees the same transitions at the same step whatever the latencies. `lag` 0
-/// scores every transition before the next step (the paper's behaviour).
+/// transition happens and runs while the simulation goes on; the training loop calls
+/// [`Shaper::flush`] at the end of every stretch (before the next gradient step, a checkpoint
+/// and the end of training), which waits for every score still out. Between two gradient
+/// steps no action depends on a reward, so the replay buffer at every gradient step is the one
+/// sequential scoring gives, whatever the latencies and however many requests are in flight.
+/// Without workers (`--llm-in-flight 0`) each transition is scored before the next step.
 pub struct LlmShaper<'a> {
     pub scorer: &'a mut LlmScorer,
     pub scheme: Scheme,
-    lag: usize,
     pending: VecDeque<(Transition, Option<Ticket>)>,
 }
 
 impl<'a> LlmShaper<'a> {
-    pub fn new(scorer: &'a mut LlmScorer, scheme: Scheme, lag: usize) -> Self {
+    pub fn new(scorer: &'a mut LlmScorer, scheme: Scheme) -> Self {
         LlmShaper {
             scorer,
             scheme,
-            lag,
-            pending: VecDeque::with_capacity(lag + 1),
+            pending: VecDeque::new(),
         }
     }
 
@@ -120,7 +120,7 @@ impl Shaper for LlmShaper<'_> {
             _ => None,
         };
         self.pending.push_back((t, ticket));
-        while self.pending.len() > self.lag {
+        if self.scorer.llm.workers() == 0 {
             self.release_oldest(ready)?;
         }
         Ok(())

@@ -88,14 +88,16 @@ pub struct Transition {
     pub llm_score: Option<f64>,
 }
 
-/// Rewrites rewards before transitions enter the replay buffer, possibly later than they
-/// happened (an LLM's score may still be on its way). It must hand transitions back in the
-/// order it got them and after a delay that depends only on that order, so training stays
-/// deterministic whatever the latencies.
+/// Rewrites rewards before transitions enter the replay buffer. It may hold transitions back
+/// while their scores are on their way, but the training loop calls [`Shaper::flush`] at the
+/// end of every stretch (before a gradient step, a checkpoint or the end), and it hands
+/// transitions back in the order it got them, so the replay buffer at every gradient step does
+/// not depend on the latencies.
 pub trait Shaper {
     /// Takes the next transition; appends to `ready` those whose reward is final.
     fn push(&mut self, t: Transition, ready: &mut Vec<Transition>) -> Result<()>;
-    /// Appends everything still pending.
+    /// Waits for everything still pending and appends it to `ready`, in order; on an error,
+    /// what was final before the failing transition is in `ready`.
     fn flush(&mut self, ready: &mut Vec<Transition>) -> Result<()>;
     /// A short status for the progress bar.
     fn progress(&self) -> String {
@@ -156,13 +158,29 @@ pub fn train_vec(
     checkpoints: Option<&mut CheckpointPlan>,
     progress: &ProgressBar,
 ) -> Result<TrainLog> {
-    run_loop(dqn, Envs::Many(env), None, total, checkpoints, progress)
+    train_vec_shaped(dqn, env, None, total, checkpoints, progress)
 }
 
-/// The loop of [`train_shaped`] and [`train_vec`], one stretch of environment steps at a
-/// time: the steps up to the next training step (or checkpoint). Nothing trains inside a
+/// [`train_vec`] with rewards rewritten by `shaper`: every vector step hands it one
+/// transition per environment, in environment order (a terminal one at an autoreset with its
+/// own final observation), so a stretch has `n x train_freq` scores in flight.
+pub fn train_vec_shaped(
+    dqn: &mut Dqn,
+    env: &mut dyn RlVecEnv,
+    shaper: Option<&mut dyn Shaper>,
+    total: u64,
+    checkpoints: Option<&mut CheckpointPlan>,
+    progress: &ProgressBar,
+) -> Result<TrainLog> {
+    run_loop(dqn, Envs::Many(env), shaper, total, checkpoints, progress)
+}
+
+/// The loop of [`train_shaped`] and [`train_vec_shaped`], one stretch of environment steps at
+/// a time: the steps up to the next training step (or checkpoint). Nothing trains inside a
 /// stretch, so the bookkeeping at its end is SB3's per-step order; with `overlap` the training
 /// phase that fell due at the end of the previous stretch runs on a second thread meanwhile.
+/// A stretch ends with the shaper's barrier: every score it holds is awaited before the
+/// transitions enter the buffer and the next gradient step reads it.
 fn run_loop(
     dqn: &mut Dqn,
     mut envs: Envs<'_>,
@@ -178,7 +196,7 @@ fn run_loop(
     while dqn.steps() < total {
         let from = dqn.steps();
         let end = vec_stretch_end(from, n, dqn.cfg().train_freq, every, total);
-        // Act and step until `end`, the transitions staged.
+        // Act and step until `end`, the transitions staged (their scores on their way).
         let (acted, phase) = dqn.act_while_learning(|actor| {
             let sh = shaper.as_deref_mut();
             rollout.run(actor, &mut envs, sh, (end, total), progress)
@@ -187,6 +205,8 @@ fn run_loop(
             tally.note_loss(&mut log, p.loss);
             log.learn_s += p.seconds;
         }
+        // The barrier, also after a failed stretch: what was scored is kept.
+        let barrier = barrier(shaper.as_deref_mut(), &mut rollout.staged);
         // Store what is final in the replay buffer, and the episodes it ends in the log.
         let logged = tally.logged;
         release(
@@ -194,19 +214,13 @@ fn run_loop(
             &mut rollout.staged,
             &mut log,
             &mut tally,
-            progress,
-            total,
+            (progress, total),
         );
         show_shaper_progress(shaper.as_deref(), &tally, logged, progress);
-        if let Err(why) = acted {
+        if let Err(why) = acted.and(barrier) {
             let plan = checkpoints.as_deref_mut();
-            return Err(stopped(
-                dqn,
-                plan,
-                rollout.episodes_ended,
-                &log.episodes,
-                why,
-            ));
+            let counts = (rollout.episodes_ended, envs.episodes_started());
+            return Err(stopped(dqn, plan, counts, &log.episodes, why));
         }
         // Learn: the target update and the training phase, where due.
         let t = Instant::now();
@@ -215,49 +229,51 @@ fn run_loop(
             log.learn_s += t.elapsed().as_secs_f64();
         }
         if let Some(plan) = checkpoints.as_deref_mut() {
-            plan.save_if_due(dqn, (from, total), rollout.episodes_ended, &log.episodes)?;
+            let counts = (rollout.episodes_ended, envs.episodes_started());
+            plan.save_if_due(dqn, (from, total), counts, &log.episodes)?;
         }
     }
-    let stretch = (total, progress);
+    let started = envs.episodes_started();
     finish(
         dqn,
         &mut rollout,
         &mut log,
         &mut tally,
-        shaper,
         checkpoints,
-        stretch,
+        started,
     )?;
     log.steps = dqn.steps();
     log.wall_s = start.elapsed().as_secs_f64();
     Ok(log)
 }
 
-/// After the last step: the training phase still pending (overlap), what the shaper still
-/// holds, the final checkpoint.
+/// The shaper's barrier at a stretch's end: every score still out, awaited.
+fn barrier<'s>(
+    shaper: Option<&mut (dyn Shaper + 's)>,
+    staged: &mut Vec<Transition>,
+) -> std::result::Result<(), StepFailure> {
+    match shaper {
+        Some(sh) => sh.flush(staged).map_err(StepFailure::Shaper),
+        None => Ok(()),
+    }
+}
+
+/// After the last step (whose stretch ended with the shaper's barrier): the training phase
+/// still pending (overlap), the final checkpoint.
 fn finish(
     dqn: &mut Dqn,
     rollout: &mut Rollout,
     log: &mut TrainLog,
     tally: &mut EpisodeTally,
-    shaper: Option<&mut dyn Shaper>,
-    mut checkpoints: Option<&mut CheckpointPlan>,
-    (total, progress): (u64, &ProgressBar),
+    checkpoints: Option<&mut CheckpointPlan>,
+    started: Vec<u64>,
 ) -> Result<()> {
     if let Some(p) = dqn.finish_training()? {
         tally.note_loss(log, p.loss);
         log.learn_s += p.seconds;
     }
-    if let Some(sh) = shaper {
-        if let Err(e) = sh.flush(&mut rollout.staged) {
-            let (plan, ended) = (checkpoints.as_deref_mut(), rollout.episodes_ended);
-            let why = StepFailure::Shaper(e);
-            return Err(stopped(dqn, plan, ended, &log.episodes, why));
-        }
-        release(dqn, &mut rollout.staged, log, tally, progress, total);
-    }
     if let Some(plan) = checkpoints {
-        plan.save(dqn, rollout.episodes_ended, &log.episodes)?;
+        plan.save(dqn, (rollout.episodes_ended, started), &log.episodes)?;
     }
     Ok(())
 }
@@ -289,8 +305,7 @@ fn release(
     ready: &mut Vec<Transition>,
     log: &mut TrainLog,
     tally: &mut EpisodeTally,
-    progress: &ProgressBar,
-    total: u64,
+    (progress, total): (&ProgressBar, u64),
 ) {
     for t in ready.drain(..) {
         let reward = t.step.reward as f32;
@@ -335,7 +350,7 @@ fn show_shaper_progress(
 fn stopped(
     dqn: &Dqn,
     plan: Option<&mut CheckpointPlan>,
-    episodes: u64,
+    episodes: (u64, Vec<u64>),
     rows: &[TrainEpisode],
     why: StepFailure,
 ) -> TrainError {
@@ -370,16 +385,23 @@ fn stopped(
 /// Per-episode bookkeeping of the transitions as they enter the buffer.
 #[derive(Default)]
 struct EpisodeTally {
-    /// The return, the environment's return and the length of the episode running in each
-    /// environment of the vector.
-    running: Vec<(f64, f64, u32)>,
+    /// The episode running in each environment of the vector, so far.
+    running: Vec<Running>,
     /// Episodes logged so far: the number of the next row.
     logged: u64,
     recent: std::collections::VecDeque<f64>,
     /// TD losses of the training phases since the last episode ended.
     loss_sum: f64,
     loss_n: u32,
-    /// LLM scores of the running episode's transitions (shaping runs one environment).
+}
+
+/// What [`EpisodeTally`] adds up for the episode running in one environment.
+#[derive(Default, Clone, Copy)]
+struct Running {
+    ret: f64,
+    env_ret: f64,
+    len: u32,
+    /// Its transitions' LLM scores, for the episode's mean.
     score_sum: f64,
     score_n: u32,
 }
@@ -389,37 +411,36 @@ impl EpisodeTally {
     /// episodes finish, whichever environment ran them).
     fn add(&mut self, t: &Transition) -> Option<TrainEpisode> {
         if self.running.len() <= t.env {
-            self.running.resize(t.env + 1, (0.0, 0.0, 0));
+            self.running.resize(t.env + 1, Running::default());
         }
+        let r = &mut self.running[t.env];
         if let Some(s) = t.llm_score {
-            self.score_sum += s;
-            self.score_n += 1;
+            r.score_sum += s;
+            r.score_n += 1;
         }
-        let (ret, env_ret, len) = &mut self.running[t.env];
-        *ret += t.step.reward;
-        *env_ret += t.step.env_reward;
-        *len += 1;
+        r.ret += t.step.reward;
+        r.env_ret += t.step.env_reward;
+        r.len += 1;
         if !(t.step.terminated || t.step.truncated) {
             return None;
         }
+        let r = std::mem::take(r);
         let ep = TrainEpisode {
             episode: self.logged,
             end_step: t.end_step,
-            length: *len,
-            episode_return: *ret,
-            env_return: *env_ret,
+            length: r.len,
+            episode_return: r.ret,
+            env_return: r.env_ret,
             termination: t.step.termination,
             loss: (self.loss_n > 0).then(|| (self.loss_sum / f64::from(self.loss_n)) as f32),
-            llm_score: (self.score_n > 0).then(|| self.score_sum / f64::from(self.score_n)),
+            llm_score: (r.score_n > 0).then(|| r.score_sum / f64::from(r.score_n)),
         };
-        (self.score_sum, self.score_n) = (0.0, 0);
         (self.loss_sum, self.loss_n) = (0.0, 0);
         self.logged += 1;
-        self.recent.push_back(*ret);
+        self.recent.push_back(r.ret);
         if self.recent.len() > 20 {
             self.recent.pop_front();
         }
-        self.running[t.env] = (0.0, 0.0, 0);
         Some(ep)
     }
 

@@ -9,8 +9,8 @@ use std::path::PathBuf;
 use clap::{Args, Parser, Subcommand};
 
 use super::values::{
-    AgentKind, Backend, Constraint, ObsMode, OnLlmError, Profile, ReadMode, RecordKind, Scheme,
-    StartKind, TrainResets,
+    AgentKind, Backend, Constraint, LlmDecoding, ObsMode, OnLlmError, Profile, ReadMode,
+    RecordKind, Scheme, StartKind, TrainResets,
 };
 
 #[derive(Debug, Parser)]
@@ -31,7 +31,7 @@ pub struct Cli {
     #[arg(long, global = true)]
     pub paper: bool,
     /// Defaults for the flags where ours differ from the paper: `paper` gives the paper's
-    /// (observation, training resets, LLM reading, no scoring lag); explicit flags win.
+    /// (observation, training resets, LLM reading and decoding); explicit flags win.
     #[arg(long, global = true, value_enum)]
     pub profile: Option<Profile>,
     /// Training steps (rl).
@@ -72,12 +72,19 @@ pub struct Cli {
     /// Seconds to wait for one LLM answer.
     #[arg(long, global = true, default_value_t = 60.0)]
     pub llm_timeout: f64,
-    /// LLM scoring requests in flight while training goes on (shaped agent). A transition
-    /// enters the replay buffer this many steps after it happened, whatever the latencies,
-    /// so results stay deterministic. 0 scores each step before the next (the paper's;
-    /// --paper's default). Default 4.
-    #[arg(long, global = true, value_name = "N")]
-    pub llm_concurrency: Option<usize>,
+    /// LLM scoring requests in flight at once (shaped agent): the most a stretch of training
+    /// steps sends before it waits for their scores, which it does before the next gradient
+    /// step. Results do not depend on it (the replay buffer at every gradient step is
+    /// sequential scoring's); cap it at what the server serves at once. 0 scores each step
+    /// before the next, in this thread.
+    #[arg(long, global = true, value_name = "N", default_value_t = 16)]
+    pub llm_in_flight: usize,
+    /// How the LLM decodes: `deterministic` (temperature 0 and --seed, answers cached and
+    /// reused; default) or `sampled` (the authors' `ollama.generate(model, prompt)`: no
+    /// temperature or seed sent, the model's own sampling defaults, a fresh sample per call,
+    /// the cache not read; the paper profile's).
+    #[arg(long, global = true, value_enum)]
+    pub llm_decoding: Option<LlmDecoding>,
     /// Retries of an LLM request after a connection error, a timeout, HTTP 429 or 5xx
     /// (exponential backoff from 0.5 s).
     #[arg(long, global = true, default_value_t = 3)]
@@ -109,9 +116,13 @@ pub struct Cli {
     pub train_resets: Option<TrainResets>,
     /// Environments (SUMOs) to train on at once, Stable-Baselines3's `n_envs`: one
     /// transition per environment per vector step, `train_freq` counted in vector steps.
-    /// TraCI only; the rl agent only. Default 1 (no vector).
+    /// TraCI only; the rl and shaped agents. Default 1 (no vector).
     #[arg(long, global = true, value_name = "N", default_value_t = 1)]
     pub envs: usize,
+    /// Environments (SUMOs) evaluating at once after training (no subcommand; `eval` has its
+    /// own --jobs); every episode's results are those of --jobs 1. TraCI only.
+    #[arg(long, value_name = "N", default_value_t = 1)]
+    pub jobs: usize,
     /// Continue training from the checkpoint in --out.
     #[arg(long, global = true)]
     pub resume: bool,
@@ -157,7 +168,7 @@ pub enum Cmd {
         #[arg(long)]
         model: Option<PathBuf>,
         /// Environments (SUMOs) evaluating at once; every episode's results are those of
-        /// --jobs 1 (episode i seeded with i whichever runs it). TraCI only; not the llm agent.
+        /// --jobs 1 (episode i seeded with i whichever runs it). TraCI only.
         #[arg(long, default_value_t = 1)]
         jobs: usize,
     },

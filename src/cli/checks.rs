@@ -10,7 +10,7 @@ use super::values::{AgentKind, Backend};
 /// `Duration::from_secs_f64` has no value for much longer waits.
 pub const MAX_LLM_TIMEOUT_S: f64 = 86_400.0;
 /// LLM requests in flight at once: each holds a worker thread and a server slot.
-pub const MAX_LLM_CONCURRENCY: usize = 1024;
+pub const MAX_LLM_IN_FLIGHT: usize = 1024;
 /// Retries of one LLM request: the backoff caps at 30 s, so this is most of an hour.
 pub const MAX_LLM_RETRIES: u32 = 100;
 /// Most environments `eval --jobs` runs at once: each is a SUMO process; beyond it a typo.
@@ -31,8 +31,11 @@ pub fn validate_flags(cli: &Cli) -> Result<()> {
             );
         }
     }
-    if let Some(n) = cli.llm_concurrency.filter(|n| *n > MAX_LLM_CONCURRENCY) {
-        bail!("--llm-concurrency {n}: expected 0 ..= {MAX_LLM_CONCURRENCY} requests in flight");
+    if cli.llm_in_flight > MAX_LLM_IN_FLIGHT {
+        bail!(
+            "--llm-in-flight {}: expected 0 ..= {MAX_LLM_IN_FLIGHT} requests in flight",
+            cli.llm_in_flight
+        );
     }
     if cli.llm_retries > MAX_LLM_RETRIES {
         bail!(
@@ -75,9 +78,6 @@ pub fn check_eval_jobs(cli: &Cli, jobs: usize) -> Result<()> {
     if jobs > 1 && cli.backend == Backend::Libsumo {
         bail!("--jobs {jobs} needs --backend traci: libsumo runs one simulation per process");
     }
-    if jobs > 1 && cli.agent == AgentKind::Llm {
-        bail!("--jobs {jobs}: the llm agent evaluates with one environment (its LLM statistics are per client); use --jobs 1");
-    }
     if jobs > 1 && cli.gui {
         bail!("--jobs {jobs}: --gui opens one sumo-gui; use --jobs 1");
     }
@@ -85,7 +85,7 @@ pub fn check_eval_jobs(cli: &Cli, jobs: usize) -> Result<()> {
 }
 
 /// `--envs`: in range, and only where N environments can train at once (each its own SUMO
-/// over TraCI, no LLM shaping, no GUI), with the step count in whole vector steps.
+/// over TraCI, no GUI), with the step count in whole vector steps.
 pub fn check_train_envs(cli: &Cli) -> Result<()> {
     let n = cli.envs;
     if !(1..=MAX_EVAL_JOBS).contains(&n) {
@@ -97,10 +97,9 @@ pub fn check_train_envs(cli: &Cli) -> Result<()> {
     if cli.backend == Backend::Libsumo {
         bail!("--envs {n} needs --backend traci: libsumo runs one simulation per process");
     }
-    if cli.agent != AgentKind::Rl {
+    if !matches!(cli.agent, AgentKind::Rl | AgentKind::Shaped) {
         bail!(
-            "--envs {n}: the {} agent trains with one environment (its LLM scores one \
-             transition stream); use --envs 1",
+            "--envs {n}: the {} agent does not train; --envs is for rl and shaped",
             crate::run::AgentKind::from(cli.agent).name()
         );
     }

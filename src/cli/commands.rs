@@ -25,12 +25,14 @@ pub fn train(cli: &Cli, root: &Path, train_only: bool) -> Result<()> {
     if agent.trains() {
         check_train_envs(cli)?;
     }
+    check_eval_jobs(cli, cli.jobs)?;
     let job = CliJob {
         agent,
         model: None,
         steps: cli.steps,
     };
-    let spec = build_spec(cli, root, job)?;
+    let mut spec = build_spec(cli, root, job)?;
+    spec.jobs = cli.jobs;
     run_spec(cli, root, spec, train_only)
 }
 

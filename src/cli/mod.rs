@@ -15,7 +15,7 @@ use anyhow::{Context, Result};
 use clap::Parser;
 
 pub use args::{BenchArgs, Cli, Cmd, NetsCmd, SweepArgs};
-pub use checks::{validate_flags, MAX_LLM_CONCURRENCY, MAX_LLM_RETRIES, MAX_LLM_TIMEOUT_S};
+pub use checks::{validate_flags, MAX_LLM_IN_FLIGHT, MAX_LLM_RETRIES, MAX_LLM_TIMEOUT_S};
 pub use values::RecordKind;
 
 use crate::provision::{self, Discovery, SumoInstall};

@@ -8,7 +8,7 @@ use anyhow::{bail, Context, Result};
 use serde::Deserialize;
 
 use super::args::Cli;
-use super::values::RecordKind;
+use super::values::{LlmDecoding, RecordKind};
 use crate::agent::dqn::DqnConfig;
 use crate::agent::llm_policy::ReadMode;
 use crate::agent::train::TrainResets;
@@ -73,8 +73,8 @@ pub fn build_spec(cli: &Cli, root: &Path, job: CliJob) -> Result<RunSpec> {
         backend: cli.backend.into(),
         llm,
         llm_mode,
-        llm_decoding: decoding(cli, llm_mode),
-        llm_concurrency: cli.llm_concurrency.unwrap_or(if paper { 0 } else { 4 }),
+        llm_decoding: decoding(cli, llm_mode, paper),
+        llm_in_flight: cli.llm_in_flight,
         llm_retries: cli.llm_retries,
         on_llm_error: cli.on_llm_error.into(),
         llm_timeout_s: cli.llm_timeout,
@@ -97,9 +97,14 @@ fn default_episodes(agent: AgentKind) -> u64 {
     }
 }
 
-fn decoding(cli: &Cli, llm_mode: ReadMode) -> crate::llm::client::Decoding {
+/// The LLM's decoding: `--llm-decoding`, the authors' sampling under the paper profile.
+fn decoding(cli: &Cli, llm_mode: ReadMode, paper: bool) -> crate::llm::client::Decoding {
+    let sampled = cli
+        .llm_decoding
+        .map_or(paper, |d| d == LlmDecoding::Sampled);
     crate::llm::client::Decoding {
         seed: cli.seed,
+        sampled,
         constraint: cli.llm_constraint.into(),
         // The authors set no cap.
         max_tokens: if llm_mode == ReadMode::Paper { 0 } else { 8 },

@@ -111,6 +111,16 @@ flag_values! {
     }
 }
 
+/// `--llm-decoding`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum LlmDecoding {
+    /// Temperature 0 and `--seed`, answers cached and reused.
+    Deterministic,
+    /// The model's own sampling defaults (no temperature or seed sent), a fresh sample per
+    /// call, the cache not read: the authors' decoding.
+    Sampled,
+}
+
 flag_values! {
     /// `--scheme`.
     Scheme => crate::agent::shaping::Scheme {

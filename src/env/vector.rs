@@ -131,6 +131,11 @@ impl VecEnv {
         self
     }
 
+    /// Episodes begun per environment since the vector was made (or last seeded).
+    pub fn episodes_begun(&self) -> &[u64] {
+        &self.begun
+    }
+
     fn next_start(&mut self, i: usize) -> EpisodeStart {
         let s = (self.starts)(i, self.begun[i]);
         self.begun[i] += 1;

@@ -102,6 +102,25 @@ impl LlmStats {
         out
     }
 
+    /// Adds `other`'s counts and latencies (another client's, e.g. another evaluation
+    /// worker's) to these.
+    pub fn merge(&mut self, other: &LlmStats) {
+        self.requests += other.requests;
+        self.calls += other.calls;
+        self.cache_hits += other.cache_hits;
+        self.fallbacks += other.fallbacks;
+        self.errors += other.errors;
+        self.retries += other.retries;
+        self.call_s += other.call_s;
+        self.wait_s += other.wait_s;
+        self.latencies_ms.extend_from_slice(&other.latencies_ms);
+        self.cache_hit_rate = if self.requests > 0 {
+            self.cache_hits as f64 / self.requests as f64
+        } else {
+            0.0
+        };
+    }
+
     fn record_request(&mut self, hit: bool) {
         self.requests += 1;
         if hit {
@@ -370,26 +389,36 @@ impl CachedLlm {
         })
     }
 
+    /// Whether answers are fresh samples (the model's own sampling, `--llm-decoding
+    /// sampled`): then the cache is not read and identical prompts are not joined, since each
+    /// call is meant to draw anew. Their answers are still written, under their own key.
+    fn samples(&self) -> bool {
+        self.client.decoding.sampled
+    }
+
     /// Starts `query`: from the cache, joined to an identical request in flight, or sent.
+    /// A request is counted in the statistics when it is finished (a cache hit at once).
     pub fn begin(&mut self, query: Query) -> Result<Ticket, CachedError> {
         let key = self.key(&query);
-        if let Some(r) = self.lookup(&key, &query)? {
+        let cached = if self.samples() {
+            None
+        } else {
+            self.lookup(&key, &query)?
+        };
+        if let Some(r) = cached {
             self.stats.record_request(true);
             return Ok(Ticket(TicketKind::Ready(r)));
         }
+        let samples = self.samples();
         let Some(pool) = &mut self.pool else {
-            self.stats.record_request(false);
             return Ok(Ticket(TicketKind::Deferred { key, query }));
         };
         // A duplicate finds its answer in the cache once the original finished; without a
         // cache it would have to ask again, so it is sent like any other request.
-        let joined = self
-            .cache
-            .is_some()
+        let joined = (self.cache.is_some() && !samples)
             .then(|| pool.in_flight.get(&key))
             .flatten();
         if let Some(&id) = joined {
-            self.stats.record_request(true);
             return Ok(Ticket(TicketKind::Sent {
                 id,
                 key,
@@ -397,7 +426,6 @@ impl CachedLlm {
                 first: false,
             }));
         }
-        self.stats.record_request(false);
         let id = pool.submit(query.clone())?;
         pool.in_flight.insert(key.clone(), id);
         Ok(Ticket(TicketKind::Sent {
@@ -415,6 +443,8 @@ impl CachedLlm {
         let r = self.finish_inner(ticket);
         self.stats.wait_s += t.elapsed().as_secs_f64();
         if matches!(r, Err(CachedError::Llm(_))) {
+            // Every finished request is a hit, a call or an error.
+            self.stats.record_request(false);
             self.stats.errors += 1;
         }
         r
@@ -436,6 +466,7 @@ impl CachedLlm {
                 // Tickets finish in order, so the original already finished and, if it
                 // succeeded, its answer is in the cache. Otherwise ask again ourselves.
                 if let Some(r) = self.lookup(&key, &query)? {
+                    self.stats.record_request(true);
                     return Ok(r);
                 }
                 let a = query.run(&self.client);
@@ -454,11 +485,54 @@ impl CachedLlm {
             }
         };
         let a = answer?;
+        self.stats.record_request(false);
         self.stats.record_call(a.latency, a.retries);
         if let Some(c) = &mut self.cache {
             c.put(&key, &encode(&a.value))?;
         }
         Ok(a.value)
+    }
+
+    /// Puts into the cache every answer that has arrived, or arrives within [`STOP_GRACE`],
+    /// for a request whose ticket will never be finished (the run stopped): what the server
+    /// computed is not lost. Failed requests and requests still out after the grace are left.
+    fn salvage(&mut self) {
+        let (Some(pool), Some(cache)) = (&mut self.pool, &mut self.cache) else {
+            return;
+        };
+        // Nothing queued starts now; what is in flight may still arrive.
+        pool.stop.store(true, Ordering::SeqCst);
+        let mut keys: HashMap<u64, String> =
+            pool.in_flight.drain().map(|(k, id)| (id, k)).collect();
+        let deadline = Instant::now() + STOP_GRACE;
+        loop {
+            for (id, r) in pool.arrived.drain() {
+                let Some(key) = keys.remove(&id) else {
+                    continue;
+                };
+                if let Ok(Ok(a)) = r {
+                    if let Err(e) = cache.put(&key, &encode(&a.value)) {
+                        tracing::warn!(error = %e, "could not keep an arrived LLM answer");
+                    }
+                }
+            }
+            let left = deadline.saturating_duration_since(Instant::now());
+            if keys.is_empty() || left.is_zero() {
+                return;
+            }
+            match pool.done.recv_timeout(left) {
+                Ok((id, r)) => {
+                    pool.arrived.insert(id, r);
+                }
+                Err(_) => return,
+            }
+        }
+    }
+}
+
+impl Drop for CachedLlm {
+    fn drop(&mut self) {
+        self.salvage();
     }
 }
 

@@ -193,9 +193,25 @@ impl AnswerSet {
 pub struct Decoding {
     pub temperature: f64,
     pub seed: u64,
+    /// The authors' decoding (`--llm-decoding sampled`): no temperature and no seed sent, so
+    /// the model's own sampling defaults draw a fresh answer per call, and the cache is not
+    /// read. Left out of the serialised form when false, so deterministic cache keys stay.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub sampled: bool,
     /// Tokens an answer may have; 0 for no cap (the paper's, `--llm-mode paper`).
     pub max_tokens: u32,
     pub constraint: Constraint,
+}
+
+impl Decoding {
+    /// The sampling fields of a request: temperature and seed, or none at all (sampled).
+    fn sampling_options(&self) -> Value {
+        if self.sampled {
+            json!({})
+        } else {
+            json!({"temperature": self.temperature, "seed": self.seed})
+        }
+    }
 }
 
 impl Default for Decoding {
@@ -203,6 +219,7 @@ impl Default for Decoding {
         Decoding {
             temperature: 0.0,
             seed: 42,
+            sampled: false,
             max_tokens: 8,
             constraint: Constraint::None,
         }
@@ -494,10 +511,7 @@ impl LlmClient {
                     "prompt": prompt,
                     "stream": false,
                     "think": false,
-                    "options": {
-                        "temperature": d.temperature,
-                        "seed": d.seed,
-                    },
+                    "options": d.sampling_options(),
                 });
                 // 0: no cap, as the authors called Ollama.
                 if d.max_tokens > 0 {
@@ -543,10 +557,11 @@ impl LlmClient {
         let mut body = json!({
             "model": self.spec.model,
             "messages": messages,
-            "temperature": d.temperature,
-            "seed": d.seed,
             "stream": false,
         });
+        if let (Value::Object(b), Value::Object(o)) = (&mut body, d.sampling_options()) {
+            b.extend(o);
+        }
         if max_tokens > 0 {
             body["max_tokens"] = json!(max_tokens);
         }
