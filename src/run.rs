@@ -12,7 +12,6 @@
 //! ```
 
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 
 use indicatif::{ProgressBar, ProgressStyle};
 use serde::Serialize;
@@ -22,7 +21,6 @@ use crate::agent::train::{self, CheckpointMeta, CheckpointPlan, EnvAdapter};
 use crate::agent::{IdlePolicy, Policy, RandomPolicy};
 use crate::env::{Env, EnvConfig, StartKind};
 use crate::eval::{self, metrics::Metrics, EpisodeLog};
-use crate::llm::cached::LlmStats;
 use crate::provision::SumoInstall;
 use crate::scenario::Scenario;
 
@@ -690,9 +688,11 @@ fn eval_net(
     let bar = eval::episode_bar(spec.episodes, &format!("eval {name}"), spec.quiet);
     let mut llm = None;
     let (logs, info) = if spec.jobs > 1 {
-        let (logs, info, stats) = eval_parallel(sumo, root, net, spec, &bar)?;
-        llm = stats.map(|s| serde_json::to_value(s.report()).unwrap_or_default());
-        (logs, info)
+        let e = eval_parallel(sumo, root, net, spec, &bar)?;
+        llm = e
+            .llm
+            .map(|s| serde_json::to_value(s.report()).unwrap_or_default());
+        (e.logs, e.sim)
     } else {
         let mut env = make_env(sumo, root, net, spec)?;
         let logs = eval::run_episodes(
@@ -744,76 +744,22 @@ fn write_eval_records(spec: &RunSpec, dir: &Path, logs: &[EpisodeLog]) -> Result
     Ok(())
 }
 
-/// What the workers of [`eval_parallel`] return: the episodes, the simulation, and the LLM
-/// statistics (the llm agent; each worker has its own client, added up).
-type Evaluated = (Vec<EpisodeLog>, crate::sim::SimInfo, Option<LlmStats>);
-
-/// `eval --jobs N`: N workers, each with its own SUMO and its own copy of the policy (the llm
-/// agent: its own client on the shared answer cache), take the next episode number in turn;
-/// episode `i` is seeded with `i` whoever runs it, and the policy is reset for it
-/// (`begin_episode`), so every episode equals its `--jobs 1` run.
+/// `eval --jobs N` (see [`eval::parallel`]): each worker builds its own SUMO and its own copy
+/// of the policy.
 fn eval_parallel(
     sumo: &SumoInstall,
     root: &Path,
     net: &str,
     spec: &RunSpec,
     bar: &ProgressBar,
-) -> Result<Evaluated> {
-    let next = AtomicU64::new(0);
-    let failed = AtomicBool::new(false);
-    let jobs = spec.jobs.min(spec.episodes.max(1) as usize);
-    let worker = || -> Result<Evaluated> {
-        let run = || {
-            let mut env = make_env(sumo, root, net, spec)?;
-            let mut policy = policy_for(spec, None)?;
-            let mut logs = Vec::new();
-            while !failed.load(Ordering::Relaxed) {
-                let i = next.fetch_add(1, Ordering::Relaxed);
-                if i >= spec.episodes {
-                    break;
-                }
-                logs.push(eval::run_episode_recorded(
-                    &mut env,
-                    policy.as_mut(),
-                    i,
-                    i,
-                    spec.record_neighbours,
-                )?);
-                bar.inc(1);
-            }
-            let stats = policy.llm_stats().cloned();
-            Ok((logs, env.sim_info().clone(), stats))
-        };
-        let r = run();
-        if r.is_err() {
-            failed.store(true, Ordering::Relaxed);
-        }
-        r
-    };
-    let results: Vec<Result<_>> = std::thread::scope(|s| {
-        let handles: Vec<_> = (0..jobs).map(|_| s.spawn(worker)).collect();
-        handles
-            .into_iter()
-            .map(|h| {
-                h.join().unwrap_or_else(|_| {
-                    Err(RunError::Usage("an evaluation worker panicked".into()))
-                })
-            })
-            .collect()
-    });
-    let mut logs = Vec::with_capacity(spec.episodes.min(eval::MAX_EPISODES) as usize);
-    let (mut info, mut llm) = (None, None::<LlmStats>);
-    for r in results {
-        let (l, i, stats) = r?;
-        logs.extend(l);
-        info = Some(i);
-        if let Some(s) = stats {
-            llm.get_or_insert_with(LlmStats::default).merge(&s);
-        }
-    }
-    logs.sort_by_key(|l| l.episode);
-    let info = info.ok_or_else(|| RunError::Usage("no evaluation worker ran".into()))?;
-    Ok((logs, info, llm))
+) -> Result<eval::parallel::Evaluated> {
+    eval::parallel::run_parallel(
+        spec.jobs,
+        spec.episodes,
+        spec.record_neighbours,
+        bar,
+        || Ok((make_env(sumo, root, net, spec)?, policy_for(spec, None)?)),
+    )
 }
 
 /// The table printed at the end of a run (Markdown).

@@ -29,6 +29,8 @@ pub enum BenchError {
     Scenario(#[from] ScenarioError),
     #[error(transparent)]
     Llm(#[from] LlmError),
+    #[error(transparent)]
+    Eval(#[from] crate::eval::EvalError),
     #[error("finding SUMO")]
     FindSumo(#[source] ProvisionError),
     #[error("bare sumo run failed: {0}")]
@@ -72,6 +74,11 @@ pub struct LlmBench {
     pub mode: ReadMode,
     /// Policy steps of each training.
     pub steps: u64,
+    /// Episodes of each LLM-only evaluation row.
+    pub episodes: u64,
+    /// With `spec` `standin`: the stand-in's latency per request and requests served at once.
+    pub standin_latency: std::time::Duration,
+    pub standin_slots: usize,
 }
 
 /// Everything the `bench` command takes.
@@ -176,7 +183,9 @@ mod vector;
 
 use llm::run_llm;
 
-pub use llm::{bench_llm, format_llm_table, LlmBenchRow};
+pub use llm::{
+    bench_llm, bench_llm_eval, format_eval_table, format_llm_table, LlmBenchRow, LlmEvalRow,
+};
 pub use python::{format_python_rows, python_rows, PythonRow};
 pub use sumo::{
     bench_net, dqn_updates_per_s, format_table, BackendBench, Best, NetBench, ResetCosts,

@@ -241,10 +241,21 @@ pub struct BenchArgs {
     /// Seeds (runs) per measurement.
     #[arg(long, default_value_t = 3)]
     pub runs: u64,
-    /// Policy steps of each training in the LLM benchmark (which runs when --llm is
-    /// given: shaped training against RL-only, with and without the cache).
-    #[arg(long, default_value_t = 300)]
+    /// Policy steps of each training in the LLM benchmark (which runs when --llm is given:
+    /// shaped training, sequential against requests in flight and --envs 2, 4, 8, and
+    /// LLM-only evaluation at --jobs 1, 2, 4, 8). `--llm standin` benchmarks against a loopback
+    /// stand-in of a batching GPU server (see --standin-latency-ms and --standin-slots).
+    #[arg(long, default_value_t = 320)]
     pub llm_steps: u64,
+    /// Episodes of each LLM-only evaluation row of the LLM benchmark.
+    #[arg(long, default_value_t = 16)]
+    pub llm_episodes: u64,
+    /// `--llm standin`: milliseconds the stand-in takes per request.
+    #[arg(long, default_value_t = 200.0)]
+    pub standin_latency_ms: f64,
+    /// `--llm standin`: requests the stand-in serves at once (the rest wait for a slot).
+    #[arg(long, default_value_t = 32)]
+    pub standin_slots: usize,
     /// Time the Python package instead (`python/bench.py` under this interpreter, which
     /// must have the package installed): its environment against the crate's, and SB3's
     /// DQN through it against a plain Python TraCI environment, on the first of --nets.

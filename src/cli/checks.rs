@@ -3,7 +3,7 @@
 
 use anyhow::{bail, Result};
 
-use super::args::{Cli, Cmd, SweepArgs};
+use super::args::{BenchArgs, Cli, Cmd, SweepArgs};
 use super::values::{AgentKind, Backend};
 
 /// Longest wait for one LLM answer: a server silent for a day is dead, and
@@ -45,15 +45,35 @@ pub fn validate_flags(cli: &Cli) -> Result<()> {
     }
     match &cli.command {
         Some(Cmd::Sweep(s)) => check_sweep_counts(s),
-        Some(Cmd::Bench(b)) if b.runs == 0 || b.llm_steps == 0 => {
-            bail!(
-                "bench --runs {} --llm-steps {}: both must be >= 1",
-                b.runs,
-                b.llm_steps
-            );
-        }
+        Some(Cmd::Bench(b)) => check_bench(b),
         _ => Ok(()),
     }
+}
+
+/// Most policy steps or episodes a benchmark row may ask for: a day of LLM calls at 0.3 s.
+const MAX_BENCH_COUNT: u64 = 300_000;
+
+fn check_bench(b: &BenchArgs) -> Result<()> {
+    for (flag, n) in [
+        ("--runs", b.runs),
+        ("--llm-steps", b.llm_steps),
+        ("--llm-episodes", b.llm_episodes),
+    ] {
+        if !(1..=MAX_BENCH_COUNT).contains(&n) {
+            bail!("bench {flag} {n}: expected 1 ..= {MAX_BENCH_COUNT}");
+        }
+    }
+    let ms = b.standin_latency_ms;
+    if !(ms.is_finite() && (0.0..=60_000.0).contains(&ms)) {
+        bail!("bench --standin-latency-ms {ms}: expected 0 ..= 60000 milliseconds");
+    }
+    if !(1..=MAX_LLM_IN_FLIGHT).contains(&b.standin_slots) {
+        bail!(
+            "bench --standin-slots {}: expected 1 ..= {MAX_LLM_IN_FLIGHT}",
+            b.standin_slots
+        );
+    }
+    Ok(())
 }
 
 fn check_sweep_counts(s: &SweepArgs) -> Result<()> {

@@ -69,6 +69,9 @@ pub fn bench(cli: &Cli, root: &Path, b: &BenchArgs) -> BenchOptions {
             prompts: prompts_dir(cli, root),
             mode: cli.llm_mode.map(Into::into).unwrap_or_default(),
             steps: b.llm_steps,
+            episodes: b.llm_episodes,
+            standin_latency: std::time::Duration::from_secs_f64(b.standin_latency_ms / 1e3),
+            standin_slots: b.standin_slots,
         }),
         (None, None) => Measure::Nets,
     };

@@ -1,8 +1,10 @@
 //! Evaluation: running a policy for a number of seeded episodes, the paper's metrics, the
 //! result files (per-step CSV, metrics JSON), and the directory name each evaluation net's
-//! results go under (`eval/<name>/`), shared by runs, sweeps and the report.
+//! results go under (`eval/<name>/`), shared by runs, sweeps and the report; `parallel` runs
+//! the episodes on several environments at once.
 
 pub mod metrics;
+pub mod parallel;
 
 use std::path::Path;
 
@@ -19,6 +21,10 @@ pub enum EvalError {
     Env(#[from] EnvError),
     #[error(transparent)]
     Agent(#[from] AgentError),
+    #[error("an evaluation worker panicked")]
+    WorkerPanicked,
+    #[error("no evaluation worker ran")]
+    NoWorker,
 }
 
 /// Most evaluation episodes per net a run or a sweep cell may ask for: a thousand times the
