@@ -428,12 +428,14 @@ fn shaped_cmd(llm: &str, steps: &str, out: &std::path::Path) -> std::process::Co
 
 #[test]
 fn an_llm_that_dies_stops_training_with_a_checkpoint_and_the_run_resumes() {
-    // A server that scores ten transitions and then fails for good (a fault the real
-    // server cannot produce on demand).
+    // A server that scores ten transitions, then fails the next request and its one retry,
+    // then works again (a fault the real server cannot produce on demand).
     let url = fake_server(|p, _| {
         Some(match p {
             "/v1/models" => (200, MODELS.into()),
-            _ if DYING_CALLS.fetch_add(1, Ordering::SeqCst) < 10 => (200, SEVEN.into()),
+            _ if !(10..12).contains(&DYING_CALLS.fetch_add(1, Ordering::SeqCst)) => {
+                (200, SEVEN.into())
+            }
             _ => (500, r#"{"error":"out of memory"}"#.into()),
         })
     });
@@ -463,10 +465,17 @@ fn an_llm_that_dies_stops_training_with_a_checkpoint_and_the_run_resumes() {
     assert_eq!(cache.len().unwrap(), 10);
     drop(cache);
 
-    // Resuming against a working server finishes the run.
+    // Another server (the real test LLM) is refused: the checkpoint was scored by "m".
     let server = common::llm::start();
     let model = client_for(&server).spec.model.clone();
     let r = shaped_cmd(&format!("openai:{model}@{}", server.url), "40", &out)
+        .arg("--resume")
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert!(!r.status.success() && err.contains("LLM model \"m\""), "{err}");
+    // Resuming against the same server, working again, finishes the run.
+    let r = shaped_cmd(&format!("openai:m@{url}"), "40", &out)
         .arg("--resume")
         .output()
         .unwrap();

@@ -156,8 +156,8 @@ fn what_many_environments_cannot_do_is_refused_by_flag() {
         (TWO, &["--gui"][..], "--gui"),
         (
             TWO,
-            &["--agent", "shaped", "--llm", "ollama:x"][..],
-            "shaped agent",
+            &["--agent", "llm", "--llm", "ollama:x"][..],
+            "llm agent does not train",
         ),
         (("2", "801"), &[][..], "multiple of 2"),
         (("0", "800"), &[][..], "--envs 0"),

@@ -22,9 +22,7 @@ pub fn train(cli: &Cli, root: &Path, train_only: bool) -> Result<()> {
     if cli.steps == 0 && agent.trains() {
         bail!("--steps 0: a trained agent needs at least 1 training step");
     }
-    if agent.trains() {
-        check_train_envs(cli)?;
-    }
+    check_train_envs(cli)?;
     check_eval_jobs(cli, cli.jobs)?;
     let job = CliJob {
         agent,
