@@ -473,7 +473,10 @@ fn an_llm_that_dies_stops_training_with_a_checkpoint_and_the_run_resumes() {
         .output()
         .unwrap();
     let err = String::from_utf8_lossy(&r.stderr);
-    assert!(!r.status.success() && err.contains("LLM model \"m\""), "{err}");
+    assert!(
+        !r.status.success() && err.contains("LLM model \"m\""),
+        "{err}"
+    );
     // Resuming against the same server, working again, finishes the run.
     let r = shaped_cmd(&format!("openai:m@{url}"), "40", &out)
         .arg("--resume")
