@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 
 use super::dqn::{Dqn, DqnConfig};
-use super::train::{Result, TrainError};
+use super::error::{Result, TrainError};
 use super::train_log::{read_train_csv, write_train_csv, TrainEpisode, TRAIN_CSV};
 use crate::env::ObsMode;
 

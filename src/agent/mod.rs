@@ -1,9 +1,11 @@
 //! Agents: anything that maps an observation to one of the five meta-actions. The reference
 //! policies live here; the DQN and the LLM policies build on the same trait. Training the DQN
-//! is `train` (the loop) with `rl_env`, `rollout`, `checkpoint` and `train_log` beside it.
+//! is `train` (the loop) with `rl_env`, `rollout`, `transition`, `checkpoint`, `train_log` and
+//! `error` beside it, each below the loop.
 
 pub mod checkpoint;
 pub mod dqn;
+pub mod error;
 pub mod llm_policy;
 pub mod llm_scorer;
 pub mod rl_env;
@@ -12,6 +14,7 @@ pub mod sb3;
 pub mod shaping;
 pub mod train;
 pub mod train_log;
+pub mod transition;
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;

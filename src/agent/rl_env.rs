@@ -3,9 +3,30 @@
 //! episode starts (the seeded first reset, then continued or fresh traffic).
 
 use super::dqn::OBS_DIM;
-use super::train::{training_seed, Result, TrainError, TrainResets};
+use serde::{Deserialize, Serialize};
+
+use super::error::{Result, TrainError};
 use crate::env::vector::{EpisodeStart, VecEnv};
 use crate::env::{Action, Env, Termination};
+
+/// How training episodes start.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TrainResets {
+    /// Keep the traffic running and re-insert the ego (no warm-up per episode; default).
+    #[default]
+    Continue,
+    /// Fresh warmed-up traffic every episode (like highway-env's random placements; costs
+    /// one warm-up per episode), from seeds that evaluation never uses ([`training_seed`]).
+    Seeded,
+}
+
+/// The traffic seed of training episode `k` (k >= 1) with `--train-resets seeded`: far from
+/// the evaluation's seeds (episode i is seed i), so an agent never trains on the traffic it
+/// is evaluated on, and distinct for every agent seed below 1000 and episode below 100,000.
+pub fn training_seed(seed: u64, k: u64) -> u64 {
+    1_000_000 + (seed % 1000) * 100_000 + k % 100_000
+}
 
 /// One environment step as the learner sees it.
 #[derive(Debug, Clone, PartialEq)]

@@ -5,8 +5,9 @@
 use indicatif::ProgressBar;
 
 use super::dqn::{Actor, OBS_DIM};
+use super::error::TrainError;
 use super::rl_env::{RlEnv, RlVecEnv};
-use super::train::{Shaper, TrainError, Transition};
+use super::transition::{Shaper, Transition};
 
 /// The environments a run steps: one (acting on each observation as it comes), or a vector.
 pub(super) enum Envs<'e> {

@@ -16,7 +16,7 @@ use serde_json::Value;
 
 use super::checkpoint::{save_checkpoint, CheckpointMeta, CHECKPOINT_FORMAT};
 use super::dqn::{Dqn, DqnConfig, N_ACTIONS, OBS_DIM};
-use super::train::TrainError;
+use super::error::TrainError;
 use crate::env::ObsMode;
 
 /// The largest `data` and `policy.pth` entries read (SB3's are a few kB and about 0.5 MB for

@@ -8,8 +8,10 @@ use std::collections::VecDeque;
 use serde::{Deserialize, Serialize};
 
 use super::dqn::OBS_DIM;
+use super::error::TrainError;
 use super::llm_scorer::LlmScorer;
-use super::train::{RlStep, Shaper, TrainError, Transition};
+use super::rl_env::RlStep;
+use super::transition::{Shaper, Transition};
 use crate::env::{Action, Observation};
 use crate::llm::cached::Ticket;
 

@@ -2,18 +2,21 @@
 //! `dqn.py`: act in the environments, store the transitions (through the reward shaper, if
 //! any), learn when a training step or target update falls due, checkpoint. The pieces it
 //! drives live beside it: the agent in `dqn`, the environments in `rl_env`, acting in
-//! `rollout`, checkpoints in `checkpoint`, the log rows in `train_log`; the items of those that
-//! training's callers need are re-exported here.
+//! `rollout`, what passes to the buffer in `transition`, checkpoints in `checkpoint`, the log
+//! rows in `train_log`, the error in `error`; the items of those that training's callers need
+//! are re-exported here. None of them depends on this file.
 
-use std::path::PathBuf;
 use std::time::Instant;
 
 use indicatif::ProgressBar;
-use serde::{Deserialize, Serialize};
+use serde::Serialize;
 
-use super::dqn::{Dqn, DqnError, OBS_DIM};
+use super::dqn::Dqn;
 use super::rollout::{Envs, Rollout, StepFailure};
-use crate::env::EnvError;
+
+pub use super::error::{Result, TrainError};
+pub use super::rl_env::{training_seed, TrainResets};
+pub use super::transition::{Shaper, Transition};
 
 pub use super::checkpoint::{
     load_checkpoint, read_meta, resumed_rows, save_checkpoint, CheckpointMeta, CheckpointPlan,
@@ -21,89 +24,6 @@ pub use super::checkpoint::{
 };
 pub use super::rl_env::{EnvAdapter, RlEnv, RlStep, RlVecEnv, RlVecStep, VecEnvAdapter};
 pub use super::train_log::{read_train_csv, TrainEpisode, TRAIN_CSV};
-
-#[derive(Debug, thiserror::Error)]
-pub enum TrainError {
-    #[error(transparent)]
-    Env(#[from] EnvError),
-    #[error(transparent)]
-    Dqn(#[from] DqnError),
-    #[error(transparent)]
-    Sb3(#[from] super::sb3::Sb3Error),
-    #[error(transparent)]
-    Log(#[from] super::train_log::TrainLogError),
-    #[error("{path}: {detail}")]
-    Checkpoint { path: PathBuf, detail: String },
-    /// The reward shaper failed (the LLM, after its retries); the checkpoint was saved.
-    #[error("{detail}; stopped at step {steps}{}", checkpoint.as_ref().map(|d| format!(", checkpoint saved in {}", d.display())).unwrap_or_default())]
-    Shaper {
-        detail: String,
-        steps: u64,
-        checkpoint: Option<PathBuf>,
-    },
-    /// The simulation failed (SUMO died, ...); the checkpoint was saved.
-    #[error("{detail}; stopped at step {steps}{}", checkpoint.as_ref().map(|d| format!(", checkpoint saved in {}", d.display())).unwrap_or_default())]
-    Simulation {
-        detail: String,
-        steps: u64,
-        checkpoint: Option<PathBuf>,
-    },
-    #[error("{0}")]
-    Other(String),
-}
-
-pub type Result<T> = std::result::Result<T, TrainError>;
-
-/// How training episodes start.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum TrainResets {
-    /// Keep the traffic running and re-insert the ego (no warm-up per episode; default).
-    #[default]
-    Continue,
-    /// Fresh warmed-up traffic every episode (like highway-env's random placements; costs
-    /// one warm-up per episode), from seeds that evaluation never uses ([`training_seed`]).
-    Seeded,
-}
-
-/// The traffic seed of training episode `k` (k >= 1) with `--train-resets seeded`: far from
-/// the evaluation's seeds (episode i is seed i), so an agent never trains on the traffic it
-/// is evaluated on, and distinct for every agent seed below 1000 and episode below 100,000.
-pub fn training_seed(seed: u64, k: u64) -> u64 {
-    1_000_000 + (seed % 1000) * 100_000 + k % 100_000
-}
-
-/// One transition on its way to the replay buffer.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Transition {
-    pub obs: [f32; OBS_DIM],
-    pub action: usize,
-    /// The step's outcome; a shaper rewrites `step.reward`.
-    pub step: RlStep,
-    /// The learner's step count after this transition (for the episode log).
-    pub end_step: u64,
-    /// The environment of the vector it happened in (0 without a vector).
-    pub env: usize,
-    /// The LLM's score of it (0..10), once a shaper has scored it.
-    pub llm_score: Option<f64>,
-}
-
-/// Rewrites rewards before transitions enter the replay buffer. It may hold transitions back
-/// while their scores are on their way, but the training loop calls [`Shaper::flush`] at the
-/// end of every stretch (before a gradient step, a checkpoint or the end), and it hands
-/// transitions back in the order it got them, so the replay buffer at every gradient step does
-/// not depend on the latencies.
-pub trait Shaper {
-    /// Takes the next transition; appends to `ready` those whose reward is final.
-    fn push(&mut self, t: Transition, ready: &mut Vec<Transition>) -> Result<()>;
-    /// Waits for everything still pending and appends it to `ready`, in order; on an error,
-    /// what was final before the failing transition is in `ready`.
-    fn flush(&mut self, ready: &mut Vec<Transition>) -> Result<()>;
-    /// A short status for the progress bar.
-    fn progress(&self) -> String {
-        String::new()
-    }
-}
 
 /// What a training run did: its episodes (the rows of `train.csv`, earlier processes' first),
 /// its steps and where its time went.
