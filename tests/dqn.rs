@@ -404,3 +404,99 @@ fn a_loop_over_the_public_surface_trains_the_same_weights_as_train() {
         );
     }
 }
+
+/// A shaper that holds every transition until the loop's barrier (as an LLM shaper does while
+/// its scores are on their way), optionally failing there at one step, and reads the
+/// checkpoint on disk as soon as training has gone past `peek_after`.
+struct Holding {
+    held: Vec<train::Transition>,
+    fail_at: Option<u64>,
+    peek_after: u64,
+    dir: std::path::PathBuf,
+    peeked: Option<CheckpointMeta>,
+}
+
+impl train::Shaper for Holding {
+    fn push(
+        &mut self,
+        t: train::Transition,
+        _ready: &mut Vec<train::Transition>,
+    ) -> train::Result<()> {
+        if self.peeked.is_none() && t.end_step > self.peek_after {
+            self.peeked = Some(train::read_meta(&self.dir)?.1);
+        }
+        self.held.push(t);
+        Ok(())
+    }
+
+    fn flush(&mut self, ready: &mut Vec<train::Transition>) -> train::Result<()> {
+        for t in self.held.drain(..) {
+            if Some(t.end_step) == self.fail_at {
+                return Err(train::TrainError::Other("the scorer failed".into()));
+            }
+            ready.push(t);
+        }
+        Ok(())
+    }
+}
+
+fn holding_run(
+    fail_at: Option<u64>,
+) -> (tempfile::TempDir, Holding, train::Result<train::TrainLog>) {
+    let d = tempfile::tempdir().unwrap();
+    let mut plan = CheckpointPlan {
+        dir: d.path().to_path_buf(),
+        every: 300,
+        meta: meta(0),
+        train_csv: true,
+        earlier: Vec::new(),
+    };
+    let mut shaper = Holding {
+        held: Vec::new(),
+        fail_at,
+        peek_after: 304,
+        dir: d.path().to_path_buf(),
+        peeked: None,
+    };
+    let mut dqn = Dqn::new(cfg()).unwrap();
+    let mut env = Corridor { pos: 0, t: 0 };
+    let bar = ProgressBar::hidden();
+    let r = train::train_shaped(
+        &mut dqn,
+        &mut env,
+        Some(&mut shaper),
+        600,
+        Some(&mut plan),
+        &bar,
+    );
+    (d, shaper, r)
+}
+
+#[test]
+fn a_checkpoint_holds_the_rows_of_every_episode_that_ended_before_it() {
+    let (_d, shaper, r) = holding_run(None);
+    r.unwrap();
+    let m = shaper.peeked.expect("the checkpoint at step 300 was read");
+    assert_eq!(m.steps, 300);
+    assert!(m.episodes > 5, "{m:?}");
+    assert_eq!(
+        m.logged_episodes,
+        Some(m.episodes),
+        "rows missing from the checkpoint"
+    );
+}
+
+#[test]
+fn a_failed_flush_keeps_the_rows_already_released() {
+    // The failure at step 598 is in the last stretch: every episode that ended before it is
+    // in the checkpoint the stop saves.
+    let (d, _shaper, r) = holding_run(Some(598));
+    let e = r.unwrap_err();
+    assert!(e.to_string().contains("the scorer failed"), "{e}");
+    let (_, meta) = train::read_meta(d.path()).unwrap();
+    let rows = train::read_train_csv(&d.path().join(train::TRAIN_CSV)).unwrap();
+    assert_eq!(meta.logged_episodes, Some(rows.len() as u64));
+    let last = rows.last().unwrap();
+    // Episodes end at least every 30 steps (the time limit).
+    assert!(last.end_step > 598 - 30 && last.end_step < 598, "{last:?}");
+}
