@@ -400,6 +400,35 @@ mod tests {
     use super::*;
 
     #[test]
+    fn each_environments_episode_gets_its_own_llm_scores() {
+        let t = |env, score, done| Transition {
+            obs: [0.0; crate::agent::dqn::OBS_DIM],
+            action: 1,
+            step: RlStep {
+                obs: [0.0; crate::agent::dqn::OBS_DIM],
+                reward: 0.5,
+                terminated: false,
+                truncated: done,
+                termination: None,
+                env_reward: 0.5,
+            },
+            end_step: 0,
+            env,
+            llm_score: Some(score),
+        };
+        let mut tally = EpisodeTally::default();
+        // Interleaved as a vector of two hands them over: env 0 scores 2s, env 1 scores 8s.
+        assert!(tally.add(&t(0, 2.0, false)).is_none());
+        assert!(tally.add(&t(1, 8.0, false)).is_none());
+        assert!(tally.add(&t(1, 8.0, false)).is_none());
+        let first = tally.add(&t(0, 2.0, true)).unwrap();
+        assert_eq!((first.length, first.llm_score), (2, Some(2.0)));
+        let second = tally.add(&t(1, 8.0, true)).unwrap();
+        assert_eq!((second.length, second.llm_score), (3, Some(8.0)));
+        assert_eq!((first.episode, second.episode), (0, 1));
+    }
+
+    #[test]
     fn stretches_end_at_training_steps_checkpoints_and_the_total() {
         assert_eq!(stretch_end(0, 4, 0, 100), 4);
         assert_eq!(stretch_end(4, 4, 0, 100), 8);
