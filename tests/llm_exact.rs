@@ -208,6 +208,18 @@ fn llm_only_evaluation_on_many_jobs_gives_the_episodes_of_one() {
     let (three, m3) = eval("3");
     assert!(one.lines().count() > 6 * 5, "{one}");
     assert_eq!(one, three);
+    // The main command (train, then evaluate; the llm agent only evaluates) with --jobs.
+    let out = dir.path().join("main");
+    let r = common::pinned_bin()
+        .args(["--agent", "llm", "--llm", &server.spec()])
+        .args(["--net", "merge", "--episodes", "6", "--jobs", "2"])
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    common::ok(&r);
+    let main = std::fs::read_to_string(out.join("eval/merge/episodes.csv")).unwrap();
+    assert_eq!(one, main);
     // Every worker's LLM statistics are in metrics.json, added up.
     let requests = |m: &serde_json::Value| m["llm"]["requests"].as_u64().unwrap();
     assert_eq!(requests(&m1), requests(&m3), "{m1}\n{m3}");
