@@ -386,11 +386,13 @@ pub(crate) fn stretch_end(from: u64, train_freq: u64, every: u64, total: u64) ->
 /// `train_freq` vector steps, and a checkpoint on the first vector step at or after a
 /// multiple of `every`.
 pub(crate) fn vec_stretch_end(from: u64, n: u64, train_freq: u64, every: u64, total: u64) -> u64 {
+    // Saturating: the counts are bounded where they are read (`MAX_STEP_COUNT`), and a stretch
+    // end that wrapped to 0 would never be reached.
     let n = n.max(1);
-    let next = |k: u64| (from / k + 1) * k;
-    let mut end = next(train_freq.max(1) * n);
+    let next = |k: u64| (from / k).saturating_add(1).saturating_mul(k);
+    let mut end = next(train_freq.max(1).saturating_mul(n));
     if every > 0 {
-        end = end.min(next(every).div_ceil(n) * n);
+        end = end.min(next(every).div_ceil(n).saturating_mul(n));
     }
     end.min(total)
 }
@@ -444,5 +446,8 @@ mod tests {
         assert_eq!(vec_stretch_end(6, 2, 4, 5, 100), 8);
         assert_eq!(vec_stretch_end(96, 4, 4, 0, 100), 100);
         assert_eq!(vec_stretch_end(5, 1, 4, 6, 100), stretch_end(5, 4, 6, 100));
+        // Huge counts saturate instead of wrapping to a stretch end of 0.
+        assert_eq!(vec_stretch_end(0, 4, 1 << 62, 0, 100), 100);
+        assert_eq!(vec_stretch_end(0, 2, 4, u64::MAX, 100), 8);
     }
 }

@@ -37,6 +37,15 @@ pub fn validate_flags(cli: &Cli) -> Result<()> {
             cli.llm_in_flight
         );
     }
+    let most = crate::agent::dqn::MAX_STEP_COUNT;
+    for (flag, n) in [
+        ("--steps", cli.steps),
+        ("--checkpoint-every", cli.checkpoint_every),
+    ] {
+        if n > most {
+            bail!("{flag} {n}: expected at most {most} environment steps");
+        }
+    }
     if cli.llm_retries > MAX_LLM_RETRIES {
         bail!(
             "--llm-retries {}: expected 0 ..= {MAX_LLM_RETRIES}",

@@ -79,6 +79,10 @@ impl Default for DqnConfig {
 pub const TRANSITION_BYTES: u64 = (2 * OBS_DIM as u64 + 3) * 4;
 /// Deeper plain ReLU MLPs do not train without normalisation; the paper uses two layers.
 pub const MAX_HIDDEN_LAYERS: usize = 32;
+/// Most environment steps any count of the training loop may name (steps, intervals,
+/// checkpoints): millennia of training at SUMO's speed, and far enough from `u64::MAX` that
+/// step arithmetic on them (times the number of environments, rounded up) cannot wrap.
+pub const MAX_STEP_COUNT: u64 = 1 << 40;
 /// Far wider than any DQN on a 4-value observation needs; keeps a product of two widths in
 /// range of every integer type used for shapes.
 pub const MAX_HIDDEN_WIDTH: usize = 1 << 20;
@@ -147,9 +151,14 @@ impl DqnConfig {
             ("gradient_steps", u64::from(self.gradient_steps)),
             ("target_update_interval", self.target_update_interval),
         ] {
-            if n == 0 {
-                return bad(field, "0".into(), "an integer >= 1".into());
+            if !(1..=MAX_STEP_COUNT).contains(&n) {
+                let e = format!("an integer in 1 ..= {MAX_STEP_COUNT}");
+                return bad(field, n.to_string(), e);
             }
+        }
+        if self.learning_starts > MAX_STEP_COUNT {
+            let e = format!("an integer in 0 ..= {MAX_STEP_COUNT}");
+            return bad("learning_starts", self.learning_starts.to_string(), e);
         }
         Ok(())
     }

@@ -30,7 +30,8 @@ use rand_chacha::ChaCha8Rng;
 
 pub use actor::Actor;
 pub use config::{
-    epsilon, memory_limit, DqnConfig, MAX_HIDDEN_LAYERS, MAX_HIDDEN_WIDTH, TRANSITION_BYTES,
+    epsilon, memory_limit, DqnConfig, MAX_HIDDEN_LAYERS, MAX_HIDDEN_WIDTH, MAX_STEP_COUNT,
+    TRANSITION_BYTES,
 };
 pub use network::{argmax, QNetwork};
 pub use overlap::Phase;
