@@ -115,11 +115,14 @@ impl RunConfig {
         let text = std::fs::read_to_string(&path)
             .map_err(|e| bad(format!("cannot read the run's configuration: {e}")))?;
         let table: toml::Table = text.parse().map_err(|e| bad(format!("not TOML: {e}")))?;
-        let env = table
+        let env: EnvConfig = table
             .get("env")
             .cloned()
             .ok_or_else(|| bad("no [env] table".into()))?
             .try_into()
+            .map_err(|e| bad(format!("field `env`: {e}")))?;
+        // The checks a run applies: a replay must not trust what a run would refuse.
+        env.validate("[env]")
             .map_err(|e| bad(format!("field `env`: {e}")))?;
         let ego_start = match table.get("ego_start").and_then(|v| v.as_str()) {
             Some(s) => crate::named::Named::from_name(s)

@@ -546,3 +546,44 @@ fn a_shaped_runs_page_shows_the_shaping_and_the_llms_share() {
         .to_string();
     assert!(err.contains("train-llm.json"), "{err}");
 }
+
+#[test]
+fn replay_and_show_check_the_runs_configuration_as_a_run_would() {
+    // A run directory whose config.toml says `target_speeds = []` (hand-edited, or written by
+    // something else): named, not an index out of bounds.
+    let dir = random_run();
+    let bad = tempfile::tempdir().unwrap();
+    let mut config: toml::Table = read(&dir.join("config.toml")).parse().unwrap();
+    config["env"]["actions"]["target_speeds"] = toml::Value::Array(Vec::new());
+    std::fs::write(bad.path().join("config.toml"), config.to_string()).unwrap();
+    let net = bad.path().join("eval/highway");
+    std::fs::create_dir_all(&net).unwrap();
+    std::fs::copy(
+        dir.join("eval/highway/episodes.csv"),
+        net.join("episodes.csv"),
+    )
+    .unwrap();
+    let replay = replay_cmd(bad.path(), 0).output().unwrap();
+    let show = bin()
+        .args([
+            "show",
+            "--net",
+            "highway",
+            "--episode",
+            "0",
+            "--quiet",
+            "--run",
+        ])
+        .arg(bad.path())
+        .output()
+        .unwrap();
+    for out in [replay, show] {
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success(), "{err}");
+        assert!(
+            err.contains("target_speeds") && err.contains("config.toml"),
+            "{err}"
+        );
+        assert!(!err.contains("panicked"), "{err}");
+    }
+}
