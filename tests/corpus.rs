@@ -675,6 +675,30 @@ fn sweep_cases(fx: &Fixture) -> Vec<Case> {
         sweep("sweep args infinite timeout", "s5.toml", with_args("[\"--llm-timeout\", \"inf\"]"), "--llm-timeout"),
         sweep("sweep args NaN timeout", "s6.toml", with_args("[\"--llm-timeout=NaN\"]"), "--llm-timeout"),
         sweep("sweep args unknown flag", "s7.toml", with_args("[\"--bogus\"]"), "--bogus"),
+        sweep(
+            "sweep args repeating the runner's seed, a bad DQN value after it",
+            "s7b.toml",
+            with_args("[\"--seed\", \"7\", \"--dqn\", \"gamma=5\"]"),
+            "--seed is set by the sweep runner",
+        ),
+        sweep(
+            "sweep args with a bad DQN value",
+            "s7c.toml",
+            with_args("[\"--dqn\", \"gamma=5\"]"),
+            "gamma",
+        ),
+        sweep(
+            "sweep args with other eval nets",
+            "s7d.toml",
+            with_args("[\"--eval-nets\", \"merge\"]"),
+            "--eval-nets is set by the sweep runner",
+        ),
+        sweep(
+            "sweep args with --paper",
+            "s7e.toml",
+            with_args("[\"--paper\"]"),
+            "--paper is set by the sweep runner",
+        ),
         sweep("sweep args newline", "s8.toml", with_args("[\"--quiet\\n--x\"]"), "sweep.args"),
         sweep(
             "sweep group episodes 0",

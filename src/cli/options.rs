@@ -44,17 +44,53 @@ pub fn sweep(cli: &Cli, root: &Path, s: &SweepArgs) -> SweepOptions {
     }
 }
 
-/// Parses a cell's flags as its `eval` child will and checks them, so a bad value in a
-/// sweep's `args` fails the sweep before any cell starts.
+/// The flags the sweep runner gives every cell itself, with the grid field that sets each:
+/// in a grid's `args` they would repeat the runner's (every cell failing) or point a cell at
+/// other nets than the ones whose results the runner collects.
+const RUNNER_FLAGS: [(&str, &str); 13] = [
+    ("--agent", "the group's `family` or `agents`"),
+    ("--seed", "the grid's `seeds`"),
+    ("--episodes", "the grid's `episodes`"),
+    ("--net", "the grid's `train_net` and `eval_nets`"),
+    ("--eval-nets", "the grid's `eval_nets`"),
+    (
+        "--paper",
+        "`args = [\"--profile\", \"paper\"]` with the paper's nets in the grid",
+    ),
+    ("--steps", "the group's `steps`"),
+    ("--llm", "the group's `llms`"),
+    ("--scheme", "the group's `schemes`"),
+    ("--out", "the sweep's `out`"),
+    ("--model", "(the runner evaluates the cell's own training)"),
+    ("--resume", "(the runner resumes a cell by itself)"),
+    (
+        "--llm-cache",
+        "(the runner shares one cache in the sweep's directory)",
+    ),
+];
+
+/// Parses a cell's flags as its `eval` child will (the runner's own flags, then the grid's
+/// `args`) and checks them as a run does, DQN and environment settings included, so a bad
+/// value in a sweep's `args` fails the sweep before any cell starts.
 fn check_cell_flags(c: &Cell) -> std::result::Result<(), String> {
+    for a in &c.args {
+        let flag = a.split_once('=').map_or(a.as_str(), |(f, _)| f);
+        if let Some((f, instead)) = RUNNER_FLAGS.iter().find(|(f, _)| *f == flag) {
+            return Err(format!(
+                "{f} is set by the sweep runner for every cell; use {instead} instead"
+            ));
+        }
+    }
     let mut argv: Vec<String> = ["sumo-llm-rl", "eval", "--agent", &c.agent]
         .map(String::from)
         .into();
+    argv.extend(["--seed".into(), c.seed.to_string(), "--quiet".into()]);
     argv.extend(["--episodes".into(), c.episodes.to_string()]);
     argv.extend(c.args.iter().cloned());
-    Cli::try_parse_from(&argv)
-        .map_err(|e| e.render().to_string())
-        .and_then(|cli| validate_flags(&cli).map_err(|e| e.to_string()))
+    let cli = Cli::try_parse_from(&argv).map_err(|e| e.render().to_string())?;
+    validate_flags(&cli).map_err(|e| e.to_string())?;
+    let root = crate::provision::project_root();
+    super::spec::check_settings(&cli, &root).map_err(|e| format!("{e:#}"))
 }
 
 pub fn bench(cli: &Cli, root: &Path, b: &BenchArgs) -> BenchOptions {

@@ -89,6 +89,14 @@ pub fn build_spec(cli: &Cli, root: &Path, job: CliJob) -> Result<RunSpec> {
     })
 }
 
+/// The DQN and environment settings `cli` resolves to, checked as a run checks them (for a
+/// sweep's `args`, before any cell starts).
+pub fn check_settings(cli: &Cli, root: &Path) -> Result<()> {
+    dqn_config(cli, root)?;
+    env_config(cli, root)?;
+    Ok(())
+}
+
 /// Evaluation episodes per net without `--episodes` (its help: 100; 10 for idle/random).
 fn default_episodes(agent: AgentKind) -> u64 {
     match agent {
