@@ -153,3 +153,33 @@ fn resume_continues_from_the_checkpoint() {
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("gama"));
 }
+
+#[test]
+fn a_new_training_into_a_finished_run_is_refused_unless_asked() {
+    let d = tempfile::tempdir().unwrap();
+    let train = |extra: &[&str]| {
+        common::pinned_bin()
+            .args(["train", "--net", "highway-fast", "--steps", "40"])
+            .args(extra)
+            .arg("--out")
+            .arg(d.path())
+            .output()
+            .unwrap()
+    };
+    common::ok(&train(&[]));
+    let read = |f: &str| std::fs::read(d.path().join(f)).unwrap();
+    let (weights, config) = (read("model.safetensors"), read("config.toml"));
+    let r = train(&["--seed", "7"]);
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert!(!r.status.success(), "{err}");
+    let named = err.contains(&d.path().display().to_string());
+    assert!(
+        named && err.contains("--resume") && err.contains("--overwrite"),
+        "{err}"
+    );
+    // Nothing of the finished run was touched.
+    assert_eq!(read("model.safetensors"), weights);
+    assert_eq!(read("config.toml"), config);
+    common::ok(&train(&["--seed", "7", "--overwrite"]));
+    assert_ne!(read("model.safetensors"), weights);
+}

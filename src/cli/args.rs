@@ -126,6 +126,10 @@ pub struct Cli {
     /// Continue training from the checkpoint in --out.
     #[arg(long, global = true)]
     pub resume: bool,
+    /// Train into an --out that already holds a checkpoint or results, replacing them
+    /// (without it such a training is refused).
+    #[arg(long, global = true, conflicts_with = "resume")]
+    pub overwrite: bool,
     /// Environment settings (TOML); default: configs/env.toml.
     #[arg(long, global = true, value_name = "FILE")]
     pub env_config: Option<PathBuf>,

@@ -59,6 +59,9 @@ fn run_spec(cli: &Cli, root: &Path, spec: RunSpec, train_only: bool) -> Result<(
             spec.out.display()
         );
     }
+    if spec.agent.trains() && spec.model.is_none() && !cli.resume && !cli.overwrite {
+        refuse_finished_out(&spec.out)?;
+    }
     if !cli.quiet {
         print_header(&spec, &sumo);
     }
@@ -88,6 +91,26 @@ fn run_spec(cli: &Cli, root: &Path, spec: RunSpec, train_only: bool) -> Result<(
         sumo.version,
         summary.dir.display()
     );
+    Ok(())
+}
+
+/// A new training would replace what `out` holds (its `config.toml` at once, its model and
+/// results later): refused, naming the directory and the ways out.
+fn refuse_finished_out(out: &Path) -> Result<()> {
+    let held = [
+        crate::agent::train::META_FILE,
+        crate::agent::train::TRAIN_CSV,
+        "eval",
+    ]
+    .into_iter()
+    .find(|f| out.join(f).exists());
+    if let Some(f) = held {
+        bail!(
+            "{} already holds a training ({f}); continue it with --resume, train into another \
+             --out, or replace it with --overwrite",
+            out.display()
+        );
+    }
     Ok(())
 }
 

@@ -47,7 +47,7 @@ pub fn sweep(cli: &Cli, root: &Path, s: &SweepArgs) -> SweepOptions {
 /// The flags the sweep runner gives every cell itself, with the grid field that sets each:
 /// in a grid's `args` they would repeat the runner's (every cell failing) or point a cell at
 /// other nets than the ones whose results the runner collects.
-const RUNNER_FLAGS: [(&str, &str); 13] = [
+const RUNNER_FLAGS: [(&str, &str); 14] = [
     ("--agent", "the group's `family` or `agents`"),
     ("--seed", "the grid's `seeds`"),
     ("--episodes", "the grid's `episodes`"),
@@ -63,6 +63,10 @@ const RUNNER_FLAGS: [(&str, &str); 13] = [
     ("--out", "the sweep's `out`"),
     ("--model", "(the runner evaluates the cell's own training)"),
     ("--resume", "(the runner resumes a cell by itself)"),
+    (
+        "--overwrite",
+        "(the runner restarts a cell's unfinished training by itself)",
+    ),
     (
         "--llm-cache",
         "(the runner shares one cache in the sweep's directory)",

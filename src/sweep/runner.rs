@@ -434,8 +434,11 @@ fn run_phases(cell: &Cell, opts: &RunOptions, dir: &Path, log: &Path) -> Result<
                 steps.to_string(),
             ]);
             args.extend(["--out".into(), train.display().to_string()]);
+            // No checkpoint yet: whatever an interrupted start left is the runner's to replace.
             if train.join(crate::agent::train::META_FILE).is_file() {
                 args.push("--resume".into());
+            } else {
+                args.push("--overwrite".into());
             }
             args.extend(cell.args.iter().cloned());
             child(opts, &args, log, "train")?;
