@@ -488,7 +488,7 @@ fn check_resume(root: &Path, spec: &RunSpec) -> Result<()> {
         .ok_or_else(|| RunError::Usage("a trained agent needs a training net (--net)".into()))?;
     let net = Scenario::load(net, root)?.name;
     let scheme = |agent: &str, scheme: Option<crate::agent::shaping::Scheme>| match scheme {
-        Some(s) if agent == "shaped" => format!(" (scheme {})", scheme_name(s)),
+        Some(s) if agent == "shaped" => format!(" (scheme {})", by_name(&s)),
         _ => String::new(),
     };
     let asked_scheme = (spec.agent == AgentKind::Shaped).then_some(spec.scheme);
@@ -556,10 +556,6 @@ fn check_resume_llm(dir: &Path, meta: &CheckpointMeta, spec: &RunSpec) -> Result
         }
     }
     Ok(())
-}
-
-fn scheme_name(s: crate::agent::shaping::Scheme) -> String {
-    by_name(&s)
 }
 
 /// The LLM client with its cache (`--llm-cache`, default `<out>/llm-cache.sqlite`).

@@ -73,6 +73,15 @@ fn train_with(fx: &Fixture, extra: &[&str]) -> Vec<String> {
     a
 }
 
+/// `train` on highway-fast with `--envs envs`, 8 steps (a multiple of 2 and 4) and `extra`.
+fn vector_train_with(fx: &Fixture, envs: &str, extra: &[&str]) -> Vec<String> {
+    let mut a = strings(&["train", "--net", "highway-fast", "--steps", "8", "-q"]);
+    a.extend(strings(&["--envs", envs, "--out"]));
+    a.push(fx.out());
+    a.extend(strings(extra));
+    a
+}
+
 /// `eval --agent idle` on `net` with `extra` flags.
 fn eval_with(fx: &Fixture, net: &str, extra: &[&str]) -> Vec<String> {
     let mut a = strings(&["eval", "--agent", "idle", "--net", net, "-q", "--out"]);
@@ -170,38 +179,12 @@ fn flag_cases(fx: &Fixture) -> Vec<Case> {
         ),
         case(
             "dqn train_freq that wraps with --envs 4",
-            strings(&[
-                "train",
-                "--net",
-                "highway-fast",
-                "--steps",
-                "8",
-                "--envs",
-                "4",
-                "-q",
-                "--dqn",
-                "train_freq=4611686018427387904",
-                "--out",
-                &fx.out(),
-            ]),
+            vector_train_with(fx, "4", &["--dqn", "train_freq=4611686018427387904"]),
             "train_freq",
         ),
         case(
             "checkpoint interval that wraps with --envs 2",
-            strings(&[
-                "train",
-                "--net",
-                "highway-fast",
-                "--steps",
-                "8",
-                "--envs",
-                "2",
-                "-q",
-                "--checkpoint-every",
-                "18446744073709551615",
-                "--out",
-                &fx.out(),
-            ]),
+            vector_train_with(fx, "2", &["--checkpoint-every", "18446744073709551615"]),
             "--checkpoint-every",
         ),
         case(

@@ -20,12 +20,10 @@ use sumo_llm_rl::agent::llm_scorer::LlmScorer;
 use sumo_llm_rl::agent::shaping::{LlmShaper, Scheme};
 use sumo_llm_rl::agent::train::{self, EnvAdapter, TrainResets, VecEnvAdapter};
 use sumo_llm_rl::bench::standin;
-use sumo_llm_rl::env::vector::{self, VecEnvSpec};
-use sumo_llm_rl::env::{Env, EnvConfig, StartKind};
+use sumo_llm_rl::env::vector;
 use sumo_llm_rl::llm::cached::{CachedLlm, OnLlmError};
 use sumo_llm_rl::llm::client::{Decoding, LlmClient};
 use sumo_llm_rl::llm::prompt::{PromptKind, Template};
-use sumo_llm_rl::sim::Backend;
 
 const SEED: u64 = 42;
 
@@ -136,15 +134,7 @@ fn shaped_training_on_a_vector_of_one_is_the_single_loop_byte_for_byte() {
     };
     let (steps, hidden) = (400, ProgressBar::hidden());
     let scenario = common::scenario("highway-fast");
-    let sim = sumo_llm_rl::sim::start(
-        Backend::Traci,
-        common::sumo(),
-        &scenario.sumocfg,
-        SEED,
-        false,
-    )
-    .unwrap();
-    let mut env = Env::new(sim, scenario.clone(), EnvConfig::default(), StartKind::Main).unwrap();
+    let mut env = common::traci_env(&scenario, SEED);
     let mut single = Dqn::new(cfg.clone()).unwrap();
     let mut adapter = EnvAdapter::with_resets(&mut env, SEED, TrainResets::Seeded);
     let mut sc = scorer(&server.url);
@@ -160,14 +150,7 @@ fn shaped_training_on_a_vector_of_one_is_the_single_loop_byte_for_byte() {
     .unwrap();
     drop(env);
 
-    let spec = VecEnvSpec {
-        backend: Backend::Traci,
-        sumo: common::sumo().clone(),
-        scenario,
-        cfg: EnvConfig::default(),
-        start: StartKind::Main,
-        log: None,
-    };
+    let spec = common::traci_vec_spec(scenario);
     let vector = vector::launch(spec, 1, SEED).unwrap();
     let mut v = VecEnvAdapter::new(vector, SEED, TrainResets::Seeded);
     let mut vec1 = Dqn::new(cfg).unwrap();

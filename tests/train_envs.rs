@@ -9,9 +9,7 @@ use std::path::Path;
 use indicatif::ProgressBar;
 use sumo_llm_rl::agent::dqn::{Dqn, DqnConfig};
 use sumo_llm_rl::agent::train::{self, EnvAdapter, TrainResets, VecEnvAdapter};
-use sumo_llm_rl::env::vector::{self, VecEnvSpec};
-use sumo_llm_rl::env::{Env, EnvConfig, StartKind};
-use sumo_llm_rl::sim::Backend;
+use sumo_llm_rl::env::vector;
 
 const SEED: u64 = 42;
 
@@ -26,29 +24,14 @@ fn weights(dqn: &Dqn, dir: &Path, name: &str) -> Vec<u8> {
 fn single_and_vector_of_one(cfg: DqnConfig, resets: TrainResets, steps: u64) {
     let dir = tempfile::tempdir().unwrap();
     let scenario = common::scenario("highway-fast");
-    let sim = sumo_llm_rl::sim::start(
-        Backend::Traci,
-        common::sumo(),
-        &scenario.sumocfg,
-        SEED,
-        false,
-    )
-    .unwrap();
-    let mut env = Env::new(sim, scenario.clone(), EnvConfig::default(), StartKind::Main).unwrap();
+    let mut env = common::traci_env(&scenario, SEED);
     let mut single = Dqn::new(cfg.clone()).unwrap();
     let mut adapter = EnvAdapter::with_resets(&mut env, SEED, resets);
     let hidden = ProgressBar::hidden();
     let a = train::train(&mut single, &mut adapter, steps, None, &hidden).unwrap();
     drop(env);
 
-    let spec = VecEnvSpec {
-        backend: Backend::Traci,
-        sumo: common::sumo().clone(),
-        scenario,
-        cfg: EnvConfig::default(),
-        start: StartKind::Main,
-        log: None,
-    };
+    let spec = common::traci_vec_spec(scenario);
     let mut v = VecEnvAdapter::new(vector::launch(spec, 1, SEED).unwrap(), SEED, resets);
     let mut vec1 = Dqn::new(cfg).unwrap();
     let b = train::train_vec(&mut vec1, &mut v, steps, None, &hidden).unwrap();
@@ -178,17 +161,7 @@ fn a_resumed_training_continues_the_seed_sequence_where_it_left_off() {
     // Episode k of a training is always the same traffic, whether the process began at 0 or
     // resumed after k episodes; a resume never replays episode 0's.
     let scenario = common::scenario("highway-fast");
-    let start = || {
-        let sim = sumo_llm_rl::sim::start(
-            Backend::Traci,
-            common::sumo(),
-            &scenario.sumocfg,
-            SEED,
-            false,
-        )
-        .unwrap();
-        Env::new(sim, scenario.clone(), EnvConfig::default(), StartKind::Main).unwrap()
-    };
+    let start = || common::traci_env(&scenario, SEED);
     use sumo_llm_rl::agent::train::RlEnv;
     for resets in [TrainResets::Seeded, TrainResets::Continue] {
         let mut env = start();

@@ -166,18 +166,19 @@ impl CheckpointPlan {
     }
 
     /// [`CheckpointPlan::save`] at the end of a stretch of steps from `from` that reached a
-    /// multiple of `every`, unless that is the end of training (which saves anyway).
+    /// multiple of `every`, unless that is the end of training (which saves anyway). The
+    /// episode counts are asked for only when a checkpoint is due (every stretch asks).
     pub(super) fn save_if_due(
         &mut self,
         dqn: &Dqn,
         (from, total): (u64, u64),
-        episodes: (u64, Vec<u64>),
+        episodes: impl FnOnce() -> (u64, Vec<u64>),
         rows: &[TrainEpisode],
     ) -> Result<()> {
         // Stretches end at checkpoints, so with one environment this is a multiple.
         let due = self.every > 0 && dqn.steps() / self.every > from / self.every;
         if due && dqn.steps() < total {
-            self.save(dqn, episodes, rows)?;
+            self.save(dqn, episodes(), rows)?;
         }
         Ok(())
     }

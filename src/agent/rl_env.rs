@@ -188,9 +188,13 @@ impl VecEnvAdapter {
 
     /// [`VecEnvAdapter::new`] continuing a training whose environment `i` had begun
     /// `earlier[i]` episodes (a resume; missing entries: 0).
-    pub fn resumed_after(env: VecEnv, seed: u64, resets: TrainResets, earlier: Vec<u64>) -> Self {
+    pub fn resumed_after(
+        env: VecEnv,
+        seed: u64,
+        resets: TrainResets,
+        mut earlier: Vec<u64>,
+    ) -> Self {
         let n = env.len();
-        let mut earlier = earlier;
         earlier.resize(n, 0);
         let from = earlier.clone();
         let plan = Box::new(move |i: usize, k: u64| {

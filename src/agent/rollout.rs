@@ -80,6 +80,19 @@ impl Rollout {
         }
     }
 
+    /// Stages `t` for the replay buffer, through the shaper if there is one.
+    fn stage<'s>(
+        &mut self,
+        shaper: Option<&mut (dyn Shaper + 's)>,
+        t: Transition,
+    ) -> Result<(), StepFailure> {
+        if let Some(sh) = shaper {
+            return sh.push(t, &mut self.staged).map_err(StepFailure::Shaper);
+        }
+        self.staged.push(t);
+        Ok(())
+    }
+
     /// [`Rollout::run`] on one environment, each transition through the shaper if any.
     fn run_single<'s>(
         &mut self,
@@ -107,10 +120,7 @@ impl Rollout {
                 env: 0,
                 llm_score: None,
             };
-            match shaper.as_deref_mut() {
-                Some(sh) => sh.push(t, &mut self.staged).map_err(StepFailure::Shaper)?,
-                None => self.staged.push(t),
-            }
+            self.stage(shaper.as_deref_mut(), t)?;
             actor.count_steps(1);
             progress.inc(1);
             if done {
@@ -159,10 +169,7 @@ impl Rollout {
                     env: i,
                     llm_score: None,
                 };
-                match shaper.as_deref_mut() {
-                    Some(sh) => sh.push(t, &mut self.staged).map_err(StepFailure::Shaper)?,
-                    None => self.staged.push(t),
-                }
+                self.stage(shaper.as_deref_mut(), t)?;
             }
             progress.inc(n);
         }

@@ -137,10 +137,10 @@ fn run_loop(
             (progress, total),
         );
         show_shaper_progress(shaper.as_deref(), &tally, logged, progress);
+        let counts = || (rollout.episodes_ended, envs.episodes_started());
         if let Err(why) = acted.and(barrier) {
             let plan = checkpoints.as_deref_mut();
-            let counts = (rollout.episodes_ended, envs.episodes_started());
-            return Err(stopped(dqn, plan, counts, &log.episodes, why));
+            return Err(stopped(dqn, plan, counts(), &log.episodes, why));
         }
         // Learn: the target update and the training phase, where due.
         let t = Instant::now();
@@ -149,7 +149,6 @@ fn run_loop(
             log.learn_s += t.elapsed().as_secs_f64();
         }
         if let Some(plan) = checkpoints.as_deref_mut() {
-            let counts = (rollout.episodes_ended, envs.episodes_started());
             plan.save_if_due(dqn, (from, total), counts, &log.episodes)?;
         }
     }

@@ -41,12 +41,10 @@ pub(super) fn run_llm(
     llm: &LlmBench,
 ) -> Result<(), BenchError> {
     // The stand-in lives as long as the benchmark; its label says what it is.
-    let server = match llm.spec.as_str() {
-        "standin" => {
-            Some(standin::start(llm.standin_latency, llm.standin_slots).map_err(|e| other(&e))?)
-        }
-        _ => None,
-    };
+    let server = (llm.spec == "standin")
+        .then(|| standin::start(llm.standin_latency, llm.standin_slots))
+        .transpose()
+        .map_err(|e| other(&e))?;
     let spec_text = server
         .as_ref()
         .map_or_else(|| llm.spec.clone(), standin::StandIn::spec);
@@ -128,13 +126,7 @@ pub fn bench_llm(
     steps: u64,
 ) -> Result<Vec<LlmBenchRow>, BenchError> {
     let template = Template::load(PromptKind::Shaping, prompts).map_err(|e| other(&e))?;
-    let sim = TraciSim::for_scenario(sumo, &scenario.sumocfg, 0, false)?;
-    let mut env = Env::new(
-        Box::new(sim),
-        scenario.clone(),
-        EnvConfig::default(),
-        StartKind::default(),
-    )?;
+    let mut env = traci_env(sumo, scenario)?;
     // The first reset of a seed warms the traffic up; keep it out of every timing.
     env.reset(0)?;
     let cache_dir = tempfile::tempdir().map_err(|e| other(&e))?;
@@ -173,6 +165,18 @@ pub fn bench_llm(
         rows.push(row);
     }
     Ok(rows)
+}
+
+/// The environment every row runs on: `scenario` over TraCI, default settings and start.
+fn traci_env(sumo: &SumoInstall, scenario: &Scenario) -> Result<Env, BenchError> {
+    let sim = TraciSim::for_scenario(sumo, &scenario.sumocfg, 0, false)?;
+    let cfg = EnvConfig::default();
+    Ok(Env::new(
+        Box::new(sim),
+        scenario.clone(),
+        cfg,
+        StartKind::default(),
+    )?)
 }
 
 /// A fresh learner that starts learning early, so every stretch carries gradient steps.
@@ -397,13 +401,7 @@ pub fn bench_llm_eval(
 ) -> Result<Vec<LlmEvalRow>, BenchError> {
     let template = Template::load(PromptKind::Action, prompts).map_err(|e| other(&e))?;
     let make = || -> Result<(Env, Box<dyn Policy>), BenchError> {
-        let sim = TraciSim::for_scenario(sumo, &scenario.sumocfg, 0, false)?;
-        let env = Env::new(
-            Box::new(sim),
-            scenario.clone(),
-            EnvConfig::default(),
-            StartKind::default(),
-        )?;
+        let env = traci_env(sumo, scenario)?;
         let llm = CachedLlm::new(client.clone(), None);
         let policy = LlmPolicy::new(llm, template.clone(), mode, OnLlmError::Stop);
         Ok((env, Box::new(policy)))

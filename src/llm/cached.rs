@@ -114,11 +114,7 @@ impl LlmStats {
         self.call_s += other.call_s;
         self.wait_s += other.wait_s;
         self.latencies_ms.extend_from_slice(&other.latencies_ms);
-        self.cache_hit_rate = if self.requests > 0 {
-            self.cache_hits as f64 / self.requests as f64
-        } else {
-            0.0
-        };
+        self.refresh_hit_rate();
     }
 
     fn record_request(&mut self, hit: bool) {
@@ -126,7 +122,15 @@ impl LlmStats {
         if hit {
             self.cache_hits += 1;
         }
-        self.cache_hit_rate = self.cache_hits as f64 / self.requests as f64;
+        self.refresh_hit_rate();
+    }
+
+    fn refresh_hit_rate(&mut self) {
+        self.cache_hit_rate = if self.requests > 0 {
+            self.cache_hits as f64 / self.requests as f64
+        } else {
+            0.0
+        };
     }
 
     /// One line for a progress bar.
@@ -400,7 +404,8 @@ impl CachedLlm {
     /// A request is counted in the statistics when it is finished (a cache hit at once).
     pub fn begin(&mut self, query: Query) -> Result<Ticket, CachedError> {
         let key = self.key(&query);
-        let cached = if self.samples() {
+        let samples = self.samples();
+        let cached = if samples {
             None
         } else {
             self.lookup(&key, &query)?
@@ -409,7 +414,6 @@ impl CachedLlm {
             self.stats.record_request(true);
             return Ok(Ticket(TicketKind::Ready(r)));
         }
-        let samples = self.samples();
         let Some(pool) = &mut self.pool else {
             return Ok(Ticket(TicketKind::Deferred { key, query }));
         };

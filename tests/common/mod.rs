@@ -115,6 +115,27 @@ pub fn scenario(name: &str) -> Scenario {
     Scenario::load(name, &root()).unwrap_or_else(|e| panic!("{name}: {e}"))
 }
 
+/// The driving environment on `scenario` over TraCI, default settings and start, its SUMO
+/// seeded with `seed` (what `--envs 1` trains on).
+pub fn traci_env(scenario: &Scenario, seed: u64) -> sumo_llm_rl::env::Env {
+    use sumo_llm_rl::env::{Env, EnvConfig, StartKind};
+    let backend = sumo_llm_rl::sim::Backend::Traci;
+    let sim = sumo_llm_rl::sim::start(backend, sumo(), &scenario.sumocfg, seed, false).unwrap();
+    Env::new(sim, scenario.clone(), EnvConfig::default(), StartKind::Main).unwrap()
+}
+
+/// The vector of the same environments as [`traci_env`] (no SUMO log).
+pub fn traci_vec_spec(scenario: Scenario) -> sumo_llm_rl::env::vector::VecEnvSpec {
+    sumo_llm_rl::env::vector::VecEnvSpec {
+        backend: sumo_llm_rl::sim::Backend::Traci,
+        sumo: sumo().clone(),
+        scenario,
+        cfg: sumo_llm_rl::env::EnvConfig::default(),
+        start: sumo_llm_rl::env::StartKind::Main,
+        log: None,
+    }
+}
+
 /// SUMO on a scenario at the end of its warm-up with the ego inserted at its configured start
 /// (SUMO's own insertion, as the Python client would do it), driven by our client.
 pub async fn client_with_ego(sumo: &SumoInstall, name: &str, seed: u64) -> (SumoProcess, Client) {
