@@ -685,3 +685,48 @@ fn an_overflowing_logprob_never_poisons_the_weights() {
         serde_json::from_slice(&std::fs::read(out.join("train-llm.json")).unwrap()).unwrap();
     assert!(j["llm"]["fallbacks"].as_u64().unwrap() > 0, "{j}");
 }
+
+#[test]
+fn the_api_key_is_in_no_file_a_run_writes_nor_in_its_output() {
+    // The real server ignores the header; the key still travels with every request (loopback),
+    // so each place a run writes is where it could leak.
+    let key = "sk-test-0f1e2d3c4b5a";
+    let server = common::llm::start();
+    let model = client_for(&server).spec.model.clone();
+    let llm = format!("openai:{model}@{}", server.url);
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("run");
+    let r = shaped_cmd(&llm, "60", &out)
+        .args(["--episodes", "1", "--llm-in-flight", "4"])
+        .env(sumo_llm_rl::llm::client::API_KEY_ENV, key)
+        .env("RUST_LOG", "debug")
+        .output()
+        .unwrap();
+    common::ok(&r);
+    assert!(out.join("config.toml").is_file() && out.join("llm-cache.sqlite").is_file());
+    let e = common::bin()
+        .args([
+            "eval",
+            "--agent",
+            "llm",
+            "--net",
+            "highway-fast",
+            "--episodes",
+            "1",
+        ])
+        .args(["--llm", &llm, "--quiet"])
+        .arg("--sumo-home")
+        .arg(common::pinned_home())
+        .arg("--out")
+        .arg(dir.path().join("llm-only"))
+        .env(sumo_llm_rl::llm::client::API_KEY_ENV, key)
+        .env("RUST_LOG", "debug")
+        .output()
+        .unwrap();
+    common::ok(&e);
+    common::assert_nowhere(
+        dir.path(),
+        &[&r.stdout, &r.stderr, &e.stdout, &e.stderr],
+        key,
+    );
+}

@@ -337,6 +337,21 @@ fn answers_that_arrive_after_a_failure_are_kept_in_the_cache() {
     let rest: Vec<_> = (0..3)
         .map(|i| llm.begin(text(&format!("p{i}"))).unwrap())
         .collect();
+    // All three are on the wire (a loaded machine may take a while to send them) and are
+    // answered 300 ms after arriving, so their answers come after the failure is seen.
+    let sent = |seen: &Mutex<Vec<Request>>| {
+        let n = seen
+            .lock()
+            .unwrap()
+            .iter()
+            .filter(|r| r.body.contains("\"p"))
+            .count();
+        n
+    };
+    let t = std::time::Instant::now();
+    while sent(&seen) < 3 && t.elapsed() < Duration::from_secs(60) {
+        std::thread::sleep(Duration::from_millis(5));
+    }
     let e = llm.finish(first).unwrap_err();
     assert!(matches!(e, CachedError::Llm(_)), "{e}");
     // The run stops: the three tickets are never finished.
@@ -425,4 +440,245 @@ fn sampled_decoding_sends_no_temperature_or_seed_and_reads_no_cache() {
         serde_json::from_str(&seen.lock().unwrap().last().unwrap().body).unwrap();
     assert_eq!(body["temperature"], 0.0);
     assert_eq!(body["seed"], 42);
+}
+
+/// A loopback listener that records every request line and its Authorization header, and
+/// answers 404 (a stand-in for a proxy or a redirect target: it only has to be seen).
+fn recorder() -> (String, Arc<Mutex<Vec<(String, Option<String>)>>>) {
+    let l = TcpListener::bind("127.0.0.1:0").unwrap();
+    let url = format!("http://{}", l.local_addr().unwrap());
+    let seen = Arc::new(Mutex::new(Vec::new()));
+    let log = seen.clone();
+    std::thread::spawn(move || {
+        for s in l.incoming() {
+            let Ok(mut s) = s else { continue };
+            if let Some(r) = read_request(&mut s) {
+                log.lock().unwrap().push((r.path, r.auth));
+                reply(&mut s, 404, r#"{"error":"not here"}"#);
+            }
+        }
+    });
+    (url, seen)
+}
+
+/// `eval --agent llm` for one episode against `url`, with `envs` set.
+fn eval_llm(url: &str, out: &std::path::Path, envs: &[(&str, &str)]) -> std::process::Output {
+    let mut cmd = common::bin();
+    cmd.args([
+        "eval",
+        "--agent",
+        "llm",
+        "--net",
+        "highway-fast",
+        "--episodes",
+        "1",
+    ])
+    .args(["--llm", &format!("openai:m@{url}"), "--quiet"])
+    .args(["--llm-retries", "0"])
+    .arg("--sumo-home")
+    .arg(common::pinned_home())
+    .arg("--out")
+    .arg(out);
+    for v in [
+        "HTTP_PROXY",
+        "http_proxy",
+        "HTTPS_PROXY",
+        "https_proxy",
+        "ALL_PROXY",
+        "all_proxy",
+    ] {
+        cmd.env_remove(v);
+    }
+    cmd.env_remove("NO_PROXY").env_remove("no_proxy");
+    cmd.envs(envs.iter().copied());
+    cmd.output().unwrap()
+}
+
+const ONE: &str = r#"{"choices":[{"message":{"role":"assistant","content":"1"}}]}"#;
+
+#[test]
+fn a_request_with_the_key_ignores_the_environments_proxy() {
+    let (proxy, via_proxy) = recorder();
+    let (url, direct) = serve(|_, s| reply(s, 200, ONE));
+    let dir = tempfile::tempdir().unwrap();
+    let proxies = [
+        ("HTTP_PROXY", proxy.as_str()),
+        ("ALL_PROXY", proxy.as_str()),
+    ];
+    // Without a key the environment's proxy is honoured: the proxy is real to this client.
+    let r = eval_llm(&url, &dir.path().join("no-key"), &proxies);
+    assert!(!r.status.success(), "the proxy answers 404 to everything");
+    assert!(
+        !via_proxy.lock().unwrap().is_empty(),
+        "no request reached the proxy"
+    );
+    via_proxy.lock().unwrap().clear();
+    direct.lock().unwrap().clear();
+    // With the key: straight to the loopback server, nothing through the proxy.
+    let mut envs = proxies.to_vec();
+    envs.push((sumo_llm_rl::llm::client::API_KEY_ENV, "sekrit"));
+    let r = eval_llm(&url, &dir.path().join("key"), &envs);
+    common::ok(&r);
+    assert!(
+        via_proxy.lock().unwrap().is_empty(),
+        "{:?}",
+        via_proxy.lock().unwrap()
+    );
+    let direct = direct.lock().unwrap();
+    assert!(direct.len() >= 2, "{direct:?}");
+    assert!(direct
+        .iter()
+        .all(|r| r.auth.as_deref() == Some("Bearer sekrit")));
+}
+
+#[test]
+fn an_explicit_proxy_is_used_only_where_it_cannot_read_the_key() {
+    let key = Some("sekrit".to_string());
+    let t = Duration::from_secs(5);
+    let with_proxy = |url: &str, proxy: &str| LlmSpec {
+        proxy: Some(proxy.to_owned()),
+        ..format!("openai:m@{url}").parse().unwrap()
+    };
+    // A loopback proxy may see the key: it is this machine.
+    let (proxy, seen) = recorder();
+    let e = LlmClient::connect_with_key(
+        with_proxy("http://127.0.0.1:9", &proxy),
+        Decoding::default(),
+        t,
+        key.clone(),
+    )
+    .err()
+    .unwrap();
+    assert!(matches!(e, LlmError::Status { status: 404, .. }), "{e}");
+    let seen = seen.lock().unwrap().clone();
+    assert_eq!(seen.len(), 1, "{seen:?}");
+    assert_eq!(seen[0].0, "http://127.0.0.1:9/v1/models");
+    assert_eq!(seen[0].1.as_deref(), Some("Bearer sekrit"));
+    // A remote proxy would read a plain-http request: refused before anything is sent.
+    let far = "http://192.0.2.1:9";
+    let e = LlmClient::connect_with_key(
+        with_proxy("http://127.0.0.1:9", far),
+        Decoding::default(),
+        t,
+        key.clone(),
+    )
+    .err()
+    .unwrap();
+    let msg = e.to_string();
+    assert!(matches!(e, LlmError::InsecureProxy { .. }), "{msg}");
+    assert!(
+        msg.contains(far) && msg.contains("http://127.0.0.1:9"),
+        "{msg}"
+    );
+    // An https URL is tunnelled through it: allowed (and unreachable here).
+    let e = LlmClient::connect_with_key(
+        with_proxy("https://192.0.2.1:9", far),
+        Decoding::default(),
+        Duration::from_secs(1),
+        key.clone(),
+    )
+    .err()
+    .unwrap();
+    assert!(e.is_transient(), "{e}");
+    // A proxy that is not a URL is named.
+    let e = LlmClient::connect_with_key(
+        with_proxy("http://127.0.0.1:9", "http://[bad"),
+        Decoding::default(),
+        t,
+        None,
+    )
+    .err()
+    .unwrap();
+    assert!(e.to_string().contains("--llm-proxy \"http://[bad\""), "{e}");
+}
+
+#[test]
+fn with_the_key_no_redirect_is_followed_and_the_location_is_named() {
+    let (elsewhere, seen_there) = recorder();
+    let target = format!("{elsewhere}/v1/chat/completions");
+    let (url, _) = serve(move |_, s| {
+        let _ = write!(
+            s,
+            "HTTP/1.1 307 Temporary Redirect\r\nLocation: {target}\r\nContent-Length: 0\r\n\
+             Connection: close\r\n\r\n"
+        );
+    });
+    let spec: LlmSpec = format!("openai:m@{url}").parse().unwrap();
+    let c = LlmClient::connect_with_key(
+        spec,
+        Decoding::default(),
+        Duration::from_secs(10),
+        Some("sekrit".into()),
+    )
+    .unwrap();
+    let e = c.complete("p", AnswerSet::ACTION).unwrap_err();
+    let msg = e.to_string();
+    assert!(
+        matches!(e, LlmError::Redirected { status: 307, .. }),
+        "{msg}"
+    );
+    assert!(msg.contains(&elsewhere) && msg.contains(&url), "{msg}");
+    assert!(
+        seen_there.lock().unwrap().is_empty(),
+        "the redirect was followed"
+    );
+}
+
+#[test]
+fn a_key_the_server_echoes_appears_in_no_message_or_file() {
+    let (url, _) = serve(|req, s| {
+        let body = format!(
+            r#"{{"error":"Incorrect API key provided: {}"}}"#,
+            req.auth.clone().unwrap_or_default()
+        );
+        reply(s, 401, &body);
+    });
+    let spec: LlmSpec = format!("openai:m@{url}").parse().unwrap();
+    let c = LlmClient::connect_with_key(
+        spec,
+        Decoding::default(),
+        Duration::from_secs(10),
+        Some("sekrit".into()),
+    )
+    .unwrap();
+    let e = c.complete("p", AnswerSet::ACTION).unwrap_err();
+    let msg = e.to_string();
+    assert!(matches!(e, LlmError::Status { status: 401, .. }), "{msg}");
+    assert!(
+        !msg.contains("sekrit") && msg.contains("$SUMO_LLM_RL_API_KEY"),
+        "{msg}"
+    );
+    // Through the binary: stderr, stdout and every file of the run.
+    let dir = tempfile::tempdir().unwrap();
+    let r = eval_llm(
+        &url,
+        &dir.path().join("run"),
+        &[(sumo_llm_rl::llm::client::API_KEY_ENV, "sekrit")],
+    );
+    assert!(!r.status.success());
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert!(err.contains("HTTP 401"), "{err}");
+    common::assert_nowhere(dir.path(), &[&r.stdout, &r.stderr], "sekrit");
+}
+
+#[test]
+fn a_body_that_trickles_forever_on_an_open_socket_times_out() {
+    let (url, _) = serve(|_, s| {
+        let _ = write!(
+            s,
+            "HTTP/1.1 200 OK\r\nContent-Type: application/json\r\nContent-Length: 100000\r\n\r\n"
+        );
+        for _ in 0..600 {
+            if s.write_all(b" ").is_err() {
+                return;
+            }
+            std::thread::sleep(Duration::from_millis(200));
+        }
+    });
+    let t = std::time::Instant::now();
+    let e = client(&url, 2)
+        .complete("p", AnswerSet::ACTION)
+        .unwrap_err();
+    assert!(matches!(e, LlmError::Timeout { .. }), "{e}");
+    assert!(t.elapsed() < Duration::from_secs(30), "{:?}", t.elapsed());
 }

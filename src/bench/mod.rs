@@ -66,6 +66,7 @@ pub struct LlmBench {
     /// `ollama:MODEL[@URL]` or `openai:MODEL@URL`, parsed once the header is printed.
     pub spec: String,
     pub allow_insecure_key: bool,
+    pub proxy: Option<String>,
     pub constraint: Constraint,
     pub timeout_s: f64,
     pub retries: u32,

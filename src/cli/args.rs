@@ -69,6 +69,11 @@ pub struct Cli {
     /// (by default the key goes only to https URLs and loopback hosts).
     #[arg(long, global = true)]
     pub llm_allow_insecure_key: bool,
+    /// Send LLM requests through this proxy (http://HOST:PORT). Without it, requests that
+    /// carry $SUMO_LLM_RL_API_KEY ignore HTTP_PROXY/ALL_PROXY; with the key, a plain-http URL
+    /// goes only through a loopback proxy.
+    #[arg(long, global = true, value_name = "URL")]
+    pub llm_proxy: Option<String>,
     /// Seconds to wait for one LLM answer.
     #[arg(long, global = true, default_value_t = 60.0)]
     pub llm_timeout: f64,

@@ -103,6 +103,7 @@ pub fn bench(cli: &Cli, root: &Path, b: &BenchArgs) -> BenchOptions {
         (None, Some(spec)) => Measure::Llm(LlmBench {
             spec: spec.clone(),
             allow_insecure_key: cli.llm_allow_insecure_key,
+            proxy: cli.llm_proxy.clone(),
             constraint: cli.llm_constraint.into(),
             timeout_s: cli.llm_timeout,
             retries: cli.llm_retries,

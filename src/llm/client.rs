@@ -47,6 +47,24 @@ pub enum LlmError {
         env = API_KEY_ENV
     )]
     InsecureKey { url: String },
+    #[error(
+        "refusing to send the API key (${env}) through the proxy {proxy} to {url}: the proxy is \
+         neither https nor on this machine and the URL is plain http, so the proxy would read the \
+         key; use an https URL, a loopback proxy, or pass --llm-allow-insecure-key",
+        env = API_KEY_ENV
+    )]
+    InsecureProxy { url: String, proxy: String },
+    #[error(
+        "LLM server {url} redirected (HTTP {status}) to {location}; with the API key set no \
+         redirect is followed, so the key goes nowhere the URL did not name: give that URL to --llm"
+    )]
+    Redirected {
+        url: String,
+        status: u16,
+        location: String,
+    },
+    #[error("--llm-proxy {proxy:?}: {detail}")]
+    Proxy { proxy: String, detail: String },
     #[error("the request to {url} was cancelled: the run is stopping")]
     Cancelled { url: String },
 }
@@ -70,6 +88,12 @@ pub struct LlmSpec {
     /// (`--llm-allow-insecure-key`).
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub allow_insecure_key: bool,
+    /// The one proxy requests go through (`--llm-proxy`). Without it, a request that carries
+    /// the API key goes through no proxy: `HTTP_PROXY` and `ALL_PROXY` are the environment's,
+    /// not the user's choice for this run. Not written to results (it may hold credentials, and
+    /// does not change an answer).
+    #[serde(skip)]
+    pub proxy: Option<String>,
 }
 
 impl LlmSpec {
@@ -77,6 +101,13 @@ impl LlmSpec {
     /// said so.
     pub fn key_allowed(&self) -> bool {
         self.allow_insecure_key || url_keeps_secrets(&self.url)
+    }
+
+    /// Whether the key may go through this spec's proxy: an https target is tunnelled through
+    /// it (the proxy sees only ciphertext); a plain http one is read by the proxy, so the proxy
+    /// must be https or this machine.
+    pub fn proxy_allowed(&self, proxy: &str) -> bool {
+        self.allow_insecure_key || self.url.starts_with("https://") || url_keeps_secrets(proxy)
     }
 }
 
@@ -144,6 +175,7 @@ impl FromStr for LlmSpec {
             model: model.to_owned(),
             url,
             allow_insecure_key: false,
+            proxy: None,
         })
     }
 }
@@ -251,6 +283,9 @@ impl LlmError {
             LlmError::Unreachable { .. } | LlmError::Timeout { .. } => true,
             LlmError::Status { status, .. } => *status == 429 || *status >= 500,
             LlmError::Spec { .. }
+            | LlmError::InsecureProxy { .. }
+            | LlmError::Redirected { .. }
+            | LlmError::Proxy { .. }
             | LlmError::MissingModel { .. }
             | LlmError::Malformed { .. }
             | LlmError::InsecureKey { .. }
@@ -265,6 +300,47 @@ pub struct Answer<T = String> {
     pub value: T,
     pub latency: Duration,
     pub retries: u32,
+}
+
+/// The HTTP client: the proxy the user named, or none at all when the key is sent; with the
+/// key, no redirect is followed (reqwest's default keeps `Authorization` on an https -> http
+/// redirect to the same host), and a 3xx becomes [`LlmError::Redirected`].
+fn http_client(
+    spec: &LlmSpec,
+    timeout: Duration,
+    with_key: bool,
+) -> Result<reqwest::blocking::Client> {
+    use reqwest::redirect::Policy;
+    let mut b = reqwest::blocking::Client::builder()
+        .timeout(timeout)
+        .connect_timeout(timeout.min(Duration::from_secs(10)))
+        .redirect(if with_key {
+            Policy::none()
+        } else {
+            Policy::limited(5)
+        });
+    match (&spec.proxy, with_key) {
+        (Some(p), _) => {
+            if with_key && !spec.proxy_allowed(p) {
+                return Err(LlmError::InsecureProxy {
+                    url: spec.url.clone(),
+                    proxy: p.clone(),
+                });
+            }
+            // An explicit proxy replaces the environment's (reqwest's documented behaviour).
+            let proxy = reqwest::Proxy::all(p).map_err(|e| LlmError::Proxy {
+                proxy: p.clone(),
+                detail: format!("{e}; expected http://HOST:PORT or https://HOST:PORT"),
+            })?;
+            b = b.proxy(proxy);
+        }
+        (None, true) => b = b.no_proxy(),
+        (None, false) => {}
+    }
+    b.build().map_err(|e| LlmError::Unreachable {
+        url: spec.url.clone(),
+        detail: e.to_string(),
+    })
 }
 
 /// A client for one model on one server. Cheap to clone: clones share the connection pool,
@@ -309,14 +385,7 @@ impl LlmClient {
         if api_key.is_some() && !spec.key_allowed() {
             return Err(LlmError::InsecureKey { url: spec.url });
         }
-        let http = reqwest::blocking::Client::builder()
-            .timeout(timeout)
-            .connect_timeout(timeout.min(Duration::from_secs(10)))
-            .build()
-            .map_err(|e| LlmError::Unreachable {
-                url: spec.url.clone(),
-                detail: e.to_string(),
-            })?;
+        let http = http_client(&spec, timeout, api_key.is_some())?;
         if spec.backend == Backend::Ollama && decoding.constraint == Constraint::Grammar {
             return Err(LlmError::Spec {
                 spec: format!("ollama:{}@{}", spec.model, spec.url),
@@ -381,7 +450,7 @@ impl LlmClient {
 
     /// The body, refused on a Content-Length over the cap and cut off once more than the
     /// cap has arrived: a server that streams forever costs one cap of memory, not all of it.
-    fn body(&self, resp: reqwest::blocking::Response) -> Result<Vec<u8>> {
+    fn body(&self, resp: reqwest::blocking::Response, started: Instant) -> Result<Vec<u8>> {
         let too_big = |what: String| LlmError::Malformed {
             url: self.spec.url.clone(),
             detail: format!("{what}; answers over {MAX_BODY_BYTES} bytes are refused"),
@@ -390,13 +459,30 @@ impl LlmClient {
             return Err(too_big(format!("the server announces a {n}-byte body")));
         }
         let mut bytes = Vec::new();
-        resp.take(MAX_BODY_BYTES + 1)
-            .read_to_end(&mut bytes)
-            // A body cut short is a connection problem (worth a retry), not a bad answer.
-            .map_err(|e| LlmError::Unreachable {
-                url: self.spec.url.clone(),
-                detail: format!("the connection broke while reading the answer: {e}"),
-            })?;
+        let mut body = resp.take(MAX_BODY_BYTES + 1);
+        let mut chunk = [0u8; 16 << 10];
+        loop {
+            // A body that trickles in forever on an open socket would pass every per-read
+            // timeout; the whole request gets `timeout`.
+            if started.elapsed() > self.timeout {
+                return Err(LlmError::Timeout {
+                    url: self.spec.url.clone(),
+                    after: self.timeout,
+                });
+            }
+            match body.read(&mut chunk) {
+                Ok(0) => break,
+                Ok(n) => bytes.extend_from_slice(&chunk[..n]),
+                Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+                // A body cut short is a connection problem (worth a retry), not a bad answer.
+                Err(e) => {
+                    return Err(LlmError::Unreachable {
+                        url: self.spec.url.clone(),
+                        detail: format!("the connection broke while reading the answer: {e}"),
+                    })
+                }
+            }
+        }
         if bytes.len() as u64 > MAX_BODY_BYTES {
             return Err(too_big(format!(
                 "the body goes on past {MAX_BODY_BYTES} bytes (reading stopped there)"
@@ -410,6 +496,7 @@ impl LlmClient {
             Some(k) => req.bearer_auth(k),
             None => req,
         };
+        let started = Instant::now();
         let resp = req.send().map_err(|e| {
             if e.is_timeout() {
                 LlmError::Timeout {
@@ -424,8 +511,23 @@ impl LlmClient {
             }
         })?;
         let status = resp.status();
-        let bytes = self.body(resp)?;
-        let text = String::from_utf8_lossy(&bytes);
+        if status.is_redirection() {
+            let location = resp
+                .headers()
+                .get(reqwest::header::LOCATION)
+                .map_or("no Location header".into(), |l| {
+                    self.redact(&String::from_utf8_lossy(l.as_bytes()))
+                });
+            return Err(LlmError::Redirected {
+                url: self.spec.url.clone(),
+                status: status.as_u16(),
+                location: truncate(&location),
+            });
+        }
+        let bytes = self.body(resp, started)?;
+        // Servers echo a rejected key back ("invalid key sk-..."); it must not reach an error,
+        // a log or a file.
+        let text = self.redact(&String::from_utf8_lossy(&bytes));
         if !status.is_success() {
             return Err(LlmError::Status {
                 url: self.spec.url.clone(),
@@ -437,6 +539,14 @@ impl LlmClient {
             url: self.spec.url.clone(),
             detail: format!("not JSON ({e}): {}", truncate(&text)),
         })
+    }
+
+    /// `s` with the API key replaced by its name.
+    fn redact(&self, s: &str) -> String {
+        match &self.api_key {
+            Some(k) if s.contains(k.as_str()) => s.replace(k.as_str(), &format!("${API_KEY_ENV}")),
+            _ => s.to_owned(),
+        }
     }
 
     fn malformed(&self, detail: impl Into<String>) -> LlmError {

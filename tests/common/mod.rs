@@ -166,3 +166,34 @@ pub async fn client_with_ego(sumo: &SumoInstall, name: &str, seed: u64) -> (Sumo
 
 pub mod llm;
 pub mod reference;
+
+/// Fails if `needle` is in any of `outputs` or in any file under `dir` (recursively).
+#[allow(dead_code)]
+pub fn assert_nowhere(dir: &Path, outputs: &[&[u8]], needle: &str) {
+    let has = |b: &[u8]| b.windows(needle.len()).any(|w| w == needle.as_bytes());
+    for (i, o) in outputs.iter().enumerate() {
+        assert!(
+            !has(o),
+            "{needle:?} in output {i}: {}",
+            String::from_utf8_lossy(o)
+        );
+    }
+    let mut files = 0;
+    let mut todo = vec![dir.to_path_buf()];
+    while let Some(d) = todo.pop() {
+        for e in std::fs::read_dir(&d).unwrap() {
+            let p = e.unwrap().path();
+            if p.is_dir() {
+                todo.push(p);
+            } else {
+                files += 1;
+                assert!(
+                    !has(&std::fs::read(&p).unwrap()),
+                    "{needle:?} in {}",
+                    p.display()
+                );
+            }
+        }
+    }
+    assert!(files > 0, "no files under {}", dir.display());
+}
