@@ -50,7 +50,7 @@ pub(super) fn run_llm(
         .map_or_else(|| llm.spec.clone(), standin::StandIn::spec);
     let mut spec: crate::llm::client::LlmSpec = spec_text.parse()?;
     spec.allow_insecure_key = llm.allow_insecure_key;
-    spec.proxy = llm.proxy.clone();
+    spec.proxy.clone_from(&llm.proxy);
     let label = match &server {
         Some(_) => format!(
             "the loopback stand-in of a batching server ({} ms per request, {} at once; \

@@ -240,7 +240,7 @@ fn toml_value(v: &str) -> toml::Value {
 pub fn llm_spec(cli: &Cli, s: &str) -> Result<crate::llm::client::LlmSpec> {
     let mut spec: crate::llm::client::LlmSpec = s.parse()?;
     spec.allow_insecure_key = cli.llm_allow_insecure_key;
-    spec.proxy = cli.llm_proxy.clone();
+    spec.proxy.clone_from(&cli.llm_proxy);
     Ok(spec)
 }
 
