@@ -444,7 +444,10 @@ fn sampled_decoding_sends_no_temperature_or_seed_and_reads_no_cache() {
 
 /// A loopback listener that records every request line and its Authorization header, and
 /// answers 404 (a stand-in for a proxy or a redirect target: it only has to be seen).
-fn recorder() -> (String, Arc<Mutex<Vec<(String, Option<String>)>>>) {
+/// What a recorder saw: each request's target and Authorization header.
+type Seen = Arc<Mutex<Vec<(String, Option<String>)>>>;
+
+fn recorder() -> (String, Seen) {
     let l = TcpListener::bind("127.0.0.1:0").unwrap();
     let url = format!("http://{}", l.local_addr().unwrap());
     let seen = Arc::new(Mutex::new(Vec::new()));
