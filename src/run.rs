@@ -234,7 +234,12 @@ fn steps_bar(total: u64, done: u64, quiet: bool) -> ProgressBar {
 }
 
 /// Trains (or resumes) the DQN on `spec.train_net`; returns the learner and its log.
-fn train_rl(sumo: &SumoInstall, root: &Path, spec: &RunSpec) -> Result<(Dqn, train::TrainLog)> {
+fn train_rl(
+    sumo: &SumoInstall,
+    root: &Path,
+    spec: &RunSpec,
+    settings: Settings,
+) -> Result<(Dqn, train::TrainLog)> {
     let net = spec
         .train_net
         .as_deref()
@@ -246,6 +251,7 @@ fn train_rl(sumo: &SumoInstall, root: &Path, spec: &RunSpec) -> Result<(Dqn, tra
     };
     let train_net = Scenario::load(net, root)?.name;
     let (mut dqn, mut plan) = checkpoint_plan(spec, train_net)?;
+    plan.meta.settings = Some(settings);
     let bar = steps_bar(spec.steps, dqn.steps(), spec.quiet);
     let Some(env) = env.as_mut() else {
         let log = train_vector(sumo, root, net, spec, &mut dqn, &mut plan, &bar)?;
@@ -303,6 +309,7 @@ fn checkpoint_plan(spec: &RunSpec, train_net: String) -> Result<(Dqn, Checkpoint
             envs: None,
             env_episodes: None,
             llm: None,
+            settings: None,
         };
         (dqn, meta)
     };
@@ -478,9 +485,112 @@ fn earlier_llm_stats(path: &Path, resume: bool) -> serde_json::Value {
     serde_json::Value::Array(earlier)
 }
 
+/// Settings by their dotted names in `config.toml`.
+type Settings = std::collections::BTreeMap<String, String>;
+
+/// Top-level keys of `config.toml` that do not change what training does: where results go,
+/// how long it runs and how it is evaluated, the machine's paths, the simulator
+/// implementation (TraCI and libsumo give the same records), the profile (its effect is in
+/// the resolved values), the LLM's transport, and the net's name (its content is compared).
+const NOT_TRAINING: &[&str] = &[
+    "out",
+    "steps",
+    "episodes",
+    "eval_nets",
+    "resume",
+    "model",
+    "checkpoint_every",
+    "llm_timeout_s",
+    "llm_in_flight",
+    "llm_retries",
+    "llm_cache",
+    "sumo_binary",
+    "prompts",
+    "profile",
+    "backend",
+    "train_net",
+];
+/// Keys that matter to the shaped agent only.
+const SHAPED_ONLY: &[&str] = &["llm", "llm_mode", "llm_decoding", "on_llm_error", "scheme"];
+
+/// Every setting of this run that determines training, from its resolved `config.toml`,
+/// with the training net's files and (shaped) the scoring prompt by content hash.
+fn training_settings(root: &Path, spec: &RunSpec, toml_text: &str) -> Result<Settings> {
+    let table: toml::Table = toml_text
+        .parse()
+        .map_err(|e| RunError::Usage(format!("cannot read back the configuration: {e}")))?;
+    let mut out = Settings::new();
+    for (k, v) in &table {
+        flatten(k, v, &mut out);
+    }
+    let shaped = spec.agent == AgentKind::Shaped;
+    out.retain(|k, _| {
+        let top = k.split('.').next().unwrap_or(k);
+        !NOT_TRAINING.contains(&top) && (shaped || !SHAPED_ONLY.contains(&top))
+    });
+    if let Some(net) = &spec.train_net {
+        out.insert(
+            "train_net_sha256".into(),
+            Scenario::load(net, root)?.content_hash()?,
+        );
+    }
+    if shaped {
+        let prompt = spec
+            .prompts
+            .join(crate::llm::prompt::PromptKind::Shaping.file_name());
+        let bytes = std::fs::read(&prompt).unwrap_or_default();
+        use sha2::Digest;
+        let digest = sha2::Sha256::digest(&bytes);
+        out.insert(
+            "shaping_prompt_sha256".into(),
+            digest.iter().map(|b| format!("{b:02x}")).collect(),
+        );
+    }
+    Ok(out)
+}
+
+fn flatten(key: &str, v: &toml::Value, out: &mut Settings) {
+    match v {
+        toml::Value::Table(t) => {
+            for (k, v) in t {
+                flatten(&format!("{key}.{k}"), v, out);
+            }
+        }
+        other => {
+            out.insert(key.to_owned(), other.to_string());
+        }
+    }
+}
+
+/// Before a resume rewrites `config.toml`, the part that wrote it keeps its own copy as
+/// `config.part-N.toml` (N = 1, 2, ...), so every part's settings stay on record.
+fn keep_earlier_config(dir: &Path) -> Result<()> {
+    let current = dir.join("config.toml");
+    if !current.is_file() {
+        return Ok(());
+    }
+    let n = (1..=u32::MAX)
+        .find(|n| !dir.join(format!("config.part-{n}.toml")).exists())
+        .unwrap_or(u32::MAX);
+    let kept = dir.join(format!("config.part-{n}.toml"));
+    std::fs::copy(&current, &kept).map_err(|error| RunError::Write { path: kept, error })?;
+    Ok(())
+}
+
+/// The settings that differ between a checkpoint's and this run's, each named with both
+/// values (`(none)` where one side lacks it).
+fn differing(theirs: &Settings, ours: &Settings) -> Vec<String> {
+    let keys: std::collections::BTreeSet<&String> = theirs.keys().chain(ours.keys()).collect();
+    let show = |m: &Settings, k: &String| m.get(k).map_or("(none)".to_owned(), Clone::clone);
+    keys.into_iter()
+        .filter(|k| theirs.get(*k) != ours.get(*k))
+        .map(|k| format!("{k}: {} -> {}", show(theirs, k), show(ours, k)))
+        .collect()
+}
+
 /// Refuses a `--resume` whose checkpoint was trained on another net, by another agent or
 /// scheme, or with other settings, before anything in the run directory is written.
-fn check_resume(root: &Path, spec: &RunSpec) -> Result<()> {
+fn check_resume(root: &Path, spec: &RunSpec, settings: &Settings) -> Result<()> {
     let (dir, meta) = train::read_meta(&spec.out)?;
     let net = spec
         .train_net
@@ -527,6 +637,19 @@ fn check_resume(root: &Path, spec: &RunSpec) -> Result<()> {
         )));
     }
     check_resume_llm(&dir, &meta, spec)?;
+    // Older checkpoints do not record their settings: only the DQN's can be compared then.
+    let diff = meta
+        .settings
+        .as_ref()
+        .map_or_else(Vec::new, |theirs| differing(theirs, settings));
+    if !diff.is_empty() {
+        return Err(RunError::Usage(format!(
+            "checkpoint in {} was trained with other settings than this run asks for \
+             (checkpoint -> this run):\n  {}\nresume with the same settings or use another --out",
+            dir.display(),
+            diff.join("\n  ")
+        )));
+    }
     if meta.config != spec.dqn {
         return Err(RunError::Usage(format!(
             "{} was trained with other DQN settings than this run's; resume with the same \
@@ -635,15 +758,22 @@ pub fn execute(
         sumo_binary: sumo.sumo().display().to_string(),
         spec,
     };
-    if spec.agent.trains() && spec.model.is_none() && resuming(spec) {
-        check_resume(root, spec)?;
-    }
     let toml_text = toml::to_string_pretty(&resolved)
         .map_err(|e| RunError::Usage(format!("cannot serialise the configuration: {e}")))?;
+    let trains = spec.agent.trains() && spec.model.is_none();
+    let settings = if trains {
+        Some(training_settings(root, spec, &toml_text)?)
+    } else {
+        None
+    };
+    if let (Some(settings), true) = (&settings, resuming(spec)) {
+        check_resume(root, spec, settings)?;
+        keep_earlier_config(&spec.out)?;
+    }
     write(&spec.out.join("config.toml"), toml_text.as_bytes())?;
 
-    let (trained, log) = if spec.agent.trains() && spec.model.is_none() {
-        let (d, l) = train_rl(sumo, root, spec)?;
+    let (trained, log) = if let Some(settings) = settings {
+        let (d, l) = train_rl(sumo, root, spec, settings)?;
         (Some(d), Some(l))
     } else {
         (None, None)

@@ -239,6 +239,28 @@ pub struct Scenario {
 }
 
 impl Scenario {
+    /// SHA-256 over the files that make this scenario: the `.sumocfg`, every file its
+    /// `<input>` names (network, routes, additionals) and the ego file, each with its name, so
+    /// that another network under the same stem is told apart from this one.
+    pub fn content_hash(&self) -> Result<String> {
+        use sha2::{Digest, Sha256};
+        let mut files = vec![self.sumocfg.clone()];
+        files.extend(input_files(&self.sumocfg)?);
+        files.push(self.ego_file.clone());
+        let mut h = Sha256::new();
+        for f in &files {
+            let bytes = fs::read(f).map_err(|error| ScenarioError::Read {
+                path: f.clone(),
+                error,
+            })?;
+            let name = f.file_name().map(|n| n.to_string_lossy().into_owned());
+            h.update(name.unwrap_or_default().as_bytes());
+            h.update((bytes.len() as u64).to_le_bytes());
+            h.update(&bytes);
+        }
+        Ok(h.finalize().iter().map(|b| format!("{b:02x}")).collect())
+    }
+
     /// Lanes of `edge` that are acceleration lanes (they sit on the right).
     pub fn aux_lanes_on(&self, edge: &str) -> u32 {
         self.ego.merge.as_ref().map_or(0, |m| {
@@ -356,6 +378,25 @@ pub fn parse_sumocfg(path: &Path) -> Result<SumoConfig> {
         net_file: dir.join(net.trim()),
         step_length,
     })
+}
+
+/// The files a `.sumocfg`'s `<input>` section names (comma- or space-separated lists),
+/// relative to its directory.
+fn input_files(sumocfg: &Path) -> Result<Vec<PathBuf>> {
+    let text = read(sumocfg)?;
+    let doc = roxmltree::Document::parse(&text).map_err(|e| ScenarioError::Xml {
+        path: sumocfg.to_path_buf(),
+        detail: e.to_string(),
+    })?;
+    let dir = sumocfg.parent().unwrap_or(Path::new("."));
+    Ok(doc
+        .descendants()
+        .filter(|n| n.has_tag_name("input"))
+        .flat_map(|input| input.children().filter(roxmltree::Node::is_element))
+        .filter_map(|c| c.attribute("value"))
+        .flat_map(|v| v.split([',', ' ']).map(str::trim).filter(|f| !f.is_empty()))
+        .map(|f| dir.join(f))
+        .collect())
 }
 
 /// Reads edges (with lane counts, lengths, speeds) and edge-to-edge connections of a net.

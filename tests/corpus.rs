@@ -523,6 +523,7 @@ fn checkpoint(fx: &Fixture, name: &str) -> PathBuf {
         envs: None,
         env_episodes: None,
         llm: None,
+        settings: None,
     };
     save_checkpoint(&dir, &dqn, &meta).unwrap();
     dir

@@ -208,6 +208,7 @@ fn meta(steps: u64) -> CheckpointMeta {
         envs: None,
         env_episodes: None,
         llm: None,
+        settings: None,
     }
 }
 

@@ -64,6 +64,7 @@ fn kill_repeatedly(
     mut cmd: impl FnMut() -> Command,
     attempts: usize,
     progress: impl Fn() -> u64,
+    after_kill: impl Fn(),
     rng: &mut rand_chacha::ChaCha8Rng,
 ) -> usize {
     let mut killed = 0;
@@ -89,8 +90,32 @@ fn kill_repeatedly(
             killed += 1;
         }
         kill_group(&mut child);
+        after_kill();
     }
     killed
+}
+
+/// What a resume would start from in `dir` is one consistent checkpoint: the weights carry
+/// their own description, the metadata read is that one (whatever `model.json` says), the
+/// learner loads at its step, and `train.csv` holds every row it covers.
+fn check_consistent(dir: &Path) {
+    let weights = dir.join("model.safetensors");
+    if !weights.is_file() {
+        assert!(
+            !dir.join("model.json").is_file(),
+            "model.json without weights"
+        );
+        return;
+    }
+    let own = train::meta_in_weights(&weights)
+        .unwrap()
+        .expect("weights without their description");
+    let (_, meta) = train::read_meta(dir).unwrap();
+    assert_eq!(meta.steps, own.steps);
+    let (dqn, _) = train::load_checkpoint(dir, ObsMode::Paper).unwrap();
+    assert_eq!(dqn.steps(), own.steps);
+    let rows = train::resumed_rows(dir, &meta).unwrap();
+    assert_eq!(Some(rows.len() as u64), own.logged_episodes);
 }
 
 /// The steps of the checkpoint in `dir`, in checkpoints of 100 (0 without one).
@@ -242,6 +267,7 @@ fn train_and_sweep_killed_anywhere_resume_to_complete_results() {
         },
         8,
         || checkpoints(&run),
+        || check_consistent(&run),
         &mut rng,
     );
     ok(&bin()
@@ -264,7 +290,9 @@ fn train_and_sweep_killed_anywhere_resume_to_complete_results() {
         let journal = std::fs::read_to_string(out.join("journal.jsonl")).unwrap_or_default();
         journal.lines().count() as u64 + checkpoints(&out.join("cells/rl-600-s42/train"))
     };
-    let killed_sweep = kill_repeatedly(sweep, 6, events, &mut rng);
+    let cell_train = out.join("cells/rl-600-s42/train");
+    let killed_sweep =
+        kill_repeatedly(sweep, 6, events, || check_consistent(&cell_train), &mut rng);
     ok(&sweep().output().unwrap());
     let cells = ["baseline-idle-s42", "rl-600-s42"];
     for c in cells {
@@ -330,10 +358,50 @@ fn a_resume_keeps_every_earlier_row_and_refuses_another_setup_before_writing() {
         .extend(["--agent", "shaped", "--llm", "openai:m@http://127.0.0.1:9"].map(String::from));
     let mut other_dqn = train_args(&run, 800);
     other_dqn[8] = "learning_starts=60".into();
+    // Another network under the same stem: highway-fast's files with denser traffic.
+    let nets = dir.path().join("nets");
+    std::fs::create_dir(&nets).unwrap();
+    let shipped = common::root().join("sumo_nets");
+    for f in std::fs::read_dir(&shipped).unwrap() {
+        let p = f.unwrap().path();
+        let name = p.file_name().unwrap().to_string_lossy().into_owned();
+        if name.starts_with("highway-fast.") || name == "vtypes.add.xml" {
+            std::fs::copy(&p, nets.join(&name)).unwrap();
+        }
+    }
+    let rou = nets.join("highway-fast.rou.xml");
+    let text = std::fs::read_to_string(&rou).unwrap();
+    assert!(text.contains("vehsPerHour=\"2400\""), "{text}");
+    std::fs::write(
+        &rou,
+        text.replace("vehsPerHour=\"2400\"", "vehsPerHour=\"2000\""),
+    )
+    .unwrap();
+    let mut same_stem = train_args(&run, 800);
+    same_stem[2] = nets.join("highway-fast.sumocfg").display().to_string();
+    let env_toml = dir.path().join("env.toml");
+    std::fs::write(&env_toml, "[reward]\nhigh_speed = 0.3\n").unwrap();
+    let with = |extra: &[&str]| {
+        let mut a = train_args(&run, 800);
+        a.extend(extra.iter().map(ToString::to_string));
+        a
+    };
+    let env_path = env_toml.display().to_string();
     for (args, named) in [
-        (other_net, ["highway-fast", "merge"]),
-        (other_agent, ["agent rl", "agent shaped"]),
-        (other_dqn, ["DQN settings", "learning_starts: 50"]),
+        (other_net, vec!["highway-fast", "merge"]),
+        (other_agent, vec!["agent rl", "agent shaped"]),
+        (other_dqn, vec!["dqn.learning_starts: 50 -> 60"]),
+        (same_stem, vec!["train_net_sha256"]),
+        (
+            with(&["--env-config", &env_path]),
+            vec!["env.reward.high_speed: 0.4 -> 0.3"],
+        ),
+        (with(&["--ego-start", "ramp"]), vec!["ego_start"]),
+        (
+            with(&["--train-resets", "seeded"]),
+            vec!["train_resets: \"continue\" -> \"seeded\""],
+        ),
+        (with(&["--seed", "7"]), vec!["seed: 42 -> 7"]),
     ] {
         let out = bin().args(&args).arg("--resume").output().unwrap();
         let err = String::from_utf8_lossy(&out.stderr);
@@ -348,16 +416,39 @@ fn a_resume_keeps_every_earlier_row_and_refuses_another_setup_before_writing() {
     let mut resume = train_args(&run, 800);
     resume.push("--resume".into());
     ok(&bin().args(&resume).output().unwrap());
+    // The first part's config is kept beside the resumed part's.
+    assert_eq!(
+        std::fs::read(run.join("config.part-1.toml")).unwrap(),
+        config
+    );
+    let now = std::fs::read_to_string(run.join("config.toml")).unwrap();
+    assert!(now.contains("steps = 800"), "{now}");
     let all = check_train_log(&run, 800);
     assert!(all.len() > first.len());
     assert_eq!(all[..first.len()], first[..], "the earlier rows changed");
 
-    // A kill after train.csv was written but before the checkpoint's metadata: the rows past
-    // the checkpoint are dropped and done again, the earlier ones kept.
+    // Weights newer than their model.json (a kill between the two renames): the weights' own
+    // description is used, so nothing is described as step 400 that is step 800; a resume
+    // to 800 has nothing left to do and keeps every row.
     std::fs::write(run.join("model.json"), &meta_400).unwrap();
+    let (_, m) = train::read_meta(&run).unwrap();
+    assert_eq!(m.steps, 800);
     ok(&bin().args(&resume).output().unwrap());
+    check_consistent(&run);
     let again = check_train_log(&run, 800);
-    assert_eq!(again[..first.len()], first[..], "the earlier rows changed");
+    assert_eq!(again, all, "the rows changed");
+
+    // A kill after train.csv was written but before the checkpoint: the rows past the
+    // checkpoint are dropped and done again, the earlier ones kept.
+    let mut longer = train_args(&run, 1200);
+    longer.push("--resume".into());
+    let weights_800 = std::fs::read(run.join("model.safetensors")).unwrap();
+    ok(&bin().args(&longer).output().unwrap());
+    std::fs::write(run.join("model.safetensors"), &weights_800).unwrap();
+    std::fs::write(run.join("model.json"), &meta_400).unwrap();
+    ok(&bin().args(&longer).output().unwrap());
+    let again = check_train_log(&run, 1200);
+    assert_eq!(again[..all.len()], all[..], "the earlier rows changed");
 }
 
 #[test]

@@ -42,26 +42,26 @@ pub struct CheckpointMeta {
     /// prompts), which a resume must repeat (shaped agent).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub llm: Option<std::collections::BTreeMap<String, String>>,
+    /// Every setting that determines training, by its dotted name in `config.toml` (the
+    /// network as `train_net_sha256`), which a resume must repeat (absent in older
+    /// checkpoints).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub settings: Option<std::collections::BTreeMap<String, String>>,
 }
 
 pub const CHECKPOINT_FORMAT: u32 = 1;
 pub const WEIGHTS_FILE: &str = "model.safetensors";
 pub const META_FILE: &str = "model.json";
 
-/// Saves weights and metadata (each atomically; the metadata last, so a metadata file always
-/// describes complete weights).
+/// Saves a checkpoint: the weights with their metadata inside (one file, renamed at once:
+/// the unit a resume trusts), then `model.json`, a copy of that metadata for people and tools.
 pub fn save_checkpoint(dir: &Path, dqn: &Dqn, meta: &CheckpointMeta) -> Result<()> {
     std::fs::create_dir_all(dir).map_err(|e| TrainError::Checkpoint {
         path: dir.to_path_buf(),
         detail: e.to_string(),
     })?;
-    dqn.save_weights(&dir.join(WEIGHTS_FILE))?;
-    write_meta(dir, meta)
-}
-
-/// Writes `model.json` atomically.
-fn write_meta(dir: &Path, meta: &CheckpointMeta) -> Result<()> {
     let json = serde_json::to_string_pretty(meta).map_err(|e| TrainError::Other(e.to_string()))?;
+    dqn.save_weights_with(&dir.join(WEIGHTS_FILE), Some(json.as_bytes()))?;
     crate::fsutil::write_atomic(&dir.join(META_FILE), json.as_bytes()).map_err(|e| {
         TrainError::Checkpoint {
             path: dir.join(META_FILE),
@@ -70,7 +70,35 @@ fn write_meta(dir: &Path, meta: &CheckpointMeta) -> Result<()> {
     })
 }
 
-/// Reads a checkpoint's metadata, checking it is one of ours.
+/// The metadata stored inside a weights file by [`save_checkpoint`]: `None` for weights
+/// without it (older checkpoints) or no weights file.
+pub fn meta_in_weights(weights: &Path) -> Result<Option<CheckpointMeta>> {
+    if !weights.is_file() {
+        return Ok(None);
+    }
+    let bad = |detail: String| TrainError::Checkpoint {
+        path: weights.to_path_buf(),
+        detail,
+    };
+    let tensors = candle_core::safetensors::load(weights, &candle_core::Device::Cpu)
+        .map_err(|e| bad(format!("not a readable safetensors file: {e}")))?;
+    let Some(t) = tensors.get(crate::agent::dqn::META_TENSOR) else {
+        return Ok(None);
+    };
+    let bytes = t.to_vec1::<u8>().map_err(|e| {
+        bad(format!(
+            "its {} tensor is not bytes: {e}",
+            crate::agent::dqn::META_TENSOR
+        ))
+    })?;
+    serde_json::from_slice(&bytes)
+        .map(Some)
+        .map_err(|e| bad(format!("its checkpoint description is not valid: {e}")))
+}
+
+/// Reads a checkpoint's metadata, checking it is one of ours. The weights' own copy is the
+/// authority: a kill between renaming the weights and `model.json` leaves a `model.json` of
+/// the checkpoint before, which must not describe the newer weights.
 pub fn read_meta(dir_or_file: &Path) -> Result<(PathBuf, CheckpointMeta)> {
     let dir = if dir_or_file.is_dir() {
         dir_or_file.to_path_buf()
@@ -78,14 +106,23 @@ pub fn read_meta(dir_or_file: &Path) -> Result<(PathBuf, CheckpointMeta)> {
         dir_or_file.parent().unwrap_or(Path::new(".")).to_path_buf()
     };
     let meta_path = dir.join(META_FILE);
-    let text = std::fs::read_to_string(&meta_path).map_err(|e| TrainError::Checkpoint {
-        path: meta_path.clone(),
-        detail: format!("cannot read the checkpoint metadata: {e}"),
-    })?;
-    let meta: CheckpointMeta = serde_json::from_str(&text).map_err(|e| TrainError::Checkpoint {
-        path: meta_path.clone(),
-        detail: format!("not a valid checkpoint description: {e}"),
-    })?;
+    let meta = match meta_in_weights(&dir.join(WEIGHTS_FILE))? {
+        Some(m) => {
+            let steps_json = read_meta_json(&meta_path).ok().map(|j| j.steps);
+            if steps_json != Some(m.steps) {
+                tracing::warn!(
+                    weights_step = m.steps,
+                    ?steps_json,
+                    "{} does not describe {} (a run stopped between writing them); using the \
+                     weights' own description",
+                    meta_path.display(),
+                    WEIGHTS_FILE
+                );
+            }
+            m
+        }
+        None => read_meta_json(&meta_path)?,
+    };
     if meta.format != CHECKPOINT_FORMAT {
         return Err(TrainError::Checkpoint {
             path: meta_path,
@@ -101,6 +138,17 @@ pub fn read_meta(dir_or_file: &Path) -> Result<(PathBuf, CheckpointMeta)> {
         detail: e.to_string(),
     })?;
     Ok((dir, meta))
+}
+
+fn read_meta_json(meta_path: &Path) -> Result<CheckpointMeta> {
+    let text = std::fs::read_to_string(meta_path).map_err(|e| TrainError::Checkpoint {
+        path: meta_path.to_path_buf(),
+        detail: format!("cannot read the checkpoint metadata: {e}"),
+    })?;
+    serde_json::from_str(&text).map_err(|e| TrainError::Checkpoint {
+        path: meta_path.to_path_buf(),
+        detail: format!("not a valid checkpoint description: {e}"),
+    })
 }
 
 /// Loads a checkpoint into a fresh learner, checking it fits `obs_mode`.
@@ -136,9 +184,8 @@ pub struct CheckpointPlan {
 
 impl CheckpointPlan {
     /// Saves `dqn` with the metadata brought up to date (`episodes` ended so far; `rows`, the
-    /// log so far) and, with
-    /// `train_csv`, the episode log first: a kill between the two leaves a log with rows the
-    /// older metadata does not cover, which a resume drops.
+    /// log so far) and, with `train_csv`, the episode log first: a kill after it leaves a log
+    /// with rows the older checkpoint does not cover, which a resume drops.
     pub(super) fn save(
         &mut self,
         dqn: &Dqn,
@@ -154,7 +201,6 @@ impl CheckpointPlan {
             path: self.dir.clone(),
             detail: e.to_string(),
         })?;
-        dqn.save_weights(&self.dir.join(WEIGHTS_FILE))?;
         if self.train_csv {
             let path = self.dir.join(TRAIN_CSV);
             write_train_csv(&path, rows).map_err(|e| TrainError::Checkpoint {
@@ -162,7 +208,7 @@ impl CheckpointPlan {
                 detail: e.to_string(),
             })?;
         }
-        write_meta(&self.dir, &self.meta)
+        save_checkpoint(&self.dir, dqn, &self.meta)
     }
 
     /// [`CheckpointPlan::save`] at the end of a stretch of steps from `from` that reached a

@@ -367,5 +367,6 @@ fn checkpoint_meta(
         envs: None,
         env_episodes: None,
         llm: None,
+        settings: None,
     }
 }

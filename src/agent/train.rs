@@ -19,8 +19,8 @@ pub use super::rl_env::{training_seed, TrainResets};
 pub use super::transition::{Shaper, Transition};
 
 pub use super::checkpoint::{
-    load_checkpoint, read_meta, resumed_rows, save_checkpoint, CheckpointMeta, CheckpointPlan,
-    CHECKPOINT_FORMAT, META_FILE,
+    load_checkpoint, meta_in_weights, read_meta, resumed_rows, save_checkpoint, CheckpointMeta,
+    CheckpointPlan, CHECKPOINT_FORMAT, META_FILE,
 };
 pub use super::rl_env::{EnvAdapter, RlEnv, RlStep, RlVecEnv, RlVecStep, VecEnvAdapter};
 pub use super::train_log::{read_train_csv, TrainEpisode, TRAIN_CSV};

@@ -290,9 +290,21 @@ impl Dqn {
 
     /// Writes the online and target networks to `path` (safetensors), atomically.
     pub fn save_weights(&self, path: &Path) -> Result<()> {
+        self.save_weights_with(path, None)
+    }
+
+    /// [`Dqn::save_weights`] with `meta` (bytes) stored in the same file as the U8 tensor
+    /// [`META_TENSOR`], so that weights and their description are one file, renamed at once.
+    pub fn save_weights_with(&self, path: &Path, meta: Option<&[u8]>) -> Result<()> {
         let mut all: HashMap<String, Tensor> = HashMap::new();
         all.extend(self.q.named("q"));
         all.extend(self.target.named("target"));
+        if let Some(m) = meta {
+            all.insert(
+                META_TENSOR.to_owned(),
+                Tensor::from_slice(m, m.len(), &self.device)?,
+            );
+        }
         crate::fsutil::replace_with(path, |tmp| {
             candle_core::safetensors::save(&all, tmp).map_err(std::io::Error::other)
         })
@@ -326,6 +338,9 @@ impl Dqn {
         Ok(())
     }
 }
+
+/// The tensor of a checkpoint's weights file that holds its metadata (`model.json`'s JSON).
+pub const META_TENSOR: &str = "checkpoint.meta";
 
 /// A trained DQN as an evaluation policy: greedy in its online network.
 pub struct DqnPolicy {
