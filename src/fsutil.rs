@@ -1,5 +1,6 @@
 //! File writing that never leaves a half-written or unsynced result behind: the one atomic
-//! writer every result file goes through.
+//! writer every result file goes through; and the exclusive lock files that keep two
+//! processes out of one directory.
 
 use std::fs;
 use std::io::Write;
@@ -84,6 +85,71 @@ pub fn write_csv<T: serde::Serialize>(
     write_atomic(path, &bytes)
 }
 
+/// An exclusive lock on a file (flock), released when dropped or when the process dies,
+/// however it dies. The holder's pid is written into the file, for the error of whoever
+/// waits.
+#[derive(Debug)]
+pub struct Lock {
+    _file: fs::File,
+}
+
+/// Why a lock was not taken.
+#[derive(Debug)]
+pub enum LockError {
+    /// Another process holds it: its pid, as it wrote it (`None` if unreadable).
+    Held {
+        pid: Option<u32>,
+    },
+    Io(std::io::Error),
+}
+
+/// Takes the lock on `path` (creating the file), waiting for it at most `wait`
+/// (`Duration::ZERO`: not at all).
+pub fn lock(path: &Path, wait: std::time::Duration) -> Result<Lock, LockError> {
+    let mut file = fs::OpenOptions::new()
+        .create(true)
+        .truncate(false)
+        .read(true)
+        .write(true)
+        .open(path)
+        .map_err(LockError::Io)?;
+    // `None`: wait as long as it takes (a wait too long to represent).
+    let deadline = std::time::Instant::now().checked_add(wait);
+    loop {
+        match file.try_lock() {
+            Ok(()) => break,
+            Err(fs::TryLockError::WouldBlock)
+                if deadline.is_none_or(|d| std::time::Instant::now() < d) =>
+            {
+                std::thread::sleep(std::time::Duration::from_millis(50));
+            }
+            Err(fs::TryLockError::WouldBlock) => {
+                let pid = fs::read_to_string(path)
+                    .ok()
+                    .and_then(|t| t.trim().parse().ok());
+                return Err(LockError::Held { pid });
+            }
+            Err(fs::TryLockError::Error(e)) => return Err(LockError::Io(e)),
+        }
+    }
+    // Best effort: the lock holds whether or not the pid is written.
+    let _ = file
+        .set_len(0)
+        .and_then(|()| write!(file, "{}", std::process::id()))
+        .and_then(|()| file.flush());
+    Ok(Lock { _file: file })
+}
+
+impl LockError {
+    /// "process 123", or "another process" when its pid is unknown.
+    pub fn holder(&self) -> String {
+        match self {
+            LockError::Held { pid: Some(p) } => format!("process {p}"),
+            _ => "another process".into(),
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -93,6 +159,22 @@ mod tests {
             .unwrap()
             .map(|e| e.unwrap().file_name())
             .collect()
+    }
+
+    #[test]
+    fn a_held_lock_names_its_holder_and_is_free_once_dropped() {
+        let d = tempfile::tempdir().unwrap();
+        let p = d.path().join(".lock");
+        let held = lock(&p, std::time::Duration::ZERO).unwrap();
+        // flock locks belong to the open file, so a second open in this process is refused.
+        let e = lock(&p, std::time::Duration::from_millis(100)).unwrap_err();
+        assert!(
+            matches!(e, LockError::Held { pid: Some(p) } if p == std::process::id()),
+            "{e:?}"
+        );
+        assert_eq!(e.holder(), format!("process {}", std::process::id()));
+        drop(held);
+        lock(&p, std::time::Duration::ZERO).unwrap();
     }
 
     #[test]

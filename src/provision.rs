@@ -61,7 +61,28 @@ pub enum ProvisionError {
     },
     #[error("cannot run {binary} --version: {detail}")]
     Version { binary: PathBuf, detail: String },
+    #[error(
+        "`{binary} --version` did not answer within {} s; it was killed. That SUMO hangs: \
+         choose another with --sumo-home, or remove it",
+        after.as_secs()
+    )]
+    VersionHung { binary: PathBuf, after: Duration },
+    #[error(
+        "{} is held by {holder}, which is provisioning SUMO into {venv}, and did not finish \
+         within {} s; wait for it, or stop it and run again",
+        lock.display(),
+        after.as_secs()
+    )]
+    LockHeld {
+        lock: PathBuf,
+        venv: String,
+        holder: String,
+        after: Duration,
+    },
 }
+
+/// How long `sumo --version` may take (it answers at once; one that hangs is not SUMO).
+pub const VERSION_TIMEOUT: Duration = Duration::from_secs(10);
 
 /// Where a SUMO installation was found.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
@@ -180,10 +201,24 @@ impl Discovery {
         }
         let venv = self.project_root.join(".venv").display().to_string();
         let packages = PINNED_PACKAGES.join(" ");
-        match (
-            venv_install(&self.project_root, Origin::Venv),
-            self.allow_provision,
-        ) {
+        let found = match venv_sumo_home(&self.project_root.join(".venv")) {
+            Some(home) => match SumoInstall::from_path(&home, Origin::Venv) {
+                Ok(i) => Some(i),
+                // A SUMO there that does not run (or hangs) is named, not taken for none.
+                Err(reason) if !self.allow_provision => {
+                    return Err(ProvisionError::Failed {
+                        step: format!("check the SUMO in {}", home.display()),
+                        detail: reason,
+                    })
+                }
+                Err(reason) => {
+                    eprintln!("sumo-llm-rl: the SUMO in {}: {reason}", home.display());
+                    None
+                }
+            },
+            None => None,
+        };
+        match (found, self.allow_provision) {
             (Some(i), _) if i.version == PINNED_VERSION => Ok(i),
             (Some(i), false) => Err(ProvisionError::WrongVersion {
                 venv,
@@ -269,18 +304,21 @@ pub fn provision_venv(root: &Path) -> Result<SumoInstall, ProvisionError> {
     let timeout = pip_timeout()?;
     let venv = root.join(".venv");
     let lock_path = root.join(".venv.lock");
-    let lock = fs::OpenOptions::new()
-        .create(true)
-        .truncate(false)
-        .write(true)
-        .open(&lock_path)
-        .map_err(|e| ProvisionError::Failed {
-            step: format!("open {}", lock_path.display()),
+    // The holder runs at most two steps of `timeout` each (venv, pip), plus the checks.
+    let wait = timeout
+        .saturating_mul(2)
+        .saturating_add(VERSION_TIMEOUT * 2);
+    let _lock = crate::fsutil::lock(&lock_path, wait).map_err(|e| match e {
+        crate::fsutil::LockError::Held { .. } => ProvisionError::LockHeld {
+            lock: lock_path.clone(),
+            venv: venv.display().to_string(),
+            holder: e.holder(),
+            after: wait,
+        },
+        crate::fsutil::LockError::Io(e) => ProvisionError::Failed {
+            step: format!("lock {}", lock_path.display()),
             detail: e.to_string(),
-        })?;
-    lock.lock().map_err(|e| ProvisionError::Failed {
-        step: format!("lock {}", lock_path.display()),
-        detail: e.to_string(),
+        },
     })?;
     match venv_install(root, Origin::Venv) {
         Some(i) if i.version == PINNED_VERSION => return Ok(i),
@@ -399,11 +437,27 @@ pub fn sumo_version(binary: &Path) -> Result<String, ProvisionError> {
         binary: binary.to_path_buf(),
         detail,
     };
-    let out = Command::new(binary)
+    let mut child = Command::new(binary)
         .arg("--version")
-        .output()
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
         .map_err(|e| err(e.to_string()))?;
-    let text = String::from_utf8_lossy(&out.stdout);
+    let stdout = drain(child.stdout.take());
+    match child.wait_timeout(VERSION_TIMEOUT) {
+        Ok(Some(_)) => {}
+        Ok(None) => {
+            let _ = child.kill();
+            let _ = child.wait();
+            return Err(ProvisionError::VersionHung {
+                binary: binary.to_path_buf(),
+                after: VERSION_TIMEOUT,
+            });
+        }
+        Err(e) => return Err(err(e.to_string())),
+    }
+    let text = stdout.join().unwrap_or_default();
     parse_version(&text).ok_or_else(|| err(format!("unrecognised output {:?}", first_line(&text))))
 }
 

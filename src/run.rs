@@ -49,7 +49,17 @@ pub enum RunError {
     },
     #[error("{0}")]
     Usage(String),
+    #[error(
+        "{} is in use by {holder} (a train, resume or eval into it holds {}); wait for it to \
+         finish or use another --out",
+        dir.display(),
+        dir.join(RUN_LOCK).display()
+    )]
+    InUse { dir: PathBuf, holder: String },
 }
+
+/// The lock a run holds on its directory for its lifetime (train, resume, eval).
+pub const RUN_LOCK: &str = ".lock";
 
 pub type Result<T> = std::result::Result<T, RunError>;
 
@@ -753,6 +763,7 @@ pub fn execute(
         path: spec.out.clone(),
         error,
     })?;
+    let _lock = lock_run_dir(&spec.out)?;
     let resolved = Resolved {
         sumo_version: &sumo.version,
         sumo_binary: sumo.sumo().display().to_string(),
@@ -797,6 +808,18 @@ pub fn execute(
         summary_table(spec, &summary).as_bytes(),
     )?;
     Ok(summary)
+}
+
+/// Takes the run directory's lock, or names the process that holds it.
+fn lock_run_dir(dir: &Path) -> Result<crate::fsutil::Lock> {
+    let path = dir.join(RUN_LOCK);
+    crate::fsutil::lock(&path, std::time::Duration::ZERO).map_err(|e| match e {
+        crate::fsutil::LockError::Held { .. } => RunError::InUse {
+            dir: dir.to_path_buf(),
+            holder: e.holder(),
+        },
+        crate::fsutil::LockError::Io(error) => RunError::Write { path, error },
+    })
 }
 
 /// Evaluates `policy` on `net` and writes `eval/<name>/` (episodes, metrics, neighbours);

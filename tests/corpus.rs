@@ -102,6 +102,16 @@ fn flag_cases(fx: &Fixture) -> Vec<Case> {
     let forty_layers = format!("hidden=[{}]", vec!["1"; 40].join(","));
     vec![
         case(
+            "seed past a TOML integer",
+            train_with(fx, &["--seed", "9223372036854775808"]),
+            "--seed 9223372036854775808: expected 0 ..= 9223372036854775807",
+        ),
+        case(
+            "DQN seed past a TOML integer",
+            train_with(fx, &["--dqn", "seed=9223372036854775808"]),
+            "seed",
+        ),
+        case(
             "episodes 0",
             eval_with(fx, "highway-fast", &["--episodes", "0"]),
             "--episodes",
@@ -703,12 +713,39 @@ fn sweep_cases(fx: &Fixture) -> Vec<Case> {
             format!("{base}{rl}[[paper]]\nfamily = \"rl\"\nnet = \"highway\"\nsr = inf\nlc = 1.0\nspeed = 1.0\n"),
             "paper entry 1",
         ),
+        sweep(
+            "sweep LLM labels that collide once slugged",
+            "s14.toml",
+            format!("{base}[[group]]\nfamily = \"llm\"\nllms = [\"ollama:a:b\", \"ollama:a_b\"]\n"),
+            "appears twice",
+        ),
+        case(
+            "sweep jobs 100000",
+            vec!["sweep".into(), fx.write("s15.toml", &format!("{base}{rl}")), "--jobs".into(), "100000".into()],
+            "--jobs 100000",
+        ),
+        case(
+            "sweep cell that is a symbolic link",
+            vec!["sweep".into(), linked_cell_sweep(fx, &format!("{base}[[group]]\nfamily = \"baseline\"\nagents = [\"idle\"]\n")), "--out".into(), fx.path("linked").display().to_string(), "-q".into()],
+            "symbolic link",
+        ),
         case(
             "sweep jobs 0",
             vec!["sweep".into(), fx.write("s13.toml", &format!("{base}{rl}")), "--jobs".into(), "0".into()],
             "--jobs",
         ),
     ]
+}
+
+/// A sweep file `text` whose output `linked/` has `cells/baseline-idle-s42` as a symbolic
+/// link to a directory elsewhere; returns the file's path.
+fn linked_cell_sweep(fx: &Fixture, text: &str) -> String {
+    let p = fx.write("s16.toml", text);
+    let cells = fx.path("linked/cells");
+    fs::create_dir_all(&cells).unwrap();
+    fs::create_dir_all(fx.path("elsewhere")).unwrap();
+    std::os::unix::fs::symlink(fx.path("elsewhere"), cells.join("baseline-idle-s42")).unwrap();
+    p
 }
 
 /// A finished cell in `dir/cells/rl-20k-s42` (copied from the report test data), with

@@ -107,6 +107,11 @@ fn check_consistent(dir: &Path) {
         );
         return;
     }
+    if !dir.join("model.json").is_file() {
+        // Killed between the first weights and the first model.json: no checkpoint yet, and
+        // the next run starts afresh.
+        return;
+    }
     let own = train::meta_in_weights(&weights)
         .unwrap()
         .expect("weights without their description");
@@ -524,4 +529,76 @@ fn a_plain_and_a_shard_sweep_of_one_directory_never_run_a_cell_twice() {
     for c in started.keys() {
         assert!(out.join("cells").join(c).join("done.json").is_file(), "{c}");
     }
+}
+
+#[test]
+fn a_busy_run_directory_and_a_removed_running_cell_are_not_taken_by_a_second_process() {
+    let dir = tempfile::tempdir().unwrap();
+    // A training holds its directory: an eval into it is refused, naming the holder's pid.
+    let run = dir.path().join("r");
+    let mut first = bin().args(train_args(&run, 100_000)).spawn().unwrap();
+    let pid = first.id().to_string();
+    let t = Instant::now();
+    while std::fs::read_to_string(run.join(".lock")).unwrap_or_default() != pid {
+        assert!(t.elapsed() < Duration::from_secs(60), "no lock taken");
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let r = bin()
+        .args([
+            "eval",
+            "--agent",
+            "idle",
+            "--net",
+            "highway-fast",
+            "--episodes",
+            "1",
+            "-q",
+        ])
+        .arg("--out")
+        .arg(&run)
+        .output()
+        .unwrap();
+    kill_group(&mut first);
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert!(!r.status.success(), "{err}");
+    assert!(err.contains(&format!("in use by process {pid}")), "{err}");
+
+    // A sweep runs a cell; the cell's directory is removed, as the "Changed" advice says; a
+    // second sweep of the same directory must not start the cell while the first runs it.
+    let grid = dir.path().join("grid.toml");
+    let one_cell = SWEEP.replace(
+        "[[group]]\nfamily = \"baseline\"\nagents = [\"idle\"]\n",
+        "",
+    );
+    std::fs::write(&grid, one_cell.replace("[600]", "[100000]")).unwrap();
+    let out = dir.path().join("sweep");
+    // The second as a shard, which holds its own sweep lock, as a shard run beside a plain
+    // one does; only the cell's lock keeps it off the cell.
+    let sweep = |shard: &[&str]| {
+        let mut c = bin();
+        c.arg("sweep").arg(&grid).args(shard);
+        c.args(["--jobs", "1", "-q", "--out"]);
+        c.arg(&out);
+        c.stdout(std::process::Stdio::null())
+            .stderr(std::process::Stdio::null());
+        c
+    };
+    let mut a = sweep(&[]).spawn().unwrap();
+    let cell = out.join("cells/rl-100k-s42");
+    let t = Instant::now();
+    while !cell.join("train").join("config.toml").is_file() {
+        assert!(
+            t.elapsed() < Duration::from_secs(60),
+            "the cell did not start"
+        );
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    std::fs::remove_dir_all(&cell).unwrap();
+    let mut b = sweep(&["--shard", "1/1"]).spawn().unwrap();
+    std::thread::sleep(Duration::from_secs(5));
+    let started = journal_counts(&out, "started");
+    assert!(b.try_wait().unwrap().is_none(), "the second sweep stopped");
+    kill_group(&mut b);
+    kill_group(&mut a);
+    assert_eq!(started.get("rl-100k-s42"), Some(&1), "{started:?}");
 }

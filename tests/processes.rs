@@ -329,3 +329,53 @@ fn other_version_is_named(root: &Path, version: &str) {
     assert!(text.contains(&named), "{text}");
     assert!(text.contains("did not finish within 2 s"), "{text}");
 }
+
+#[test]
+fn a_sumo_that_hangs_on_version_is_named_and_a_held_venv_lock_is_waited_for_within_a_limit() {
+    // A `sumo` that never answers `--version` (a fault no real SUMO gives on demand).
+    let root = root_with_hanging_pip();
+    let site = venv_site_packages(&root.path().join(".venv"));
+    fake_sumo_home(&site, "x");
+    let sumo = site.join("sumo").join("bin").join("sumo");
+    std::fs::write(&sumo, "#!/bin/sh\nexec /bin/sleep 120\n").unwrap();
+    let t = Instant::now();
+    let (ok, text) = in_root(root.path(), &["sumo", "--no-provision"]);
+    assert!(!ok, "{text}");
+    assert!(
+        text.contains(&sumo.display().to_string()) && text.contains("did not answer within"),
+        "{text}"
+    );
+    assert!(t.elapsed() < Duration::from_secs(100), "{:?}", t.elapsed());
+
+    // Another process holds .venv.lock (and never finishes): provisioning waits its limit
+    // (two steps of the 2 s pip timeout plus the version checks), then names the holder.
+    let empty = root_with_hanging_pip();
+    let lock = empty.path().join(".venv.lock");
+    let mut holder = std::process::Command::new("python3")
+        .args([
+            "-c",
+            "import fcntl,os,sys,time\n\
+             f=open(sys.argv[1],'a+'); fcntl.flock(f, fcntl.LOCK_EX)\n\
+             f.truncate(0); f.write(str(os.getpid())); f.flush(); time.sleep(120)",
+        ])
+        .arg(&lock)
+        .spawn()
+        .unwrap();
+    let t = Instant::now();
+    while std::fs::read_to_string(&lock)
+        .unwrap_or_default()
+        .trim()
+        .is_empty()
+    {
+        assert!(t.elapsed() < Duration::from_secs(30), "flock did not start");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let (ok, text) = in_root(empty.path(), &["provision"]);
+    let _ = holder.kill();
+    let _ = holder.wait();
+    assert!(!ok, "{text}");
+    assert!(
+        text.contains(".venv.lock is held by process") && text.contains("did not finish within"),
+        "{text}"
+    );
+}

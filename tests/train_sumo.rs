@@ -183,3 +183,45 @@ fn a_new_training_into_a_finished_run_is_refused_unless_asked() {
     common::ok(&train(&["--seed", "7", "--overwrite"]));
     assert_ne!(read("model.safetensors"), weights);
 }
+
+#[test]
+fn two_runs_started_together_get_their_own_default_directories() {
+    let run = || {
+        common::pinned_bin()
+            .args([
+                "eval",
+                "--agent",
+                "idle",
+                "--net",
+                "highway-fast",
+                "--episodes",
+                "1",
+            ])
+            .stderr(std::process::Stdio::null())
+            .stdout(std::process::Stdio::piped())
+            .spawn()
+            .unwrap()
+    };
+    let (a, b) = (run(), run());
+    let dir_of = |c: std::process::Child| {
+        let out = c.wait_with_output().unwrap();
+        assert!(out.status.success());
+        let text = String::from_utf8_lossy(&out.stdout).into_owned();
+        let dir = text
+            .lines()
+            .find_map(|l| {
+                l.split_once("results in ")
+                    .map(|(_, d)| d.trim().to_owned())
+            })
+            .unwrap_or_else(|| panic!("no results line in {text}"));
+        std::path::PathBuf::from(dir)
+    };
+    let (da, db) = (dir_of(a), dir_of(b));
+    let both_done = [&da, &db]
+        .iter()
+        .all(|d| d.join("eval/highway-fast/metrics.json").is_file());
+    let _ = std::fs::remove_dir_all(&da);
+    let _ = std::fs::remove_dir_all(&db);
+    assert_ne!(da, db);
+    assert!(both_done);
+}

@@ -96,9 +96,10 @@ pub fn meta_in_weights(weights: &Path) -> Result<Option<CheckpointMeta>> {
         .map_err(|e| bad(format!("its checkpoint description is not valid: {e}")))
 }
 
-/// Reads a checkpoint's metadata, checking it is one of ours. The weights' own copy is the
-/// authority: a kill between renaming the weights and `model.json` leaves a `model.json` of
-/// the checkpoint before, which must not describe the newer weights.
+/// Reads a checkpoint's metadata, checking it is one of ours. Where the weights carry a
+/// newer description than `model.json` (a kill between renaming the two leaves the
+/// checkpoint before's `model.json`), the weights' own is used: nothing is described as an
+/// earlier step than it is.
 pub fn read_meta(dir_or_file: &Path) -> Result<(PathBuf, CheckpointMeta)> {
     let dir = if dir_or_file.is_dir() {
         dir_or_file.to_path_buf()
@@ -106,23 +107,20 @@ pub fn read_meta(dir_or_file: &Path) -> Result<(PathBuf, CheckpointMeta)> {
         dir_or_file.parent().unwrap_or(Path::new(".")).to_path_buf()
     };
     let meta_path = dir.join(META_FILE);
-    let meta = match meta_in_weights(&dir.join(WEIGHTS_FILE))? {
-        Some(m) => {
-            let steps_json = read_meta_json(&meta_path).ok().map(|j| j.steps);
-            if steps_json != Some(m.steps) {
-                tracing::warn!(
-                    weights_step = m.steps,
-                    ?steps_json,
-                    "{} does not describe {} (a run stopped between writing them); using the \
-                     weights' own description",
-                    meta_path.display(),
-                    WEIGHTS_FILE
-                );
-            }
-            m
+    let mut meta = read_meta_json(&meta_path)?;
+    if let Some(own) = meta_in_weights(&dir.join(WEIGHTS_FILE))? {
+        if own.steps > meta.steps {
+            tracing::warn!(
+                "{} describes step {}, but {} holds step {} (a run stopped between writing \
+                 them); using the weights' own description",
+                meta_path.display(),
+                meta.steps,
+                WEIGHTS_FILE,
+                own.steps
+            );
+            meta = own;
         }
-        None => read_meta_json(&meta_path)?,
-    };
+    }
     if meta.format != CHECKPOINT_FORMAT {
         return Err(TrainError::Checkpoint {
             path: meta_path,

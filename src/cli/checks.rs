@@ -13,6 +13,8 @@ pub const MAX_LLM_TIMEOUT_S: f64 = 86_400.0;
 pub const MAX_LLM_IN_FLIGHT: usize = 1024;
 /// Retries of one LLM request: the backoff caps at 30 s, so this is most of an hour.
 pub const MAX_LLM_RETRIES: u32 = 100;
+/// The largest seed: `config.toml`'s integers are signed 64-bit.
+pub const MAX_SEED: u64 = i64::MAX as u64;
 /// Most environments `eval --jobs` runs at once: each is a SUMO process; beyond it a typo.
 const MAX_EVAL_JOBS: usize = 256;
 
@@ -45,6 +47,10 @@ pub fn validate_flags(cli: &Cli) -> Result<()> {
         if n > most {
             bail!("{flag} {n}: expected at most {most} environment steps");
         }
+    }
+    // Seeds are written to config.toml, whose integers are signed 64-bit.
+    if cli.seed > MAX_SEED {
+        bail!("--seed {}: expected 0 ..= {MAX_SEED}", cli.seed);
     }
     if cli.llm_retries > MAX_LLM_RETRIES {
         bail!(
@@ -85,14 +91,18 @@ fn check_bench(b: &BenchArgs) -> Result<()> {
     Ok(())
 }
 
+/// Cells a sweep runs at once, shards and CPUs per Slurm task: each cell is a thread, a
+/// process and a SUMO, so beyond this is a typo.
+const MAX_SWEEP_JOBS: usize = 256;
+
 fn check_sweep_counts(s: &SweepArgs) -> Result<()> {
-    for (flag, n) in [
-        ("--jobs", s.jobs.unwrap_or(1)),
-        ("--shards", s.shards),
-        ("--slurm-cpus", s.slurm_cpus),
+    for (flag, n, most) in [
+        ("--jobs", s.jobs.unwrap_or(1), MAX_SWEEP_JOBS),
+        ("--shards", s.shards, 100_000),
+        ("--slurm-cpus", s.slurm_cpus, MAX_SWEEP_JOBS),
     ] {
-        if n == 0 {
-            bail!("{flag} 0: expected an integer >= 1");
+        if !(1..=most).contains(&n) {
+            bail!("sweep {flag} {n}: expected 1 ..= {most}");
         }
     }
     Ok(())

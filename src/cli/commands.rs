@@ -95,15 +95,13 @@ fn run_spec(cli: &Cli, root: &Path, spec: RunSpec, train_only: bool) -> Result<(
 }
 
 /// A new training would replace what `out` holds (its `config.toml` at once, its model and
-/// results later): refused, naming the directory and the ways out.
+/// results later): refused, naming the directory and the ways out. A `train.csv` or weights
+/// without `model.json` are what a run killed before its first checkpoint leaves: nothing
+/// to resume, and a new training may take the directory.
 fn refuse_finished_out(out: &Path) -> Result<()> {
-    let held = [
-        crate::agent::train::META_FILE,
-        crate::agent::train::TRAIN_CSV,
-        "eval",
-    ]
-    .into_iter()
-    .find(|f| out.join(f).exists());
+    let held = [crate::agent::train::META_FILE, "eval"]
+        .into_iter()
+        .find(|f| out.join(f).exists());
     if let Some(f) = held {
         bail!(
             "{} already holds a training ({f}); continue it with --resume, train into another \

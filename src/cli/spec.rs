@@ -164,8 +164,11 @@ fn nets(cli: &Cli, root: &Path, trains: bool) -> Result<(Option<String>, Vec<Str
 
 fn out_dir(cli: &Cli, root: &Path, net: &str, job: &str) -> PathBuf {
     cli.out.clone().unwrap_or_else(|| {
+        // The pid makes the name unique among runs started in the same second (the lock
+        // taken on it keeps out any other that names it with --out).
         let ts = chrono::Local::now().format("%Y%m%d-%H%M%S");
-        root.join("runs").join(format!("{net}-{job}-{ts}"))
+        let pid = std::process::id();
+        root.join("runs").join(format!("{net}-{job}-{ts}-{pid}"))
     })
 }
 

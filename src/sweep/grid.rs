@@ -20,7 +20,12 @@ pub enum GridError {
         family: String,
         detail: String,
     },
-    #[error("{path}: cell {name:?} appears twice (groups {first} and {second})")]
+    #[error(
+        "{path}: cell {name:?} appears twice (groups {first} and {second}); cell names are made \
+         of the family, the LLM's label, the scheme, the steps and the seed, with every other \
+         character than a-z, 0-9, '-' and '.' as '_': give colliding LLMs distinct labels in \
+         [llms]"
+    )]
     Duplicate {
         path: PathBuf,
         name: String,

@@ -7,8 +7,8 @@
 //! ```text
 //! <out>/sweep.lock            held while a sweep runs here (one per shard: shards may share it)
 //! <out>/journal.jsonl         one line per cell event: started, finished, failed, skipped
+//! <out>/locks/<name>.lock     held while a sweep runs the cell (whatever its shard)
 //! <out>/cells/<name>/cell.json    what the cell is (the report reads it)
-//!                    cell.lock    held while a sweep runs the cell (whatever its shard)
 //!                    train/       the training run (checkpoint, train.csv, config.toml)
 //!                    runs/<net>/  the evaluation run of each net
 //!                    eval/<net>/  metrics.json + episodes.csv, copied when the run finished
@@ -79,53 +79,39 @@ pub struct CellOutcome {
     pub wall_s: f64,
 }
 
-/// An exclusive lock on a file, released when dropped (flock: released by the kernel when the
-/// process dies, however it dies).
-struct Lock {
-    _file: std::fs::File,
-}
+use crate::fsutil::{Lock, LockError};
 
 /// Takes the lock on `path`: `None` if another process holds it and `wait` is false.
 fn try_lock(path: &Path, wait: bool) -> Result<Option<Lock>, SweepError> {
-    let file = std::fs::OpenOptions::new()
-        .create(true)
-        .truncate(false)
-        .write(true)
-        .open(path)
-        .map_err(io(path))?;
-    use std::os::fd::AsRawFd;
-    let flags = if wait {
-        libc::LOCK_EX
+    let wait = if wait {
+        std::time::Duration::MAX
     } else {
-        libc::LOCK_EX | libc::LOCK_NB
+        std::time::Duration::ZERO
     };
-    loop {
-        // SAFETY: flock on a descriptor we own; no memory is shared with the kernel.
-        if unsafe { libc::flock(file.as_raw_fd(), flags) } == 0 {
-            return Ok(Some(Lock { _file: file }));
-        }
-        let e = std::io::Error::last_os_error();
-        match e.kind() {
-            std::io::ErrorKind::Interrupted => {}
-            std::io::ErrorKind::WouldBlock => return Ok(None),
-            _ => {
-                return Err(SweepError::Io {
-                    path: path.to_path_buf(),
-                    error: e,
-                })
-            }
-        }
+    match crate::fsutil::lock(path, wait) {
+        Ok(l) => Ok(Some(l)),
+        Err(LockError::Held { .. }) => Ok(None),
+        Err(LockError::Io(error)) => Err(SweepError::Io {
+            path: path.to_path_buf(),
+            error,
+        }),
     }
 }
 
 fn lock(path: &Path) -> Result<Lock, SweepError> {
-    try_lock(path, false)?.ok_or_else(|| {
-        SweepError::Busy(format!(
-            "another sweep is running in {} (it holds {}); wait for it or use another --out",
+    match crate::fsutil::lock(path, std::time::Duration::ZERO) {
+        Ok(l) => Ok(l),
+        Err(e @ LockError::Held { .. }) => Err(SweepError::Busy(format!(
+            "another sweep ({}) is running in {} (it holds {}); wait for it or use another --out",
+            e.holder(),
             path.parent().unwrap_or(Path::new(".")).display(),
             path.display()
-        ))
-    })
+        ))),
+        Err(LockError::Io(error)) => Err(SweepError::Io {
+            path: path.to_path_buf(),
+            error,
+        }),
+    }
 }
 
 fn journal(out: &Path, cell: &str, event: &str, detail: Option<&str>) {
@@ -152,8 +138,12 @@ pub fn cell_dir(out: &Path, cell: &Cell) -> PathBuf {
 }
 
 /// The lock a sweep holds while it runs a cell: per cell rather than per sweep, so a plain
-/// sweep and shard sweeps of one directory run in parallel but never run one cell twice.
-const CELL_LOCK: &str = "cell.lock";
+/// sweep and shard sweeps of one directory run in parallel but never run one cell twice. It
+/// lives outside the cell's directory, which the advice of [`SweepError::Changed`] removes:
+/// removing it must not free a cell another sweep is running.
+fn cell_lock_path(out: &Path, cell: &Cell) -> PathBuf {
+    out.join("locks").join(format!("{}.lock", cell.name))
+}
 
 /// Whether a cell has finished (its `done.json` exists).
 pub fn is_done(out: &Path, cell: &Cell) -> bool {
@@ -163,6 +153,8 @@ pub fn is_done(out: &Path, cell: &Cell) -> bool {
 /// Runs `cells`, skipping finished ones; returns one outcome per cell.
 pub fn run(cells: &[Cell], opts: &RunOptions) -> Result<Vec<CellOutcome>, SweepError> {
     std::fs::create_dir_all(&opts.out).map_err(io(&opts.out))?;
+    let locks = opts.out.join("locks");
+    std::fs::create_dir_all(&locks).map_err(io(&locks))?;
     let _lock = lock(&opts.out.join(&opts.lock_name))?;
     // Check every cell against what is on disk before starting anything.
     for c in cells {
@@ -232,7 +224,7 @@ impl Pool<'_> {
             };
             // A cell another sweep is running waits at the back of the queue; when it is
             // the last, this worker waits for it (then finds it done, or takes it over).
-            let path = cell_dir(&opts.out, &cell).join(CELL_LOCK);
+            let path = cell_lock_path(&opts.out, &cell);
             let cell_lock = match try_lock(&path, !more) {
                 Ok(Some(l)) => l,
                 Ok(None) => {
@@ -312,6 +304,14 @@ fn failed_to_lock(cell: &Cell, opts: &RunOptions, e: SweepError) -> CellOutcome 
 /// same cell.
 fn prepare(out: &Path, cell: &Cell) -> Result<(), SweepError> {
     let dir = cell_dir(out, cell);
+    // A link would send the cell's results (and its removal) somewhere else.
+    if std::fs::symlink_metadata(&dir).is_ok_and(|m| !m.is_dir()) {
+        return Err(SweepError::Changed {
+            path: dir,
+            name: cell.name.clone(),
+            detail: "it is a symbolic link or a file, not a directory the sweep made".into(),
+        });
+    }
     std::fs::create_dir_all(&dir).map_err(io(&dir))?;
     let path = dir.join("cell.json");
     let json = serde_json::to_string_pretty(cell).unwrap_or_default();

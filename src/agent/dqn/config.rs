@@ -156,6 +156,11 @@ impl DqnConfig {
                 return bad(field, n.to_string(), e);
             }
         }
+        // Written to config.toml and model.json, whose integers are signed 64-bit.
+        if self.seed > i64::MAX as u64 {
+            let e = format!("an integer in 0 ..= {}", i64::MAX);
+            return bad("seed", self.seed.to_string(), e);
+        }
         if self.learning_starts > MAX_STEP_COUNT {
             let e = format!("an integer in 0 ..= {MAX_STEP_COUNT}");
             return bad("learning_starts", self.learning_starts.to_string(), e);
