@@ -471,3 +471,26 @@ fn a_directory_without_cells_is_an_error() {
     let err = report(&[empty.path().to_path_buf()], out.path()).unwrap_err();
     assert!(matches!(err, ReportError::NotResultDir { .. }), "{err}");
 }
+
+#[test]
+fn seeds_md_gives_the_iqm_and_judges_pairs_only_with_a_spread() {
+    let (out, _) = run(&shards());
+    let md = read(out.path(), "seeds.md");
+    assert!(md.contains("| rl 50k | 2 | highway, merge |"), "{md}");
+    // Two seeds against IDLE (the same on every seed): judged, and both runs are below it.
+    let row = md
+        .lines()
+        .find(|l| l.starts_with("| rl 50k | baseline idle | 2 / 1 |"))
+        .unwrap_or_else(|| panic!("no rl 50k vs IDLE row in {md}"));
+    assert!(
+        row.contains("| 0.00 |") && row.ends_with("| reverses |"),
+        "{row}"
+    );
+    // One seed on a side: no interval, no verdict.
+    let row = md
+        .lines()
+        .find(|l| l.starts_with("| rl 50k | rl 20k | 2 / 1 |"))
+        .unwrap();
+    assert!(row.contains("too few seeds"), "{row}");
+    assert!(read(out.path(), "tables.md").contains("## Statistics over seeds"));
+}

@@ -225,3 +225,78 @@ fn two_runs_started_together_get_their_own_default_directories() {
     assert_ne!(da, db);
     assert!(both_done);
 }
+
+#[test]
+fn idle_and_random_stand_beside_every_result_computed_once_and_kept() {
+    let d = tempfile::tempdir().unwrap();
+    // Seven episodes: a key no other test uses, so the kept files below are this test's.
+    let main = |out: &str, extra: &[&str]| {
+        common::pinned_bin()
+            .args(["--net", "highway-fast", "--steps", "100", "--episodes", "7"])
+            .args(["--dqn", "learning_starts=50"])
+            .args(extra)
+            .arg("--out")
+            .arg(d.path().join(out))
+            .output()
+            .unwrap()
+    };
+    let r = main("a", &[]);
+    common::ok(&r);
+    let stdout = String::from_utf8_lossy(&r.stdout);
+    for row in [
+        "| highway-fast | rl |",
+        "| highway-fast | idle (baseline) |",
+        "| highway-fast | random (baseline) |",
+    ] {
+        assert!(stdout.contains(row), "{row} not in {stdout}");
+    }
+    assert!(
+        stdout.contains("highway-fast: rl SR"),
+        "no verdict in {stdout}"
+    );
+    let read = |p: &std::path::Path| -> serde_json::Value {
+        serde_json::from_slice(&std::fs::read(p).unwrap()).unwrap()
+    };
+    let eval = d.path().join("a/eval/highway-fast");
+    let b = read(&eval.join("baselines.json"));
+    // The same episodes as an IDLE evaluation of its own.
+    let idle = common::pinned_bin()
+        .args([
+            "eval",
+            "--agent",
+            "idle",
+            "--net",
+            "highway-fast",
+            "--episodes",
+            "7",
+            "-q",
+        ])
+        .arg("--out")
+        .arg(d.path().join("idle"))
+        .output()
+        .unwrap();
+    common::ok(&idle);
+    let own = read(&d.path().join("idle/eval/highway-fast/metrics.json"));
+    for k in ["success_rate", "mean_return", "speed_score", "mean_length"] {
+        assert_eq!(b["agents"]["idle"][k], own[k], "{k}");
+    }
+    assert!(!d
+        .path()
+        .join("idle/eval/highway-fast/baselines.json")
+        .exists());
+    let html = std::fs::read_to_string(d.path().join("a/report.html")).unwrap();
+    assert!(html.contains("idle (baseline)") && html.contains("random (baseline)"));
+    // Kept and reused: a mark put into the kept file shows in the next run.
+    let kept = std::path::PathBuf::from(b["kept_in"]["idle"].as_str().unwrap());
+    let mut k = read(&kept);
+    k["metrics"]["mean_return"] = serde_json::json!(-123.5);
+    std::fs::write(&kept, k.to_string()).unwrap();
+    let r = main("b", &[]);
+    let _ = std::fs::remove_file(&kept);
+    common::ok(&r);
+    assert!(String::from_utf8_lossy(&r.stdout).contains("-123.50"));
+    let r = main("c", &["--no-baselines"]);
+    common::ok(&r);
+    assert!(!d.path().join("c/eval/highway-fast/baselines.json").exists());
+    assert!(!String::from_utf8_lossy(&r.stdout).contains("(baseline)"));
+}

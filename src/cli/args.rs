@@ -128,6 +128,10 @@ pub struct Cli {
     /// own --jobs); every episode's results are those of --jobs 1. TraCI only.
     #[arg(long, value_name = "N", default_value_t = 1)]
     pub jobs: usize,
+    /// Skip evaluating IDLE and random beside the agent (they are computed once per net,
+    /// episodes, SUMO version and environment settings, and kept in runs/baseline-cache/).
+    #[arg(long, global = true)]
+    pub no_baselines: bool,
     /// Continue training from the checkpoint in --out.
     #[arg(long, global = true)]
     pub resume: bool,

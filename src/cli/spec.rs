@@ -86,6 +86,7 @@ pub fn build_spec(cli: &Cli, root: &Path, job: CliJob) -> Result<RunSpec> {
         jobs: 1,
         envs: if trains { cli.envs } else { 1 },
         record_neighbours: cli.record.contains(&RecordKind::Neighbours),
+        baselines: !cli.no_baselines,
     })
 }
 

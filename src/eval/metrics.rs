@@ -80,6 +80,14 @@ pub struct Metrics {
     pub terminations: BTreeMap<String, u32>,
 }
 
+/// `eval/<net>/baselines.json`: IDLE's and random's metrics on the same episodes as the
+/// agent's, and the cache file each came from (`runs/baseline-cache/`).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct BaselinesFile {
+    pub agents: BTreeMap<String, Metrics>,
+    pub kept_in: BTreeMap<String, std::path::PathBuf>,
+}
+
 /// The paper's speed score of a mean speed.
 pub fn speed_score(v: f64) -> f64 {
     ((v - 20.0) / 10.0).clamp(0.0, 1.0)

@@ -8,11 +8,13 @@
 mod aggregate;
 mod curves;
 pub mod episode_plots;
+mod over_seeds;
 mod plots;
 mod read;
 pub mod records;
 mod results_csv;
 pub mod run_dir;
+pub mod stats;
 mod tables;
 
 pub use run_dir::write_run_report;
@@ -72,7 +74,8 @@ pub struct ReportSummary {
 }
 
 /// Reads every cell under `inputs`, merges them and writes into `out` (created if missing):
-/// `tables.md`, `table_{rl,llm,hybrid,baseline}.tex`, `results.csv`, `configurations.csv`
+/// `tables.md`, `seeds.md` (statistics over seeds), `table_{rl,llm,hybrid,baseline}.tex`,
+/// `results.csv`, `configurations.csv`
 /// `fig_{tradeoff,schemes,rl_steps,learning}.{svg,png}` and `worst_episodes.md`. Each file is
 /// written atomically.
 pub fn report(inputs: &[PathBuf], out: &Path) -> Result<ReportSummary, ReportError> {
@@ -108,7 +111,13 @@ pub fn report(inputs: &[PathBuf], out: &Path) -> Result<ReportSummary, ReportErr
         md.push_str(&t.markdown());
         md.push('\n');
     }
+    let seeds = over_seeds::markdown(&sweep.cells, &configs);
+    md.push_str(&seeds);
     write("tables.md", md.as_bytes())?;
+    write(
+        "seeds.md",
+        format!("# Results over seeds\n\n{seeds}").as_bytes(),
+    )?;
     write("table_rl.tex", rl.latex().as_bytes())?;
     write("table_llm.tex", llm.latex().as_bytes())?;
     write("table_hybrid.tex", hybrid.latex().as_bytes())?;

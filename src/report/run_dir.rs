@@ -516,12 +516,28 @@ fn metrics_rows(nets: &[(String, PathBuf)]) -> Result<String, ReportError> {
             continue;
         }
         let m = read_metrics(&file)?;
+        metrics_row(&mut rows, name, "this run", &m);
+        // IDLE and random on the same episodes, where the run computed them.
+        let b = path.join("baselines.json");
+        let baselines: Option<crate::eval::metrics::BaselinesFile> = std::fs::read(&b)
+            .ok()
+            .and_then(|bytes| serde_json::from_slice(&bytes).ok());
+        for (agent, m) in baselines.iter().flat_map(|b| &b.agents) {
+            metrics_row(&mut rows, name, &format!("{agent} (baseline)"), m);
+        }
+    }
+    Ok(rows)
+}
+
+fn metrics_row(rows: &mut String, name: &str, agent: &str, m: &crate::eval::metrics::Metrics) {
+    {
         let c = &m.collisions_by_kind;
         let _ = writeln!(
             rows,
-            "<tr><td>{}</td><td>{}</td><td>{:.2} [{:.2}, {:.2}]</td><td>{:.2}</td><td>{:.2}</td>\
+            "<tr><td>{}</td><td>{}</td><td>{}</td><td>{:.2} [{:.2}, {:.2}]</td><td>{:.2}</td><td>{:.2}</td>\
              <td>{:.2}</td><td>{:.2}</td><td>{:.2}</td><td>{:.2}</td><td>{} / {} / {}</td></tr>",
             escape(name),
+            escape(agent),
             m.episodes,
             m.success_rate,
             m.success_ci95[0],
@@ -537,7 +553,6 @@ fn metrics_rows(nets: &[(String, PathBuf)]) -> Result<String, ReportError> {
             c.other
         );
     }
-    Ok(rows)
 }
 
 /// Links to the files of the run that exist, relative to the run directory.
@@ -625,7 +640,7 @@ fn report_html(
     let rows = metrics_rows(nets)?;
     if !rows.is_empty() {
         h.push_str(
-            "<h2>Metrics</h2>\n<table><tr><th>eval net</th><th>episodes</th><th>SR [95% CI]</th>\
+            "<h2>Metrics</h2>\n<table><tr><th>eval net</th><th>agent</th><th>episodes</th><th>SR [95% CI]</th>\
              <th>SR no coll.</th><th>LC commanded</th><th>LC executed</th><th>speed score</th>\
              <th>mean speed (m/s)</th><th>mean return</th><th>collisions rear-end / lane change / \
              other</th></tr>\n",

@@ -11,7 +11,8 @@
 //! <out>/cells/<name>/cell.json    what the cell is (the report reads it)
 //!                    train/       the training run (checkpoint, train.csv, config.toml)
 //!                    runs/<net>/  the evaluation run of each net
-//!                    eval/<net>/  metrics.json + episodes.csv, copied when the run finished
+//!                    eval/<net>/  metrics.json + episodes.csv (+ baselines.json), copied
+//!                                 when the run finished
 //!                    log.txt      every child's output
 //!                    failed.json  the last failure (removed when the cell is retried)
 //!                    done.json    written last: the cell is finished
@@ -468,6 +469,13 @@ fn run_phases(cell: &Cell, opts: &RunOptions, dir: &Path, log: &Path) -> Result<
             .and_then(|mut d| d.find_map(std::result::Result::ok).map(|e| e.path()))
             .ok_or_else(|| format!("eval {net}: no results in {}", run_dir.display()))?;
         std::fs::create_dir_all(&final_dir).map_err(|e| e.to_string())?;
+        // The baselines beside the agent, where the run computed them (not for IDLE or
+        // random themselves).
+        let b = produced.join("baselines.json");
+        if let Ok(bytes) = std::fs::read(&b) {
+            crate::fsutil::write_atomic(&final_dir.join("baselines.json"), &bytes)
+                .map_err(|e| format!("writing {}: {e}", final_dir.display()))?;
+        }
         for f in ["episodes.csv", "metrics.json"] {
             let bytes = std::fs::read(produced.join(f))
                 .map_err(|e| format!("reading {}: {e}", produced.join(f).display()))?;

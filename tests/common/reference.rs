@@ -1,5 +1,5 @@
 //! The reference code the paper used, for real: highway-env, Gymnasium and Stable-Baselines3
-//! (with PyTorch) from PyPI, pinned, in a venv under `target/reference-venv/` that the test
+//! (with PyTorch), and rliable for the statistics over seeds, from PyPI, pinned, in a venv under `target/reference-venv/` that the test
 //! harness makes once (outside git) and that every test comparing against them shares.
 
 use std::path::{Path, PathBuf};
@@ -10,6 +10,9 @@ pub const PACKAGES: &[&str] = &[
     "highway-env==1.12.1",
     "gymnasium==1.4.0",
     "stable-baselines3==2.9.2",
+    "rliable==1.2.0",
+    // arch (rliable's bootstrap) does not import under pandas 3.
+    "pandas==2.3.3",
 ];
 
 fn venv() -> PathBuf {
@@ -19,7 +22,10 @@ fn venv() -> PathBuf {
 fn ready(python: &Path) -> bool {
     python.is_file()
         && Command::new(python)
-            .args(["-c", "import highway_env, gymnasium, stable_baselines3"])
+            .args([
+                "-c",
+                "import highway_env, gymnasium, stable_baselines3, rliable.library",
+            ])
             .stdout(Stdio::null())
             .stderr(Stdio::null())
             .status()

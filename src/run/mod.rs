@@ -16,6 +16,8 @@ use std::path::{Path, PathBuf};
 use indicatif::{ProgressBar, ProgressStyle};
 use serde::Serialize;
 
+pub mod baselines;
+
 use crate::agent::dqn::{Dqn, DqnConfig, DqnPolicy};
 use crate::agent::train::{self, CheckpointMeta, CheckpointPlan, EnvAdapter};
 use crate::agent::{IdlePolicy, Policy, RandomPolicy};
@@ -158,6 +160,10 @@ pub struct RunSpec {
     /// after every step; not in config.toml, since the results are the same either way.
     #[serde(skip)]
     pub record_neighbours: bool,
+    /// Evaluate IDLE and random beside the agent (kept in `runs/baseline-cache/`; `--no-baselines`
+    /// skips them); not in config.toml, since the agent's results are the same either way.
+    #[serde(skip)]
+    pub baselines: bool,
     /// Evaluation environments at once (`eval --jobs`); not in config.toml, since the
     /// results are the same whatever it is.
     #[serde(skip)]
@@ -197,6 +203,8 @@ pub struct RunSummary {
     pub dir: PathBuf,
     pub train: Option<train::TrainLog>,
     pub evals: Vec<(String, Metrics)>,
+    /// IDLE and random on each eval net (by name), where computed.
+    pub baselines: std::collections::BTreeMap<String, baselines::BaselinesFile>,
 }
 
 fn write(path: &Path, bytes: &[u8]) -> Result<()> {
@@ -793,15 +801,23 @@ pub fn execute(
         dir: spec.out.clone(),
         train: log,
         evals: Vec::new(),
+        baselines: std::collections::BTreeMap::new(),
     };
     if train_only {
         return Ok(summary);
     }
     let mut policy = policy_for(spec, trained)?;
     for net in &spec.eval_nets {
-        summary
-            .evals
-            .push(eval_net(sumo, root, spec, net, policy.as_mut())?);
+        let (name, m) = eval_net(sumo, root, spec, net, policy.as_mut())?;
+        let b = baselines::for_net(sumo, root, spec, net, &name)?;
+        if !b.agents.is_empty() {
+            let json = serde_json::to_string_pretty(&b)
+                .map_err(|e| RunError::Usage(format!("cannot serialise baselines: {e}")))?;
+            let path = spec.out.join("eval").join(&name).join("baselines.json");
+            write(&path, json.as_bytes())?;
+            summary.baselines.insert(name.clone(), b);
+        }
+        summary.evals.push((name, m));
     }
     write(
         &spec.out.join("summary.md"),
@@ -925,25 +941,76 @@ pub fn summary_table(spec: &RunSpec, s: &RunSummary) -> String {
             l.episodes.len()
         ));
     }
-    out.push_str("| eval net | agent | episodes | SR | 95% CI | SR no coll. | LC | speed | speed (success) | mean speed | collisions |\n");
-    out.push_str("|---|---|---:|---:|---|---:|---:|---:|---:|---:|---:|\n");
+    out.push_str("| eval net | agent | episodes | SR | 95% CI | SR no coll. | LC | speed | speed (success) | mean speed | collisions | mean return |\n");
+    out.push_str("|---|---|---:|---:|---|---:|---:|---:|---:|---:|---:|---:|\n");
     for (net, m) in &s.evals {
-        let c = &m.collisions_by_kind;
-        out.push_str(&format!(
-            "| {} | {} | {} | {:.2} | [{:.2}, {:.2}] | {:.2} | {:.2} | {:.2} | {} | {:.2} m/s | {} |\n",
-            net,
-            spec.agent.name(),
-            m.episodes,
-            m.success_rate,
-            m.success_ci95[0],
-            m.success_ci95[1],
-            m.success_rate_paper,
-            m.lane_changes_commanded,
-            m.speed_score,
-            m.speed_score_success.map_or_else(|| "-".into(), |v| format!("{v:.2}")),
-            m.mean_speed,
-            c.rear_end + c.lane_change + c.other
-        ));
+        out.push_str(&summary_row(net, spec.agent.name(), m));
+        for (agent, b) in s
+            .baselines
+            .get(net)
+            .map(|b| &b.agents)
+            .into_iter()
+            .flatten()
+        {
+            out.push_str(&summary_row(net, &format!("{agent} (baseline)"), b));
+        }
+    }
+    let verdicts: Vec<String> = s
+        .evals
+        .iter()
+        .filter_map(|(net, m)| verdict(net, spec.agent.name(), m, s.baselines.get(net)?))
+        .collect();
+    if !verdicts.is_empty() {
+        out.push('\n');
+        for v in verdicts {
+            out.push_str(&v);
+            out.push('\n');
+        }
     }
     out
+}
+
+fn summary_row(net: &str, agent: &str, m: &Metrics) -> String {
+    let c = &m.collisions_by_kind;
+    format!(
+        "| {} | {} | {} | {:.2} | [{:.2}, {:.2}] | {:.2} | {:.2} | {:.2} | {} | {:.2} m/s | {} | {:.2} |\n",
+        net,
+        agent,
+        m.episodes,
+        m.success_rate,
+        m.success_ci95[0],
+        m.success_ci95[1],
+        m.success_rate_paper,
+        m.lane_changes_commanded,
+        m.speed_score,
+        m.speed_score_success.map_or_else(|| "-".into(), |v| format!("{v:.2}")),
+        m.mean_speed,
+        c.rear_end + c.lane_change + c.other,
+        m.mean_return
+    )
+}
+
+/// One line per net: the agent against IDLE, in success and in the return it maximises.
+fn verdict(net: &str, agent: &str, m: &Metrics, b: &baselines::BaselinesFile) -> Option<String> {
+    let idle = b.agents.get("idle")?;
+    let random = b.agents.get("random");
+    let word = |ours: f64, theirs: f64| {
+        if ours > theirs {
+            "above"
+        } else if ours < theirs {
+            "below"
+        } else {
+            "level with"
+        }
+    };
+    Some(format!(
+        "{net}: {agent} SR {:.2} is {} IDLE's {:.2}{}; its mean return {:.2} is {} IDLE's {:.2}",
+        m.success_rate,
+        word(m.success_rate, idle.success_rate),
+        idle.success_rate,
+        random.map_or_else(String::new, |r| format!(" (random {:.2})", r.success_rate)),
+        m.mean_return,
+        word(m.mean_return, idle.mean_return),
+        idle.mean_return
+    ))
 }
