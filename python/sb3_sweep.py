@@ -6,7 +6,9 @@ with ``sumo-llm-rl train``), import the SB3 model with ``sumo-llm-rl import-sb3`
 with ``sumo-llm-rl eval`` on the evaluation nets, and collect every net's ``metrics.json`` into
 ``summary.csv`` (and a mean ± std table on stdout). Resumable: a seed whose step already
 finished (``model.zip``, ``model/``, ``eval/<net>/metrics.json``) is not run again; an
-unfinished training starts again from scratch.
+unfinished training starts again from scratch. ``--stage train`` only trains (and imports),
+``--stage eval`` only evaluates the seeds already trained: two queues, one training at a time.
+The pinned SUMO in the checkout's ``.venv`` is used when it is there (``--sumo-home``).
 
 The two settings are the binary's two profiles, with the SB3 learner given exactly what our
 ``train`` uses in that setting:
@@ -18,7 +20,9 @@ The two settings are the binary's two profiles, with the SB3 learner given exact
 - ``--profile default`` (what ``cargo run --release -- --net merge.sumocfg`` trains): the
   observation of ``configs/env.toml`` (the paper's TTC grid), episode 0 on traffic seed
   ``--seed``, then the running traffic continues and the ego is re-inserted
-  (``--train-resets continue``).
+  (``--train-resets continue``). Where the running traffic leaves no safe gap for the ego, the
+  episode takes fresh traffic from its training seed, as the crate's vector env does (our
+  single-env ``train`` stops with that error); ``timing.json`` lists such episodes.
 
 The DQN hyperparameters are read from ``configs/dqn.toml`` (the file our ``train`` reads; the
 paper's values) and given to SB3 one for one: net_arch = hidden, learning_rate, buffer_size,
@@ -33,7 +37,8 @@ Examples (from the checkout, with the package installed in the venv that runs th
     python python/sb3_sweep.py --net merge --profile default --learner idle --seeds 42
 
 Output: ``runs/sb3/<learner>-<profile>-<net>-<steps>/seed-<s>/`` (``--out`` for another root)
-with ``model.zip`` (SB3), ``monitor.csv`` (SB3's training episodes), ``train/`` (ours),
+with ``model.zip`` (SB3), ``monitor.monitor.csv`` (SB3's training episodes with their
+termination), ``train/`` (ours, with ``train.csv``),
 ``model/`` (the imported checkpoint), ``eval/<net>/{metrics.json,episodes.csv}``,
 ``timing.json``; ``summary.csv`` in the root.
 """
@@ -41,7 +46,6 @@ with ``model.zip`` (SB3), ``monitor.csv`` (SB3's training episodes), ``train/`` 
 import argparse
 import csv
 import json
-import math
 import os
 import shutil
 import statistics
