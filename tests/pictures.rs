@@ -163,10 +163,12 @@ fn a_trained_run_gets_learning_curves_episode_figures_and_a_report_page() {
             "report.html references {r}, which is not there"
         );
     }
-    assert!(
-        html.contains("<td>highway-fast</td><td>3</td>"),
-        "the metrics table: {html}"
-    );
+    for agent in ["this run", "idle (baseline)", "random (baseline)"] {
+        assert!(
+            html.contains(&format!("<td>highway-fast</td><td>{agent}</td><td>3</td>")),
+            "the metrics table: {html}"
+        );
+    }
 }
 
 #[test]

@@ -76,6 +76,7 @@ fn merges_shards_and_counts_cells() {
         "fig_tradeoff.png",
         "fig_tradeoff.svg",
         "results.csv",
+        "seeds.md",
         "table_baseline.tex",
         "table_hybrid.tex",
         "table_llm.tex",
@@ -493,4 +494,34 @@ fn seeds_md_gives_the_iqm_and_judges_pairs_only_with_a_spread() {
         .unwrap();
     assert!(row.contains("too few seeds"), "{row}");
     assert!(read(out.path(), "tables.md").contains("## Statistics over seeds"));
+}
+
+#[test]
+fn the_baselines_a_cell_ran_beside_it_are_tabled_and_checked() {
+    let d = tempfile::tempdir().unwrap();
+    let shard = d.path().join("shard");
+    copy_dir(&data().join("shard-a"), &shard);
+    let eval = shard.join("cells/rl-20k-s42/eval/highway");
+    let metrics: serde_json::Value = serde_json::from_str(&read(&eval, "metrics.json")).unwrap();
+    let with = |sr: f64, ret: f64| {
+        let mut m = metrics.clone();
+        m["success_rate"] = serde_json::json!(sr);
+        m["mean_return"] = serde_json::json!(ret);
+        m
+    };
+    let b = serde_json::json!({
+        "agents": {"idle": with(0.47, 26.48), "random": with(0.21, 16.78)},
+        "kept_in": {},
+    });
+    fs::write(eval.join("baselines.json"), b.to_string()).unwrap();
+    let (out, _) = run(std::slice::from_ref(&shard));
+    let md = read(out.path(), "tables.md");
+    let table = section(&md, "IDLE and random on the same episodes");
+    assert!(table.contains("| 47 | 21 | 26.48 | 16.78 |"), "{table}");
+    // A baseline that could not be true is refused by name, as a cell's own metrics are.
+    let mut bad = b.clone();
+    bad["agents"]["idle"]["success_rate"] = serde_json::json!(7.0);
+    fs::write(eval.join("baselines.json"), bad.to_string()).unwrap();
+    let e = report(&[shard], out.path()).unwrap_err().to_string();
+    assert!(e.contains("baselines.json"), "{e}");
 }

@@ -144,7 +144,8 @@ fn resume_continues_from_the_checkpoint() {
         .output()
         .unwrap();
     assert!(!out.status.success());
-    assert!(String::from_utf8_lossy(&out.stderr).contains("model.json"));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("dqn.gamma: 0.98 -> 0.9"), "{err}");
     // A bad override names the key.
     let out = common::pinned_bin()
         .args(["train", "--net", "highway-fast", "--dqn", "gama=0.9"])

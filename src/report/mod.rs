@@ -111,6 +111,7 @@ pub fn report(inputs: &[PathBuf], out: &Path) -> Result<ReportSummary, ReportErr
         md.push_str(&t.markdown());
         md.push('\n');
     }
+    md.push_str(&tables::same_episode_baselines(&sweep.cells));
     let seeds = over_seeds::markdown(&sweep.cells, &configs);
     md.push_str(&seeds);
     write("tables.md", md.as_bytes())?;

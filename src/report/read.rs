@@ -114,6 +114,9 @@ pub struct Cell {
     pub dir: PathBuf,
     pub spec: CellSpec,
     pub evals: Vec<Metrics>,
+    /// IDLE's and random's metrics on the same episodes, by eval net and agent, where the
+    /// cell's runs wrote `eval/<net>/baselines.json`.
+    pub baselines: BTreeMap<String, BTreeMap<String, Metrics>>,
     /// The raw files, so that a cell seen in two shards can be compared by content.
     raw: Vec<serde_json::Value>,
 }
@@ -207,12 +210,47 @@ fn read_cell(dir: &Path) -> Result<Cell, ReportError> {
         raw.push(value);
         evals.push(m);
     }
+    let mut baselines = BTreeMap::new();
+    for m in &evals {
+        let path = dir
+            .join("eval")
+            .join(crate::eval::net_dir_name(&m.net))
+            .join("baselines.json");
+        if path.is_file() {
+            baselines.insert(m.net.clone(), read_baselines(&path, &m.net)?);
+        }
+    }
     Ok(Cell {
         dir: dir.to_path_buf(),
         spec,
         evals,
+        baselines,
         raw,
     })
+}
+
+/// `baselines.json`'s metrics per agent, checked as a cell's own are.
+fn read_baselines(path: &Path, net: &str) -> Result<BTreeMap<String, Metrics>, ReportError> {
+    let value: serde_json::Value = read_json(path)?;
+    let agents = value
+        .get("agents")
+        .and_then(serde_json::Value::as_object)
+        .ok_or_else(|| ReportError::Malformed {
+            path: path.to_path_buf(),
+            field: "agents".into(),
+            message: "expected an object of metrics by agent".into(),
+        })?;
+    let mut out = BTreeMap::new();
+    for (agent, v) in agents {
+        let mut v = v.clone();
+        if let Some(o) = v.as_object_mut() {
+            o.insert("net".into(), serde_json::Value::String(net.to_owned()));
+        }
+        let m: Metrics = from_value(path, v)?;
+        check_metrics(path, net, &m)?;
+        out.insert(agent.clone(), m);
+    }
+    Ok(out)
 }
 
 /// Rejects values that parse but would make every derived number wrong.

@@ -1,7 +1,7 @@
 //! The paper's tables (RL-only, LLM-only, hybrid by scheme), a baseline table and a table of
 //! every configuration, built once and rendered as Markdown and as booktabs LaTeX.
 
-use std::collections::BTreeSet;
+use std::collections::{BTreeMap, BTreeSet};
 
 use super::aggregate::{net_order, schemes_of, Configuration, NetSummary, Stat};
 use super::read::Family;
@@ -500,6 +500,58 @@ pub fn all_configurations_table(configs: &[Configuration]) -> Table {
             .to_vec(),
         rows,
     }
+}
+
+/// IDLE and random on the same episodes as the cells (their runs' `baselines.json`), one row
+/// per eval net and episode count: the reference every table's numbers stand beside. Empty
+/// when no cell has them.
+pub fn same_episode_baselines(cells: &[super::read::Cell]) -> String {
+    use std::fmt::Write;
+    // (net, episodes) -> agent -> (success rate, mean return)
+    type Row = BTreeMap<String, (f64, Option<f64>)>;
+    let mut rows: BTreeMap<(String, u64), Row> = BTreeMap::new();
+    for c in cells {
+        for (net, agents) in &c.baselines {
+            for (agent, m) in agents {
+                rows.entry((net.clone(), m.episodes))
+                    .or_default()
+                    .entry(agent.clone())
+                    .or_insert((m.success_rate, m.mean_return));
+            }
+        }
+    }
+    if rows.is_empty() {
+        return String::new();
+    }
+    let mut md = String::from(
+        "## IDLE and random on the same episodes\n\nComputed by every evaluation beside its agent \
+         (the same nets, episode seeds, SUMO version and environment settings).\n\n\
+         | Eval net | Episodes | IDLE SR (%) | random SR (%) | IDLE return | random return |\n\
+         |---|---:|---:|---:|---:|---:|\n",
+    );
+    let mut keys: Vec<&(String, u64)> = rows.keys().collect();
+    keys.sort_by(|a, b| net_order(&a.0, &b.0).then(a.1.cmp(&b.1)));
+    for k in keys {
+        let a = &rows[k];
+        let sr = |n: &str| a.get(n).map_or("-".into(), |v| pct(v.0 * 100.0));
+        let ret = |n: &str| {
+            a.get(n)
+                .and_then(|v| v.1)
+                .map_or("-".into(), |r| format!("{r:.2}"))
+        };
+        let _ = writeln!(
+            md,
+            "| {} | {} | {} | {} | {} | {} |",
+            net_label(&k.0),
+            k.1,
+            sr("idle"),
+            sr("random"),
+            ret("idle"),
+            ret("random")
+        );
+    }
+    md.push('\n');
+    md
 }
 
 #[cfg(test)]

@@ -103,9 +103,9 @@ fn lock(path: &Path) -> Result<Lock, SweepError> {
     match crate::fsutil::lock(path, std::time::Duration::ZERO) {
         Ok(l) => Ok(l),
         Err(e @ LockError::Held { .. }) => Err(SweepError::Busy(format!(
-            "another sweep ({}) is running in {} (it holds {}); wait for it or use another --out",
-            e.holder(),
+            "another sweep is running in {} ({} holds {}); wait for it or use another --out",
             path.parent().unwrap_or(Path::new(".")).display(),
+            e.holder(),
             path.display()
         ))),
         Err(LockError::Io(error)) => Err(SweepError::Io {
