@@ -301,3 +301,24 @@ fn idle_and_random_stand_beside_every_result_computed_once_and_kept() {
     assert!(!d.path().join("c/eval/highway-fast/baselines.json").exists());
     assert!(!String::from_utf8_lossy(&r.stdout).contains("(baseline)"));
 }
+
+#[test]
+fn continued_traffic_with_no_gap_for_the_ego_goes_on_with_fresh_traffic() {
+    // One insertion attempt on dense highway: the running traffic soon leaves no gap (the
+    // training used to stop there, after about 60 steps, with "could not insert the ego").
+    let d = tempfile::tempdir().unwrap();
+    let env = d.path().join("env.toml");
+    std::fs::write(&env, "[ego]\ninsert_attempts = 1\n").unwrap();
+    let out = common::pinned_bin()
+        .args(["train", "--net", "highway", "--steps", "1500", "-q"])
+        .arg("--env-config")
+        .arg(&env)
+        .arg("--out")
+        .arg(d.path().join("run"))
+        .output()
+        .unwrap();
+    common::ok(&out);
+    let meta: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(d.path().join("run/model.json")).unwrap()).unwrap();
+    assert_eq!(meta["steps"], 1500);
+}

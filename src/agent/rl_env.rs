@@ -101,7 +101,15 @@ impl RlEnv for EnvAdapter<'_> {
             (_, true, _) | (_, _, TrainResets::Seeded) => {
                 self.env.reset(training_seed(self.seed, k))?
             }
-            (_, false, TrainResets::Continue) => self.env.reset_continue()?,
+            // Dense traffic can leave no gap for the ego: fresh traffic from the episode's
+            // training seed then, as the vector environment does (`EpisodeStart::ContinueOr`).
+            (_, false, TrainResets::Continue) => match self.env.reset_continue() {
+                Err(crate::env::EnvError::NoGap { .. }) => {
+                    tracing::debug!(episode = k, "no gap for the ego; fresh traffic");
+                    self.env.reset(training_seed(self.seed, k))?
+                }
+                other => other?,
+            },
         };
         Ok(info.observation.to_array())
     }
