@@ -85,6 +85,18 @@ pub fn write_csv<T: serde::Serialize>(
     write_atomic(path, &bytes)
 }
 
+/// The SHA-256 of `bytes` in lower-case hex: the content hashes that name what a run's
+/// results depend on (a net's files, a prompt, a baseline's inputs).
+pub fn sha256_hex(bytes: &[u8]) -> String {
+    use sha2::Digest;
+    hex(&sha2::Sha256::digest(bytes))
+}
+
+/// `bytes` in lower-case hex.
+pub fn hex(bytes: &[u8]) -> String {
+    bytes.iter().map(|b| format!("{b:02x}")).collect()
+}
+
 /// An exclusive lock on a file (flock), released when dropped or when the process dies,
 /// however it dies. The holder's pid is written into the file, for the error of whoever
 /// waits.

@@ -233,6 +233,8 @@ pub struct Scenario {
     pub net_file: PathBuf,
     /// SUMO's step length in seconds (1.0 when the config does not set one, SUMO's default).
     pub step_length: f64,
+    /// The files the `.sumocfg`'s `<input>` names (the network among them).
+    pub inputs: Vec<PathBuf>,
     pub ego_file: PathBuf,
     pub ego: EgoFile,
     pub net: NetInfo,
@@ -245,7 +247,7 @@ impl Scenario {
     pub fn content_hash(&self) -> Result<String> {
         use sha2::{Digest, Sha256};
         let mut files = vec![self.sumocfg.clone()];
-        files.extend(input_files(&self.sumocfg)?);
+        files.extend(self.inputs.iter().cloned());
         files.push(self.ego_file.clone());
         let mut h = Sha256::new();
         for f in &files {
@@ -258,7 +260,7 @@ impl Scenario {
             h.update((bytes.len() as u64).to_le_bytes());
             h.update(&bytes);
         }
-        Ok(h.finalize().iter().map(|b| format!("{b:02x}")).collect())
+        Ok(crate::fsutil::hex(&h.finalize()))
     }
 
     /// Lanes of `edge` that are acceleration lanes (they sit on the right).
@@ -340,6 +342,9 @@ fn stem_of(sumocfg: &Path) -> String {
 pub struct SumoConfig {
     pub net_file: PathBuf,
     pub step_length: f64,
+    /// Every file its `<input>` section names (network, routes, additionals; comma- or
+    /// space-separated lists), relative to its directory.
+    pub inputs: Vec<PathBuf>,
 }
 
 pub fn parse_sumocfg(path: &Path) -> Result<SumoConfig> {
@@ -374,29 +379,19 @@ pub fn parse_sumocfg(path: &Path) -> Result<SumoConfig> {
                 ),
             })?,
     };
-    Ok(SumoConfig {
-        net_file: dir.join(net.trim()),
-        step_length,
-    })
-}
-
-/// The files a `.sumocfg`'s `<input>` section names (comma- or space-separated lists),
-/// relative to its directory.
-fn input_files(sumocfg: &Path) -> Result<Vec<PathBuf>> {
-    let text = read(sumocfg)?;
-    let doc = roxmltree::Document::parse(&text).map_err(|e| ScenarioError::Xml {
-        path: sumocfg.to_path_buf(),
-        detail: e.to_string(),
-    })?;
-    let dir = sumocfg.parent().unwrap_or(Path::new("."));
-    Ok(doc
+    let inputs = doc
         .descendants()
         .filter(|n| n.has_tag_name("input"))
         .flat_map(|input| input.children().filter(roxmltree::Node::is_element))
         .filter_map(|c| c.attribute("value"))
         .flat_map(|v| v.split([',', ' ']).map(str::trim).filter(|f| !f.is_empty()))
         .map(|f| dir.join(f))
-        .collect())
+        .collect();
+    Ok(SumoConfig {
+        net_file: dir.join(net.trim()),
+        step_length,
+        inputs,
+    })
 }
 
 /// Reads edges (with lane counts, lengths, speeds) and edge-to-edge connections of a net.
@@ -689,6 +684,7 @@ impl Scenario {
             sumocfg,
             net_file: cfg.net_file,
             step_length: cfg.step_length,
+            inputs: cfg.inputs,
             ego_file,
             ego,
             net: net_info,

@@ -543,17 +543,7 @@ fn a_busy_run_directory_and_a_removed_running_cell_are_not_taken_by_a_second_pro
         assert!(t.elapsed() < Duration::from_secs(60), "no lock taken");
         std::thread::sleep(Duration::from_millis(10));
     }
-    let r = bin()
-        .args([
-            "eval",
-            "--agent",
-            "idle",
-            "--net",
-            "highway-fast",
-            "--episodes",
-            "1",
-            "-q",
-        ])
+    let r = common::idle_eval(1)
         .arg("--out")
         .arg(&run)
         .output()

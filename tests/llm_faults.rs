@@ -464,6 +464,13 @@ fn recorder() -> (String, Seen) {
     (url, seen)
 }
 
+/// A client for model "m" at `url` with the API key "sekrit".
+fn keyed_client(url: &str) -> LlmClient {
+    let spec: LlmSpec = format!("openai:m@{url}").parse().unwrap();
+    let key = Some("sekrit".into());
+    LlmClient::connect_with_key(spec, Decoding::default(), Duration::from_secs(10), key).unwrap()
+}
+
 /// `eval --agent llm` for one episode against `url`, with `envs` set.
 fn eval_llm(url: &str, out: &std::path::Path, envs: &[(&str, &str)]) -> std::process::Output {
     let mut cmd = common::bin();
@@ -606,14 +613,7 @@ fn with_the_key_no_redirect_is_followed_and_the_location_is_named() {
              Connection: close\r\n\r\n"
         );
     });
-    let spec: LlmSpec = format!("openai:m@{url}").parse().unwrap();
-    let c = LlmClient::connect_with_key(
-        spec,
-        Decoding::default(),
-        Duration::from_secs(10),
-        Some("sekrit".into()),
-    )
-    .unwrap();
+    let c = keyed_client(&url);
     let e = c.complete("p", AnswerSet::ACTION).unwrap_err();
     let msg = e.to_string();
     assert!(
@@ -636,14 +636,7 @@ fn a_key_the_server_echoes_appears_in_no_message_or_file() {
         );
         reply(s, 401, &body);
     });
-    let spec: LlmSpec = format!("openai:m@{url}").parse().unwrap();
-    let c = LlmClient::connect_with_key(
-        spec,
-        Decoding::default(),
-        Duration::from_secs(10),
-        Some("sekrit".into()),
-    )
-    .unwrap();
+    let c = keyed_client(&url);
     let e = c.complete("p", AnswerSet::ACTION).unwrap_err();
     let msg = e.to_string();
     assert!(matches!(e, LlmError::Status { status: 401, .. }), "{msg}");

@@ -188,16 +188,7 @@ fn a_new_training_into_a_finished_run_is_refused_unless_asked() {
 #[test]
 fn two_runs_started_together_get_their_own_default_directories() {
     let run = || {
-        common::pinned_bin()
-            .args([
-                "eval",
-                "--agent",
-                "idle",
-                "--net",
-                "highway-fast",
-                "--episodes",
-                "1",
-            ])
+        common::idle_eval(1)
             .stderr(std::process::Stdio::null())
             .stdout(std::process::Stdio::piped())
             .spawn()
@@ -261,17 +252,7 @@ fn idle_and_random_stand_beside_every_result_computed_once_and_kept() {
     let eval = d.path().join("a/eval/highway-fast");
     let b = read(&eval.join("baselines.json"));
     // The same episodes as an IDLE evaluation of its own.
-    let idle = common::pinned_bin()
-        .args([
-            "eval",
-            "--agent",
-            "idle",
-            "--net",
-            "highway-fast",
-            "--episodes",
-            "7",
-            "-q",
-        ])
+    let idle = common::idle_eval(7)
         .arg("--out")
         .arg(d.path().join("idle"))
         .output()

@@ -200,6 +200,7 @@ fn read_cell(dir: &Path) -> Result<Cell, ReportError> {
     let spec_raw: serde_json::Value = read_json(&spec_path)?;
     let spec: CellSpec = from_value(&spec_path, spec_raw.clone())?;
     let mut evals = Vec::with_capacity(spec.eval_nets.len());
+    let mut baselines = BTreeMap::new();
     let mut raw = vec![spec_raw];
     for net in &spec.eval_nets {
         let net = crate::eval::net_dir_name(net);
@@ -207,18 +208,12 @@ fn read_cell(dir: &Path) -> Result<Cell, ReportError> {
         let value: serde_json::Value = read_json(&path)?;
         let m: Metrics = from_value(&path, value.clone())?;
         check_metrics(&path, &net, &m)?;
+        let b = dir.join("eval").join(&net).join("baselines.json");
+        if b.is_file() {
+            baselines.insert(m.net.clone(), read_baselines(&b, &m.net)?);
+        }
         raw.push(value);
         evals.push(m);
-    }
-    let mut baselines = BTreeMap::new();
-    for m in &evals {
-        let path = dir
-            .join("eval")
-            .join(crate::eval::net_dir_name(&m.net))
-            .join("baselines.json");
-        if path.is_file() {
-            baselines.insert(m.net.clone(), read_baselines(&path, &m.net)?);
-        }
     }
     Ok(Cell {
         dir: dir.to_path_buf(),

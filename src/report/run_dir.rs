@@ -530,29 +530,28 @@ fn metrics_rows(nets: &[(String, PathBuf)]) -> Result<String, ReportError> {
 }
 
 fn metrics_row(rows: &mut String, name: &str, agent: &str, m: &crate::eval::metrics::Metrics) {
-    {
-        let c = &m.collisions_by_kind;
-        let _ = writeln!(
-            rows,
-            "<tr><td>{}</td><td>{}</td><td>{}</td><td>{:.2} [{:.2}, {:.2}]</td><td>{:.2}</td><td>{:.2}</td>\
-             <td>{:.2}</td><td>{:.2}</td><td>{:.2}</td><td>{:.2}</td><td>{} / {} / {}</td></tr>",
-            escape(name),
-            escape(agent),
-            m.episodes,
-            m.success_rate,
-            m.success_ci95[0],
-            m.success_ci95[1],
-            m.success_rate_paper,
-            m.lane_changes_commanded,
-            m.lane_changes_executed,
-            m.speed_score,
-            m.mean_speed,
-            m.mean_return,
-            c.rear_end,
-            c.lane_change,
-            c.other
-        );
-    }
+    let c = &m.collisions_by_kind;
+    let _ = writeln!(
+        rows,
+        "<tr><td>{}</td><td>{}</td><td>{}</td><td>{:.2} [{:.2}, {:.2}]</td><td>{:.2}</td>\
+         <td>{:.2}</td><td>{:.2}</td><td>{:.2}</td><td>{:.2}</td><td>{:.2}</td>\
+         <td>{} / {} / {}</td></tr>",
+        escape(name),
+        escape(agent),
+        m.episodes,
+        m.success_rate,
+        m.success_ci95[0],
+        m.success_ci95[1],
+        m.success_rate_paper,
+        m.lane_changes_commanded,
+        m.lane_changes_executed,
+        m.speed_score,
+        m.mean_speed,
+        m.mean_return,
+        c.rear_end,
+        c.lane_change,
+        c.other
+    );
 }
 
 /// Links to the files of the run that exist, relative to the run directory.

@@ -35,19 +35,12 @@ pub fn cache_dir(root: &Path) -> PathBuf {
     root.join("runs").join("baseline-cache")
 }
 
-/// A hash of everything a baseline's result depends on.
-fn key(
-    root: &Path,
-    spec: &RunSpec,
-    net: &str,
-    sumo_version: &str,
-    agent: AgentKind,
-) -> Result<String> {
-    use sha2::Digest;
+/// A hash of everything a baseline's result depends on (`net_sha256`: the net's content).
+fn key(spec: &RunSpec, net_sha256: &str, sumo_version: &str, agent: AgentKind) -> Result<String> {
     let env = toml::to_string(&spec.env)
         .map_err(|e| RunError::Usage(format!("cannot serialise the environment settings: {e}")))?;
     let inputs = serde_json::json!({
-        "net_sha256": Scenario::load(net, root)?.content_hash()?,
+        "net_sha256": net_sha256,
         "episodes": spec.episodes,
         "sumo_version": sumo_version,
         "env": env,
@@ -55,8 +48,7 @@ fn key(
         "agent": agent.name(),
         "random_seed": RANDOM_SEED,
     });
-    let digest = sha2::Sha256::digest(inputs.to_string().as_bytes());
-    Ok(digest.iter().map(|b| format!("{b:02x}")).collect())
+    Ok(crate::fsutil::sha256_hex(inputs.to_string().as_bytes()))
 }
 
 /// IDLE's and random's metrics on `net` for `spec`'s episodes, from the cache or computed
@@ -72,8 +64,9 @@ pub fn for_net(
     if !spec.baselines || AGENTS.contains(&spec.agent) {
         return Ok(out);
     }
+    let net_sha256 = Scenario::load(net, root)?.content_hash()?;
     for agent in AGENTS {
-        let key = key(root, spec, net, &sumo.version, agent)?;
+        let key = key(spec, &net_sha256, &sumo.version, agent)?;
         let path = cache_dir(root).join(format!("{name}-{}-{}.json", agent.name(), &key[..16]));
         let kept = if let Some(k) = read(&path, &key) {
             k

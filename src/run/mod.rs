@@ -557,11 +557,9 @@ fn training_settings(root: &Path, spec: &RunSpec, toml_text: &str) -> Result<Set
             .prompts
             .join(crate::llm::prompt::PromptKind::Shaping.file_name());
         let bytes = std::fs::read(&prompt).unwrap_or_default();
-        use sha2::Digest;
-        let digest = sha2::Sha256::digest(&bytes);
         out.insert(
             "shaping_prompt_sha256".into(),
-            digest.iter().map(|b| format!("{b:02x}")).collect(),
+            crate::fsutil::sha256_hex(&bytes),
         );
     }
     Ok(out)

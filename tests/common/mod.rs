@@ -30,6 +30,23 @@ pub fn pinned_bin() -> std::process::Command {
     c
 }
 
+/// `eval --agent idle` on highway-fast for `episodes` episodes with the pinned SUMO (the
+/// caller adds `--out` and anything else).
+#[allow(dead_code)]
+pub fn idle_eval(episodes: u32) -> std::process::Command {
+    let mut c = pinned_bin();
+    c.args([
+        "eval",
+        "--agent",
+        "idle",
+        "--net",
+        "highway-fast",
+        "--episodes",
+    ])
+    .arg(episodes.to_string());
+    c
+}
+
 /// Evaluates the checkpoint `model` on `net` for `episodes` episodes into `out` with the
 /// pinned SUMO, and returns that net's `metrics.json`.
 pub fn eval_model(model: &Path, net: &str, episodes: u32, out: &Path) -> serde_json::Value {
