@@ -39,3 +39,4 @@ pub mod show;
 pub mod sim;
 pub mod sweep;
 pub mod traci;
+pub mod traffic;

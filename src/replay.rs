@@ -257,13 +257,13 @@ pub fn replay_observed(
     let net = crate::eval::net_dir_name(&entry);
     let file = opts.run.join("eval").join(&net).join("episodes.csv");
     let (recorded, seed) = recorded_episode(&file, opts)?;
-    let scenario = Scenario::load(&entry, root)?;
+    let scenario = Scenario::load(&entry, root)?.with_traffic(&cfg.env.traffic)?;
     let fcd = opts
         .record_fcd
         .then(|| fcd_path(&opts.run, &net, opts.episode));
     // SUMO writes the FCD file itself: into a temporary name, renamed once it is complete.
     let fcd_tmp = fcd.as_ref().map(|p| p.with_extension("xml.part"));
-    let launch = launch_options(
+    let mut launch = launch_options(
         sumo,
         &scenario.sumocfg,
         seed,
@@ -272,6 +272,7 @@ pub fn replay_observed(
             .as_deref()
             .map(|p| (p, scenario.ego.episode.warmup_s)),
     );
+    launch.extra_args.extend(scenario.sumo_args.iter().cloned());
     let sim = crate::sim::traci::TraciSim::start(sumo, launch)?;
     let mut env = Env::new(Box::new(sim), scenario, cfg.env, cfg.ego_start)?;
     let result = drive(&mut env, opts, (&file, &recorded), seed, observe);

@@ -47,6 +47,8 @@ pub enum ScenarioError {
         field: String,
         detail: String,
     },
+    #[error(transparent)]
+    Traffic(Box<crate::traffic::TrafficError>),
     #[error("netconvert failed for {config}: {detail}")]
     Netconvert { config: PathBuf, detail: String },
     #[error("no *.netccfg in {}", dir.display())]
@@ -235,6 +237,14 @@ pub struct Scenario {
     pub step_length: f64,
     /// The files the `.sumocfg`'s `<input>` names (the network among them).
     pub inputs: Vec<PathBuf>,
+    /// Its route and additional files (a traffic variant replaces the ones it rewrites).
+    pub routes: Vec<PathBuf>,
+    pub additional: Vec<PathBuf>,
+    /// The traffic SUMO runs: the net's own unless [`Scenario::with_traffic`] chose another.
+    pub traffic: crate::traffic::Traffic,
+    /// SUMO options of that traffic (`--scale`, the rewritten type files); after the
+    /// launcher's own, so they win.
+    pub sumo_args: Vec<String>,
     pub ego_file: PathBuf,
     pub ego: EgoFile,
     pub net: NetInfo,
@@ -261,6 +271,21 @@ impl Scenario {
             h.update(&bytes);
         }
         Ok(crate::fsutil::hex(&h.finalize()))
+    }
+
+    /// This scenario with `traffic` instead of the net's own (rewritten type files written
+    /// first; the error names the file and the setting it cannot carry).
+    pub fn with_traffic(mut self, traffic: &crate::traffic::Traffic) -> Result<Scenario> {
+        let abs = |v: &[PathBuf]| -> Vec<PathBuf> {
+            v.iter()
+                .map(|p| p.canonicalize().unwrap_or_else(|_| p.clone()))
+                .collect()
+        };
+        self.sumo_args =
+            crate::traffic::sumo_args(traffic, &abs(&self.routes), &abs(&self.additional))
+                .map_err(|e| ScenarioError::Traffic(Box::new(e)))?;
+        self.traffic = traffic.clone();
+        Ok(self)
     }
 
     /// Lanes of `edge` that are acceleration lanes (they sit on the right).
@@ -345,6 +370,9 @@ pub struct SumoConfig {
     /// Every file its `<input>` section names (network, routes, additionals; comma- or
     /// space-separated lists), relative to its directory.
     pub inputs: Vec<PathBuf>,
+    /// Its `route-files` and `additional-files`, the lists a traffic variant replaces.
+    pub routes: Vec<PathBuf>,
+    pub additional: Vec<PathBuf>,
 }
 
 pub fn parse_sumocfg(path: &Path) -> Result<SumoConfig> {
@@ -379,18 +407,22 @@ pub fn parse_sumocfg(path: &Path) -> Result<SumoConfig> {
                 ),
             })?,
     };
-    let inputs = doc
-        .descendants()
-        .filter(|n| n.has_tag_name("input"))
-        .flat_map(|input| input.children().filter(roxmltree::Node::is_element))
-        .filter_map(|c| c.attribute("value"))
-        .flat_map(|v| v.split([',', ' ']).map(str::trim).filter(|f| !f.is_empty()))
-        .map(|f| dir.join(f))
-        .collect();
+    let files = |tag: Option<&str>| -> Vec<PathBuf> {
+        doc.descendants()
+            .filter(|n| n.has_tag_name("input"))
+            .flat_map(|input| input.children().filter(roxmltree::Node::is_element))
+            .filter(|c| tag.is_none_or(|t| c.has_tag_name(t)))
+            .filter_map(|c| c.attribute("value"))
+            .flat_map(|v| v.split([',', ' ']).map(str::trim).filter(|f| !f.is_empty()))
+            .map(|f| dir.join(f))
+            .collect()
+    };
     Ok(SumoConfig {
         net_file: dir.join(net.trim()),
         step_length,
-        inputs,
+        inputs: files(None),
+        routes: files(Some("route-files")),
+        additional: files(Some("additional-files")),
     })
 }
 
@@ -685,6 +717,10 @@ impl Scenario {
             net_file: cfg.net_file,
             step_length: cfg.step_length,
             inputs: cfg.inputs,
+            routes: cfg.routes,
+            additional: cfg.additional,
+            traffic: crate::traffic::Traffic::default(),
+            sumo_args: Vec::new(),
             ego_file,
             ego,
             net: net_info,

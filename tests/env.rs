@@ -46,8 +46,7 @@ fn scene(depart_lane: u32) -> (tempfile::TempDir, Scenario) {
 
 /// The environment on the backend under test (`SUMO_LLM_RL_BACKEND`, default traci).
 fn env_on(s: Scenario, cfg: EnvConfig, start: StartKind) -> Env {
-    let sim =
-        sumo_llm_rl::sim::start(common::backend(), common::sumo(), &s.sumocfg, 1, false).unwrap();
+    let sim = sumo_llm_rl::sim::start(common::backend(), common::sumo(), &s, 1, false).unwrap();
     Env::new(sim, s, cfg, start).unwrap()
 }
 

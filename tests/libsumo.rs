@@ -15,7 +15,7 @@ use sumo_llm_rl::sim::Backend;
 
 fn records(backend: Backend, net: &str) -> (Vec<StepRecord>, &'static str) {
     let s = common::scenario(net);
-    let sim = sumo_llm_rl::sim::start(backend, common::pinned(), &s.sumocfg, 1, false).unwrap();
+    let sim = sumo_llm_rl::sim::start(backend, common::pinned(), &s, 1, false).unwrap();
     let name = sim.info().backend;
     let mut env = Env::new(sim, s, EnvConfig::default(), StartKind::Main).unwrap();
     let actions = [
@@ -68,19 +68,17 @@ fn libsumo_matches_traci_and_runs_one_simulation_and_scenario_per_process() {
     }
 
     let s = common::scenario("highway-fast");
-    let first = sumo_llm_rl::sim::start(Backend::Libsumo, common::pinned(), &s.sumocfg, 1, false);
-    let second = sumo_llm_rl::sim::start(Backend::Libsumo, common::pinned(), &s.sumocfg, 1, false);
+    let first = sumo_llm_rl::sim::start(Backend::Libsumo, common::pinned(), &s, 1, false);
+    let second = sumo_llm_rl::sim::start(Backend::Libsumo, common::pinned(), &s, 1, false);
     let e = second.err().map(|e| e.to_string()).unwrap_or_default();
     assert!(first.is_ok(), "{:?}", first.err().map(|e| e.to_string()));
     assert!(e.contains("one simulation per process"), "{e}");
     // Once the first is gone, a new one starts.
     drop(first);
-    assert!(
-        sumo_llm_rl::sim::start(Backend::Libsumo, common::pinned(), &s.sumocfg, 2, false).is_ok()
-    );
+    assert!(sumo_llm_rl::sim::start(Backend::Libsumo, common::pinned(), &s, 2, false).is_ok());
     // Another scenario in the same process is refused, naming both.
     let other = common::scenario("merge");
-    let e = sumo_llm_rl::sim::start(Backend::Libsumo, common::pinned(), &other.sumocfg, 1, false)
+    let e = sumo_llm_rl::sim::start(Backend::Libsumo, common::pinned(), &other, 1, false)
         .err()
         .map(|e| e.to_string())
         .unwrap_or_default();

@@ -60,7 +60,7 @@ fn shipped_scenarios_match_the_paper_setup() {
 
 fn env(name: &str, start: StartKind) -> Env {
     let s = common::scenario(name);
-    let sim = TraciSim::for_scenario(common::sumo(), &s.sumocfg, 1, false).unwrap();
+    let sim = TraciSim::for_scenario(common::sumo(), &s, 1, false).unwrap();
     Env::new(Box::new(sim), s, EnvConfig::default(), start).unwrap()
 }
 

@@ -518,6 +518,25 @@ fn the_baselines_a_cell_ran_beside_it_are_tabled_and_checked() {
     let md = read(out.path(), "tables.md");
     let table = section(&md, "IDLE and random on the same episodes");
     assert!(table.contains("| 47 | 21 | 26.48 | 16.78 |"), "{table}");
+    // And as rows of the RL table, under the agent's own on the same net.
+    let rl = section(&md, "RL-only");
+    let idle = rl
+        .lines()
+        .find(|l| l.contains("| IDLE |"))
+        .unwrap_or_default();
+    assert!(
+        idle.starts_with("| Highway |") && idle.contains("| 47 |"),
+        "{rl}"
+    );
+    assert!(
+        !idle.contains("(63)"),
+        "the paper's number is the agent's: {idle}"
+    );
+    assert!(
+        rl.lines()
+            .any(|l| l.contains("| random |") && l.contains("| 21 |")),
+        "{rl}"
+    );
     // A baseline that could not be true is refused by name, as a cell's own metrics are.
     let mut bad = b.clone();
     bad["agents"]["idle"]["success_rate"] = serde_json::json!(7.0);

@@ -283,6 +283,19 @@ fn the_shipped_grids_expand_as_documented() {
     let cells = SweepFile::load(&p).unwrap().cells(&p).unwrap();
     assert_eq!(cells.len(), 7);
 
+    // Traffic: IDLE, random, our 5 seeds and the authors' 16 models, each at 3 demands on
+    // 3 nets.
+    let p = root.join("configs/traffic.toml");
+    let cells = SweepFile::load(&p).unwrap().cells(&p).unwrap();
+    assert_eq!(cells.len(), 2 + 5 + 16);
+    assert_eq!(cells.iter().filter(|c| c.model.is_some()).count(), 21);
+    for c in &cells {
+        assert!(!c.trains(), "{}", c.name);
+        let dirs: Vec<String> = c.evals().into_iter().map(|e| e.2).collect();
+        assert_eq!(dirs.len(), 9, "{}", c.name);
+        assert!(dirs.contains(&"merge@1.5x".to_string()), "{dirs:?}");
+    }
+
     // Dry run and Slurm emission from the binary.
     let r = common::bin()
         .args(["sweep", "configs/paper.toml", "--dry-run", "--shard", "2/3"])
@@ -309,4 +322,62 @@ fn the_shipped_grids_expand_as_documented() {
         text.contains("#SBATCH --array=1-2") && text.contains("--shard $K/2"),
         "{text}"
     );
+}
+
+#[test]
+fn a_traffic_axis_evaluates_every_level_and_the_report_draws_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let grid = write_grid(
+        dir.path(),
+        &format!(
+            "{GRID}\n[[traffic]]\nname = \"half\"\ndemand_scale = 0.5\n\n\
+             [[traffic]]\nname = \"1.5x\"\ndemand_scale = 1.5\n"
+        ),
+    );
+    let out = dir.path().join("out");
+    common::ok(&sweep_cmd(&grid, &out).output().unwrap());
+    for cell in ["baseline-idle-s42", "rl-700-s42"] {
+        for (level, scale) in [("half", 0.5), ("1.5x", 1.5)] {
+            let m = out.join(format!(
+                "cells/{cell}/eval/highway-fast@{level}/metrics.json"
+            ));
+            let v: serde_json::Value = serde_json::from_slice(&std::fs::read(&m).unwrap()).unwrap();
+            assert_eq!(
+                v["traffic"]["demand_scale"].as_f64(),
+                Some(scale),
+                "{}",
+                m.display()
+            );
+        }
+    }
+    let rep = dir.path().join("report");
+    common::ok(
+        &common::bin()
+            .arg("report")
+            .arg(&out)
+            .arg("--out")
+            .arg(&rep)
+            .output()
+            .unwrap(),
+    );
+    let md = std::fs::read_to_string(rep.join("traffic.md")).unwrap();
+    for want in [
+        "SR 0.5x",
+        "SR 1.5x",
+        "| IDLE |",
+        "| RL (ours) |",
+        "by SR at 1.5x",
+        "random",
+    ] {
+        assert!(md.contains(want), "{want:?} not in traffic.md:\n{md}");
+    }
+    assert!(
+        std::fs::metadata(rep.join("fig_traffic.png"))
+            .unwrap()
+            .len()
+            > 10_000
+    );
+    // The levels are columns of the ordinary tables too.
+    let tables = std::fs::read_to_string(rep.join("tables.md")).unwrap();
+    assert!(tables.contains("Highway-fast@half"), "{tables}");
 }

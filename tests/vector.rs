@@ -35,8 +35,7 @@ fn the_vector_env_equals_single_envs_with_the_same_seeds() {
     drop(v);
     for (i, first) in first.iter().enumerate() {
         let sim =
-            sumo_llm_rl::sim::start(Backend::Traci, common::sumo(), &scenario.sumocfg, 1, false)
-                .unwrap();
+            sumo_llm_rl::sim::start(Backend::Traci, common::sumo(), &scenario, 1, false).unwrap();
         let mut env =
             Env::new(sim, scenario.clone(), EnvConfig::default(), StartKind::Main).unwrap();
         let mut ep_seed = seed + i as u64;
@@ -197,8 +196,7 @@ fn scripted_episode(env: &mut Env, seed: u64) -> Vec<sumo_llm_rl::env::StepRecor
 fn a_seed_gives_the_same_episode_whatever_its_sumo_ran_before() {
     let s = common::scenario("highway-fast");
     let env = || {
-        let sim =
-            sumo_llm_rl::sim::start(Backend::Traci, common::sumo(), &s.sumocfg, 1, false).unwrap();
+        let sim = sumo_llm_rl::sim::start(Backend::Traci, common::sumo(), &s, 1, false).unwrap();
         Env::new(sim, s.clone(), EnvConfig::default(), StartKind::Main).unwrap()
     };
     let mut used = env();

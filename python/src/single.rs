@@ -54,7 +54,7 @@ impl NativeEnv {
                 let sim = sumo_llm_rl::sim::start_logged(
                     s.backend,
                     &s.sumo,
-                    &s.scenario.sumocfg,
+                    &s.scenario,
                     0,
                     gui,
                     s.log.as_deref(),

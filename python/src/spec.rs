@@ -77,8 +77,9 @@ pub fn build(args: &Args) -> PyResult<VecEnvSpec> {
     let backend = choice::<Backend>("backend", &args.backend)?;
     let start = choice::<StartKind>("ego_start", &args.ego_start)?;
     let cfg = env_config(args, &root)?;
-    let scenario =
-        Scenario::load(&args.net, &root).map_err(|e| PyValueError::new_err(e.to_string()))?;
+    let scenario = Scenario::load(&args.net, &root)
+        .and_then(|s| s.with_traffic(&cfg.traffic))
+        .map_err(|e| PyValueError::new_err(e.to_string()))?;
     let sumo = Discovery::from_env(args.sumo_home.clone(), true)
         .find()
         .map_err(|e| PyRuntimeError::new_err(format!("finding SUMO: {e}")))?;

@@ -170,7 +170,7 @@ pub fn bench_llm(
 
 /// The environment every row runs on: `scenario` over TraCI, default settings and start.
 fn traci_env(sumo: &SumoInstall, scenario: &Scenario) -> Result<Env, BenchError> {
-    let sim = TraciSim::for_scenario(sumo, &scenario.sumocfg, 0, false)?;
+    let sim = TraciSim::for_scenario(sumo, scenario, 0, false)?;
     let cfg = EnvConfig::default();
     Ok(Env::new(
         Box::new(sim),

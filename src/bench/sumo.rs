@@ -180,7 +180,7 @@ pub fn bench_net(
     };
     let mut envs = Vec::new();
     for &b in backends {
-        let sim = crate::sim::start(b, sumo, &scenario.sumocfg, 0, false)?;
+        let sim = crate::sim::start(b, sumo, scenario, 0, false)?;
         envs.push(Env::new(
             sim,
             scenario.clone(),

@@ -145,6 +145,18 @@ pub struct Cli {
     /// Override the observation mode of the environment settings.
     #[arg(long, global = true, value_enum)]
     pub obs_mode: Option<ObsMode>,
+    /// Background traffic: multiply every flow's demand (SUMO's --scale), 0 < x <= 4.
+    #[arg(long, global = true, value_name = "X", allow_negative_numbers = true)]
+    pub demand_scale: Option<f64>,
+    /// Background traffic: share of trucks, 0 ..= 1 (default: the net's own, 15 %).
+    #[arg(long, global = true, value_name = "P", allow_negative_numbers = true)]
+    pub truck_share: Option<f64>,
+    /// Background traffic: Krauss sigma (driver imperfection) of every background type, 0 ..= 1.
+    #[arg(long, global = true, value_name = "S", allow_negative_numbers = true)]
+    pub sigma: Option<f64>,
+    /// Background traffic: multiply the spread of desired speeds, 0 ..= 4 (0: all alike).
+    #[arg(long, global = true, value_name = "K", allow_negative_numbers = true)]
+    pub speed_spread: Option<f64>,
     /// Extra per-step records of evaluations: `neighbours` writes eval/<net>/neighbours.csv
     /// (ids, lane, position, speed of the vehicles around the ego), which `show` draws.
     #[arg(long, global = true, value_enum, value_delimiter = ',')]

@@ -192,6 +192,25 @@ fn env_config(cli: &Cli, root: &Path) -> Result<EnvConfig> {
     } else if profile(cli) == Profile::Paper {
         cfg.observation.mode = ObsMode::Paper;
     }
+    let t = &mut cfg.traffic;
+    t.demand_scale = cli.demand_scale.unwrap_or(t.demand_scale);
+    t.truck_share = cli.truck_share.or(t.truck_share);
+    t.sigma = cli.sigma.or(t.sigma);
+    t.speed_spread = cli.speed_spread.unwrap_or(t.speed_spread);
+    if let Err((field, detail)) = cfg.traffic.validate() {
+        let given = match field {
+            "traffic.demand_scale" => cli.demand_scale.is_some(),
+            "traffic.truck_share" => cli.truck_share.is_some(),
+            "traffic.sigma" => cli.sigma.is_some(),
+            _ => cli.speed_spread.is_some(),
+        };
+        if given {
+            bail!(
+                "{} {detail}",
+                field.replace("traffic.", "--").replace('_', "-")
+            );
+        }
+    }
     cfg.validate("the environment settings")?;
     Ok(cfg)
 }

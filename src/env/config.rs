@@ -165,6 +165,8 @@ pub struct EnvConfig {
     pub reward: HighwayReward,
     pub merge_reward: MergeReward,
     pub ego: EgoControl,
+    /// The background traffic (`[traffic]`; the net's own by default).
+    pub traffic: crate::traffic::Traffic,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -215,7 +217,8 @@ impl EnvConfig {
         self.actions.validate().map_err(|(f, d)| bad(f, d))?;
         self.reward.validate().map_err(|(f, d)| bad(f, d))?;
         self.merge_reward.validate().map_err(|(f, d)| bad(f, d))?;
-        self.ego.validate().map_err(|(f, d)| bad(f, d))
+        self.ego.validate().map_err(|(f, d)| bad(f, d))?;
+        self.traffic.validate().map_err(|(f, d)| bad(f, d))
     }
 }
 

@@ -120,6 +120,16 @@ impl Env {
         cfg: EnvConfig,
         start: StartKind,
     ) -> Result<Env> {
+        // The simulator was started with the scenario's traffic options; settings naming
+        // other traffic would be recorded beside results of the net's own.
+        if scenario.traffic != cfg.traffic {
+            return Err(EnvError::Usage(format!(
+                "the environment settings ask for traffic {} but {} was started with {}",
+                cfg.traffic.label(),
+                scenario.name,
+                scenario.traffic.label()
+            )));
+        }
         let start = match start {
             StartKind::Main => scenario.ego.ego.main_start(),
             StartKind::Ramp => scenario.ego.ego.ramp.clone().ok_or_else(|| {

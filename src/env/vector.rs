@@ -355,7 +355,7 @@ pub fn launch(spec: VecEnvSpec, n: usize, seed: u64) -> Result<VecEnv> {
         let sim = crate::sim::start_logged(
             spec.backend,
             &spec.sumo,
-            &spec.scenario.sumocfg,
+            &spec.scenario,
             seed + i as u64,
             false,
             spec.log.as_deref(),

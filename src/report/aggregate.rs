@@ -62,6 +62,9 @@ pub struct Configuration {
     pub llm_label: Option<String>,
     /// Per eval net, in `net_order`.
     pub nets: Vec<NetSummary>,
+    /// IDLE's and random's results on the same episodes as this configuration's cells (from
+    /// their `baselines.json`), by agent, per eval net.
+    pub baselines: BTreeMap<String, Vec<NetSummary>>,
 }
 
 impl Configuration {
@@ -142,11 +145,55 @@ fn summarise(key: ConfigKey, cells: &[&Cell]) -> Configuration {
         .map(|(net, runs)| net_summary(net, &runs))
         .collect();
     nets.sort_by(|a, b| net_order(&a.net, &b.net));
+    let baselines = baseline_summaries(cells);
     Configuration {
         key,
         llm_label,
         nets,
+        baselines,
     }
+}
+
+impl Configuration {
+    /// The baseline `agent`'s results on `net` beside this configuration.
+    pub fn baseline(&self, agent: &str, net: &str) -> Option<&NetSummary> {
+        self.baselines.get(agent)?.iter().find(|n| n.net == net)
+    }
+}
+
+/// A cell's evaluations of one net: (cell, metrics) per cell.
+type Runs<'a> = Vec<(&'a Cell, &'a Metrics)>;
+
+/// IDLE's and random's summaries per net over `cells`' `baselines.json`, by agent.
+fn baseline_summaries(cells: &[&Cell]) -> BTreeMap<String, Vec<NetSummary>> {
+    let mut by_agent: BTreeMap<&str, BTreeMap<&str, Runs>> = BTreeMap::new();
+    for c in cells {
+        for (net, agents) in &c.baselines {
+            for (agent, m) in agents {
+                by_agent
+                    .entry(agent.as_str())
+                    .or_default()
+                    .entry(net.as_str())
+                    .or_default()
+                    .push((c, m));
+            }
+        }
+    }
+    by_agent
+        .into_iter()
+        .map(|(agent, per_net)| {
+            let mut v: Vec<NetSummary> = per_net
+                .into_iter()
+                .map(|(net, runs)| NetSummary {
+                    // The paper's numbers are the agent's, not its baselines'.
+                    paper: PaperValues::default(),
+                    ..net_summary(net, &runs)
+                })
+                .collect();
+            v.sort_by(|a, b| net_order(&a.net, &b.net));
+            (agent.to_owned(), v)
+        })
+        .collect()
 }
 
 fn net_summary(net: &str, runs: &[(&Cell, &Metrics)]) -> NetSummary {
@@ -217,7 +264,23 @@ pub fn net_order(a: &str, b: &str) -> Ordering {
             _ => 3,
         }
     }
-    rank(a).cmp(&rank(b)).then_with(|| a.cmp(b))
+    // `merge@1.5x`: the net, then its traffic level by the number it starts with.
+    fn level(l: Option<&str>) -> (f64, &str) {
+        let l = l.unwrap_or("");
+        let digits = l
+            .find(|c: char| !(c.is_ascii_digit() || c == '.'))
+            .unwrap_or(l.len());
+        (l[..digits].parse().unwrap_or(f64::INFINITY), l)
+    }
+    let (an, al) = a.split_once('@').map_or((a, None), |(n, l)| (n, Some(l)));
+    let (bn, bl) = b.split_once('@').map_or((b, None), |(n, l)| (n, Some(l)));
+    let (la, lb) = (level(al), level(bl));
+    rank(an)
+        .cmp(&rank(bn))
+        .then_with(|| an.cmp(bn))
+        .then_with(|| al.is_some().cmp(&bl.is_some()))
+        .then_with(|| la.0.total_cmp(&lb.0))
+        .then_with(|| la.1.cmp(lb.1))
 }
 
 /// The paper's order of shaping schemes, then any others by name.

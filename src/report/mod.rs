@@ -16,6 +16,7 @@ mod results_csv;
 pub mod run_dir;
 pub mod stats;
 mod tables;
+mod traffic;
 
 pub use run_dir::write_run_report;
 
@@ -76,7 +77,8 @@ pub struct ReportSummary {
 /// Reads every cell under `inputs`, merges them and writes into `out` (created if missing):
 /// `tables.md`, `seeds.md` (statistics over seeds), `table_{rl,llm,hybrid,baseline}.tex`,
 /// `results.csv`, `configurations.csv`
-/// `fig_{tradeoff,schemes,rl_steps,learning}.{svg,png}` and `worst_episodes.md`. Each file is
+/// `fig_{tradeoff,schemes,rl_steps,learning}.{svg,png}`, `worst_episodes.md` and, for a
+/// sweep with a traffic axis, `traffic.md` and `fig_traffic.{svg,png}`. Each file is
 /// written atomically.
 pub fn report(inputs: &[PathBuf], out: &Path) -> Result<ReportSummary, ReportError> {
     let sweep = read::read_inputs(inputs)?;
@@ -137,6 +139,7 @@ pub fn report(inputs: &[PathBuf], out: &Path) -> Result<ReportSummary, ReportErr
     )?;
     written.extend(plots::write_figures(out, &configs)?);
     written.extend(curves::write_cell_views(out, &sweep.cells)?);
+    written.extend(traffic::write(out, &sweep.cells)?);
 
     Ok(ReportSummary {
         cells_read: sweep.cells.len(),

@@ -55,6 +55,9 @@ pub struct CellSpec {
     pub eval_nets: Vec<String>,
     #[serde(default)]
     pub paper: BTreeMap<String, PaperValues>,
+    /// The evaluation's traffic levels (empty: the nets' own traffic).
+    #[serde(default)]
+    pub traffic: Vec<crate::sweep::grid::TrafficLevel>,
 }
 
 #[derive(Debug, Clone, Copy, Default, PartialEq, Deserialize)]
@@ -99,6 +102,9 @@ pub struct Metrics {
     pub collisions_by_kind: Option<Collisions>,
     pub min_ttc_p5: Option<f64>,
     pub llm: Option<LlmStats>,
+    /// The traffic the episodes ran in (absent before traffic could vary: the net's own).
+    #[serde(default)]
+    pub traffic: Option<crate::traffic::Traffic>,
 }
 
 impl Metrics {
@@ -202,15 +208,16 @@ fn read_cell(dir: &Path) -> Result<Cell, ReportError> {
     let mut evals = Vec::with_capacity(spec.eval_nets.len());
     let mut baselines = BTreeMap::new();
     let mut raw = vec![spec_raw];
-    for net in &spec.eval_nets {
-        let net = crate::eval::net_dir_name(net);
-        let path = dir.join("eval").join(&net).join("metrics.json");
+    for (net, name) in eval_dirs(&spec) {
+        let path = dir.join("eval").join(&name).join("metrics.json");
         let value: serde_json::Value = read_json(&path)?;
-        let m: Metrics = from_value(&path, value.clone())?;
+        let mut m: Metrics = from_value(&path, value.clone())?;
         check_metrics(&path, &net, &m)?;
-        let b = dir.join("eval").join(&net).join("baselines.json");
+        // A traffic level is a column of its own: `merge@1.5x`.
+        m.net.clone_from(&name);
+        let b = dir.join("eval").join(&name).join("baselines.json");
         if b.is_file() {
-            baselines.insert(m.net.clone(), read_baselines(&b, &m.net)?);
+            baselines.insert(m.net.clone(), read_baselines(&b, &net, &name)?);
         }
         raw.push(value);
         evals.push(m);
@@ -224,8 +231,31 @@ fn read_cell(dir: &Path) -> Result<Cell, ReportError> {
     })
 }
 
-/// `baselines.json`'s metrics per agent, checked as a cell's own are.
-fn read_baselines(path: &Path, net: &str) -> Result<BTreeMap<String, Metrics>, ReportError> {
+/// A cell's evaluations: (net as metrics.json names it, directory under `eval/`).
+fn eval_dirs(spec: &CellSpec) -> Vec<(String, String)> {
+    let levels: Vec<Option<&crate::sweep::grid::TrafficLevel>> = if spec.traffic.is_empty() {
+        vec![None]
+    } else {
+        spec.traffic.iter().map(Some).collect()
+    };
+    let mut out = Vec::new();
+    for net in &spec.eval_nets {
+        for l in &levels {
+            out.push((
+                crate::eval::net_dir_name(net),
+                crate::sweep::grid::eval_dir_name(net, *l),
+            ));
+        }
+    }
+    out
+}
+
+/// `baselines.json`'s metrics per agent, checked as a cell's own are, under the name `as_net`.
+fn read_baselines(
+    path: &Path,
+    net: &str,
+    as_net: &str,
+) -> Result<BTreeMap<String, Metrics>, ReportError> {
     let value: serde_json::Value = read_json(path)?;
     let agents = value
         .get("agents")
@@ -241,8 +271,9 @@ fn read_baselines(path: &Path, net: &str) -> Result<BTreeMap<String, Metrics>, R
         if let Some(o) = v.as_object_mut() {
             o.insert("net".into(), serde_json::Value::String(net.to_owned()));
         }
-        let m: Metrics = from_value(path, v)?;
+        let mut m: Metrics = from_value(path, v)?;
         check_metrics(path, net, &m)?;
+        as_net.clone_into(&mut m.net);
         out.insert(agent.clone(), m);
     }
     Ok(out)

@@ -262,13 +262,29 @@ pub fn rl_table(configs: &[Configuration]) -> Table {
             ]);
             rows.push(row);
         }
+        for (agent, s) in baselines_at(&rl, &net) {
+            let mut row = vec![net_label(&net)];
+            if by_train {
+                row.push("-".into());
+            }
+            row.extend([
+                agent.to_owned(),
+                seeds_text(s),
+                sr_text(s),
+                ci_text(s),
+                sr_paper_text(s),
+                lc_text(s),
+                speed_text(s),
+            ]);
+            rows.push(row);
+        }
     }
     Table {
         title: "RL-only".into(),
         caption: format!(
             "RL-only agents per eval environment and training steps: success rate (SR, %) with \
              its 95% CI, mean commanded lane changes per episode (LC) and speed score. \
-             Several seeds show mean ± sample std. {PAPER_NOTE}"
+             Several seeds show mean ± sample std. {BASELINE_NOTE} {PAPER_NOTE}"
         ),
         label: "tab:ours-rl".into(),
         groups: vec![],
@@ -286,17 +302,17 @@ pub fn llm_table(configs: &[Configuration]) -> Table {
     let llm = of_family(configs, Family::Llm);
     let mut models: Vec<&&Configuration> = llm.iter().collect();
     models.sort_by_key(|c| c.llm_display());
-    let rows = nets_of(&llm)
+    let nets = nets_of(&llm);
+    let agents = baseline_agents(&llm, &nets);
+    let rows = nets
         .iter()
         .map(|net| {
             let mut row = vec![net_label(net)];
             for c in &models {
-                match c.net(net) {
-                    Some(s) => {
-                        row.extend([sr_text(s), sr_paper_text(s), lc_text(s), speed_text(s)]);
-                    }
-                    None => row.extend(["-".to_string(), "-".into(), "-".into(), "-".into()]),
-                }
+                row.extend(four_values(c.net(net)));
+            }
+            for a in &agents {
+                row.extend(four_values(baseline_of(&llm, a, net)));
             }
             row
         })
@@ -305,10 +321,14 @@ pub fn llm_table(configs: &[Configuration]) -> Table {
         title: "LLM-only".into(),
         caption: format!(
             "LLM-only agents per eval environment: success rate (SR, %), mean commanded lane \
-             changes (LC) and speed score for each model. {PAPER_NOTE}"
+             changes (LC) and speed score for each model. {BASELINE_NOTE} {PAPER_NOTE}"
         ),
         label: "tab:ours-llm".into(),
-        groups: models.iter().map(|c| group_label(c)).collect(),
+        groups: models
+            .iter()
+            .map(|c| group_label(c))
+            .chain(agents.iter().map(|a| baseline_name(a).to_owned()))
+            .collect(),
         lead: vec!["Environment".into()],
         per_group: ["SR (%)", "SR no coll. (%)", "Avg LC", "Speed"]
             .map(String::from)
@@ -346,12 +366,16 @@ pub fn hybrid_table(configs: &[Configuration]) -> Table {
         })
         .collect();
     let mut rows = Vec::new();
-    for net in nets_of(&hy) {
-        rows.extend(
-            row_keys
-                .iter()
-                .filter_map(|key| hybrid_row(&hy, &schemes, &net, key, by_train)),
-        );
+    let nets = nets_of(&hy);
+    let agents = baseline_agents(&hy, &nets);
+    for net in &nets {
+        rows.extend(row_keys.iter().filter_map(|key| {
+            let mut row = hybrid_row(&hy, &schemes, net, key, by_train)?;
+            for a in &agents {
+                row.extend(four_values(baseline_of(&hy, a, net)));
+            }
+            Some(row)
+        }));
     }
     let mut lead = vec!["Environment".to_string()];
     if by_train {
@@ -363,10 +387,14 @@ pub fn hybrid_table(configs: &[Configuration]) -> Table {
         caption: format!(
             "Hybrid agents (DQN with LLM reward shaping) per eval environment, training steps \
              and LLM: success rate (SR, %), mean commanded lane changes (LC) and speed score \
-             under each shaping scheme. {PAPER_NOTE}"
+             under each shaping scheme. {BASELINE_NOTE} {PAPER_NOTE}"
         ),
         label: "tab:ours-hybrid".into(),
-        groups: schemes.iter().map(|s| net_label(s)).collect(),
+        groups: schemes
+            .iter()
+            .map(|s| net_label(s))
+            .chain(agents.iter().map(|a| baseline_name(a).to_owned()))
+            .collect(),
         lead,
         per_group: ["SR (%)", "SR no coll. (%)", "Avg LC", "Speed"]
             .map(String::from)
@@ -414,6 +442,52 @@ fn hybrid_row(
         }
     }
     Some(row)
+}
+
+const BASELINE_NOTE: &str = "IDLE and random ran the same episodes (same nets, episode seeds, \
+                             SUMO version and environment settings).";
+
+/// How a baseline agent is shown.
+fn baseline_name(agent: &str) -> &str {
+    match agent {
+        "idle" => "IDLE",
+        other => other,
+    }
+}
+
+/// IDLE and random beside `configs` on `net`, where their evaluations computed them.
+fn baselines_at<'a>(
+    configs: &[&'a Configuration],
+    net: &str,
+) -> Vec<(&'static str, &'a NetSummary)> {
+    ["idle", "random"]
+        .into_iter()
+        .filter_map(|a| baseline_of(configs, a, net).map(|s| (baseline_name(a), s)))
+        .collect()
+}
+
+fn baseline_of<'a>(
+    configs: &[&'a Configuration],
+    agent: &str,
+    net: &str,
+) -> Option<&'a NetSummary> {
+    configs.iter().find_map(|c| c.baseline(agent, net))
+}
+
+/// The baseline agents any of `configs` has on any of `nets`.
+fn baseline_agents(configs: &[&Configuration], nets: &[String]) -> Vec<&'static str> {
+    ["idle", "random"]
+        .into_iter()
+        .filter(|a| nets.iter().any(|n| baseline_of(configs, a, n).is_some()))
+        .collect()
+}
+
+/// SR, SR without collision, LC and speed, or four dashes.
+fn four_values(s: Option<&NetSummary>) -> [String; 4] {
+    match s {
+        Some(s) => [sr_text(s), sr_paper_text(s), lc_text(s), speed_text(s)],
+        None => ["-".to_string(), "-".into(), "-".into(), "-".into()],
+    }
 }
 
 /// Baselines (idle, random): rows agent x eval net.

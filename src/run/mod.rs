@@ -190,6 +190,8 @@ struct MetricsFile<'a> {
     backend: &'static str,
     sumo_version: &'a str,
     traci_api: i32,
+    /// The background traffic the episodes ran in.
+    traffic: &'a crate::traffic::Traffic,
     #[serde(flatten)]
     metrics: &'a Metrics,
     /// LLM calls, fallbacks and latency (llm agent).
@@ -221,13 +223,13 @@ fn write(path: &Path, bytes: &[u8]) -> Result<()> {
 }
 
 fn make_env(sumo: &SumoInstall, root: &Path, net: &str, spec: &RunSpec) -> Result<Env> {
-    let scenario = Scenario::load(net, root)?;
+    let scenario = Scenario::load(net, root)?.with_traffic(&spec.env.traffic)?;
     // SUMO's warnings (one per collision) go to the run's log, not the terminal.
     let log = spec.out.join("sumo.log");
     let sim = crate::sim::start_logged(
         spec.backend,
         sumo,
-        &scenario.sumocfg,
+        &scenario,
         spec.seed,
         spec.gui,
         Some(&log),
@@ -453,7 +455,7 @@ fn train_vector(
     let vspec = crate::env::vector::VecEnvSpec {
         backend: spec.backend,
         sumo: sumo.clone(),
-        scenario: Scenario::load(net, root)?,
+        scenario: Scenario::load(net, root)?.with_traffic(&spec.env.traffic)?,
         cfg: spec.env.clone(),
         start: spec.ego_start,
         log: Some(spec.out.join("sumo.log")),
@@ -881,6 +883,7 @@ fn eval_net(
         backend: info.backend,
         sumo_version: &info.sumo_version,
         traci_api: info.api_version,
+        traffic: &spec.env.traffic,
         metrics: &m,
         llm: llm.or_else(|| policy.stats()),
     };

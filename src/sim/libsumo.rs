@@ -139,11 +139,11 @@ impl LibsumoSim {
     /// Starts SUMO in this process on a scenario; its warnings go to `log` when given.
     pub fn for_scenario(
         sumo: &SumoInstall,
-        sumocfg: &Path,
+        scenario: &crate::scenario::Scenario,
         seed: u64,
         log: Option<&Path>,
     ) -> Result<LibsumoSim> {
-        let mut opts = super::traci::launch_options(sumo, sumocfg, false);
+        let mut opts = super::traci::scenario_options(sumo, scenario, false);
         opts.seed = seed;
         opts.log = log.map(Path::to_path_buf);
         Self::start(sumo, opts)

@@ -173,11 +173,11 @@ impl crate::named::Named for Backend {
 pub fn start(
     backend: Backend,
     sumo: &crate::provision::SumoInstall,
-    sumocfg: &Path,
+    scenario: &crate::scenario::Scenario,
     seed: u64,
     gui: bool,
 ) -> Result<Box<dyn Simulator>> {
-    start_logged(backend, sumo, sumocfg, seed, gui, None)
+    start_logged(backend, sumo, scenario, seed, gui, None)
 }
 
 /// Starts `backend` on a scenario. The traci backend appends SUMO's stdout and stderr to
@@ -185,14 +185,14 @@ pub fn start(
 pub fn start_logged(
     backend: Backend,
     sumo: &crate::provision::SumoInstall,
-    sumocfg: &Path,
+    scenario: &crate::scenario::Scenario,
     seed: u64,
     gui: bool,
     log: Option<&Path>,
 ) -> Result<Box<dyn Simulator>> {
     match backend {
         Backend::Traci => {
-            let mut opts = traci::launch_options(sumo, sumocfg, gui);
+            let mut opts = traci::scenario_options(sumo, scenario, gui);
             opts.seed = seed;
             opts.log = log.map(Path::to_path_buf);
             Ok(Box::new(traci::TraciSim::start(sumo, opts)?))
@@ -205,7 +205,7 @@ pub fn start_logged(
                 ));
             }
             Ok(Box::new(libsumo::LibsumoSim::for_scenario(
-                sumo, sumocfg, seed, log,
+                sumo, scenario, seed, log,
             )?))
         }
         #[cfg(not(feature = "libsumo"))]

@@ -76,6 +76,17 @@ pub fn launch_options(sumo: &SumoInstall, sumocfg: &Path, gui: bool) -> LaunchOp
     opts
 }
 
+/// [`launch_options`] for a scenario, with its traffic's SUMO options last.
+pub fn scenario_options(
+    sumo: &SumoInstall,
+    scenario: &crate::scenario::Scenario,
+    gui: bool,
+) -> LaunchOptions {
+    let mut opts = launch_options(sumo, &scenario.sumocfg, gui);
+    opts.extra_args.extend(scenario.sumo_args.iter().cloned());
+    opts
+}
+
 pub struct TraciSim {
     rt: Runtime,
     client: Option<Client>,
@@ -100,11 +111,11 @@ impl TraciSim {
     /// Starts `sumo` (or `sumo-gui`) of `sumo` on a scenario.
     pub fn for_scenario(
         sumo: &SumoInstall,
-        sumocfg: &Path,
+        scenario: &crate::scenario::Scenario,
         seed: u64,
         gui: bool,
     ) -> Result<TraciSim> {
-        let mut opts = launch_options(sumo, sumocfg, gui);
+        let mut opts = scenario_options(sumo, scenario, gui);
         opts.seed = seed;
         Self::start(sumo, opts)
     }

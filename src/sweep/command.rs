@@ -107,7 +107,23 @@ fn load(opts: &SweepOptions) -> Result<Grid> {
     if let Some(u) = &opts.llm_url {
         file.set_llm_url(u);
     }
-    let cells = file.cells(&opts.config)?;
+    let mut cells = file.cells(&opts.config)?;
+    for c in &mut cells {
+        // Models are named relative to the project root, as `out` is.
+        if let Some(m) = c.model.as_mut() {
+            if m.is_relative() {
+                *m = opts.root.join(&*m);
+            }
+            if !m.is_dir() {
+                return Err(CommandError::CellArgs {
+                    config: opts.config.clone(),
+                    cell: c.name.clone(),
+                    args: vec![m.display().to_string()],
+                    detail: "models = [...]: no such checkpoint directory".into(),
+                });
+            }
+        }
+    }
     for c in &cells {
         (opts.check_cell)(c).map_err(|detail| CommandError::CellArgs {
             config: opts.config.clone(),

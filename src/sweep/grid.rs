@@ -107,6 +107,66 @@ pub struct Group {
     pub eval_nets: Option<Vec<String>>,
     #[serde(default)]
     pub args: Vec<String>,
+    /// Trained models to evaluate instead of training (checkpoint directories, e.g. from
+    /// `import-sb3`): one cell each, seeded in turn by `seeds` (one per model) or 0, 1, ...;
+    /// `steps`, `llms` and `schemes` then describe the models (at most one value each).
+    #[serde(default)]
+    pub models: Vec<PathBuf>,
+    /// What the models were trained on, as tables show it (default: the sweep's train_net),
+    /// e.g. "highway-fast (authors)" to keep them apart from ours.
+    #[serde(default)]
+    pub trained_on: Option<String>,
+}
+
+/// One `[[traffic]]`: a level of the evaluation's traffic axis. Every cell is evaluated on
+/// every net at every level, into `eval/<net>@<name>/`; absent fields keep the net's own.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TrafficLevel {
+    pub name: String,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub demand_scale: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub truck_share: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sigma: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub speed_spread: Option<f64>,
+}
+
+impl TrafficLevel {
+    /// The eval flags of this level.
+    pub fn args(&self) -> Vec<String> {
+        [
+            ("--demand-scale", self.demand_scale),
+            ("--truck-share", self.truck_share),
+            ("--sigma", self.sigma),
+            ("--speed-spread", self.speed_spread),
+        ]
+        .into_iter()
+        .filter_map(|(f, v)| v.map(|v| [f.to_owned(), v.to_string()]))
+        .flatten()
+        .collect()
+    }
+
+    fn traffic(&self) -> crate::traffic::Traffic {
+        let d = crate::traffic::Traffic::default();
+        crate::traffic::Traffic {
+            demand_scale: self.demand_scale.unwrap_or(d.demand_scale),
+            truck_share: self.truck_share,
+            sigma: self.sigma,
+            speed_spread: self.speed_spread.unwrap_or(d.speed_spread),
+        }
+    }
+}
+
+/// The directory name of `net`'s evaluation at traffic `level` under a cell's `eval/`.
+pub fn eval_dir_name(net: &str, level: Option<&TrafficLevel>) -> String {
+    let base = crate::eval::net_dir_name(net);
+    match level {
+        Some(l) => format!("{base}@{}", l.name),
+        None => base,
+    }
 }
 
 /// A published number to show beside ours: matches every cell whose fields equal the given
@@ -137,6 +197,9 @@ pub struct SweepFile {
     pub llms: BTreeMap<String, String>,
     #[serde(default)]
     pub group: Vec<Group>,
+    /// The evaluation's traffic axis (none: the nets' own traffic, into `eval/<net>/`).
+    #[serde(default)]
+    pub traffic: Vec<TrafficLevel>,
     #[serde(default)]
     pub paper: Vec<PaperEntry>,
 }
@@ -170,11 +233,33 @@ pub struct Cell {
     /// The paper's values per evaluation net, where the sweep file gives them.
     #[serde(default)]
     pub paper: BTreeMap<String, PaperValue>,
+    /// A trained model this cell evaluates instead of training one.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub model: Option<PathBuf>,
+    /// The traffic levels every net is evaluated at (empty: the net's own).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub traffic: Vec<TrafficLevel>,
 }
 
 impl Cell {
     pub fn trains(&self) -> bool {
-        self.train_steps.is_some()
+        self.train_steps.is_some() && self.model.is_none()
+    }
+
+    /// Every evaluation: (net, traffic level, directory name under `eval/`).
+    pub fn evals(&self) -> Vec<(&str, Option<&TrafficLevel>, String)> {
+        let levels: Vec<Option<&TrafficLevel>> = if self.traffic.is_empty() {
+            vec![None]
+        } else {
+            self.traffic.iter().map(Some).collect()
+        };
+        let mut out = Vec::new();
+        for net in &self.eval_nets {
+            for l in &levels {
+                out.push((net.as_str(), *l, eval_dir_name(net, *l)));
+            }
+        }
+        out
     }
 }
 
@@ -304,6 +389,17 @@ impl SweepFile {
             no_control(&at("eval_nets"), g.eval_nets.iter().flatten())?;
             no_control(&at("args"), &g.args)?;
         }
+        let mut names = BTreeSet::new();
+        for (i, t) in self.traffic.iter().enumerate() {
+            let at = format!("traffic level {} ({:?})", i + 1, t.name);
+            check_slug(&format!("{at}: name"), &t.name)?;
+            if !names.insert(&t.name) {
+                return Err(format!("{at}: the name appears twice"));
+            }
+            t.traffic()
+                .validate()
+                .map_err(|(field, detail)| format!("{at}: {}: {detail}", &field[8..]))?;
+        }
         for (i, p) in self.paper.iter().enumerate() {
             let at = format!("paper entry {}", i + 1);
             no_control(&format!("{at}: net"), [&p.net])?;
@@ -348,6 +444,17 @@ impl SweepFile {
                 family: g.family.name().into(),
                 detail: detail.to_owned(),
             };
+            if !g.models.is_empty() {
+                for c in self.model_cells(g).map_err(|d| bad(&d))? {
+                    cells.push((group, c));
+                }
+                continue;
+            }
+            if g.trained_on.is_some() {
+                return Err(bad(
+                    "trained_on describes models = [...]; this group has none",
+                ));
+            }
             let seeds = g.seeds.clone().unwrap_or_else(|| self.sweep.seeds.clone());
             if seeds.is_empty() {
                 return Err(bad("no seeds"));
@@ -449,7 +556,63 @@ impl SweepFile {
             episodes: g.episodes.unwrap_or(s.episodes),
             args,
             paper,
+            model: None,
+            traffic: self.traffic.clone(),
         }
+    }
+
+    /// The cells of a group of trained `models`: one per model, evaluated with `--model`.
+    fn model_cells(&self, g: &Group) -> Result<Vec<Cell>, String> {
+        if g.family == Family::Baseline || g.family == Family::Llm || !g.agents.is_empty() {
+            return Err("models = [...] are rl or hybrid DQN checkpoints (no agents)".into());
+        }
+        for (what, n) in [
+            ("steps", g.steps.len()),
+            ("llms", g.llms.len()),
+            ("schemes", g.schemes.len()),
+        ] {
+            if n > 1 {
+                return Err(format!("{what} describes the models: at most one value"));
+            }
+        }
+        let seeds: Vec<u64> = match &g.seeds {
+            Some(s) if s.len() != g.models.len() => {
+                return Err(format!(
+                    "{} seeds for {} models: give one seed per model, or none",
+                    s.len(),
+                    g.models.len()
+                ))
+            }
+            Some(s) => s.clone(),
+            None => (0..g.models.len() as u64).collect(),
+        };
+        let models = g.models.iter().map(|m| m.to_string_lossy().into_owned());
+        no_control("models", &models.collect::<Vec<_>>())?;
+        let mut out = Vec::new();
+        for (model, seed) in g.models.iter().zip(seeds) {
+            let llm = g.llms.first().map(String::as_str);
+            let mut c = self.cell(
+                g,
+                "rl",
+                llm,
+                g.schemes.first().copied(),
+                g.steps.first().copied(),
+                seed,
+            );
+            let stem = model
+                .file_name()
+                .map_or("model".into(), |n| slug(&n.to_string_lossy()));
+            let (rest, seed_part) = c.name.rsplit_once('-').unwrap_or((&c.name, ""));
+            c.name = format!("{rest}-{stem}-{seed_part}");
+            c.train_net = Some(
+                g.trained_on
+                    .clone()
+                    .unwrap_or_else(|| self.sweep.train_net.clone()),
+            );
+            c.model = Some(model.clone());
+            out.push(c);
+        }
+        Ok(out)
     }
 }
 
@@ -704,5 +867,68 @@ speed = 0.83
         let c = f.cells(p).unwrap();
         assert_eq!(c[0].llm.as_deref(), Some("openai:m@http://b:2"));
         assert_eq!(c[0].llm_label.as_deref(), Some("M"));
+    }
+
+    #[test]
+    fn models_and_traffic_levels() {
+        let c = cells(
+            r#"
+[[traffic]]
+name = "0.5x"
+demand_scale = 0.5
+[[traffic]]
+name = "trucks"
+truck_share = 0.4
+[[group]]
+family = "hybrid"
+llms = ["Qwen3-14B"]
+schemes = ["dense"]
+steps = [20000]
+trained_on = "highway-fast (authors)"
+models = ["m/q0", "m/q1"]
+"#,
+        )
+        .unwrap();
+        assert_eq!(c.len(), 2);
+        let q = &c[0];
+        assert_eq!(q.name, "hybrid-qwen3-14b-dense-20k-q0-s0");
+        assert!(!q.trains() && q.model.is_some());
+        assert_eq!(q.train_net.as_deref(), Some("highway-fast (authors)"));
+        let dirs: Vec<String> = q.evals().into_iter().map(|e| e.2).collect();
+        assert_eq!(
+            dirs,
+            [
+                "highway@0.5x",
+                "highway@trucks",
+                "merge@0.5x",
+                "merge@trucks"
+            ]
+        );
+        assert_eq!(q.traffic[1].args(), ["--truck-share", "0.4"]);
+
+        for (extra, want) in [
+            ("[[traffic]]\nname = \"a b\"\n", "name"),
+            ("[[traffic]]\nname = \"x\"\nsigma = 2.0\n", "sigma"),
+            (
+                "[[traffic]]\nname = \"x\"\n[[traffic]]\nname = \"x\"\n",
+                "twice",
+            ),
+            ("[[traffic]]\nname = \"x\"\nscale = 2.0\n", "scale"),
+            (
+                "[[group]]\nfamily = \"rl\"\nmodels = [\"a\"]\nseeds = [1, 2]\n",
+                "one seed per model",
+            ),
+            (
+                "[[group]]\nfamily = \"rl\"\nsteps = [1, 2]\nmodels = [\"a\"]\n",
+                "at most one",
+            ),
+            (
+                "[[group]]\nfamily = \"rl\"\nsteps = [1]\ntrained_on = \"x\"\n",
+                "trained_on",
+            ),
+        ] {
+            let e = cells(extra).unwrap_err().to_string();
+            assert!(e.contains(want), "{extra}: {e}");
+        }
     }
 }

@@ -415,16 +415,17 @@ fn run_phases(cell: &Cell, opts: &RunOptions, dir: &Path, log: &Path) -> Result<
     let mut base: Vec<String> = opts.common_args.clone();
     base.extend(["--agent".into(), cell.agent.clone()]);
     base.extend(["--seed".into(), cell.seed.to_string()]);
-    if let Some(l) = &cell.llm {
+    // A given model's LLM and scheme only describe how it was trained.
+    if let (Some(l), None) = (&cell.llm, &cell.model) {
         base.extend(["--llm".into(), l.clone()]);
         base.extend(["--llm-cache".into(), opts.llm_cache.display().to_string()]);
     }
-    if let Some(s) = cell.scheme {
+    if let (Some(s), None) = (cell.scheme, &cell.model) {
         base.push("--scheme".into());
         base.push(format!("{s:?}").to_lowercase());
     }
     base.push("--quiet".into());
-    if let (Some(steps), Some(net)) = (cell.train_steps, &cell.train_net) {
+    if let (Some(steps), Some(net), true) = (cell.train_steps, &cell.train_net, cell.trains()) {
         if !training_finished(&train, steps) {
             let mut args = vec!["train".to_string()];
             args.extend(base.iter().cloned());
@@ -445,8 +446,7 @@ fn run_phases(cell: &Cell, opts: &RunOptions, dir: &Path, log: &Path) -> Result<
             child(opts, &args, log, "train")?;
         }
     }
-    for net in &cell.eval_nets {
-        let name = crate::eval::net_dir_name(net);
+    for (net, level, name) in cell.evals() {
         let final_dir = dir.join("eval").join(&name);
         if final_dir.join("metrics.json").is_file() {
             continue;
@@ -454,13 +454,20 @@ fn run_phases(cell: &Cell, opts: &RunOptions, dir: &Path, log: &Path) -> Result<
         let run_dir = dir.join("runs").join(&name);
         let mut args = vec!["eval".to_string()];
         args.extend(base.iter().cloned());
-        args.extend(["--net".into(), net.clone()]);
+        args.extend(["--net".into(), net.to_owned()]);
         args.extend(["--episodes".into(), cell.episodes.to_string()]);
-        if cell.trains() {
+        if let Some(m) = &cell.model {
+            args.extend(["--model".into(), m.display().to_string()]);
+        } else if cell.trains() {
             args.extend(["--model".into(), train.display().to_string()]);
         }
         args.extend(["--out".into(), run_dir.display().to_string()]);
         args.extend(cell.args.iter().cloned());
+        args.extend(
+            level
+                .map(super::grid::TrafficLevel::args)
+                .unwrap_or_default(),
+        );
         child(opts, &args, log, &format!("eval {net}"))?;
         // The run names its eval directory after the scenario; copy metrics last, so a
         // metrics.json in eval/ always has its episodes.csv beside it.

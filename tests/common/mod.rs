@@ -137,7 +137,7 @@ pub fn scenario(name: &str) -> Scenario {
 pub fn traci_env(scenario: &Scenario, seed: u64) -> sumo_llm_rl::env::Env {
     use sumo_llm_rl::env::{Env, EnvConfig, StartKind};
     let backend = sumo_llm_rl::sim::Backend::Traci;
-    let sim = sumo_llm_rl::sim::start(backend, sumo(), &scenario.sumocfg, seed, false).unwrap();
+    let sim = sumo_llm_rl::sim::start(backend, sumo(), scenario, seed, false).unwrap();
     Env::new(sim, scenario.clone(), EnvConfig::default(), StartKind::Main).unwrap()
 }
 
@@ -157,7 +157,7 @@ pub fn traci_vec_spec(scenario: Scenario) -> sumo_llm_rl::env::vector::VecEnvSpe
 /// (SUMO's own insertion, as the Python client would do it), driven by our client.
 pub async fn client_with_ego(sumo: &SumoInstall, name: &str, seed: u64) -> (SumoProcess, Client) {
     let s = scenario(name);
-    let mut opts = sumo_llm_rl::sim::traci::launch_options(sumo, &s.sumocfg, false);
+    let mut opts = sumo_llm_rl::sim::traci::scenario_options(sumo, &s, false);
     opts.seed = seed;
     let (proc, mut c) = launch(&opts).await.unwrap();
     c.simulation_step(s.ego.episode.warmup_s).await.unwrap();
