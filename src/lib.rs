@@ -27,6 +27,7 @@ pub mod bench;
 pub mod cli;
 pub mod env;
 pub mod eval;
+pub mod fonts;
 pub mod fsutil;
 pub mod llm;
 pub mod named;

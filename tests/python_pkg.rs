@@ -12,6 +12,7 @@ use std::process::Command;
 use std::sync::OnceLock;
 
 /// The maturin the package is built with (PyPI).
+const MOVIEPY: &str = "moviepy==2.2.1";
 const MATURIN: &str = "maturin==1.16.0";
 
 fn venv() -> PathBuf {
@@ -34,12 +35,14 @@ fn make_venv() -> PathBuf {
     let reference = common::reference::python();
     let dir = venv();
     let python = dir.join("bin").join("python");
-    let has_maturin = python.is_file()
-        && Command::new(&python)
-            .args(["-m", "maturin", "--version"])
-            .output()
-            .is_ok_and(|o| o.status.success());
-    if !has_maturin {
+    let has = |args: &[&str]| {
+        python.is_file()
+            && Command::new(&python)
+                .args(args)
+                .output()
+                .is_ok_and(|o| o.status.success())
+    };
+    if !has(&["-m", "maturin", "--version"]) {
         common::run(Command::new(&reference).arg("-m").arg("venv").arg(&dir));
         common::run(Command::new(&python).args([
             "-m",
@@ -48,6 +51,18 @@ fn make_venv() -> PathBuf {
             "-q",
             "--disable-pip-version-check",
             MATURIN,
+        ]));
+    }
+    // gymnasium.wrappers.RecordVideo writes its videos with moviepy (its ffmpeg from
+    // imageio-ffmpeg's wheel).
+    if !has(&["-c", "import moviepy"]) {
+        common::run(Command::new(&python).args([
+            "-m",
+            "pip",
+            "install",
+            "-q",
+            "--disable-pip-version-check",
+            MOVIEPY,
         ]));
     }
     let purelib = python_value(&reference, "__import__('sysconfig').get_paths()['purelib']");
@@ -199,4 +214,28 @@ fn sb3_dqn_trains_through_the_package_and_evaluates_in_our_eval() {
         let m = common::eval_model(&ours, "highway-fast", 2, &run);
         assert_eq!(m["episodes"], 2, "{name}");
     }
+}
+
+#[test]
+fn rgb_array_frames_and_a_video_without_a_display() {
+    let dir = tempfile::tempdir().unwrap();
+    let r = check("render", &[dir.path()]);
+    // One frame for the reset and one per step, with the ego drawn.
+    let (frames, steps) = (r["frames"].as_u64().unwrap(), r["steps"].as_u64().unwrap());
+    assert!(steps > 5 && frames == steps + 1, "{r}");
+}
+
+#[test]
+fn the_package_readme_example_runs_as_written() {
+    let readme = common::root().join("python").join("README.md");
+    let r = check("readme", &[&readme]);
+    assert!(r["lines"].as_u64().unwrap() <= 15, "{r}");
+}
+
+/// sumo-gui for real: needs an X display; `.ci/run` runs it under Xvfb.
+#[test]
+#[ignore = "needs an X display: .ci/run runs it under Xvfb"]
+fn check_env_passes_its_render_check_with_sumo_gui() {
+    assert!(std::env::var_os("DISPLAY").is_some(), "run under xvfb-run");
+    check("human", &[]);
 }

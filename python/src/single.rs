@@ -28,6 +28,8 @@ pub struct NativeEnv {
     bounds: ([f32; 4], [f32; 4]),
     max_steps: u32,
     name: String,
+    /// The action of the last step, written on rendered frames (None after a reset).
+    last_action: Option<sumo_llm_rl::env::Action>,
 }
 
 /// Observation, reward, terminated, truncated, info.
@@ -48,7 +50,7 @@ impl NativeEnv {
     #[pyo3(signature = (args, gui=false))]
     fn new(py: Python<'_>, args: Args, gui: bool) -> PyResult<Self> {
         let s = spec::build(&args)?;
-        let bounds = spec::bounds(&s.cfg);
+        let bounds = spec::bounds(&s.cfg, &s.scenario);
         let env = py
             .allow_threads(move || {
                 let sim = sumo_llm_rl::sim::start_logged(
@@ -68,11 +70,13 @@ impl NativeEnv {
             name: env.scenario().name.clone(),
             env: Some(env),
             bounds,
+            last_action: None,
         })
     }
 
     /// Restarts SUMO on `seed`'s traffic and inserts the ego: `(observation, reset info)`.
     fn reset(&mut self, py: Python<'_>, seed: u64) -> PyResult<([f32; 4], PyObject)> {
+        self.last_action = None;
         let env = OnThisThread(self.env()?);
         let r = py
             .allow_threads(move || env.into_inner().reset(seed))
@@ -84,6 +88,7 @@ impl NativeEnv {
     /// binary's training does by default: no restart, no warm-up; deterministic given the
     /// last `reset`'s seed. `(observation, reset info)`.
     fn reset_continue(&mut self, py: Python<'_>) -> PyResult<([f32; 4], PyObject)> {
+        self.last_action = None;
         let env = OnThisThread(self.env()?);
         let r = py
             .allow_threads(move || env.into_inner().reset_continue())
@@ -98,6 +103,7 @@ impl NativeEnv {
         let out = py
             .allow_threads(move || env.into_inner().step(a))
             .map_err(|e| env_error(e, false))?;
+        self.last_action = Some(a);
         let truncated = out.done == Some(sumo_llm_rl::env::Termination::TimeLimit);
         let terminated = out.done.is_some() && !truncated;
         let info = convert::step_info(py, &out.record)?;
@@ -140,6 +146,22 @@ impl NativeEnv {
             Ok((steps, sumo_steps, secs))
         })
         .map_err(|e| env_error(e, false))
+    }
+
+    /// An RGB frame of the ego's surroundings after the last step, `height` rows of `width`
+    /// pixels, 3 bytes each (our renderer: no display, no sumo-gui).
+    fn render<'py>(
+        &mut self,
+        py: Python<'py>,
+        width: u32,
+        height: u32,
+    ) -> PyResult<Bound<'py, pyo3::types::PyBytes>> {
+        let view = sumo_llm_rl::env::render::View { width, height };
+        let last = self.last_action;
+        let env = self.env()?;
+        let rgb = sumo_llm_rl::env::render::frame(env, last, view)
+            .map_err(pyo3::exceptions::PyValueError::new_err)?;
+        Ok(pyo3::types::PyBytes::new(py, &rgb))
     }
 
     /// Shuts SUMO down (idempotent).

@@ -94,10 +94,13 @@ pub fn build(args: &Args) -> PyResult<VecEnvSpec> {
 }
 
 /// The true bounds of the observation `[speed, TTC left, TTC current, TTC right]` in the
-/// mode of the settings: the speed is >= 0 (unbounded above: SUMO's vehicle types set it);
-/// a TTC is capped at the horizon, a missing lane reads `missing_lane_ttc`, and the
-/// quantised modes (paper, geometric) report at least the first 1 s bin.
-pub fn bounds(cfg: &EnvConfig) -> ([f32; 4], [f32; 4]) {
+/// mode of the settings. The speed: the ego is inserted at its start's speed and then only
+/// ever driven at a target speed (SUMO's setSpeed, which it reaches within its vType's
+/// acceleration limits and never exceeds), so it stays within [0, the largest of those],
+/// rounded up for the observation's rounding. A TTC is capped at the horizon, a missing lane
+/// reads `missing_lane_ttc`, and the quantised modes (paper, geometric) report at least the
+/// first 1 s bin.
+pub fn bounds(cfg: &EnvConfig, scenario: &Scenario) -> ([f32; 4], [f32; 4]) {
     let o = &cfg.observation;
     let floor = match o.mode {
         ObsMode::Exact => 0.0,
@@ -105,5 +108,15 @@ pub fn bounds(cfg: &EnvConfig) -> ([f32; 4], [f32; 4]) {
     };
     let lo = floor.min(o.missing_lane_ttc) as f32;
     let hi = o.horizon_s.max(o.missing_lane_ttc) as f32;
-    ([0.0, lo, lo, lo], [f32::INFINITY, hi, hi, hi])
+    let ego = &scenario.ego.ego;
+    let starts = std::iter::once(ego.main_start().depart_speed)
+        .chain(ego.ramp.iter().map(|r| r.depart_speed));
+    let fastest = cfg
+        .actions
+        .target_speeds
+        .iter()
+        .copied()
+        .chain(starts)
+        .fold(0.0, f64::max);
+    ([0.0, lo, lo, lo], [fastest.ceil() as f32, hi, hi, hi])
 }

@@ -51,7 +51,7 @@ impl NativeVecEnv {
     #[pyo3(signature = (args, n, seed=0))]
     fn new(py: Python<'_>, args: Args, n: usize, seed: u64) -> PyResult<Self> {
         let s = spec::build(&args)?;
-        let bounds = spec::bounds(&s.cfg);
+        let bounds = spec::bounds(&s.cfg, &s.scenario);
         let envs = py
             .allow_threads(move || vector::launch(s, n, seed))
             .map_err(|e| env_error(e, true))?;

@@ -1,5 +1,7 @@
 """One environment: :class:`SumoEnv`, a :class:`gymnasium.Env` over the crate's ``Env``."""
 
+import os
+
 import gymnasium
 import numpy as np
 from gymnasium import spaces
@@ -23,7 +25,11 @@ class SumoEnv(gymnasium.Env):
         config: the settings of ``configs/env.toml`` as a dict (same keys; missing ones take
             the paper's values; unknown keys are a ValueError) or a TOML file's path; default:
             ``configs/env.toml``, as the binary.
-        render_mode: ``"human"`` runs sumo-gui instead of sumo.
+        render_mode: ``"rgb_array"``: :meth:`render` returns an RGB frame (``H x W x 3``
+            uint8) of the ego's surroundings, drawn by the crate's own renderer (no display
+            needed; ``gymnasium.wrappers.RecordVideo`` makes videos with it); ``"human"``
+            runs sumo-gui instead of sumo (needs an X display, ``$DISPLAY``).
+        render_size: ``(width, height)`` of an ``rgb_array`` frame in pixels (5 px per metre).
         ego_start: ``main`` or ``ramp`` (merge), as ``--ego-start``.
         sumo_home: the SUMO to use (as ``--sumo-home``); default: the binary's search
             (``$SUMO_HOME``, ``sumo`` on PATH, the checkout's ``.venv``, provisioned if none).
@@ -49,7 +55,8 @@ class SumoEnv(gymnasium.Env):
     ``self.np_random`` (OS entropy).
     """
 
-    metadata = {"render_modes": ["human"], "render_fps": 1}
+    # One frame per policy step (1 s of traffic): a video plays in real time.
+    metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 1}
 
     def __init__(
         self,
@@ -60,6 +67,7 @@ class SumoEnv(gymnasium.Env):
         backend="traci",
         config=None,
         render_mode=None,
+        render_size=(600, 150),
         ego_start="main",
         sumo_home=None,
         sumo_log=None,
@@ -68,8 +76,19 @@ class SumoEnv(gymnasium.Env):
         if resets not in ("seeded", "continue"):
             raise ValueError(f"resets={resets!r}: expected 'seeded' or 'continue'")
         self._resets = resets
-        if render_mode not in (None, "human"):
-            raise ValueError(f"render_mode={render_mode!r}: expected None or 'human' (sumo-gui)")
+        if render_mode not in (None, "human", "rgb_array"):
+            raise ValueError(
+                f"render_mode={render_mode!r}: expected None, 'rgb_array' (frames from our "
+                "renderer) or 'human' (sumo-gui)"
+            )
+        if render_mode == "human" and not os.environ.get("DISPLAY"):
+            raise RuntimeError(
+                "render_mode='human' runs sumo-gui, which needs an X display, and $DISPLAY is "
+                "not set; on a headless machine use render_mode='rgb_array' (frames for "
+                "gymnasium.wrappers.RecordVideo) or run under xvfb-run"
+            )
+        width, height = (int(v) for v in render_size)
+        self._render_size = (width, height)
         self.render_mode = render_mode
         args = native_args(net, sumocfg, obs_mode, backend, config, ego_start, sumo_home, sumo_log)
         self._native = _native.NativeEnv(args, gui=render_mode == "human")
@@ -112,8 +131,12 @@ class SumoEnv(gymnasium.Env):
         return np.array(obs, dtype=np.float32), reward, terminated, truncated, info
 
     def render(self):
-        # sumo-gui (render_mode="human") draws every step itself.
-        return None
+        if self.render_mode != "rgb_array":
+            # sumo-gui (render_mode="human") draws every step itself.
+            return None
+        width, height = self._render_size
+        rgb = self._native.render(width, height)
+        return np.frombuffer(rgb, dtype=np.uint8).reshape(height, width, 3)
 
     def close(self):
         self._native.close()

@@ -7,13 +7,18 @@ prints one JSON object on success and raises (non-zero exit) on a failure.
   vector              the vector env against single environments with the same seeds
   sb3 OUT_DIR         SB3 DQN 3000 steps through the package and through the vector adapter
   libsumo             the libsumo backend gives the traci backend's first episode
+  render OUT_DIR      rgb_array frames, a RecordVideo of an episode, the same records unrendered
+  human               check_env with its render check (sumo-gui: needs $DISPLAY, e.g. Xvfb)
+  readme FILE         the package README's Python example, run as written
 """
 
 import csv
 import json
 import os
 import sys
+import re
 import threading
+import warnings
 from collections import defaultdict
 
 import gymnasium as gym
@@ -77,7 +82,12 @@ def api():
     out = {}
     for env_id in IDS:
         env = gym.make(env_id)
-        check_env(env.unwrapped, skip_render_check=True)
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            check_env(env.unwrapped, skip_render_check=True)
+        # No warning: in particular every bound is finite (the speed's from the target speeds).
+        assert not caught, [str(w.message) for w in caught]
+        assert np.isfinite(env.observation_space.high).all(), env.observation_space
         assert env.observation_space.dtype == np.float32 and env.observation_space.shape == (4,)
         assert env.action_space == gym.spaces.Discrete(5)
         out[env_id] = env.unwrapped.max_steps
@@ -91,6 +101,7 @@ def api():
     # Gymnasium's seeding: seed=None after a seed goes on with the next traffic seed.
     assert env.reset()[1]["seed"] == 4 and env.reset()[1]["seed"] == 5
     out["continued"] = continued_resets()
+    out["steps_within_bounds"] = within_bounds()
     out["gil_counts_during_reset"] = gil_released(env.unwrapped)
     assert out["gil_counts_during_reset"] > 1000, out
     expect_error(ValueError, "action 7", lambda: env.step(7))
@@ -109,6 +120,91 @@ def api():
         ValueError, "no-such-net", lambda: gym.make("sumo_llm_rl/Sumocfg-v0", sumocfg="no-such-net")
     )
     return out
+
+
+def within_bounds():
+    """Every observation of random episodes on each net lies in the observation space."""
+    rng = np.random.default_rng(0)
+    steps = 0
+    for env_id in IDS:
+        env = gym.make(env_id)
+        space = env.observation_space
+        for seed in range(3):
+            obs, _ = env.reset(seed=seed)
+            done = False
+            while not done:
+                assert space.contains(obs), (env_id, seed, obs, space)
+                obs, _, te, tr, _ = env.step(int(rng.integers(5)))
+                steps += 1
+                done = te or tr
+        env.close()
+    return steps
+
+
+def render(out_dir):
+    from gymnasium.utils.passive_env_checker import env_render_passive_checker
+    from gymnasium.wrappers import RecordVideo
+    import imageio_ffmpeg
+
+    saved = os.environ.pop("DISPLAY", None)
+    try:
+        no_display = expect_error(RuntimeError, "DISPLAY", lambda: gym.make(IDS[2], render_mode="human"))
+    finally:
+        if saved is not None:
+            os.environ["DISPLAY"] = saved
+    assert "rgb_array" in no_display, no_display
+    env = gym.make(IDS[2], render_mode="rgb_array", render_size=(320, 120))
+    env.reset(seed=1)
+    env_render_passive_checker(env.unwrapped)
+    frame = env.render()
+    assert frame.shape == (120, 320, 3) and frame.dtype == np.uint8, (frame.shape, frame.dtype)
+    ego = np.all(frame == [220, 40, 40], axis=-1).sum()
+    assert ego > 20, f"{ego} pixels of the ego's red"
+    env.close()
+
+    actions = [3, 3, 0, 1, 1, 2, 4, 1, 3, 1] * 5
+
+    def episode(video):
+        env = gym.make(IDS[2], render_mode="rgb_array" if video else None)
+        if video:
+            env = RecordVideo(env, video_folder=out_dir, episode_trigger=lambda e: True, disable_logger=True)
+        obs, _ = env.reset(seed=5)
+        records = [obs.tolist()]
+        for a in actions:
+            obs, r, te, tr, info = env.step(a)
+            records.append(repr((obs.tolist(), r, te, tr, sorted(info.items()))))
+            if te or tr:
+                break
+        env.close()
+        return records
+
+    plain, filmed = episode(False), episode(True)
+    assert plain == filmed, "rendering changed the episode"
+    videos = [f for f in os.listdir(out_dir) if f.endswith(".mp4")]
+    assert len(videos) == 1, videos
+    frames, _ = imageio_ffmpeg.count_frames_and_secs(os.path.join(out_dir, videos[0]))
+    # The reset's frame, then one per policy step.
+    assert frames == len(filmed), (frames, len(filmed))
+    return {"frames": frames, "steps": len(filmed) - 1, "ego_pixels": int(ego)}
+
+
+def human():
+    from gymnasium.utils.env_checker import check_env
+
+    env = gym.make(IDS[1])
+    check_env(env.unwrapped)
+    env.close()
+    return {"display": os.environ.get("DISPLAY")}
+
+
+def readme(path):
+    """Runs the first ```python block of the package's README as written."""
+    text = open(path, encoding="utf-8").read()
+    blocks = re.findall(r"```python\n(.*?)```", text, re.S)
+    assert blocks, f"no python example in {path}"
+    scope = {}
+    exec(compile(blocks[0], path, "exec"), scope)
+    return {"lines": blocks[0].count("\n")}
 
 
 def read_episodes(path):
@@ -245,7 +341,11 @@ def libsumo():
 
 def main():
     cmd, args = sys.argv[1], sys.argv[2:]
-    result = {"api": api, "replay": replay, "vector": vector, "sb3": sb3, "libsumo": libsumo}[cmd](*args)
+    commands = {
+        "api": api, "replay": replay, "vector": vector, "sb3": sb3, "libsumo": libsumo,
+        "render": render, "human": human, "readme": readme,
+    }
+    result = commands[cmd](*args)
     print(json.dumps(result))
 
 

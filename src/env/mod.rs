@@ -11,6 +11,7 @@ pub mod episode;
 pub mod insert;
 mod merge;
 pub mod observation;
+pub mod render;
 pub mod reward;
 mod step;
 pub mod ttc_grid;

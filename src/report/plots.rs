@@ -4,7 +4,6 @@
 use std::collections::{BTreeMap, BTreeSet};
 use std::error::Error;
 use std::path::{Path, PathBuf};
-use std::sync::Once;
 
 use plotters::coord::types::RangedCoordf64;
 use plotters::coord::Shift;
@@ -102,7 +101,7 @@ pub(super) fn write_svg_png(
     stem: &str,
     d: &impl Drawing,
 ) -> Result<Vec<PathBuf>, ReportError> {
-    register_fonts();
+    crate::fonts::register();
     let plot_err = |path: &Path, e: Box<dyn Error + Send + Sync>| ReportError::Plot {
         path: path.to_path_buf(),
         message: e.to_string(),
@@ -138,22 +137,6 @@ pub(super) fn write_svg_png(
         source,
     })?;
     Ok(vec![svg_path, png_path])
-}
-
-/// Without font-kit plotters knows no fonts; the bitmap backend needs one to draw text and
-/// both backends need one to lay out labels.
-fn register_fonts() {
-    static ONCE: Once = Once::new();
-    ONCE.call_once(|| {
-        // The bytes are the crate's bundled TTFs, so parsing cannot fail in practice; if it
-        // did, text would fail to draw and that error is reported per figure.
-        let _ = plotters::style::register_font(
-            "sans-serif",
-            FontStyle::Normal,
-            dejavu::sans::regular(),
-        );
-        let _ = plotters::style::register_font("sans-serif", FontStyle::Bold, dejavu::sans::bold());
-    });
 }
 
 fn family_colour(f: Family) -> RGBColor {
