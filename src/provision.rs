@@ -85,7 +85,7 @@ pub enum ProvisionError {
 pub const VERSION_TIMEOUT: Duration = Duration::from_secs(10);
 
 /// Where a SUMO installation was found.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Origin {
     Flag,
@@ -98,7 +98,7 @@ pub enum Origin {
 }
 
 /// A usable SUMO: its binaries, its home (for `tools/`, `data/`), its version.
-#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize)]
+#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct SumoInstall {
     pub origin: Origin,
     pub bin_dir: PathBuf,

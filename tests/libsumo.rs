@@ -171,3 +171,137 @@ fn training_and_evaluation_match_across_backends_in_fresh_processes() {
     .unwrap();
     assert_eq!(m["backend"], "libsumo");
 }
+
+/// Tests that count this process's workers run one at a time.
+static WORKERS: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+/// Workers of a libsumo vector are the binary under test (`sim-worker`), built with libsumo.
+fn binary_workers() {
+    sumo_llm_rl::sim::remote::set_worker_command(sumo_llm_rl::sim::remote::WorkerCommand {
+        program: env!("CARGO_BIN_EXE_sumo-llm-rl").into(),
+        args: vec!["sim-worker".into()],
+    });
+}
+
+fn vec_spec(backend: Backend) -> sumo_llm_rl::env::vector::VecEnvSpec {
+    sumo_llm_rl::env::vector::VecEnvSpec {
+        backend,
+        ..common::traci_vec_spec(common::scenario("highway-fast"))
+    }
+}
+
+/// Every vector step of `n` environments over `steps` steps of a fixed action pattern.
+fn vector_run(backend: Backend, n: usize, steps: usize) -> Vec<sumo_llm_rl::env::vector::VecStep> {
+    let mut v = sumo_llm_rl::env::vector::launch(vec_spec(backend), n, 11).unwrap();
+    v.reset().unwrap();
+    (0..steps)
+        .map(|t| {
+            let a: Vec<Action> = (0..n).map(|i| Action::ALL[(t * 3 + i) % 5]).collect();
+            v.step(&a).unwrap()
+        })
+        .collect()
+}
+
+#[test]
+fn a_libsumo_vector_of_worker_processes_gives_the_traci_vectors_records() {
+    let _one = WORKERS
+        .lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner);
+    binary_workers();
+    // 70 steps of 30-step episodes: every environment resets (autoreset) at least twice.
+    let (lib, tra) = (
+        vector_run(Backend::Libsumo, 3, 70),
+        vector_run(Backend::Traci, 3, 70),
+    );
+    let resets: usize = lib
+        .iter()
+        .flat_map(|s| &s.infos)
+        .filter(|i| i.reset.is_some())
+        .count();
+    assert!(resets >= 6, "{resets} resets");
+    for (t, (a, b)) in lib.iter().zip(&tra).enumerate() {
+        assert_eq!(a, b, "vector step {t}");
+    }
+}
+
+/// The pids of the processes whose parent is `parent` and whose command line holds `needle`.
+fn children(parent: u32, needle: &str) -> Vec<u32> {
+    let mut out = Vec::new();
+    for e in std::fs::read_dir("/proc").unwrap().flatten() {
+        let Ok(pid) = e.file_name().to_string_lossy().parse::<u32>() else {
+            continue;
+        };
+        let stat = std::fs::read_to_string(e.path().join("stat")).unwrap_or_default();
+        // pid (comm) state ppid ...
+        let ppid = stat
+            .rsplit_once(')')
+            .and_then(|(_, rest)| rest.split_whitespace().nth(1))
+            .and_then(|p| p.parse::<u32>().ok());
+        let cmd = std::fs::read(e.path().join("cmdline")).unwrap_or_default();
+        if ppid == Some(parent) && String::from_utf8_lossy(&cmd).contains(needle) {
+            out.push(pid);
+        }
+    }
+    out
+}
+
+#[test]
+fn a_dead_worker_is_an_error_naming_it() {
+    let _one = WORKERS
+        .lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner);
+    binary_workers();
+    let mut v = sumo_llm_rl::env::vector::launch(vec_spec(Backend::Libsumo), 2, 3).unwrap();
+    v.reset().unwrap();
+    let workers = children(std::process::id(), "sim-worker");
+    assert_eq!(workers.len(), 2, "{workers:?}");
+    // SAFETY: kill(2) on a process of ours.
+    unsafe { libc::kill(workers[0] as i32, libc::SIGKILL) };
+    let e = (0..5)
+        .find_map(|_| v.step(&[Action::Idle, Action::Idle]).err())
+        .unwrap()
+        .to_string();
+    let pid = format!("pid {}", workers[0]);
+    assert!(
+        e.contains("simulator worker") && e.contains("died") && e.contains(&pid),
+        "{e}"
+    );
+}
+
+#[test]
+fn no_worker_outlives_a_killed_training() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut train = common::pinned_bin()
+        .args(["train", "--net", "highway-fast", "--backend", "libsumo"])
+        .args(["--envs", "2", "--steps", "100000", "--out"])
+        .arg(dir.path().join("run"))
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(60);
+    let mut workers = Vec::new();
+    while workers.len() < 2 && std::time::Instant::now() < deadline {
+        std::thread::sleep(std::time::Duration::from_millis(100));
+        workers = children(train.id(), "sim-worker");
+    }
+    assert_eq!(workers.len(), 2, "the training's workers: {workers:?}");
+    train.kill().unwrap();
+    train.wait().unwrap();
+    let gone = |p: &u32| {
+        let stat = std::fs::read_to_string(format!("/proc/{p}/stat")).unwrap_or_default();
+        // Gone, or a zombie waiting for init to reap it.
+        stat.is_empty()
+            || stat
+                .rsplit_once(')')
+                .is_some_and(|(_, r)| r.trim_start().starts_with('Z'))
+    };
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(10);
+    while !workers.iter().all(gone) && std::time::Instant::now() < deadline {
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    assert!(
+        workers.iter().all(gone),
+        "workers alive after their parent: {workers:?}"
+    );
+}

@@ -192,6 +192,8 @@ fn vector_env_equals_single_envs_with_the_same_seeds() {
 fn libsumo_backend_gives_the_traci_episode() {
     let r = check("libsumo", &[]);
     assert!(r["steps"].as_u64().unwrap() >= 1, "{r}");
+    // The libsumo vector (a worker process per environment) over 70 steps, episodes ending.
+    assert_eq!(r["vector_steps"].as_u64(), Some(70), "{r}");
 }
 
 #[test]

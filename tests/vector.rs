@@ -80,7 +80,7 @@ fn the_vector_env_equals_single_envs_with_the_same_seeds() {
 }
 
 #[test]
-fn a_vector_of_libsumo_envs_is_refused_and_an_empty_one_too() {
+fn a_libsumo_vector_without_the_feature_names_its_worker_and_an_empty_one_is_refused() {
     let spec = VecEnvSpec {
         backend: Backend::Libsumo,
         sumo: common::sumo().clone(),
@@ -89,14 +89,23 @@ fn a_vector_of_libsumo_envs_is_refused_and_an_empty_one_too() {
         start: StartKind::Main,
         log: None,
     };
-    let e = vector::launch(spec.clone(), 2, 0)
-        .err()
-        .unwrap()
-        .to_string();
-    assert!(
-        e.contains("--backend traci") && e.contains("libsumo"),
-        "{e}"
-    );
+    // Each environment of a libsumo vector is a worker process (the binary); this build of
+    // it has no libsumo, which the error says, naming the worker. With the feature,
+    // tests/libsumo.rs runs the vector for real.
+    if !cfg!(feature = "libsumo") {
+        sumo_llm_rl::sim::remote::set_worker_command(sumo_llm_rl::sim::remote::WorkerCommand {
+            program: env!("CARGO_BIN_EXE_sumo-llm-rl").into(),
+            args: vec!["sim-worker".into()],
+        });
+        let e = vector::launch(spec.clone(), 2, 0)
+            .err()
+            .unwrap()
+            .to_string();
+        assert!(
+            e.contains("simulator worker") && e.contains("--features libsumo"),
+            "{e}"
+        );
+    }
     let spec = VecEnvSpec {
         backend: Backend::Traci,
         ..spec

@@ -336,7 +336,23 @@ def libsumo():
 
     lib, tra = episode("libsumo"), episode("traci")
     assert lib == tra, (lib, tra)
-    return {"steps": len(lib) - 1}
+
+    def vector_run(backend):
+        v = gym.make_vec(IDS[1], num_envs=3, backend=backend)
+        obs, _ = v.reset(seed=7)
+        rows = [obs.tolist()]
+        for t in range(70):
+            obs, r, te, tr, _ = v.step(np.array([(3 * t + i) % 5 for i in range(3)]))
+            rows.append([obs.tolist(), r.tolist(), te.tolist(), tr.tolist()])
+        v.close()
+        return rows
+
+    # A libsumo vector: one worker process (this interpreter) per environment.
+    vlib, vtra = vector_run("libsumo"), vector_run("traci")
+    assert vlib == vtra, "the libsumo vector drove other episodes than the traci vector"
+    ended = sum(sum(row[2]) + sum(row[3]) for row in vlib[1:])
+    assert ended >= 3, ended
+    return {"steps": len(lib) - 1, "vector_steps": len(vlib) - 1, "vector_episodes_ended": ended}
 
 
 def main():

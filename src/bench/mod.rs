@@ -149,8 +149,13 @@ fn run_nets(sumo: &SumoInstall, opts: &BenchOptions) -> Result<(), BenchError> {
         let scenario = Scenario::load(n, &opts.root)?;
         let b = bench_net(sumo, &scenario, runs, &backends)?;
         println!("{}", format_table(&b));
-        let rows = bench_vector(sumo, &scenario, runs, &VEC_SIZES)?;
-        println!("{}", format_vector_rows(b.bare.steps_per_s(), &rows));
+        for &backend in &backends {
+            let rows = bench_vector(sumo, &scenario, runs, &VEC_SIZES, backend)?;
+            println!(
+                "{}",
+                format_vector_rows(b.bare.steps_per_s(), &rows, backend)
+            );
+        }
     }
     Ok(())
 }

@@ -21,8 +21,9 @@ pub struct VecRate {
 /// Environments in the vector rows of `bench`.
 pub const VEC_SIZES: [usize; 3] = [1, 2, 4];
 
-/// The vector environment (TraCI, one SUMO and one thread per environment) at each size in
-/// `sizes`, `reps` times, the best kept: random actions over the same stretch as the other
+/// The vector environment on `backend` (one SUMO and one thread per environment; with
+/// libsumo and N >= 2 each SUMO in a worker process) at each size in `sizes`, `reps` times,
+/// the best kept: random actions over the same stretch as the other
 /// rows (every environment simulates the `TRAIN_STEPS` seconds after its warm-up), resets
 /// excluded (the vector steps in which an episode ended and its environment reset are left
 /// out of both the time and the step count; later episodes continue the traffic, or start
@@ -32,6 +33,7 @@ pub fn bench_vector(
     scenario: &Scenario,
     reps: u64,
     sizes: &[usize],
+    backend: crate::sim::Backend,
 ) -> Result<Vec<VecRate>, BenchError> {
     let mut out: Vec<VecRate> = sizes
         .iter()
@@ -42,7 +44,7 @@ pub fn bench_vector(
         .collect();
     for rep in 0..reps.max(1) {
         for r in &mut out {
-            let (steps, secs) = vector_run(sumo, scenario, r.n, rep)?;
+            let (steps, secs) = vector_run(sumo, scenario, (r.n, backend), rep)?;
             r.best.add(steps, secs);
         }
     }
@@ -53,12 +55,12 @@ pub fn bench_vector(
 fn vector_run(
     sumo: &SumoInstall,
     scenario: &Scenario,
-    n: usize,
+    (n, backend): (usize, crate::sim::Backend),
     seed: u64,
 ) -> Result<(u64, f64), BenchError> {
     use crate::env::vector::{self, EpisodeStart, VecEnvSpec};
     let spec = VecEnvSpec {
-        backend: crate::sim::Backend::Traci,
+        backend,
         sumo: sumo.clone(),
         scenario: scenario.clone(),
         cfg: EnvConfig::default(),
@@ -101,10 +103,14 @@ fn vector_run(
 /// The vector rows of one net's table: each size's rate, as a ratio to bare SUMO (`bare`,
 /// SUMO steps/s) and its scaling, the N-environment rate over N times the one-environment
 /// rate.
-pub fn format_vector_rows(bare: f64, rows: &[VecRate]) -> String {
+pub fn format_vector_rows(bare: f64, rows: &[VecRate], backend: crate::sim::Backend) -> String {
     let one = rows.iter().find(|r| r.n == 1).map(|r| r.best.steps_per_s());
-    let mut out = String::from(
-        "\n| vector env (traci), random actions, resets excluded | SUMO steps/s (all envs) | x bare sumo | scaling: rate / (N x rate at N = 1) |\n|---|---:|---:|---:|\n",
+    let how = match backend {
+        crate::sim::Backend::Traci => "traci",
+        crate::sim::Backend::Libsumo => "libsumo, a worker process each from N = 2",
+    };
+    let mut out = format!(
+        "\n| vector env ({how}), random actions, resets excluded | SUMO steps/s (all envs) | x bare sumo | scaling: rate / (N x rate at N = 1) |\n|---|---:|---:|---:|\n",
     );
     for r in rows {
         let rate = r.best.steps_per_s();

@@ -252,6 +252,10 @@ pub enum Cmd {
     },
     /// Print where SUMO was found and its version.
     Sumo,
+    /// A simulator worker of a libsumo vector (started by the vector itself; speaks JSON
+    /// lines on stdin and stdout).
+    #[command(hide = true)]
+    SimWorker,
     /// Install the pinned SUMO into the project's .venv if it is not there yet (what tests
     /// and CI use, whatever else is on PATH).
     Provision,

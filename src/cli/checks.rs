@@ -133,9 +133,6 @@ pub fn check_train_envs(cli: &Cli) -> Result<()> {
     if n == 1 {
         return Ok(());
     }
-    if cli.backend == Backend::Libsumo {
-        bail!("--envs {n} needs --backend traci: libsumo runs one simulation per process");
-    }
     if !matches!(cli.agent, AgentKind::Rl | AgentKind::Shaped) {
         bail!(
             "--envs {n}: the {} agent does not train; --envs is for rl and shaped",

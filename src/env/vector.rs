@@ -344,22 +344,26 @@ pub struct VecEnvSpec {
 }
 
 /// `n` environments of `spec`, each on its own SUMO (SUMO seeded like its first episode).
-/// libsumo is one simulation per process, so a vector of more than one needs TraCI.
+/// libsumo is one simulation per process, so a libsumo vector of more than one runs each in
+/// a worker process of its own ([`crate::sim::remote`]), driven from its thread here.
 pub fn launch(spec: VecEnvSpec, n: usize, seed: u64) -> Result<VecEnv> {
-    if spec.backend == crate::sim::Backend::Libsumo && n > 1 {
-        return Err(EnvError::Usage(format!(
-            "{n} environments need --backend traci: libsumo runs one simulation per process"
-        )));
-    }
+    let workers = spec.backend == crate::sim::Backend::Libsumo && n > 1;
     VecEnv::new(n, seed, move |i| {
-        let sim = crate::sim::start_logged(
-            spec.backend,
-            &spec.sumo,
-            &spec.scenario,
-            seed + i as u64,
-            false,
-            spec.log.as_deref(),
-        )?;
+        let s = seed + i as u64;
+        let log = spec.log.as_deref();
+        let sim: Box<dyn crate::sim::Simulator> = if workers {
+            let r = crate::sim::remote::RemoteSim::spawn(
+                i,
+                spec.backend,
+                &spec.sumo,
+                &spec.scenario,
+                s,
+                log,
+            )?;
+            Box::new(r)
+        } else {
+            crate::sim::start_logged(spec.backend, &spec.sumo, &spec.scenario, s, false, log)?
+        };
         Env::new(sim, spec.scenario.clone(), spec.cfg.clone(), spec.start)
     })
 }

@@ -170,12 +170,15 @@ fn baseline_summaries(cells: &[&Cell]) -> BTreeMap<String, Vec<NetSummary>> {
     for c in cells {
         for (net, agents) in &c.baselines {
             for (agent, m) in agents {
-                by_agent
+                let runs = by_agent
                     .entry(agent.as_str())
                     .or_default()
                     .entry(net.as_str())
-                    .or_default()
-                    .push((c, m));
+                    .or_default();
+                // Cells on the same episodes share one cached baseline: count it once.
+                if !runs.iter().any(|(_, seen)| *seen == m) {
+                    runs.push((c, m));
+                }
             }
         }
     }

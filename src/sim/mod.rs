@@ -5,11 +5,12 @@
 
 #[cfg(feature = "libsumo")]
 pub mod libsumo;
+pub mod remote;
 pub mod traci;
 
 use std::path::Path;
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 /// The vehicle id of the ego in every backend.
 pub const EGO_ID: &str = "ego";
@@ -57,7 +58,7 @@ pub struct SimInfo {
 }
 
 /// The ego's state after a simulation step.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct EgoState {
     pub speed: f64,
     /// Front bumper, network coordinates.
@@ -75,7 +76,7 @@ pub struct EgoState {
 }
 
 /// A vehicle near the ego.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct VehicleState {
     pub id: String,
     pub speed: f64,
@@ -90,7 +91,7 @@ pub struct VehicleState {
 }
 
 /// One collision as SUMO reports it.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Collision {
     pub collider: String,
     pub victim: String,
@@ -107,7 +108,7 @@ impl Collision {
 }
 
 /// Everything one simulation step reported about the ego's world.
-#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct Frame {
     pub time: f64,
     /// `None` once the ego has left the simulation.
@@ -120,7 +121,7 @@ pub struct Frame {
 }
 
 /// A vehicle on a lane, for finding a gap to insert the ego into.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Occupant {
     pub id: String,
     /// Front bumper position along the lane.
