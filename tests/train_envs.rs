@@ -135,7 +135,6 @@ fn two_environments_train_deterministically_and_resume_only_as_two() {
 fn what_many_environments_cannot_do_is_refused_by_flag() {
     let d = tempfile::tempdir().unwrap();
     for (args, extra, needle) in [
-        (TWO, &["--backend", "libsumo"][..], "--backend traci"),
         (TWO, &["--gui"][..], "--gui"),
         (
             TWO,
@@ -153,6 +152,17 @@ fn what_many_environments_cannot_do_is_refused_by_flag() {
             "{extra:?}: {err}"
         );
         assert!(!err.contains("panicked"), "{err}");
+    }
+    // libsumo on N environments is a worker process each (tests/libsumo.rs); a build without
+    // libsumo says so, naming the worker.
+    if !cfg!(feature = "libsumo") {
+        let o = train(d.path(), TWO, &["--backend", "libsumo"]);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(!o.status.success(), "{err}");
+        assert!(
+            err.contains("simulator worker 0") && err.contains("--features libsumo"),
+            "{err}"
+        );
     }
 }
 

@@ -121,7 +121,8 @@ pub struct Cli {
     pub train_resets: Option<TrainResets>,
     /// Environments (SUMOs) to train on at once, Stable-Baselines3's `n_envs`: one
     /// transition per environment per vector step, `train_freq` counted in vector steps.
-    /// TraCI only; the rl and shaped agents. Default 1 (no vector).
+    /// The rl and shaped agents; with libsumo, each environment in a worker process of its
+    /// own. Default 1 (no vector).
     #[arg(long, global = true, value_name = "N", default_value_t = 1)]
     pub envs: usize,
     /// Environments (SUMOs) evaluating at once after training (no subcommand; `eval` has its
