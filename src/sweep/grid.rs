@@ -389,6 +389,22 @@ impl SweepFile {
             no_control(&at("eval_nets"), g.eval_nets.iter().flatten())?;
             no_control(&at("args"), &g.args)?;
         }
+        let traffic_flags = [
+            "--demand-scale",
+            "--truck-share",
+            "--sigma",
+            "--speed-spread",
+        ];
+        let all_args = s.args.iter().chain(self.group.iter().flat_map(|g| &g.args));
+        if let Some(f) = all_args.filter(|_| !self.traffic.is_empty()).find(|a| {
+            traffic_flags
+                .iter()
+                .any(|t| a.split('=').next() == Some(*t))
+        }) {
+            return Err(format!(
+                "args: {f} and [[traffic]] levels both set the traffic; put it in the levels"
+            ));
+        }
         let mut names = BTreeSet::new();
         for (i, t) in self.traffic.iter().enumerate() {
             let at = format!("traffic level {} ({:?})", i + 1, t.name);
@@ -914,6 +930,10 @@ models = ["m/q0", "m/q1"]
                 "twice",
             ),
             ("[[traffic]]\nname = \"x\"\nscale = 2.0\n", "scale"),
+            (
+                "[[traffic]]\nname = \"x\"\n[[group]]\nfamily = \"rl\"\nsteps = [1]\nargs = [\"--sigma\", \"0.1\"]\n",
+                "--sigma and [[traffic]]",
+            ),
             (
                 "[[group]]\nfamily = \"rl\"\nmodels = [\"a\"]\nseeds = [1, 2]\n",
                 "one seed per model",
