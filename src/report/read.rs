@@ -233,21 +233,10 @@ fn read_cell(dir: &Path) -> Result<Cell, ReportError> {
 
 /// A cell's evaluations: (net as metrics.json names it, directory under `eval/`).
 fn eval_dirs(spec: &CellSpec) -> Vec<(String, String)> {
-    let levels: Vec<Option<&crate::sweep::grid::TrafficLevel>> = if spec.traffic.is_empty() {
-        vec![None]
-    } else {
-        spec.traffic.iter().map(Some).collect()
-    };
-    let mut out = Vec::new();
-    for net in &spec.eval_nets {
-        for l in &levels {
-            out.push((
-                crate::eval::net_dir_name(net),
-                crate::sweep::grid::eval_dir_name(net, *l),
-            ));
-        }
-    }
-    out
+    crate::sweep::grid::evaluations(&spec.eval_nets, &spec.traffic)
+        .into_iter()
+        .map(|(net, _, dir)| (crate::eval::net_dir_name(net), dir))
+        .collect()
 }
 
 /// `baselines.json`'s metrics per agent, checked as a cell's own are, under the name `as_net`.

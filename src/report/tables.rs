@@ -230,6 +230,23 @@ fn train_net_text(c: &Configuration) -> String {
     c.key.train_net.clone().unwrap_or_else(|| "-".into())
 }
 
+/// A row of the RL table: the net, what it was trained on (when the table shows it), the
+/// steps (or the baseline's name), then the values.
+fn rl_row(net: &str, trained_on: Option<String>, steps: String, s: &NetSummary) -> Vec<String> {
+    let mut row = vec![net_label(net)];
+    row.extend(trained_on);
+    row.extend([
+        steps,
+        seeds_text(s),
+        sr_text(s),
+        ci_text(s),
+        sr_paper_text(s),
+        lc_text(s),
+        speed_text(s),
+    ]);
+    row
+}
+
 /// RL-only: rows eval net x train steps (the paper's tab:rl_combined_metrics).
 pub fn rl_table(configs: &[Configuration]) -> Table {
     let rl = of_family(configs, Family::Rl);
@@ -247,36 +264,12 @@ pub fn rl_table(configs: &[Configuration]) -> Table {
         });
         for c in here {
             let Some(s) = c.net(&net) else { continue };
-            let mut row = vec![net_label(&net)];
-            if by_train {
-                row.push(train_net_text(c));
-            }
-            row.push(steps_label(c.key.train_steps));
-            row.extend([
-                seeds_text(s),
-                sr_text(s),
-                ci_text(s),
-                sr_paper_text(s),
-                lc_text(s),
-                speed_text(s),
-            ]);
-            rows.push(row);
+            let trained_on = by_train.then(|| train_net_text(c));
+            rows.push(rl_row(&net, trained_on, steps_label(c.key.train_steps), s));
         }
         for (agent, s) in baselines_at(&rl, &net) {
-            let mut row = vec![net_label(&net)];
-            if by_train {
-                row.push("-".into());
-            }
-            row.extend([
-                agent.to_owned(),
-                seeds_text(s),
-                sr_text(s),
-                ci_text(s),
-                sr_paper_text(s),
-                lc_text(s),
-                speed_text(s),
-            ]);
-            rows.push(row);
+            let trained_on = by_train.then(|| "-".to_string());
+            rows.push(rl_row(&net, trained_on, agent.to_owned(), s));
         }
     }
     Table {

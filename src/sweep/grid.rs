@@ -160,6 +160,26 @@ impl TrafficLevel {
     }
 }
 
+/// Every (net, traffic level, directory under `eval/`) of a cell evaluating `nets` at the
+/// `traffic` levels (none: each net once, at its own traffic).
+pub fn evaluations<'a>(
+    nets: &'a [String],
+    traffic: &'a [TrafficLevel],
+) -> Vec<(&'a str, Option<&'a TrafficLevel>, String)> {
+    let levels: Vec<Option<&TrafficLevel>> = if traffic.is_empty() {
+        vec![None]
+    } else {
+        traffic.iter().map(Some).collect()
+    };
+    nets.iter()
+        .flat_map(|net| {
+            levels
+                .iter()
+                .map(move |l| (net.as_str(), *l, eval_dir_name(net, *l)))
+        })
+        .collect()
+}
+
 /// The directory name of `net`'s evaluation at traffic `level` under a cell's `eval/`.
 pub fn eval_dir_name(net: &str, level: Option<&TrafficLevel>) -> String {
     let base = crate::eval::net_dir_name(net);
@@ -248,18 +268,7 @@ impl Cell {
 
     /// Every evaluation: (net, traffic level, directory name under `eval/`).
     pub fn evals(&self) -> Vec<(&str, Option<&TrafficLevel>, String)> {
-        let levels: Vec<Option<&TrafficLevel>> = if self.traffic.is_empty() {
-            vec![None]
-        } else {
-            self.traffic.iter().map(Some).collect()
-        };
-        let mut out = Vec::new();
-        for net in &self.eval_nets {
-            for l in &levels {
-                out.push((net.as_str(), *l, eval_dir_name(net, *l)));
-            }
-        }
-        out
+        evaluations(&self.eval_nets, &self.traffic)
     }
 }
 
