@@ -42,28 +42,24 @@ fn make_venv() -> PathBuf {
                 .output()
                 .is_ok_and(|o| o.status.success())
     };
-    if !has(&["-m", "maturin", "--version"]) {
-        common::run(Command::new(&reference).arg("-m").arg("venv").arg(&dir));
+    let pip_install = |spec: &str| {
         common::run(Command::new(&python).args([
             "-m",
             "pip",
             "install",
             "-q",
             "--disable-pip-version-check",
-            MATURIN,
+            spec,
         ]));
+    };
+    if !has(&["-m", "maturin", "--version"]) {
+        common::run(Command::new(&reference).arg("-m").arg("venv").arg(&dir));
+        pip_install(MATURIN);
     }
     // gymnasium.wrappers.RecordVideo writes its videos with moviepy (its ffmpeg from
     // imageio-ffmpeg's wheel).
     if !has(&["-c", "import moviepy"]) {
-        common::run(Command::new(&python).args([
-            "-m",
-            "pip",
-            "install",
-            "-q",
-            "--disable-pip-version-check",
-            MOVIEPY,
-        ]));
+        pip_install(MOVIEPY);
     }
     let purelib = python_value(&reference, "__import__('sysconfig').get_paths()['purelib']");
     let ours = python_value(&python, "__import__('sysconfig').get_paths()['purelib']");

@@ -17,6 +17,21 @@ pub struct ConfigKey {
     pub train_net: Option<String>,
 }
 
+impl ConfigKey {
+    /// The configuration cell `c` belongs to.
+    pub fn of(c: &Cell) -> ConfigKey {
+        let s = &c.spec;
+        ConfigKey {
+            family: s.family,
+            agent: s.agent.clone(),
+            llm: s.llm.clone(),
+            scheme: s.scheme.clone(),
+            train_steps: s.train_steps,
+            train_net: s.train_net.clone(),
+        }
+    }
+}
+
 /// A mean across seeds, with the sample standard deviation when there are two or more.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Stat {
@@ -101,16 +116,7 @@ pub fn schemes_of(configs: &[&Configuration]) -> Vec<String> {
 pub fn configurations(cells: &[Cell]) -> Vec<Configuration> {
     let mut groups: BTreeMap<ConfigKey, Vec<&Cell>> = BTreeMap::new();
     for c in cells {
-        let s = &c.spec;
-        let key = ConfigKey {
-            family: s.family,
-            agent: s.agent.clone(),
-            llm: s.llm.clone(),
-            scheme: s.scheme.clone(),
-            train_steps: s.train_steps,
-            train_net: s.train_net.clone(),
-        };
-        groups.entry(key).or_default().push(c);
+        groups.entry(ConfigKey::of(c)).or_default().push(c);
     }
     let mut configs: Vec<Configuration> = groups
         .into_iter()

@@ -16,22 +16,10 @@ use super::tables::steps_label;
 /// Each configuration's success rates by seed and net.
 type Runs = BTreeMap<u64, BTreeMap<String, f64>>;
 
-fn key_of(c: &Cell) -> ConfigKey {
-    let s = &c.spec;
-    ConfigKey {
-        family: s.family,
-        agent: s.agent.clone(),
-        llm: s.llm.clone(),
-        scheme: s.scheme.clone(),
-        train_steps: s.train_steps,
-        train_net: s.train_net.clone(),
-    }
-}
-
 fn runs_by_config(cells: &[Cell]) -> BTreeMap<ConfigKey, Runs> {
     let mut out: BTreeMap<ConfigKey, Runs> = BTreeMap::new();
     for c in cells {
-        let runs = out.entry(key_of(c)).or_default();
+        let runs = out.entry(ConfigKey::of(c)).or_default();
         let by_net = runs.entry(c.spec.seed).or_default();
         for m in &c.evals {
             by_net.insert(m.net.clone(), m.success_rate);

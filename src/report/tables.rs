@@ -230,8 +230,8 @@ fn train_net_text(c: &Configuration) -> String {
     c.key.train_net.clone().unwrap_or_else(|| "-".into())
 }
 
-/// A row of the RL table: the net, what it was trained on (when the table shows it), the
-/// steps (or the baseline's name), then the values.
+/// A row of the RL and baseline tables: the net, what it was trained on (when the table shows
+/// it), the steps or the agent, then the seeds and the values.
 fn rl_row(net: &str, trained_on: Option<String>, steps: String, s: &NetSummary) -> Vec<String> {
     let mut row = vec![net_label(net)];
     row.extend(trained_on);
@@ -490,16 +490,7 @@ pub fn baseline_table(configs: &[Configuration]) -> Table {
     for net in nets_of(&base) {
         for c in &base {
             if let Some(s) = c.net(&net) {
-                rows.push(vec![
-                    net_label(&net),
-                    c.key.agent.clone(),
-                    seeds_text(s),
-                    sr_text(s),
-                    ci_text(s),
-                    sr_paper_text(s),
-                    lc_text(s),
-                    speed_text(s),
-                ]);
+                rows.push(rl_row(&net, None, c.key.agent.clone(), s));
             }
         }
     }

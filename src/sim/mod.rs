@@ -131,7 +131,7 @@ pub struct Occupant {
 }
 
 /// A vehicle to insert: the ego, or a scripted one in a test scene.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct VehicleInsert {
     pub id: String,
     pub vtype: String,

@@ -55,8 +55,8 @@ struct Init {
     backend: Backend,
     sumo: SumoInstall,
     sumocfg: PathBuf,
-    /// The scenario's traffic options (see `Scenario::sumo_args`).
-    sumo_args: Vec<String>,
+    /// The scenario's traffic (the worker derives SUMO's options from it).
+    traffic: crate::traffic::Traffic,
     seed: u64,
     log: Option<PathBuf>,
 }
@@ -66,7 +66,7 @@ enum Request {
     Restart(u64),
     RunUntil(f64),
     LaneOccupants(String),
-    AddVehicle(VehicleInsertWire),
+    AddVehicle(VehicleInsert),
     HoldSpeed(String, f64),
     VehicleState(String),
     RemoveVehicle(String),
@@ -77,16 +77,6 @@ enum Request {
     Step,
     Advance(u32),
     Finish,
-}
-
-#[derive(Debug, Clone, Serialize, Deserialize)]
-struct VehicleInsertWire {
-    id: String,
-    vtype: String,
-    route: Vec<String>,
-    lane: u32,
-    pos: f64,
-    speed: f64,
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -178,7 +168,7 @@ impl RemoteSim {
             backend,
             sumo: sumo.clone(),
             sumocfg: scenario.sumocfg.clone(),
-            sumo_args: scenario.sumo_args.clone(),
+            traffic: scenario.traffic.clone(),
             seed,
             log: log.map(Path::to_path_buf),
         };
@@ -344,14 +334,7 @@ impl Simulator for RemoteSim {
     }
 
     fn add_vehicle(&mut self, spec: &VehicleInsert) -> Result<()> {
-        self.unit(Request::AddVehicle(VehicleInsertWire {
-            id: spec.id.clone(),
-            vtype: spec.vtype.clone(),
-            route: spec.route.clone(),
-            lane: spec.lane,
-            pos: spec.pos,
-            speed: spec.speed,
-        }))
+        self.unit(Request::AddVehicle(spec.clone()))
     }
 
     fn hold_speed(&mut self, id: &str, speed: f64) -> Result<()> {
@@ -448,11 +431,8 @@ pub fn serve() -> std::io::Result<()> {
 fn start(init: &Init) -> Result<Box<dyn Simulator>> {
     let root = crate::provision::project_root();
     let scenario = crate::scenario::Scenario::load(&init.sumocfg.display().to_string(), &root)
+        .and_then(|s| s.with_traffic(&init.traffic))
         .map_err(|e| SimError::Other(e.to_string()))?;
-    let scenario = crate::scenario::Scenario {
-        sumo_args: init.sumo_args.clone(),
-        ..scenario
-    };
     super::start_logged(
         init.backend,
         &init.sumo,
@@ -468,17 +448,7 @@ fn handle(sim: &mut dyn Simulator, req: Request) -> Result<Answer> {
         Request::Restart(seed) => sim.restart(seed).map(|()| Answer::Unit)?,
         Request::RunUntil(t) => sim.run_until(t).map(|()| Answer::Unit)?,
         Request::LaneOccupants(l) => Answer::Occupants(sim.lane_occupants(&l)?),
-        Request::AddVehicle(v) => {
-            let spec = VehicleInsert {
-                id: v.id,
-                vtype: v.vtype,
-                route: v.route,
-                lane: v.lane,
-                pos: v.pos,
-                speed: v.speed,
-            };
-            sim.add_vehicle(&spec).map(|()| Answer::Unit)?
-        }
+        Request::AddVehicle(v) => sim.add_vehicle(&v).map(|()| Answer::Unit)?,
         Request::HoldSpeed(id, s) => sim.hold_speed(&id, s).map(|()| Answer::Unit)?,
         Request::VehicleState(id) => Answer::State(sim.vehicle_state(&id)?),
         Request::RemoveVehicle(id) => sim.remove_vehicle(&id).map(|()| Answer::Unit)?,
