@@ -18,14 +18,15 @@ The two settings are the binary's two profiles, with the SB3 learner given exact
   1_000_000 + (seed % 1000) * 100_000 + k`` (``src/agent/rl_env.rs``), never an evaluation seed;
   evaluation with ``--profile paper``.
 - ``--profile default`` (what ``cargo run --release -- --net merge.sumocfg`` trains): the
-  observation of ``configs/env.toml`` (the paper's TTC grid), episode 0 on traffic seed
-  ``--seed``, then the running traffic continues and the ego is re-inserted
-  (``--train-resets continue``). Where the running traffic leaves no safe gap for the ego, the
-  episode takes fresh traffic from its training seed, as the crate's vector env does (our
-  single-env ``train`` stops with that error); ``timing.json`` lists such episodes.
+  settings of ``configs/env.toml`` and ``configs/dqn.toml``, fresh traffic every training
+  episode as in the paper profile (ours since issue 31; before it, the running traffic
+  continued, ``--train-resets continue``, which docs/results.md's SB3 comparison used). Our
+  DQN there uses double Q-learning, which SB3's DQN does not have: SB3 refuses it, so compare
+  with ``--dqn-config configs/paper/dqn.toml``.
 
-The DQN hyperparameters are read from ``configs/dqn.toml`` (the file our ``train`` reads; the
-paper's values) and given to SB3 one for one: net_arch = hidden, learning_rate, buffer_size,
+The DQN hyperparameters are read from the profile's ``dqn.toml`` (``configs/paper/dqn.toml``
+under ``--profile paper``, ``configs/dqn.toml`` else: the files our ``train`` reads) and given
+to SB3 one for one: net_arch = hidden, learning_rate, buffer_size,
 learning_starts, batch_size, gamma, train_freq, gradient_steps, target_update_interval,
 exploration_*, max_grad_norm, Adam's eps; SB3's loss is the Huber loss with delta 1 and its
 target update a hard copy (tau = 1), which the file must agree with.
@@ -100,6 +101,7 @@ DQN_DEFAULTS = {
     "huber_delta": 1.0,
     "adam_eps": 1e-8,
     "overlap": False,
+    "double_q": False,
 }
 
 METRIC_COLUMNS = (
@@ -176,6 +178,11 @@ def load_dqn(path):
         raise ValueError(f"--dqn-config {path}: huber_delta = {cfg['huber_delta']}; SB3's loss is Huber with delta 1")
     if cfg["overlap"]:
         raise ValueError(f"--dqn-config {path}: overlap = true is not SB3's order of operations")
+    if cfg["double_q"]:
+        raise ValueError(
+            f"--dqn-config {path}: double_q = true: SB3's DQN has no double Q-learning "
+            "(pass --dqn-config configs/paper/dqn.toml)"
+        )
     return cfg
 
 
@@ -189,8 +196,7 @@ def parse_args(argv):
         "--profile",
         required=True,
         choices=("paper", "default"),
-        help="paper: the paper's observation and fresh traffic every training episode; "
-        "default: ours (continued training traffic)",
+        help="paper: the paper's settings (configs/paper/); default: ours (configs/)",
     )
     p.add_argument("--learner", default="sb3", choices=LEARNERS, help="sb3 (default), ours, or a baseline (eval only)")
     p.add_argument("--seeds", default="42-46", help="e.g. 42-46 or 42,44 (default 42-46)")
@@ -198,8 +204,8 @@ def parse_args(argv):
     p.add_argument("--eval-nets", default=",".join(NETS), help="default highway,highway-fast,merge")
     p.add_argument("--episodes", type=int, default=100, help="evaluation episodes per net (default 100)")
     p.add_argument("--out", default=None, help="root of the cells (default runs/sb3/<learner>-<profile>-<net>-<steps>)")
-    p.add_argument("--dqn-config", default=str(ROOT / "configs" / "dqn.toml"))
-    p.add_argument("--env-config", default=str(ROOT / "configs" / "env.toml"))
+    p.add_argument("--dqn-config", default=None, help="default: the profile's dqn.toml")
+    p.add_argument("--env-config", default=None, help="default: the profile's env.toml")
     p.add_argument("--obs-mode", default=None, choices=("paper", "geometric", "exact"), help="as the binary's --obs-mode")
     p.add_argument("--ego-start", default="main", choices=("main", "ramp"))
     p.add_argument("--binary", default=None, help="sumo-llm-rl (default: $SUMO_LLM_RL_BIN, target/release, PATH)")
@@ -228,6 +234,9 @@ def parse_args(argv):
             raise ValueError(f"--episodes {a.episodes}: must be positive")
         if a.jobs <= 0 or a.threads <= 0:
             raise ValueError("--jobs and --threads must be positive")
+        settings = ROOT / "configs" / ("paper" if a.profile == "paper" else "")
+        a.env_config = a.env_config or str(settings / "env.toml")
+        a.dqn_config = a.dqn_config or str(settings / "dqn.toml")
         if not Path(a.env_config).is_file():
             raise ValueError(f"--env-config {a.env_config}: no such file")
         if a.ego_start == "ramp" and a.net != "merge":
@@ -308,7 +317,7 @@ def train_sb3(a, seed, cell):
     from stable_baselines3.common.monitor import Monitor
 
     torch.set_num_threads(a.threads)
-    seeded = a.profile == "paper"
+    seeded = True
     obs_mode = a.obs_mode or ("paper" if a.profile == "paper" else None)
     env = gymnasium.make(
         GYM_IDS[a.net],

@@ -185,16 +185,23 @@ fn the_paper_profile_sets_the_papers_flags_and_explicit_flags_win() {
         ("train_resets", "\"seeded\""),
         ("llm_decoding.max_tokens", "0"),
         ("env.observation.mode", "\"paper\""),
+        ("dqn.double_q", "false"),
+        ("dqn.target_update_interval", "1000"),
     ] {
         assert_eq!(get(&paper, key), want, "{key}");
     }
+    // The paper trains on the reward it reports: no [training] table at all.
+    assert!(paper["env"].get("training").is_none(), "{paper}");
     let ours = run(&[]);
     for (key, want) in [
         ("profile", "\"default\""),
         ("llm_in_flight", "16"),
         ("llm_mode", "\"text\""),
-        ("train_resets", "\"continue\""),
+        ("train_resets", "\"seeded\""),
         ("llm_decoding.max_tokens", "8"),
+        ("dqn.double_q", "true"),
+        ("dqn.target_update_interval", "250"),
+        ("env.training.normalize", "false"),
     ] {
         assert_eq!(get(&ours, key), want, "{key}");
     }

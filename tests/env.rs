@@ -447,8 +447,18 @@ fn backend_frames_equal_plain_getters() {
 
 #[test]
 fn env_config_from_configs_dir_and_bad_files() {
-    let p: PathBuf = common::root().join("configs/env.toml");
+    // The paper's file is the defaults; ours differs only in what training optimises.
+    let p: PathBuf = common::root().join("configs/paper/env.toml");
     assert_eq!(EnvConfig::load(&p).unwrap(), EnvConfig::default());
+    let ours = EnvConfig::load(&common::root().join("configs/env.toml")).unwrap();
+    assert_eq!(ours.training.normalize, Some(false));
+    assert_eq!(
+        EnvConfig {
+            training: EnvConfig::default().training,
+            ..ours
+        },
+        EnvConfig::default()
+    );
     let d = tempfile::tempdir().unwrap();
     let bad = d.path().join("bad.toml");
     fs::write(&bad, "[actions]\ntarget_speeds = []\n").unwrap();

@@ -403,8 +403,8 @@ fn a_resume_keeps_every_earlier_row_and_refuses_another_setup_before_writing() {
         ),
         (with(&["--ego-start", "ramp"]), vec!["ego_start"]),
         (
-            with(&["--train-resets", "seeded"]),
-            vec!["train_resets: \"continue\" -> \"seeded\""],
+            with(&["--train-resets", "continue"]),
+            vec!["train_resets: \"seeded\" -> \"continue\""],
         ),
         (with(&["--seed", "7"]), vec!["seed: 42 -> 7"]),
     ] {

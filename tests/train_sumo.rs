@@ -239,13 +239,22 @@ fn idle_and_random_stand_beside_every_result_computed_once_and_kept() {
         "| highway-fast | rl |",
         "| highway-fast | idle (baseline) |",
         "| highway-fast | random (baseline) |",
+        "| highway-fast | sumo (baseline) |",
     ] {
         assert!(stdout.contains(row), "{row} not in {stdout}");
     }
     assert!(
-        stdout.contains("highway-fast: rl SR"),
-        "no verdict in {stdout}"
+        stdout.contains("highway-fast: rl SR") && stdout.contains("SUMO's driver 1.00 at"),
+        "no verdict with SUMO's driver in {stdout}"
     );
+    // summary.md and report.html open with the verdict.
+    let md = std::fs::read_to_string(d.path().join("a/summary.md")).unwrap();
+    assert!(md.starts_with("highway-fast: rl SR"), "{md}");
+    let html = std::fs::read_to_string(d.path().join("a/report.html")).unwrap();
+    let verdict = html
+        .find("class=\"verdict\"")
+        .expect("no verdict in report.html");
+    assert!(verdict < html.find("<h2>Metrics").unwrap());
     let read = |p: &std::path::Path| -> serde_json::Value {
         serde_json::from_slice(&std::fs::read(p).unwrap()).unwrap()
     };
@@ -266,8 +275,9 @@ fn idle_and_random_stand_beside_every_result_computed_once_and_kept() {
         .path()
         .join("idle/eval/highway-fast/baselines.json")
         .exists());
-    let html = std::fs::read_to_string(d.path().join("a/report.html")).unwrap();
     assert!(html.contains("idle (baseline)") && html.contains("random (baseline)"));
+    assert!(html.contains("sumo (baseline)"));
+    assert!(b["kept_in"]["sumo"].is_string(), "{b}");
     // Kept and reused: a mark put into the kept file shows in the next run.
     let kept = std::path::PathBuf::from(b["kept_in"]["idle"].as_str().unwrap());
     let mut k = read(&kept);
@@ -292,6 +302,7 @@ fn continued_traffic_with_no_gap_for_the_ego_goes_on_with_fresh_traffic() {
     std::fs::write(&env, "[ego]\ninsert_attempts = 1\n").unwrap();
     let out = common::pinned_bin()
         .args(["train", "--net", "highway", "--steps", "1500", "-q"])
+        .args(["--train-resets", "continue"])
         .arg("--env-config")
         .arg(&env)
         .arg("--out")

@@ -19,7 +19,7 @@ pub mod transition;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-use crate::env::{Action, Observation};
+use crate::env::{Action, Driver, Observation};
 
 /// Why an agent could not choose an action.
 #[derive(Debug, thiserror::Error)]
@@ -35,6 +35,11 @@ pub trait Policy {
     /// Called at the start of every episode with its seed.
     fn begin_episode(&mut self, _seed: u64) {}
     fn act(&mut self, obs: &Observation) -> Result<Action, AgentError>;
+    /// Who drives the ego while this policy runs: the policy's actions (every agent but
+    /// [`SumoDriver`]).
+    fn driver(&self) -> Driver {
+        Driver::Agent
+    }
     /// A short status for the progress bar (LLM calls and cache use).
     fn progress(&self) -> Option<String> {
         None
@@ -60,6 +65,26 @@ impl Policy for IdlePolicy {
 
     fn act(&mut self, _obs: &Observation) -> Result<Action, AgentError> {
         Ok(Action::Idle)
+    }
+}
+
+/// SUMO's own driver: the ego's vType models drive it with SUMO's default modes, the
+/// reference a learned agent is measured against from above. Its actions are never applied;
+/// the records say what SUMO did.
+#[derive(Debug, Default)]
+pub struct SumoDriver;
+
+impl Policy for SumoDriver {
+    fn name(&self) -> &'static str {
+        "sumo"
+    }
+
+    fn act(&mut self, _obs: &Observation) -> Result<Action, AgentError> {
+        Ok(Action::Idle)
+    }
+
+    fn driver(&self) -> Driver {
+        Driver::Sumo
     }
 }
 

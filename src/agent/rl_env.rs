@@ -99,14 +99,14 @@ impl RlEnv for EnvAdapter<'_> {
             // A resumed process has no traffic to continue: fresh traffic from the episode's
             // own training seed, so the sequence goes on instead of starting again.
             (_, true, _) | (_, _, TrainResets::Seeded) => {
-                self.env.reset(training_seed(self.seed, k))?
+                self.env.reset_with_a_gap(training_seed(self.seed, k))?.1
             }
             // Dense traffic can leave no gap for the ego: fresh traffic from the episode's
             // training seed then, as the vector environment does (`EpisodeStart::ContinueOr`).
             (_, false, TrainResets::Continue) => match self.env.reset_continue() {
                 Err(crate::env::EnvError::NoGap { .. }) => {
                     tracing::debug!(episode = k, "no gap for the ego; fresh traffic");
-                    self.env.reset(training_seed(self.seed, k))?
+                    self.env.reset_with_a_gap(training_seed(self.seed, k))?.1
                 }
                 other => other?,
             },
@@ -124,7 +124,7 @@ impl RlEnv for EnvAdapter<'_> {
         let out = self.env.step(a)?;
         Ok(RlStep {
             obs: out.observation.to_array(),
-            reward: out.reward,
+            reward: out.train_reward,
             terminated: out.done.is_some_and(|d| d != Termination::TimeLimit),
             truncated: out.done == Some(Termination::TimeLimit),
             termination: out.done,
@@ -243,9 +243,10 @@ impl RlVecEnv for VecEnvAdapter {
             self.actions.push(a);
         }
         let out = self.env.step(&self.actions)?;
-        let steps = out.infos.into_iter().zip(out.observations).zip(out.rewards);
+        let rewards = out.rewards.into_iter().zip(out.train_rewards);
+        let steps = out.infos.into_iter().zip(out.observations).zip(rewards);
         Ok(steps
-            .map(|((info, next), reward)| {
+            .map(|((info, next), (env_reward, reward))| {
                 let last = info.final_observation.as_ref().unwrap_or(&next);
                 RlVecStep {
                     step: RlStep {
@@ -256,7 +257,7 @@ impl RlVecEnv for VecEnvAdapter {
                             .is_some_and(|d| d != Termination::TimeLimit),
                         truncated: info.termination == Some(Termination::TimeLimit),
                         termination: info.termination,
-                        env_reward: reward,
+                        env_reward,
                     },
                     next_obs: next.to_array(),
                 }

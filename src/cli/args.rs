@@ -23,7 +23,8 @@ pub struct Cli {
     /// Scenario: a name in sumo_nets/ (e.g. merge.sumocfg, highway) or a path to a .sumocfg.
     #[arg(long, global = true)]
     pub net: Option<String>,
-    /// Agent: `rl` trains a DQN on --net and evaluates it; `idle` and `random` only evaluate.
+    /// Agent: `rl` trains a DQN on --net and evaluates it; `idle`, `random` and `sumo` only
+    /// evaluate.
     #[arg(long, global = true, value_enum, default_value_t = AgentKind::Rl)]
     pub agent: AgentKind,
     /// The paper's protocol: train on highway-fast, evaluate on highway, highway-fast, merge,
@@ -46,7 +47,8 @@ pub struct Cli {
     /// Seed of the agent (network, exploration) and of the first training reset.
     #[arg(long, global = true, default_value_t = 42)]
     pub seed: u64,
-    /// DQN hyperparameters (TOML, keys of DqnConfig); default: configs/dqn.toml.
+    /// DQN hyperparameters (TOML, keys of DqnConfig); default: configs/dqn.toml (ours),
+    /// configs/paper/dqn.toml under --profile paper.
     #[arg(long, global = true, value_name = "FILE")]
     pub dqn_config: Option<PathBuf>,
     /// Override one DQN hyperparameter, e.g. `--dqn learning_rate=5e-4` (repeatable).
@@ -115,8 +117,9 @@ pub struct Cli {
     /// Save a checkpoint every N training steps (and at the end; 0: at the end only).
     #[arg(long, global = true, default_value_t = 5_000)]
     pub checkpoint_every: u64,
-    /// How training episodes start: `continue` the running traffic (default) or `seeded` fresh
-    /// warmed-up traffic per episode (highway-env's behaviour, slower; the paper profile's).
+    /// How training episodes start: `seeded` fresh warmed-up traffic per episode (default;
+    /// highway-env's behaviour) or `continue` the running traffic (faster, but it trains on
+    /// traffic unlike evaluation's).
     #[arg(long, global = true, value_enum)]
     pub train_resets: Option<TrainResets>,
     /// Environments (SUMOs) to train on at once, Stable-Baselines3's `n_envs`: one
@@ -140,7 +143,8 @@ pub struct Cli {
     /// (without it such a training is refused).
     #[arg(long, global = true, conflicts_with = "resume")]
     pub overwrite: bool,
-    /// Environment settings (TOML); default: configs/env.toml.
+    /// Environment settings (TOML); default: configs/env.toml (ours), configs/paper/env.toml
+    /// under --profile paper.
     #[arg(long, global = true, value_name = "FILE")]
     pub env_config: Option<PathBuf>,
     /// Override the observation mode of the environment settings.

@@ -57,14 +57,11 @@ pub fn build_spec(cli: &Cli, root: &Path, job: CliJob) -> Result<RunSpec> {
         seed: cli.seed,
         ego_start: cli.ego_start.into(),
         checkpoint_every: cli.checkpoint_every,
-        train_resets: cli.train_resets.map_or(
-            if paper {
-                TrainResets::Seeded
-            } else {
-                TrainResets::Continue
-            },
-            TrainResets::from,
-        ),
+        // Ours is the paper's since issue 31: continued traffic trains on other traffic than
+        // evaluation's (docs/results.md, the diagnosis).
+        train_resets: cli
+            .train_resets
+            .map_or(TrainResets::Seeded, TrainResets::from),
         resume: cli.resume,
         model: job.model,
         out,
@@ -102,7 +99,7 @@ pub fn check_settings(cli: &Cli, root: &Path) -> Result<()> {
 fn default_episodes(agent: AgentKind) -> u64 {
     match agent {
         AgentKind::Rl | AgentKind::Shaped | AgentKind::Llm => 100,
-        AgentKind::Idle | AgentKind::Random => 10,
+        AgentKind::Idle | AgentKind::Random | AgentKind::Sumo => 10,
     }
 }
 
@@ -178,10 +175,20 @@ pub fn prompts_dir(cli: &Cli, root: &Path) -> PathBuf {
     cli.prompts.clone().unwrap_or_else(|| root.join("prompts"))
 }
 
-/// The environment settings: `--env-config`, else `configs/env.toml`, else the defaults;
-/// then the flags that override them.
+/// The settings file `name` of the profile: `configs/NAME` (ours), `configs/paper/NAME`
+/// under `--profile paper`.
+pub fn profile_file(cli: &Cli, root: &Path, name: &str) -> PathBuf {
+    let dir = root.join("configs");
+    match profile(cli) {
+        Profile::Default => dir.join(name),
+        Profile::Paper => dir.join("paper").join(name),
+    }
+}
+
+/// The environment settings: `--env-config`, else the profile's `env.toml`, else the
+/// defaults; then the flags that override them.
 fn env_config(cli: &Cli, root: &Path) -> Result<EnvConfig> {
-    let default_path = root.join("configs").join("env.toml");
+    let default_path = profile_file(cli, root, "env.toml");
     let mut cfg = match &cli.env_config {
         Some(p) => EnvConfig::load(p)?,
         None if default_path.is_file() => EnvConfig::load(&default_path)?,
@@ -215,10 +222,10 @@ fn env_config(cli: &Cli, root: &Path) -> Result<EnvConfig> {
     Ok(cfg)
 }
 
-/// DQN settings: `--dqn-config`, else `configs/dqn.toml`, else the defaults; then each
+/// DQN settings: `--dqn-config`, else the profile's `dqn.toml`, else the defaults; then each
 /// `--dqn KEY=VALUE`; then `--seed`.
 fn dqn_config(cli: &Cli, root: &Path) -> Result<DqnConfig> {
-    let default_path = root.join("configs").join("dqn.toml");
+    let default_path = profile_file(cli, root, "dqn.toml");
     let path = cli
         .dqn_config
         .clone()

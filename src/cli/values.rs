@@ -45,6 +45,8 @@ flag_values! {
         Idle,
         /// Uniformly random meta-actions.
         Random,
+        /// SUMO's own driver: the ego's vType models with SUMO's default modes (the ceiling).
+        Sumo,
         /// The LLM picks the action from the paper's prompt (no training).
         Llm,
         /// DQN trained with rewards shaped by an LLM's score of each transition (hybrid).
@@ -136,10 +138,11 @@ flag_values! {
 flag_values! {
     /// `--train-resets`.
     TrainResets => crate::agent::train::TrainResets {
-        /// Keep the traffic running and re-insert the ego (no warm-up per episode; default).
+        /// Keep the traffic running and re-insert the ego (no warm-up per episode).
         Continue,
         /// Fresh warmed-up traffic every episode (like highway-env's random placements; costs
-        /// one warm-up per episode), from seeds that evaluation never uses (`training_seed`).
+        /// one warm-up per episode), from seeds that evaluation never uses (`training_seed`;
+        /// default).
         Seeded,
     }
 }

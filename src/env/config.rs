@@ -157,6 +157,64 @@ impl Default for EgoControl {
     }
 }
 
+/// The reward training optimises, where it differs from the reward evaluation reports
+/// (`[reward]` / `[merge_reward]`, whose returns every agent and baseline is measured in).
+/// Unset fields take the evaluation reward's own: the paper trains on what it reports.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TrainingReward {
+    /// A collision's weight in the training reward as this many steps of the best reward
+    /// (`high_speed + right_lane`: 0.5 on the highways, 0.3 on merge), negated; unset: the
+    /// reward's own `collision` (-1). Relative, so that one value prices a collision against
+    /// speed alike on every net.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub collision_steps: Option<f64>,
+    /// Whether the training reward is normalised to [0, 1] (the reward's own `normalize`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub normalize: Option<bool>,
+}
+
+impl TrainingReward {
+    /// Trains on the evaluation reward itself (the paper).
+    pub fn is_paper(&self) -> bool {
+        self.collision_steps.is_none() && self.normalize.is_none()
+    }
+
+    /// The highway reward's weights as training uses them.
+    pub fn highway(&self, w: &HighwayReward) -> HighwayReward {
+        HighwayReward {
+            collision: self
+                .collision_steps
+                .map_or(w.collision, |n| -n * (w.high_speed + w.right_lane)),
+            normalize: self.normalize.unwrap_or(w.normalize),
+            ..w.clone()
+        }
+    }
+
+    /// The merge reward's weights as training uses them.
+    pub fn merge(&self, w: &MergeReward) -> MergeReward {
+        MergeReward {
+            collision: self
+                .collision_steps
+                .map_or(w.collision, |n| -n * (w.high_speed + w.right_lane)),
+            normalize: self.normalize.unwrap_or(w.normalize),
+            ..w.clone()
+        }
+    }
+
+    fn validate(&self, reward: &HighwayReward, merge: &MergeReward) -> Result<(), Invalid> {
+        if let Some(n) = self.collision_steps {
+            finite_from("training.collision_steps", n, 0.0, true)?;
+        }
+        self.highway(reward)
+            .validate()
+            .map_err(|(_, d)| ("training", format!("with [reward]: {d}")))?;
+        self.merge(merge)
+            .validate()
+            .map_err(|(_, d)| ("training", format!("with [merge_reward]: {d}")))
+    }
+}
+
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct EnvConfig {
@@ -167,6 +225,9 @@ pub struct EnvConfig {
     pub ego: EgoControl,
     /// The background traffic (`[traffic]`; the net's own by default).
     pub traffic: crate::traffic::Traffic,
+    /// What training optimises where it is not the evaluation reward (`[training]`).
+    #[serde(skip_serializing_if = "TrainingReward::is_paper")]
+    pub training: TrainingReward,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -218,6 +279,9 @@ impl EnvConfig {
         self.reward.validate().map_err(|(f, d)| bad(f, d))?;
         self.merge_reward.validate().map_err(|(f, d)| bad(f, d))?;
         self.ego.validate().map_err(|(f, d)| bad(f, d))?;
+        self.training
+            .validate(&self.reward, &self.merge_reward)
+            .map_err(|(f, d)| bad(f, d))?;
         self.traffic.validate().map_err(|(f, d)| bad(f, d))
     }
 }
@@ -386,8 +450,32 @@ mod tests {
 
     #[test]
     fn the_shipped_config_is_the_default() {
-        let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/env.toml");
+        let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/paper/env.toml");
         assert_eq!(EnvConfig::load(&p).unwrap(), EnvConfig::default());
+    }
+
+    #[test]
+    fn the_training_reward_prices_a_collision_in_steps_of_the_best_reward() {
+        let c = EnvConfig::default();
+        assert!(c.training.is_paper());
+        assert_eq!(c.training.highway(&c.reward), c.reward);
+        assert_eq!(c.training.merge(&c.merge_reward), c.merge_reward);
+        let t = TrainingReward {
+            collision_steps: Some(10.0),
+            normalize: Some(false),
+        };
+        let (h, m) = (t.highway(&c.reward), t.merge(&c.merge_reward));
+        assert!((h.collision + 5.0).abs() < 1e-12 && !h.normalize, "{h:?}");
+        assert!((m.collision + 3.0).abs() < 1e-12 && !m.normalize, "{m:?}");
+        assert_eq!((h.high_speed, m.merging_speed), (0.4, -0.5));
+        let e = EnvConfig::from_toml("[training]\ncollision_steps = -1.0\n", "x.toml").unwrap_err();
+        assert!(e.to_string().contains("training.collision_steps"), "{e}");
+        let e = EnvConfig::from_toml("[training]\ncolision = 1.0\n", "x.toml").unwrap_err();
+        assert!(e.to_string().contains("colision"), "{e}");
+        // Normalising needs a span: a collision worth nothing leaves none.
+        let e = EnvConfig::from_toml("[reward]\nhigh_speed = 0.0\nright_lane = 0.0\n[training]\ncollision_steps = 1.0\nnormalize = true\n", "x.toml")
+            .unwrap_err();
+        assert!(e.to_string().contains("training"), "{e}");
     }
 
     #[test]

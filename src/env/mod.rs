@@ -47,6 +47,13 @@ pub enum EnvError {
 
 pub type Result<T> = std::result::Result<T, EnvError>;
 
+/// Seeds tried, in order, when the traffic of seed `s` leaves the ego no gap to enter:
+/// `s + k * NO_GAP_STRIDE` for k = 1 ..= [`NO_GAP_TRIES`]: above every evaluation seed
+/// (below `eval::MAX_EPISODES`) and training seed (below 101,000,000), below SUMO's largest
+/// (`--seed` is a 32-bit int).
+pub const NO_GAP_STRIDE: u64 = 200_000_000;
+pub const NO_GAP_TRIES: u64 = 4;
+
 /// Which start of the scenario's ego file an environment uses.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize)]
 #[serde(rename_all = "snake_case")]
@@ -67,6 +74,25 @@ impl crate::named::Named for StartKind {
     }
 }
 
+/// Who drives the ego.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Driver {
+    /// The agent's meta-actions, through the configured speed and lane-change modes.
+    #[default]
+    Agent,
+    /// SUMO's own models of the ego's vType (car-following and lane changing) with SUMO's
+    /// default speed and lane-change modes; the agent's actions are ignored and each step
+    /// records what SUMO did instead.
+    Sumo,
+}
+
+/// SUMO's default speed mode (every safety check on) and lane-change mode (strategic,
+/// cooperative, speed-gain and keep-right changes, none overriding safety): what a vehicle
+/// runs with when no TraCI client touched it.
+pub const SUMO_DEFAULT_SPEED_MODE: i32 = 31;
+pub const SUMO_DEFAULT_LANE_CHANGE_MODE: i32 = 1621;
+
 /// Where the ego went in at the start of an episode.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct ResetInfo {
@@ -86,7 +112,10 @@ pub struct ResetInfo {
 #[derive(Debug, Clone, PartialEq)]
 pub struct StepOutcome {
     pub observation: Observation,
+    /// The evaluation reward (the one every return is reported in).
     pub reward: f64,
+    /// What training optimises (`[training]`; `reward` where that is unset).
+    pub train_reward: f64,
     pub done: Option<Termination>,
     pub record: StepRecord,
 }
@@ -112,6 +141,7 @@ pub struct Env {
     traffic: bool,
     ep: Option<EpisodeState>,
     episodes_begun: u64,
+    driver: Driver,
 }
 
 impl Env {
@@ -148,7 +178,17 @@ impl Env {
             traffic: false,
             ep: None,
             episodes_begun: 0,
+            driver: Driver::Agent,
         })
+    }
+
+    /// Who drives the ego from the next episode on.
+    pub fn set_driver(&mut self, driver: Driver) {
+        self.driver = driver;
+    }
+
+    pub fn driver(&self) -> Driver {
+        self.driver
     }
 
     pub fn scenario(&self) -> &Scenario {
@@ -186,6 +226,27 @@ impl Env {
         self.begin(Some(seed))
     }
 
+    /// [`Env::reset`] on `seed`, or, where dense traffic leaves no gap for the ego, on the next
+    /// substitute seed that does (`seed + k NO_GAP_STRIDE`); returns the seed that ran. Which
+    /// seeds are replaced depends on the traffic alone, never on the agent, so every agent
+    /// (and the baselines beside it) drives the same episodes.
+    pub fn reset_with_a_gap(&mut self, seed: u64) -> Result<(u64, ResetInfo)> {
+        let mut s = seed;
+        for k in 1..=NO_GAP_TRIES {
+            match self.reset(s) {
+                Err(EnvError::NoGap { .. }) => {
+                    let next = seed.saturating_add(k * NO_GAP_STRIDE);
+                    tracing::warn!(
+                        "seed {s}: no gap for the ego in this traffic; seed {next} instead"
+                    );
+                    s = next;
+                }
+                other => return other.map(|info| (s, info)),
+            }
+        }
+        Ok((s, self.reset(s)?))
+    }
+
     /// The warmed-up traffic of `seed` with no ego and no episode (for timing SUMO alone on
     /// the same traffic as the episodes).
     pub fn load_traffic(&mut self, seed: u64) -> Result<()> {
@@ -221,9 +282,16 @@ impl Env {
         let speeds = &self.cfg.actions.target_speeds;
         let target_idx = actions::nearest_index(speeds, self.start.depart_speed);
         let target = speeds[target_idx];
-        self.sim
-            .set_ego_modes(self.cfg.ego.speed_mode, self.cfg.ego.lane_change_mode)?;
-        self.sim.set_ego_speed(target)?;
+        match self.driver {
+            Driver::Agent => {
+                self.sim
+                    .set_ego_modes(self.cfg.ego.speed_mode, self.cfg.ego.lane_change_mode)?;
+                self.sim.set_ego_speed(target)?;
+            }
+            Driver::Sumo => self
+                .sim
+                .set_ego_modes(SUMO_DEFAULT_SPEED_MODE, SUMO_DEFAULT_LANE_CHANGE_MODE)?,
+        }
         let frame = self.sim.watch_ego(self.cfg.observation.context_range_m)?;
         self.episodes_begun += 1;
         let ego = frame
@@ -342,8 +410,18 @@ impl Env {
     /// stages): act, simulate a second, decide whether the episode ended, observe, reward, and
     /// record.
     fn step_inner(&mut self, ep: &mut EpisodeState, action: Action) -> Result<StepOutcome> {
-        let acted = self.apply_action(ep, action)?;
+        let before = (ep.ego.road.clone(), ep.ego.lane, ep.ego.speed);
+        let mut acted = match self.driver {
+            Driver::Agent => self.apply_action(ep, action)?,
+            Driver::Sumo => step::Acted {
+                action: Action::Idle,
+                lc_executed: false,
+            },
+        };
         let ended = self.simulate(ep)?;
+        if self.driver == Driver::Sumo {
+            acted = self.what_sumo_did(ep, &before);
+        }
         ep.steps += 1;
         let (done, collision_kind) = match ended {
             Some(e) => (Some(e.why), e.collision_kind),
@@ -352,11 +430,12 @@ impl Env {
         ep.done = done;
         let target = self.cfg.actions.target_speeds[ep.target_idx];
         let (obs, exact) = self.observe(&ep.ego, &ep.neighbours, ep.lanes, target);
-        let reward = self.reward(ep, action);
+        let (reward, train_reward) = self.reward(ep, acted.action);
         let record = self.record(ep, &acted, collision_kind, (&obs, exact), reward);
         Ok(StepOutcome {
             observation: obs,
             reward,
+            train_reward,
             done,
             record,
         })

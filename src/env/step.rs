@@ -7,6 +7,10 @@ use super::Termination;
 use super::{actions, reward, Action, Env, EpisodeState, Observation, Result, StepRecord};
 use crate::sim::{EgoState, Frame, EGO_ID};
 
+/// A change of speed within one policy step that SUMO's driver's record calls FASTER or
+/// SLOWER, m/s (below it: IDLE).
+pub const SUMO_SPEED_CHANGE: f64 = 1.0;
+
 /// What the agent asked for and what of it reached SUMO.
 pub(super) struct Acted {
     pub action: Action,
@@ -55,6 +59,35 @@ impl Env {
             action,
             lc_executed: target_lane.is_some(),
         })
+    }
+
+    /// The meta-action that describes what SUMO's driver did in the step from `before` (road,
+    /// lane, speed): a lane change on the same road, else a speed change of more than
+    /// [`SUMO_SPEED_CHANGE`] m/s, else IDLE. The target speed follows the speed, so the paper's
+    /// observation and the reward's speed terms read as for an agent at that speed.
+    pub(super) fn what_sumo_did(
+        &self,
+        ep: &mut EpisodeState,
+        before: &(String, i32, f64),
+    ) -> Acted {
+        let (road, lane, speed) = before;
+        let ego = &ep.ego;
+        let action = if ego.road == *road && ego.lane > *lane {
+            Action::LaneLeft
+        } else if ego.road == *road && ego.lane < *lane {
+            Action::LaneRight
+        } else if ego.speed > speed + SUMO_SPEED_CHANGE {
+            Action::Faster
+        } else if ego.speed < speed - SUMO_SPEED_CHANGE {
+            Action::Slower
+        } else {
+            Action::Idle
+        };
+        ep.target_idx = actions::nearest_index(&self.cfg.actions.target_speeds, ego.speed);
+        Acted {
+            action,
+            lc_executed: action.is_lane_change(),
+        }
     }
 
     /// Runs the simulation steps of one policy step, ending early when the ego collides,
@@ -116,8 +149,9 @@ impl Env {
     }
 
     /// highway-env's reward (its merge variant in merge scenarios) for the state after the
-    /// step.
-    pub(super) fn reward(&self, ep: &EpisodeState, action: Action) -> f64 {
+    /// step, as evaluation reports it and as training optimises it (`[training]`; the same
+    /// number where that is unset).
+    pub(super) fn reward(&self, ep: &EpisodeState, action: Action) -> (f64, f64) {
         let speeds = &self.cfg.actions.target_speeds;
         let n = speeds.len();
         let input = reward::RewardInput {
@@ -136,10 +170,16 @@ impl Env {
             lane_change: action.is_lane_change(),
             merging_speed: self.merging_speed(&ep.ego, &ep.neighbours, speeds[ep.target_idx]),
         };
+        let t = &self.cfg.training;
         if self.scenario.ego.merge.is_some() {
-            reward::merge(&self.cfg.merge_reward, &input)
+            let w = &self.cfg.merge_reward;
+            (reward::merge(w, &input), reward::merge(&t.merge(w), &input))
         } else {
-            reward::highway(&self.cfg.reward, &input)
+            let w = &self.cfg.reward;
+            (
+                reward::highway(w, &input),
+                reward::highway(&t.highway(w), &input),
+            )
         }
     }
 

@@ -32,7 +32,10 @@ pub struct VecInfo {
 #[derive(Debug, Clone, PartialEq)]
 pub struct VecStep {
     pub observations: Vec<Observation>,
+    /// The evaluation rewards ...
     pub rewards: Vec<f64>,
+    /// ... and what training optimises (`[training]`; the same where that is unset).
+    pub train_rewards: Vec<f64>,
     /// Ended by the driving (collision, route end, merge failure, teleport, removal).
     pub terminated: Vec<bool>,
     /// Ended by the time limit.
@@ -66,7 +69,7 @@ enum Reply {
     Ready(Result<()>),
     Reset(Result<ResetInfo>),
     /// Boxed: a step's record is large, and one goes through the channel per step anyway.
-    Step(Box<Result<(Observation, f64, VecInfo)>>),
+    Step(Box<Result<(Observation, (f64, f64), VecInfo)>>),
 }
 
 struct Worker {
@@ -183,12 +186,13 @@ impl VecEnv {
         let mut out = VecStep {
             observations: Vec::with_capacity(actions.len()),
             rewards: Vec::with_capacity(actions.len()),
+            train_rewards: Vec::with_capacity(actions.len()),
             terminated: Vec::with_capacity(actions.len()),
             truncated: Vec::with_capacity(actions.len()),
             infos: Vec::with_capacity(actions.len()),
         };
         for i in 0..actions.len() {
-            let (obs, reward, info) = match self.recv(i)? {
+            let (obs, (reward, train_reward), info) = match self.recv(i)? {
                 Reply::Step(r) => (*r).map_err(|e| worker_error(i, e))?,
                 _ => return Err(protocol(i)),
             };
@@ -203,6 +207,7 @@ impl VecEnv {
             );
             out.observations.push(obs);
             out.rewards.push(reward);
+            out.train_rewards.push(train_reward);
             out.infos.push(info);
         }
         Ok(out)
@@ -300,10 +305,10 @@ fn serve(mut env: Env, cmds: Receiver<Cmd>, replies: Sender<Reply>) {
 
 fn begin(env: &mut Env, start: EpisodeStart) -> Result<ResetInfo> {
     match start {
-        EpisodeStart::Seed(s) => env.reset(s),
+        EpisodeStart::Seed(s) => Ok(env.reset_with_a_gap(s)?.1),
         EpisodeStart::Continue => env.reset_continue(),
         EpisodeStart::ContinueOr(s) => match env.reset_continue() {
-            Err(EnvError::NoGap { .. }) => env.reset(s),
+            Err(EnvError::NoGap { .. }) => Ok(env.reset_with_a_gap(s)?.1),
             other => other,
         },
     }
@@ -313,8 +318,9 @@ fn step_autoreset(
     env: &mut Env,
     a: Action,
     next: EpisodeStart,
-) -> Result<(Observation, f64, VecInfo)> {
+) -> Result<(Observation, (f64, f64), VecInfo)> {
     let out = env.step(a)?;
+    let rewards = (out.reward, out.train_reward);
     let mut info = VecInfo {
         record: out.record,
         termination: out.done,
@@ -322,13 +328,13 @@ fn step_autoreset(
         reset: None,
     };
     if out.done.is_none() {
-        return Ok((out.observation, out.reward, info));
+        return Ok((out.observation, rewards, info));
     }
     let r = begin(env, next)?;
     let obs = r.observation;
     info.final_observation = Some(out.observation);
     info.reset = Some(r);
-    Ok((obs, out.reward, info))
+    Ok((obs, rewards, info))
 }
 
 /// What [`launch`] builds each environment of a vector from.

@@ -80,12 +80,65 @@ pub struct Metrics {
     pub terminations: BTreeMap<String, u32>,
 }
 
-/// `eval/<net>/baselines.json`: IDLE's and random's metrics on the same episodes as the
+/// The reference agents every result is shown beside, in the order they are shown: the floor
+/// (IDLE, random) and the ceiling (SUMO's own driver).
+pub const BASELINE_AGENTS: [&str; 3] = ["idle", "random", "sumo"];
+
+/// How a reference agent is named in tables and sentences.
+pub fn baseline_label(agent: &str) -> &str {
+    match agent {
+        "idle" => "IDLE",
+        "sumo" => "SUMO's driver",
+        other => other,
+    }
+}
+
+/// `eval/<net>/baselines.json`: IDLE's, random's and SUMO's driver's metrics on the same episodes as the
 /// agent's, and the cache file each came from (`runs/baseline-cache/`).
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct BaselinesFile {
     pub agents: BTreeMap<String, Metrics>,
     pub kept_in: BTreeMap<String, std::path::PathBuf>,
+}
+
+/// One line per net: the agent against IDLE in success rate, with the speed score beside it
+/// and random and SUMO's driver as the floor and the ceiling. It rests on SR and speed, the
+/// paper's metrics, not on the mean return: on a route that ends, a faster agent reaches the
+/// end in fewer steps and collects fewer rewards, so the return ranks slow agents above fast
+/// ones at equal safety.
+pub fn verdict(net: &str, agent: &str, m: &Metrics, b: &BaselinesFile) -> Option<String> {
+    let idle = b.agents.get("idle")?;
+    let word = if m.success_rate > idle.success_rate {
+        "above"
+    } else if m.success_rate < idle.success_rate {
+        "below"
+    } else {
+        "level with"
+    };
+    let others: Vec<String> = ["random", "sumo"]
+        .into_iter()
+        .filter_map(|a| {
+            let r = b.agents.get(a)?;
+            Some(format!(
+                "{} {:.2} at {:.2}",
+                baseline_label(a),
+                r.success_rate,
+                r.speed_score
+            ))
+        })
+        .collect();
+    Some(format!(
+        "{net}: {agent} SR {:.2} at speed {:.2} is {word} IDLE's {:.2} at {:.2}{}",
+        m.success_rate,
+        m.speed_score,
+        idle.success_rate,
+        idle.speed_score,
+        if others.is_empty() {
+            String::new()
+        } else {
+            format!(" ({})", others.join("; "))
+        }
+    ))
 }
 
 /// The paper's speed score of a mean speed.

@@ -143,7 +143,8 @@ pub fn run_episode_recorded(
     neighbours: bool,
 ) -> Result<EpisodeLog, EvalError> {
     let mut around = Vec::new();
-    let (seed, info) = reset_with_a_gap(env, seed)?;
+    env.set_driver(policy.driver());
+    let (seed, info) = env.reset_with_a_gap(seed)?;
     policy.begin_episode(seed);
     let mut obs = info.observation;
     let mut steps = Vec::with_capacity(env.max_steps() as usize);
@@ -171,32 +172,7 @@ pub fn run_episode_recorded(
     })
 }
 
-/// Seeds tried, in order, when the traffic of seed `s` leaves the ego no gap to enter:
-/// `s + k * NO_GAP_STRIDE` for k = 1 ..= [`NO_GAP_TRIES`]: above every evaluation seed
-/// (below [`MAX_EPISODES`]) and training seed (below 101,000,000), below SUMO's largest
-/// (`--seed` is a 32-bit int).
-pub const NO_GAP_STRIDE: u64 = 200_000_000;
-pub const NO_GAP_TRIES: u64 = 4;
-
-/// Resets on `seed`, or, where dense traffic leaves no gap for the ego, on the next substitute
-/// seed that does. Which seeds are replaced depends on the traffic alone, never on the agent,
-/// so every agent (and IDLE and random beside it) drives the same episodes; `episodes.csv`
-/// records the seed that ran.
-fn reset_with_a_gap(env: &mut Env, seed: u64) -> Result<(u64, crate::env::ResetInfo), EvalError> {
-    let mut s = seed;
-    for k in 1..=NO_GAP_TRIES {
-        match env.reset(s) {
-            Ok(info) => return Ok((s, info)),
-            Err(crate::env::EnvError::NoGap { .. }) => {
-                let next = seed.saturating_add(k * NO_GAP_STRIDE);
-                tracing::warn!("seed {s}: no gap for the ego in this traffic; seed {next} instead");
-                s = next;
-            }
-            Err(e) => return Err(e.into()),
-        }
-    }
-    Ok((s, env.reset(s)?))
-}
+pub use crate::env::{NO_GAP_STRIDE, NO_GAP_TRIES};
 
 /// A progress bar for `n` episodes (hidden when `quiet`).
 pub fn episode_bar(n: u64, label: &str, quiet: bool) -> ProgressBar {

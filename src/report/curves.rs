@@ -35,7 +35,11 @@ pub fn write_cell_views(out: &Path, cells: &[Cell]) -> Result<Vec<PathBuf>, Repo
                 .push(rows);
         }
     }
-    let mut written = write_svg_png(out, "fig_learning", &Learning { curves })?;
+    let references = [Family::Rl, Family::Hybrid]
+        .into_iter()
+        .map(|f| (f, references(cells, f)))
+        .collect();
+    let mut written = write_svg_png(out, "fig_learning", &Learning { curves, references })?;
     let path = out.join("worst_episodes.md");
     let md = worst_episodes(cells)?;
     crate::fsutil::write_atomic(&path, md.as_bytes()).map_err(|source| ReportError::Io {
@@ -44,6 +48,31 @@ pub fn write_cell_views(out: &Path, cells: &[Cell]) -> Result<Vec<PathBuf>, Repo
     })?;
     written.push(path);
     Ok(written)
+}
+
+/// The mean returns of IDLE, random and SUMO's driver on the net every trained cell of
+/// `family` trained on (from the cells' baselines), as reference lines; none where the cells
+/// trained on several nets, whose returns do not compare.
+fn references(cells: &[Cell], family: Family) -> Vec<(String, f64)> {
+    let trained: Vec<&Cell> = cells.iter().filter(|c| c.spec.family == family).collect();
+    let nets: std::collections::BTreeSet<&str> = trained
+        .iter()
+        .filter_map(|c| c.spec.train_net.as_deref())
+        .collect();
+    let [net] = nets.into_iter().collect::<Vec<_>>()[..] else {
+        return Vec::new();
+    };
+    let dir = crate::eval::net_dir_name(net);
+    crate::eval::metrics::BASELINE_AGENTS
+        .iter()
+        .filter_map(|a| {
+            let m = trained
+                .iter()
+                .find_map(|c| c.baselines.get(&dir).and_then(|b| b.get(*a)))?;
+            let label = crate::eval::metrics::baseline_label(a);
+            Some((format!("{label} (evaluation on {net})"), m.mean_return?))
+        })
+        .collect()
 }
 
 /// A cell's configuration: its name without the seed.
@@ -108,6 +137,18 @@ type Curve<'a> = (&'a String, usize, Vec<(f64, f64, f64, f64)>);
 
 struct Learning {
     curves: BTreeMap<(Family, String), Vec<Vec<TrainRow>>>,
+    /// Per family, the reference agents' mean returns (see [`references`]).
+    references: BTreeMap<Family, Vec<(String, f64)>>,
+}
+
+impl Learning {
+    /// The families with a curve to draw, each with its panel's title.
+    fn panels(&self) -> Vec<(Family, &'static str)> {
+        [(Family::Rl, "RL-only"), (Family::Hybrid, "Hybrid RL+LLM")]
+            .into_iter()
+            .filter(|(f, _)| self.curves.keys().any(|(g, _)| g == f))
+            .collect()
+    }
 }
 
 impl Learning {
@@ -134,10 +175,12 @@ impl Learning {
             .iter()
             .flat_map(|l| l.2.iter().map(|p| p.0))
             .fold(1.0, f64::max);
+        let refs = self.references.get(&family).map_or(&[][..], Vec::as_slice);
         let y = super::run_dir::range_of(
             lines
                 .iter()
-                .flat_map(|l| l.2.iter().flat_map(|p| [&p.2, &p.3])),
+                .flat_map(|l| l.2.iter().flat_map(|p| [&p.2, &p.3]))
+                .chain(refs.iter().map(|r| &r.1)),
         );
         let mut ch = chart(area, title, 0.0..x_max * 1.02, y)?;
         ch.configure_mesh()
@@ -164,6 +207,17 @@ impl Learning {
                 PathElement::new(vec![(x - 12, y), (x + 12, y)], col.stroke_width(3))
             });
         }
+        for (k, (name, v)) in refs.iter().enumerate() {
+            let col = super::run_dir::reference_colour(k);
+            ch.draw_series(LineSeries::new(
+                [(0.0, *v), (x_max * 1.02, *v)],
+                col.stroke_width(2),
+            ))?
+            .label(name.as_str())
+            .legend(move |(x, y)| {
+                PathElement::new(vec![(x - 12, y), (x + 12, y)], col.stroke_width(2))
+            });
+        }
         legend(&mut ch, SeriesLabelPosition::LowerRight)?;
         Ok(())
     }
@@ -180,9 +234,14 @@ impl Drawing for Learning {
     {
         root.fill(&WHITE)?;
         let area = root.titled("Learning curves (band: ± one std over seeds)", title_font())?;
-        let panels = area.split_evenly((1, 2));
-        self.panel(&panels[0], Family::Rl, "RL-only")?;
-        self.panel(&panels[1], Family::Hybrid, "Hybrid RL+LLM")?;
+        let families = self.panels();
+        if families.is_empty() {
+            no_data(&area, "no training logs")?;
+        }
+        let areas = area.split_evenly((1, families.len().max(1)));
+        for (a, (family, title)) in areas.iter().zip(families) {
+            self.panel(a, family, title)?;
+        }
         root.present()?;
         Ok(())
     }

@@ -171,7 +171,7 @@ impl Drawing for TimeSeries<'_> {
         let x = 0.5..self.steps.len() as f64 + 0.5;
         let panels = self.panels(&x);
         for (a, (name, y, series)) in area.split_evenly((panels.len(), 1)).iter().zip(&panels) {
-            line_panel(a, name, x.clone(), y.clone(), series)?;
+            line_panel(a, ("policy step", name), x.clone(), y.clone(), series)?;
             self.mark_collisions(a, &x)?;
         }
         root.present()?;

@@ -168,6 +168,26 @@ pub(super) fn title_font() -> TextStyle<'static> {
     ("sans-serif", 24).into_font().style(FontStyle::Bold).into()
 }
 
+/// A tick label: a whole number without decimals (counts, episodes, percentages), else two
+/// significant decimals.
+pub(super) fn tick(v: &f64) -> String {
+    if (v - v.round()).abs() < 1e-9 {
+        format!("{v:.0}")
+    } else {
+        format!("{v:.2}")
+    }
+}
+
+/// Ticks of a count axis: whole numbers only (a fractional tick of an episode count is
+/// left blank rather than printed as "2.5").
+pub(super) fn count_tick(v: &f64) -> String {
+    if (v - v.round()).abs() < 1e-9 {
+        format!("{v:.0}")
+    } else {
+        String::new()
+    }
+}
+
 pub(super) fn chart<'a, DB: DrawingBackend>(
     area: &'a DrawingArea<DB, Shift>,
     caption: &str,
@@ -625,4 +645,18 @@ where
             .map(|p| Circle::new(*p, 8, col.stroke_width(2))),
     )?;
     Ok(!paper.is_empty())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn counts_and_percentages_tick_without_decimals() {
+        assert_eq!(tick(&10.0), "10");
+        assert_eq!(tick(&100.0), "100");
+        assert_eq!(tick(&0.25), "0.25");
+        assert_eq!(count_tick(&120.0), "120");
+        assert_eq!(count_tick(&2.5), "");
+    }
 }

@@ -9,7 +9,9 @@ use std::path::{Path, PathBuf};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
-use super::plots::{chart, no_data, palette, title_font, write_svg_png, DrawResult, Drawing};
+use super::plots::{
+    chart, count_tick, no_data, palette, tick, title_font, write_svg_png, DrawResult, Drawing,
+};
 use super::records::{self, EpisodeSummary, TrainRow};
 use super::ReportError;
 use crate::agent::dqn::DqnConfig;
@@ -29,6 +31,7 @@ pub fn write_run_report(dir: &Path) -> Result<Vec<PathBuf>, ReportError> {
                 .ok()
                 .map(|(_, m)| (m.config, m.total_steps)),
             shaped: dir.join("train-llm.json").is_file(),
+            references: references(dir),
         };
         written.extend(write_svg_png(dir, "train", &fig)?);
     }
@@ -59,6 +62,40 @@ struct TrainFigure<'a> {
     schedule: Option<(DqnConfig, u64)>,
     /// LLM-shaped training: the shaping's share of the return gets a panel.
     shaped: bool,
+    /// The reference agents' success rates on the training net (name, SR in 0..1).
+    references: Vec<(String, f64)>,
+}
+
+/// IDLE's, random's and SUMO's driver's success rates on the net the run trained on (its
+/// `eval/<net>/baselines.json`, else the first evaluation's), for reference lines: a
+/// training that plateaus at IDLE's level shows at a glance.
+fn references(dir: &Path) -> Vec<(String, f64)> {
+    let train_net = std::fs::read_to_string(dir.join("config.toml"))
+        .ok()
+        .and_then(|t| t.parse::<toml::Table>().ok())
+        .and_then(|t| t.get("train_net")?.as_str().map(str::to_owned));
+    let read = |p: PathBuf| -> Option<crate::eval::metrics::BaselinesFile> {
+        serde_json::from_slice(&std::fs::read(p).ok()?).ok()
+    };
+    let eval = dir.join("eval");
+    let file = train_net
+        .and_then(|n| read(eval.join(n).join("baselines.json")))
+        .or_else(|| {
+            let dirs = records::eval_dirs(dir).ok()?;
+            dirs.into_iter()
+                .find_map(|(_, p)| read(p.join("baselines.json")))
+        });
+    let Some(file) = file else {
+        return Vec::new();
+    };
+    crate::eval::metrics::BASELINE_AGENTS
+        .iter()
+        .filter_map(|a| {
+            let m = file.agents.get(*a)?;
+            let label = crate::eval::metrics::baseline_label(a);
+            Some((format!("{label} (evaluation)"), m.success_rate))
+        })
+        .collect()
 }
 
 /// A panel: its y label, its y range (`None`: the data's) and its lines.
@@ -106,7 +143,7 @@ pub(super) fn range_of<'a>(values: impl Iterator<Item = &'a f64>) -> std::ops::R
 /// One panel of lines over a shared x range, with a legend when there are several.
 pub(super) fn line_panel<DB: DrawingBackend>(
     area: &DrawingArea<DB, Shift>,
-    y_desc: &str,
+    (x_desc, y_desc): (&str, &str),
     x: std::ops::Range<f64>,
     y: Option<std::ops::Range<f64>>,
     series: &[Series],
@@ -122,6 +159,8 @@ where
     let mut ch = chart(area, "", x, y)?;
     ch.configure_mesh()
         .x_label_formatter(&|v| format!("{v:.0}"))
+        .x_desc(x_desc)
+        .y_label_formatter(&tick)
         .y_desc(y_desc)
         .label_style(("sans-serif", 15))
         .axis_desc_style(("sans-serif", 16))
@@ -224,17 +263,23 @@ impl TrainFigure<'_> {
             .map(|v| 100.0 * v)
             .collect();
         let lengths = self.rows.iter().map(|r| f64::from(r.length)).collect();
+        let last = x.last().copied().unwrap_or(1.0);
+        let mut success = vec![Series::new(
+            &format!("success over the last {ROLLING} episodes"),
+            palette(2),
+            along(x, success),
+        )];
+        for (k, (name, sr)) in self.references.iter().enumerate() {
+            let y = 100.0 * sr;
+            success.push(Series::new(
+                name,
+                reference_colour(k),
+                vec![(0.0, y), (last, y)],
+            ));
+        }
         vec![
             ("Return", None, vec![ret, mean]),
-            (
-                "Success (%)",
-                Some(-2.0..102.0),
-                vec![Series::new(
-                    &format!("success over the last {ROLLING} episodes"),
-                    palette(2),
-                    along(x, success),
-                )],
-            ),
+            ("Success (%)", Some(-2.0..102.0), success),
             (
                 "Length (steps)",
                 None,
@@ -258,6 +303,15 @@ impl TrainFigure<'_> {
             .collect();
         Series::dotted(label, color, points)
     }
+}
+
+/// The colours of the reference lines: IDLE grey, random brown, SUMO's driver black.
+pub(super) fn reference_colour(k: usize) -> RGBColor {
+    [
+        RGBColor(127, 127, 127),
+        RGBColor(140, 86, 75),
+        RGBColor(0, 0, 0),
+    ][k % 3]
 }
 
 /// `values` paired with `x`, point by point.
@@ -286,7 +340,7 @@ impl Drawing for TrainFigure<'_> {
         let x = 0.0..last * 1.02;
         let panels = self.panels();
         for (a, (name, y, series)) in area.split_evenly((panels.len(), 1)).iter().zip(&panels) {
-            line_panel(a, name, x.clone(), y.clone(), series)?;
+            line_panel(a, ("training step", name), x.clone(), y.clone(), series)?;
         }
         root.present()?;
         Ok(())
@@ -334,6 +388,7 @@ impl EpisodesFigure<'_> {
         ch.configure_mesh()
             .disable_x_mesh()
             .x_labels(0)
+            .y_label_formatter(&count_tick)
             .y_desc("Episodes")
             .label_style(("sans-serif", 15))
             .axis_desc_style(("sans-serif", 16))
@@ -386,6 +441,7 @@ impl EpisodesFigure<'_> {
         ch.configure_mesh()
             .x_desc("Mean speed (m/s)")
             .y_desc("Episodes")
+            .y_label_formatter(&count_tick)
             .label_style(("sans-serif", 15))
             .axis_desc_style(("sans-serif", 16))
             .draw()?;
@@ -425,7 +481,9 @@ impl EpisodesFigure<'_> {
         )?;
         ch.configure_mesh()
             .x_desc("Episode")
+            .x_label_formatter(&count_tick)
             .y_desc("Lane changes")
+            .y_label_formatter(&count_tick)
             .label_style(("sans-serif", 15))
             .axis_desc_style(("sans-serif", 16))
             .draw()?;
@@ -508,8 +566,11 @@ fn read_metrics(path: &Path) -> Result<Metrics, ReportError> {
     })
 }
 
-fn metrics_rows(nets: &[(String, PathBuf)]) -> Result<String, ReportError> {
+/// The metrics table's rows (the run's agent, then its baselines) and the verdict line of
+/// every net that has IDLE beside it.
+fn metrics_rows(nets: &[(String, PathBuf)]) -> Result<(String, Vec<String>), ReportError> {
     let mut rows = String::new();
+    let mut verdicts = Vec::new();
     for (name, path) in nets {
         let file = path.join("metrics.json");
         if !file.is_file() {
@@ -525,8 +586,20 @@ fn metrics_rows(nets: &[(String, PathBuf)]) -> Result<String, ReportError> {
         for (agent, m) in baselines.iter().flat_map(|b| &b.agents) {
             metrics_row(&mut rows, name, &format!("{agent} (baseline)"), m);
         }
+        let agent = agent_of(&file).unwrap_or_else(|| "this run".into());
+        verdicts.extend(
+            baselines
+                .as_ref()
+                .and_then(|b| crate::eval::metrics::verdict(name, &agent, &m, b)),
+        );
     }
-    Ok(rows)
+    Ok((rows, verdicts))
+}
+
+/// The `agent` a `metrics.json` names.
+fn agent_of(file: &Path) -> Option<String> {
+    let v: serde_json::Value = serde_json::from_slice(&std::fs::read(file).ok()?).ok()?;
+    v.get("agent")?.as_str().map(str::to_owned)
 }
 
 fn metrics_row(rows: &mut String, name: &str, agent: &str, m: &crate::eval::metrics::Metrics) {
@@ -636,7 +709,10 @@ fn report_html(
          <h1>Run {0}</h1>\n",
         escape(&title)
     );
-    let rows = metrics_rows(nets)?;
+    let (rows, verdicts) = metrics_rows(nets)?;
+    for v in &verdicts {
+        let _ = writeln!(h, "<p class=\"verdict\"><strong>{}</strong></p>", escape(v));
+    }
     if !rows.is_empty() {
         h.push_str(
             "<h2>Metrics</h2>\n<table><tr><th>eval net</th><th>agent</th><th>episodes</th><th>SR [95% CI]</th>\

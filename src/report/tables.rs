@@ -5,6 +5,7 @@ use std::collections::{BTreeMap, BTreeSet};
 
 use super::aggregate::{net_order, schemes_of, Configuration, NetSummary, Stat};
 use super::read::Family;
+use crate::eval::metrics::{baseline_label, BASELINE_AGENTS};
 
 /// A rendered-agnostic table: a header of plain columns, optionally grouped under spanning
 /// headings, and rows of cell text.
@@ -320,7 +321,7 @@ pub fn llm_table(configs: &[Configuration]) -> Table {
         groups: models
             .iter()
             .map(|c| group_label(c))
-            .chain(agents.iter().map(|a| baseline_name(a).to_owned()))
+            .chain(agents.iter().map(|a| baseline_label(a).to_owned()))
             .collect(),
         lead: vec!["Environment".into()],
         per_group: ["SR (%)", "SR no coll. (%)", "Avg LC", "Speed"]
@@ -386,7 +387,7 @@ pub fn hybrid_table(configs: &[Configuration]) -> Table {
         groups: schemes
             .iter()
             .map(|s| net_label(s))
-            .chain(agents.iter().map(|a| baseline_name(a).to_owned()))
+            .chain(agents.iter().map(|a| baseline_label(a).to_owned()))
             .collect(),
         lead,
         per_group: ["SR (%)", "SR no coll. (%)", "Avg LC", "Speed"]
@@ -437,25 +438,18 @@ fn hybrid_row(
     Some(row)
 }
 
-const BASELINE_NOTE: &str = "IDLE and random ran the same episodes (same nets, episode seeds, \
+const BASELINE_NOTE: &str =
+    "IDLE, random and SUMO's driver ran the same episodes (same nets, episode seeds, \
                              SUMO version and environment settings).";
-
-/// How a baseline agent is shown.
-fn baseline_name(agent: &str) -> &str {
-    match agent {
-        "idle" => "IDLE",
-        other => other,
-    }
-}
 
 /// IDLE and random beside `configs` on `net`, where their evaluations computed them.
 fn baselines_at<'a>(
     configs: &[&'a Configuration],
     net: &str,
 ) -> Vec<(&'static str, &'a NetSummary)> {
-    ["idle", "random"]
+    BASELINE_AGENTS
         .into_iter()
-        .filter_map(|a| baseline_of(configs, a, net).map(|s| (baseline_name(a), s)))
+        .filter_map(|a| baseline_of(configs, a, net).map(|s| (baseline_label(a), s)))
         .collect()
 }
 
@@ -469,7 +463,7 @@ fn baseline_of<'a>(
 
 /// The baseline agents any of `configs` has on any of `nets`.
 fn baseline_agents(configs: &[&Configuration], nets: &[String]) -> Vec<&'static str> {
-    ["idle", "random"]
+    BASELINE_AGENTS
         .into_iter()
         .filter(|a| nets.iter().any(|n| baseline_of(configs, a, n).is_some()))
         .collect()
@@ -582,10 +576,12 @@ pub fn same_episode_baselines(cells: &[super::read::Cell]) -> String {
         return String::new();
     }
     let mut md = String::from(
-        "## IDLE and random on the same episodes\n\nComputed by every evaluation beside its agent \
-         (the same nets, episode seeds, SUMO version and environment settings).\n\n\
-         | Eval net | Episodes | IDLE SR (%) | random SR (%) | IDLE return | random return |\n\
-         |---|---:|---:|---:|---:|---:|\n",
+        "## IDLE, random and SUMO's driver on the same episodes\n\nComputed by every evaluation \
+         beside its agent (the same nets, episode seeds, SUMO version and environment \
+         settings).\n\n\
+         | Eval net | Episodes | IDLE SR (%) | random SR (%) | SUMO driver SR (%) | IDLE return \
+         | random return | SUMO driver return |\n\
+         |---|---:|---:|---:|---:|---:|---:|---:|\n",
     );
     let mut keys: Vec<&(String, u64)> = rows.keys().collect();
     keys.sort_by(|a, b| net_order(&a.0, &b.0).then(a.1.cmp(&b.1)));
@@ -599,13 +595,15 @@ pub fn same_episode_baselines(cells: &[super::read::Cell]) -> String {
         };
         let _ = writeln!(
             md,
-            "| {} | {} | {} | {} | {} | {} |",
+            "| {} | {} | {} | {} | {} | {} | {} | {} |",
             net_label(&k.0),
             k.1,
             sr("idle"),
             sr("random"),
+            sr("sumo"),
             ret("idle"),
-            ret("random")
+            ret("random"),
+            ret("sumo")
         );
     }
     md.push('\n');

@@ -26,13 +26,12 @@ struct Point {
 /// series -> base net -> demand scale (as bits, for ordering) -> values.
 type Series = BTreeMap<String, BTreeMap<String, BTreeMap<u64, Point>>>;
 
-/// How a cell is shown: IDLE, random, or its family with whose model it is (the part in
+/// How a cell is shown: IDLE, random, SUMO's driver, or its family with whose model it is (the part in
 /// parentheses of what it was trained on, e.g. "highway-fast (authors)"; "ours" otherwise).
 fn series_of(c: &Cell) -> String {
     let s = &c.spec;
     match s.family {
-        Family::Baseline if s.agent == "idle" => "IDLE".into(),
-        Family::Baseline => s.agent.clone(),
+        Family::Baseline => crate::eval::metrics::baseline_label(&s.agent).into(),
         f => {
             let whose = s
                 .train_net

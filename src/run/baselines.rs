@@ -1,4 +1,4 @@
-//! IDLE and random beside every result: their metrics on the run's eval net with the same
+//! IDLE, random and SUMO's own driver beside every result: their metrics on the run's eval net with the same
 //! episode seeds, SUMO version and environment settings, computed once and kept in
 //! `runs/baseline-cache/` for every later run with the same key (a hash of those inputs, the net
 //! by content).
@@ -8,14 +8,15 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 
 use super::{make_env, AgentKind, Result, RunError, RunSpec};
-use crate::agent::{IdlePolicy, Policy, RandomPolicy};
+use crate::agent::{IdlePolicy, Policy, RandomPolicy, SumoDriver};
 pub use crate::eval::metrics::BaselinesFile;
 use crate::eval::metrics::Metrics;
 use crate::provision::SumoInstall;
 use crate::scenario::Scenario;
 
-/// The baselines, in the order they are shown.
-pub const AGENTS: [AgentKind; 2] = [AgentKind::Idle, AgentKind::Random];
+/// The baselines, in the order they are shown: the floor (IDLE, random) and the ceiling
+/// (SUMO's own driver).
+pub const AGENTS: [AgentKind; 3] = [AgentKind::Idle, AgentKind::Random, AgentKind::Sumo];
 /// The random baseline's seed: the same draws for every run it stands beside.
 pub const RANDOM_SEED: u64 = 0;
 
@@ -100,6 +101,7 @@ fn compute(
 ) -> Result<Kept> {
     let mut policy: Box<dyn Policy> = match agent {
         AgentKind::Random => Box::new(RandomPolicy::new(RANDOM_SEED)),
+        AgentKind::Sumo => Box::new(SumoDriver),
         _ => Box::new(IdlePolicy),
     };
     let bar = crate::eval::episode_bar(

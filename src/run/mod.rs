@@ -20,7 +20,7 @@ pub mod baselines;
 
 use crate::agent::dqn::{Dqn, DqnConfig, DqnPolicy};
 use crate::agent::train::{self, CheckpointMeta, CheckpointPlan, EnvAdapter};
-use crate::agent::{IdlePolicy, Policy, RandomPolicy};
+use crate::agent::{IdlePolicy, Policy, RandomPolicy, SumoDriver};
 use crate::env::{Env, EnvConfig, StartKind};
 use crate::eval::{self, metrics::Metrics, EpisodeLog};
 use crate::provision::SumoInstall;
@@ -74,6 +74,8 @@ pub enum AgentKind {
     Idle,
     /// Uniformly random meta-actions.
     Random,
+    /// SUMO's own driver (the ego's vType models, SUMO's default modes): the ceiling.
+    Sumo,
     /// The LLM picks the action from the paper's prompt (no training).
     Llm,
     /// DQN trained with rewards shaped by an LLM's score of each transition (hybrid).
@@ -86,6 +88,7 @@ impl AgentKind {
             AgentKind::Rl => "rl",
             AgentKind::Idle => "idle",
             AgentKind::Random => "random",
+            AgentKind::Sumo => "sumo",
             AgentKind::Llm => "llm",
             AgentKind::Shaped => "shaped",
         }
@@ -733,6 +736,7 @@ fn policy_for(spec: &RunSpec, trained: Option<Dqn>) -> Result<Box<dyn Policy>> {
     Ok(match spec.agent {
         AgentKind::Idle => Box::new(IdlePolicy),
         AgentKind::Random => Box::new(RandomPolicy::new(spec.seed)),
+        AgentKind::Sumo => Box::new(SumoDriver),
         AgentKind::Rl | AgentKind::Shaped => {
             let dqn = match (trained, &spec.model) {
                 (Some(d), _) => d,
@@ -821,7 +825,7 @@ pub fn execute(
     }
     write(
         &spec.out.join("summary.md"),
-        summary_table(spec, &summary).as_bytes(),
+        summary_md(spec, &summary).as_bytes(),
     )?;
     Ok(summary)
 }
@@ -956,19 +960,33 @@ pub fn summary_table(spec: &RunSpec, s: &RunSummary) -> String {
             out.push_str(&summary_row(net, &format!("{agent} (baseline)"), b));
         }
     }
-    let verdicts: Vec<String> = s
-        .evals
-        .iter()
-        .filter_map(|(net, m)| verdict(net, spec.agent.name(), m, s.baselines.get(net)?))
-        .collect();
+    let verdicts = verdicts(spec, s);
     if !verdicts.is_empty() {
         out.push('\n');
-        for v in verdicts {
-            out.push_str(&v);
-            out.push('\n');
-        }
+        out.push_str(&verdicts);
     }
     out
+}
+
+/// `summary.md`: the verdicts first (what a reader looks for), then the table.
+pub fn summary_md(spec: &RunSpec, s: &RunSummary) -> String {
+    let table = summary_table(spec, s);
+    let verdicts = verdicts(spec, s);
+    match table.strip_suffix(&format!("\n{verdicts}")) {
+        Some(rest) if !verdicts.is_empty() => format!("{verdicts}\n{rest}"),
+        _ => table,
+    }
+}
+
+/// One verdict line per net that has IDLE beside it.
+fn verdicts(spec: &RunSpec, s: &RunSummary) -> String {
+    s.evals
+        .iter()
+        .filter_map(|(net, m)| {
+            crate::eval::metrics::verdict(net, spec.agent.name(), m, s.baselines.get(net)?)
+        })
+        .map(|v| v + "\n")
+        .collect()
 }
 
 fn summary_row(net: &str, agent: &str, m: &Metrics) -> String {
@@ -989,29 +1007,4 @@ fn summary_row(net: &str, agent: &str, m: &Metrics) -> String {
         c.rear_end + c.lane_change + c.other,
         m.mean_return
     )
-}
-
-/// One line per net: the agent against IDLE, in success and in the return it maximises.
-fn verdict(net: &str, agent: &str, m: &Metrics, b: &baselines::BaselinesFile) -> Option<String> {
-    let idle = b.agents.get("idle")?;
-    let random = b.agents.get("random");
-    let word = |ours: f64, theirs: f64| {
-        if ours > theirs {
-            "above"
-        } else if ours < theirs {
-            "below"
-        } else {
-            "level with"
-        }
-    };
-    Some(format!(
-        "{net}: {agent} SR {:.2} is {} IDLE's {:.2}{}; its mean return {:.2} is {} IDLE's {:.2}",
-        m.success_rate,
-        word(m.success_rate, idle.success_rate),
-        idle.success_rate,
-        random.map_or_else(String::new, |r| format!(" (random {:.2})", r.success_rate)),
-        m.mean_return,
-        word(m.mean_return, idle.mean_return),
-        idle.mean_return
-    ))
 }

@@ -8,6 +8,7 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 
 use crate::agent::shaping::Scheme;
+use crate::eval::metrics::BASELINE_AGENTS;
 
 #[derive(Debug, thiserror::Error)]
 pub enum GridError {
@@ -90,7 +91,7 @@ impl Family {
 #[serde(deny_unknown_fields)]
 pub struct Group {
     pub family: Family,
-    /// Baseline agents: "idle", "random".
+    /// Baseline agents: "idle", "random", "sumo".
     #[serde(default)]
     pub agents: Vec<String>,
     #[serde(default)]
@@ -105,6 +106,10 @@ pub struct Group {
     pub episodes: Option<u64>,
     #[serde(default)]
     pub eval_nets: Option<Vec<String>>,
+    /// The net this group's agents train on (default: the sweep's `train_net`); part of the
+    /// cells' names, so that one grid can train on every net.
+    #[serde(default)]
+    pub train_net: Option<String>,
     #[serde(default)]
     pub args: Vec<String>,
     /// Trained models to evaluate instead of training (checkpoint directories, e.g. from
@@ -396,6 +401,7 @@ impl SweepFile {
             no_control(&at("agents"), &g.agents)?;
             no_control(&at("llms"), &g.llms)?;
             no_control(&at("eval_nets"), g.eval_nets.iter().flatten())?;
+            no_control(&at("train_net"), g.train_net.iter())?;
             no_control(&at("args"), &g.args)?;
         }
         let traffic_flags = [
@@ -537,6 +543,9 @@ impl SweepFile {
         if let Some(sc) = scheme {
             parts.push(format!("{sc:?}").to_lowercase());
         }
+        if let (Some(t), Some(_)) = (&g.train_net, steps) {
+            parts.push(slug(t));
+        }
         if let Some(n) = steps {
             parts.push(steps_label(n));
         }
@@ -575,7 +584,7 @@ impl SweepFile {
             llm_label: label,
             scheme,
             train_steps: steps,
-            train_net: steps.map(|_| s.train_net.clone()),
+            train_net: steps.map(|_| g.train_net.clone().unwrap_or_else(|| s.train_net.clone())),
             seed,
             eval_nets,
             episodes: g.episodes.unwrap_or(s.episodes),
@@ -686,15 +695,17 @@ fn axes(g: &Group, bad: &dyn Fn(&str) -> GridError) -> Result<Axes, GridError> {
         }
         Family::Baseline => {
             if g.agents.is_empty() {
-                return Err(bad("baseline needs agents = [\"idle\", \"random\"]"));
+                return Err(bad(
+                    "baseline needs agents = [\"idle\", \"random\", \"sumo\"]",
+                ));
             }
             if let Some(a) = g
                 .agents
                 .iter()
-                .find(|a| !matches!(a.as_str(), "idle" | "random"))
+                .find(|a| !BASELINE_AGENTS.contains(&a.as_str()))
             {
                 return Err(bad(&format!(
-                    "unknown baseline agent {a:?} (idle or random)"
+                    "unknown baseline agent {a:?} (idle, random or sumo)"
                 )));
             }
             if !g.llms.is_empty() || !g.schemes.is_empty() || !g.steps.is_empty() {

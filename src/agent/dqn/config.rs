@@ -48,6 +48,9 @@ pub struct DqnConfig {
     /// that phase (a policy lag of one phase). Deterministic, but not SB3's order, so off by
     /// default.
     pub overlap: bool,
+    /// Double DQN (van Hasselt et al. 2016): the online network picks the next action, the
+    /// target network values it. Off is the paper's (SB3's) max over the target network.
+    pub double_q: bool,
 }
 
 impl Default for DqnConfig {
@@ -70,6 +73,7 @@ impl Default for DqnConfig {
             adam_eps: 1e-8,
             seed: 42,
             overlap: false,
+            double_q: false,
         }
     }
 }

@@ -48,8 +48,9 @@ impl Learner<'_> {
         let actions = Tensor::from_slice(&b.actions, (n, 1), d)?;
         let rewards = Tensor::from_slice(&b.rewards, n, d)?;
         let dones = Tensor::from_slice(&b.dones, n, d)?;
-        // y = r + gamma (1 - done) max_a' Q_target(s', a')
-        let next_q = self.target.forward(&next)?.max(1)?.detach();
+        // y = r + gamma (1 - done) max_a' Q_target(s', a'); double DQN: Q_target(s', a*),
+        // a* = argmax_a' Q(s', a').
+        let next_q = self.next_values(&next)?;
         let not_done = (1.0 - dones)?;
         let y = (rewards + (next_q * not_done)?.affine(cfg.gamma, 0.0)?)?;
         let q_sa = self.q.forward(&obs)?.gather(&actions, 1)?.squeeze(1)?;
@@ -62,6 +63,20 @@ impl Learner<'_> {
         self.opt.step(&grads, scale)?;
         *self.gradient_steps += 1;
         Ok(loss.to_scalar::<f32>()?)
+    }
+}
+
+impl Learner<'_> {
+    /// The bootstrap value of each next observation (detached from the graph).
+    fn next_values(&self, next: &Tensor) -> Result<Tensor> {
+        let target_q = self.target.forward(next)?;
+        let v = if self.cfg.double_q {
+            let best = self.q.forward(next)?.argmax_keepdim(1)?;
+            target_q.gather(&best, 1)?.squeeze(1)?
+        } else {
+            target_q.max(1)?
+        };
+        Ok(v.detach())
     }
 }
 
@@ -80,5 +95,74 @@ fn check_finite(b: &Batch) -> Result<()> {
     {
         Some(e) => Err(e),
         None => Ok(()),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::{Dqn, DqnConfig, N_ACTIONS, OBS_DIM};
+    use candle_core::Tensor;
+
+    /// Online and target networks that disagree: a few gradient steps move the online one.
+    fn apart(double_q: bool) -> Dqn {
+        let mut dqn = Dqn::new(DqnConfig {
+            hidden: vec![16],
+            batch_size: 8,
+            learning_rate: 1e-2,
+            double_q,
+            ..DqnConfig::default()
+        })
+        .unwrap();
+        for i in 0..32 {
+            let f = i as f32 / 8.0;
+            dqn.record(
+                [f, 10.0 - f, 3.0, 1.0],
+                i % N_ACTIONS,
+                f - 2.0,
+                [f + 0.5; 4],
+                i % 7 == 0,
+            );
+        }
+        for _ in 0..20 {
+            dqn.train_step().unwrap();
+        }
+        dqn
+    }
+
+    #[test]
+    fn the_bootstrap_is_the_targets_max_or_its_value_of_the_online_choice() {
+        let xs: Vec<[f32; OBS_DIM]> = (0..6)
+            .map(|i| [i as f32, 1.0, 2.0 * i as f32, 5.0])
+            .collect();
+        let flat: Vec<f32> = xs.iter().flatten().copied().collect();
+        let mut differ = 0;
+        for double_q in [false, true] {
+            let mut dqn = apart(double_q);
+            let d = dqn.device.clone();
+            let next = Tensor::from_slice(&flat, (xs.len(), OBS_DIM), &d).unwrap();
+            let got: Vec<f32> = dqn
+                .split(false)
+                .0
+                .next_values(&next)
+                .unwrap()
+                .to_vec1()
+                .unwrap();
+            for (x, v) in xs.iter().zip(&got) {
+                let q = dqn.q.q_values(x, &d).unwrap();
+                let t = dqn.target.q_values(x, &d).unwrap();
+                let best = (0..N_ACTIONS).fold(0, |b, a| if q[a] > q[b] { a } else { b });
+                let max = t.iter().copied().fold(f32::MIN, f32::max);
+                let want = if double_q { t[best] } else { max };
+                assert!(
+                    (v - want).abs() < 1e-5,
+                    "double_q {double_q}: {v} vs {want}"
+                );
+                differ += usize::from((t[best] - max).abs() > 1e-4);
+            }
+        }
+        assert!(
+            differ > 0,
+            "the networks never disagreed: the test shows nothing"
+        );
     }
 }
