@@ -10,7 +10,7 @@ Markdown:
   the ego's own lane closing), a follower into the ego (a rear-end with nothing closing ahead),
   a cut-in by the ego (a side or lane-change collision within two steps of a commanded lane
   change), a cut-in into the ego (the other side or lane-change collisions), and where (the
-  merge's ramp and acceleration lane, or the main road);
+  edge it happened on);
 - what the observation said in the three steps before: whether the current-lane TTC read 3 s
   or less in any of them, in the run's observation (`obs_ttc_current`, the paper's grid in the
   paper mode) and in the geometric one (`ttc_current` quantised as the authors decoded it);
@@ -34,7 +34,13 @@ from collections import Counter
 from pathlib import Path
 
 ACTIONS = ["LANE_LEFT", "IDLE", "LANE_RIGHT", "FASTER", "SLOWER"]
-MERGE_ROADS = ("m_in", "m_acc")
+# The merge net's edges by what they are (other nets' edges are named as they are).
+MERGE_ROADS = {
+    "m_in": "m_in (main road before the merge zone)",
+    "m_acc": "m_acc (merge zone, beside the acceleration lane)",
+    "m_out": "m_out (after the merge)",
+    "ramp": "ramp",
+}
 DANGER_S = 3.0
 
 
@@ -57,7 +63,8 @@ def classify(rows: list[dict]) -> tuple[str, str]:
     kind = last["collision_kind"]
     before = rows[-3:-1] if len(rows) > 1 else []
     changed = any(r["lc_commanded"] == "true" for r in rows[-2:])
-    where = "merge" if any(last["road"].startswith(m) for m in MERGE_ROADS) else "main road"
+    road = last["road"]
+    where = "a junction" if road.startswith(":") else MERGE_ROADS.get(road, road)
     if kind == "collision":
         closing = any(float(r["ttc_current"]) < DANGER_S for r in before + [last])
         if changed:

@@ -102,6 +102,9 @@ pub struct RunConfig {
     pub eval_nets: Vec<String>,
     /// The SUMO version the run used (absent in hand-written configurations).
     pub sumo_version: Option<String>,
+    /// Who drove the ego: SUMO's own driver for a run of `--agent sumo`, whose recorded
+    /// actions describe what SUMO did and are not applied.
+    pub driver: crate::env::Driver,
 }
 
 impl RunConfig {
@@ -129,6 +132,10 @@ impl RunConfig {
                 .ok_or_else(|| bad(format!("field `ego_start`: {s:?} is neither main nor ramp")))?,
             None => StartKind::default(),
         };
+        let driver = match table.get("agent").and_then(|v| v.as_str()) {
+            Some("sumo") => crate::env::Driver::Sumo,
+            _ => crate::env::Driver::Agent,
+        };
         let eval_nets = table
             .get("eval_nets")
             .and_then(|v| v.as_array())
@@ -146,6 +153,7 @@ impl RunConfig {
             ego_start,
             eval_nets,
             sumo_version,
+            driver,
         })
     }
 
@@ -275,6 +283,7 @@ pub fn replay_observed(
     launch.extra_args.extend(scenario.sumo_args.iter().cloned());
     let sim = crate::sim::traci::TraciSim::start(sumo, launch)?;
     let mut env = Env::new(Box::new(sim), scenario, cfg.env, cfg.ego_start)?;
+    env.set_driver(cfg.driver);
     let result = drive(&mut env, opts, (&file, &recorded), seed, observe);
     let finished = env.sim_mut().finish();
     let termination = result.map_err(|e| name_other_sumo(e, cfg.sumo_version.as_deref(), sumo))?;

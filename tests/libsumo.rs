@@ -129,7 +129,7 @@ fn training_and_evaluation_match_across_backends_in_fresh_processes() {
         }
     }
     let read = |p: &str| std::fs::read(d.path().join(p)).unwrap();
-    // Continued resets over 400 steps, exploration and learning: the same episodes and the
+    // Fresh training traffic over 400 steps, exploration and learning: the same episodes and the
     // same weights.
     assert_eq!(
         read("train-libsumo/train.csv"),

@@ -510,14 +510,21 @@ fn the_baselines_a_cell_ran_beside_it_are_tabled_and_checked() {
         m
     };
     let b = serde_json::json!({
-        "agents": {"idle": with(0.47, 26.48), "random": with(0.21, 16.78)},
+        "agents": {
+            "idle": with(0.47, 26.48),
+            "random": with(0.21, 16.78),
+            "sumo": with(1.0, 30.5),
+        },
         "kept_in": {},
     });
     fs::write(eval.join("baselines.json"), b.to_string()).unwrap();
     let (out, _) = run(std::slice::from_ref(&shard));
     let md = read(out.path(), "tables.md");
-    let table = section(&md, "IDLE and random on the same episodes");
-    assert!(table.contains("| 47 | 21 | 26.48 | 16.78 |"), "{table}");
+    let table = section(&md, "IDLE, random and SUMO's driver on the same episodes");
+    assert!(
+        table.contains("| 47 | 21 | 100 | 26.48 | 16.78 | 30.50 |"),
+        "{table}"
+    );
     // And as rows of the RL table, under the agent's own on the same net.
     let rl = section(&md, "RL-only");
     let idle = rl
@@ -535,6 +542,11 @@ fn the_baselines_a_cell_ran_beside_it_are_tabled_and_checked() {
     assert!(
         rl.lines()
             .any(|l| l.contains("| random |") && l.contains("| 21 |")),
+        "{rl}"
+    );
+    assert!(
+        rl.lines()
+            .any(|l| l.contains("| SUMO's driver |") && l.contains("| 100 |")),
         "{rl}"
     );
     // A baseline that could not be true is refused by name, as a cell's own metrics are.

@@ -58,6 +58,10 @@ pub enum EpisodeStart {
 /// Environment `i`'s `k`-th episode (both from 0) begins this way.
 pub type StartPlan = Box<dyn Fn(usize, u64) -> EpisodeStart + Send + Sync>;
 
+/// One environment's step: the observation to act on next, the (evaluation, training)
+/// rewards and what happened.
+type Stepped = (Observation, (f64, f64), VecInfo);
+
 enum Cmd {
     Reset(EpisodeStart),
     /// The action, and how to begin the next episode if this one ends.
@@ -69,7 +73,7 @@ enum Reply {
     Ready(Result<()>),
     Reset(Result<ResetInfo>),
     /// Boxed: a step's record is large, and one goes through the channel per step anyway.
-    Step(Box<Result<(Observation, (f64, f64), VecInfo)>>),
+    Step(Box<Result<Stepped>>),
 }
 
 struct Worker {
@@ -314,11 +318,7 @@ fn begin(env: &mut Env, start: EpisodeStart) -> Result<ResetInfo> {
     }
 }
 
-fn step_autoreset(
-    env: &mut Env,
-    a: Action,
-    next: EpisodeStart,
-) -> Result<(Observation, (f64, f64), VecInfo)> {
+fn step_autoreset(env: &mut Env, a: Action, next: EpisodeStart) -> Result<Stepped> {
     let out = env.step(a)?;
     let rewards = (out.reward, out.train_reward);
     let mut info = VecInfo {

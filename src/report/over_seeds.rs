@@ -63,6 +63,14 @@ fn label(k: &ConfigKey, configs: &[Configuration]) -> String {
     if k.train_steps.is_some() {
         parts.push(steps_label(k.train_steps));
     }
+    // Where the sweep trained on several nets, which one (a single net's sweep reads as before).
+    let nets: std::collections::BTreeSet<&str> = configs
+        .iter()
+        .filter_map(|c| c.key.train_net.as_deref())
+        .collect();
+    if let (Some(net), true) = (&k.train_net, nets.len() > 1) {
+        parts.push(format!("(trained on {net})"));
+    }
     parts.join(" ")
 }
 

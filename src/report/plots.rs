@@ -170,7 +170,7 @@ pub(super) fn title_font() -> TextStyle<'static> {
 
 /// A tick label: a whole number without decimals (counts, episodes, percentages), else two
 /// significant decimals.
-pub(super) fn tick(v: &f64) -> String {
+pub(super) fn tick(v: f64) -> String {
     if (v - v.round()).abs() < 1e-9 {
         format!("{v:.0}")
     } else {
@@ -180,7 +180,7 @@ pub(super) fn tick(v: &f64) -> String {
 
 /// Ticks of a count axis: whole numbers only (a fractional tick of an episode count is
 /// left blank rather than printed as "2.5").
-pub(super) fn count_tick(v: &f64) -> String {
+pub(super) fn count_tick(v: f64) -> String {
     if (v - v.round()).abs() < 1e-9 {
         format!("{v:.0}")
     } else {
@@ -653,10 +653,10 @@ mod tests {
 
     #[test]
     fn counts_and_percentages_tick_without_decimals() {
-        assert_eq!(tick(&10.0), "10");
-        assert_eq!(tick(&100.0), "100");
-        assert_eq!(tick(&0.25), "0.25");
-        assert_eq!(count_tick(&120.0), "120");
-        assert_eq!(count_tick(&2.5), "");
+        assert_eq!(tick(10.0), "10");
+        assert_eq!(tick(100.0), "100");
+        assert_eq!(tick(0.25), "0.25");
+        assert_eq!(count_tick(120.0), "120");
+        assert_eq!(count_tick(2.5), "");
     }
 }

@@ -160,7 +160,7 @@ where
     ch.configure_mesh()
         .x_label_formatter(&|v| format!("{v:.0}"))
         .x_desc(x_desc)
-        .y_label_formatter(&tick)
+        .y_label_formatter(&|v| tick(*v))
         .y_desc(y_desc)
         .label_style(("sans-serif", 15))
         .axis_desc_style(("sans-serif", 16))
@@ -388,7 +388,7 @@ impl EpisodesFigure<'_> {
         ch.configure_mesh()
             .disable_x_mesh()
             .x_labels(0)
-            .y_label_formatter(&count_tick)
+            .y_label_formatter(&|v| count_tick(*v))
             .y_desc("Episodes")
             .label_style(("sans-serif", 15))
             .axis_desc_style(("sans-serif", 16))
@@ -441,7 +441,7 @@ impl EpisodesFigure<'_> {
         ch.configure_mesh()
             .x_desc("Mean speed (m/s)")
             .y_desc("Episodes")
-            .y_label_formatter(&count_tick)
+            .y_label_formatter(&|v| count_tick(*v))
             .label_style(("sans-serif", 15))
             .axis_desc_style(("sans-serif", 16))
             .draw()?;
@@ -481,9 +481,9 @@ impl EpisodesFigure<'_> {
         )?;
         ch.configure_mesh()
             .x_desc("Episode")
-            .x_label_formatter(&count_tick)
+            .x_label_formatter(&|v| count_tick(*v))
             .y_desc("Lane changes")
-            .y_label_formatter(&count_tick)
+            .y_label_formatter(&|v| count_tick(*v))
             .label_style(("sans-serif", 15))
             .axis_desc_style(("sans-serif", 16))
             .draw()?;
