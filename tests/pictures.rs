@@ -442,7 +442,8 @@ fn the_sweep_report_draws_learning_curves_over_seeds_and_lists_replayable_worst_
         svg.contains(&format!("{config} (2 seeds)")),
         "fig_learning.svg lacks {config} (2 seeds)"
     );
-    assert!(svg.contains("Hybrid RL+LLM: no training logs"));
+    // An RL-only sweep has no hybrid curves, and so no hybrid panel.
+    assert!(svg.contains("RL-only") && !svg.contains("Hybrid RL+LLM"));
     png_size(&report.join("fig_learning.png"));
 
     // Per cell the three lowest returns, lowest first, each replayable as written.
