@@ -283,11 +283,28 @@ fn the_shipped_grids_expand_as_documented() {
     let cells = SweepFile::load(&p).unwrap().cells(&p).unwrap();
     assert_eq!(cells.len(), 7);
 
-    // Traffic: IDLE, random, our 5 seeds and the authors' 16 models, each at 3 demands on
-    // 3 nets.
+    // Our default over seeds: the three references, and five seeds trained on each net and
+    // evaluated there, each cell named for the net it trains on.
+    let p = root.join("configs/default-seeds.toml");
+    let cells = SweepFile::load(&p).unwrap().cells(&p).unwrap();
+    assert_eq!(cells.len(), 3 + 3 * 5);
+    for net in ["highway", "highway-fast", "merge"] {
+        let on: Vec<_> = cells
+            .iter()
+            .filter(|c| c.train_net.as_deref() == Some(net))
+            .collect();
+        assert_eq!(on.len(), 5, "{net}");
+        for c in on {
+            assert_eq!(c.eval_nets, [net], "{}", c.name);
+            assert!(c.name.starts_with(&format!("rl-{net}-20k-s")), "{}", c.name);
+        }
+    }
+
+    // Traffic: IDLE, random, SUMO's driver, our 5 seeds and the authors' 16 models, each at
+    // 3 demands on 3 nets.
     let p = root.join("configs/traffic.toml");
     let cells = SweepFile::load(&p).unwrap().cells(&p).unwrap();
-    assert_eq!(cells.len(), 2 + 5 + 16);
+    assert_eq!(cells.len(), 3 + 5 + 16);
     assert_eq!(cells.iter().filter(|c| c.model.is_some()).count(), 21);
     for c in &cells {
         assert!(!c.trains(), "{}", c.name);

@@ -932,8 +932,31 @@ fn eval_parallel(
     )
 }
 
-/// The table printed at the end of a run (Markdown).
+/// The table printed at the end of a run (Markdown), the verdicts last, where the terminal
+/// leaves them in sight.
 pub fn summary_table(spec: &RunSpec, s: &RunSummary) -> String {
+    let verdicts = verdicts(spec, s);
+    let table = metrics_table(spec, s);
+    if verdicts.is_empty() {
+        table
+    } else {
+        format!("{table}\n{verdicts}")
+    }
+}
+
+/// `summary.md`: the verdicts first (what a reader looks for), then the table.
+pub fn summary_md(spec: &RunSpec, s: &RunSummary) -> String {
+    let verdicts = verdicts(spec, s);
+    let table = metrics_table(spec, s);
+    if verdicts.is_empty() {
+        table
+    } else {
+        format!("{verdicts}\n{table}")
+    }
+}
+
+/// The training line and the agent's and its baselines' rows.
+fn metrics_table(spec: &RunSpec, s: &RunSummary) -> String {
     let mut out = String::new();
     if let Some(l) = &s.train {
         out.push_str(&format!(
@@ -960,22 +983,7 @@ pub fn summary_table(spec: &RunSpec, s: &RunSummary) -> String {
             out.push_str(&summary_row(net, &format!("{agent} (baseline)"), b));
         }
     }
-    let verdicts = verdicts(spec, s);
-    if !verdicts.is_empty() {
-        out.push('\n');
-        out.push_str(&verdicts);
-    }
     out
-}
-
-/// `summary.md`: the verdicts first (what a reader looks for), then the table.
-pub fn summary_md(spec: &RunSpec, s: &RunSummary) -> String {
-    let table = summary_table(spec, s);
-    let verdicts = verdicts(spec, s);
-    match table.strip_suffix(&format!("\n{verdicts}")) {
-        Some(rest) if !verdicts.is_empty() => format!("{verdicts}\n{rest}"),
-        _ => table,
-    }
 }
 
 /// One verdict line per net that has IDLE beside it.
