@@ -935,23 +935,21 @@ fn eval_parallel(
 /// The table printed at the end of a run (Markdown), the verdicts last, where the terminal
 /// leaves them in sight.
 pub fn summary_table(spec: &RunSpec, s: &RunSummary) -> String {
-    let verdicts = verdicts(spec, s);
-    let table = metrics_table(spec, s);
-    if verdicts.is_empty() {
-        table
-    } else {
-        format!("{table}\n{verdicts}")
-    }
+    with_verdicts(spec, s, false)
 }
 
 /// `summary.md`: the verdicts first (what a reader looks for), then the table.
 pub fn summary_md(spec: &RunSpec, s: &RunSummary) -> String {
-    let verdicts = verdicts(spec, s);
-    let table = metrics_table(spec, s);
-    if verdicts.is_empty() {
-        table
-    } else {
-        format!("{verdicts}\n{table}")
+    with_verdicts(spec, s, true)
+}
+
+/// The metrics table with the verdicts before it (`first`) or after it.
+fn with_verdicts(spec: &RunSpec, s: &RunSummary, first: bool) -> String {
+    let (verdicts, table) = (verdicts(spec, s), metrics_table(spec, s));
+    match (verdicts.is_empty(), first) {
+        (true, _) => table,
+        (false, true) => format!("{verdicts}\n{table}"),
+        (false, false) => format!("{table}\n{verdicts}"),
     }
 }
 
