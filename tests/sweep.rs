@@ -223,6 +223,27 @@ fn a_second_sweep_on_the_same_directory_is_refused_and_changed_cells_are_caught(
 }
 
 #[test]
+fn the_default_seeds_grid_trains_on_every_net() {
+    let root = common::root();
+    // Our default over seeds: the three references, and five seeds trained on each net and
+    // evaluated there, each cell named for the net it trains on.
+    let p = root.join("configs/default-seeds.toml");
+    let cells = SweepFile::load(&p).unwrap().cells(&p).unwrap();
+    assert_eq!(cells.len(), 3 + 3 * 5);
+    for net in ["highway", "highway-fast", "merge"] {
+        let on: Vec<_> = cells
+            .iter()
+            .filter(|c| c.train_net.as_deref() == Some(net))
+            .collect();
+        assert_eq!(on.len(), 5, "{net}");
+        for c in on {
+            assert_eq!(c.eval_nets, [net], "{}", c.name);
+            assert!(c.name.starts_with(&format!("rl-{net}-20k-s")), "{}", c.name);
+        }
+    }
+}
+
+#[test]
 fn the_shipped_grids_expand_as_documented() {
     let root = common::root();
     let p = root.join("configs/paper.toml");
@@ -282,23 +303,6 @@ fn the_shipped_grids_expand_as_documented() {
     let p = root.join("configs/smoke.toml");
     let cells = SweepFile::load(&p).unwrap().cells(&p).unwrap();
     assert_eq!(cells.len(), 7);
-
-    // Our default over seeds: the three references, and five seeds trained on each net and
-    // evaluated there, each cell named for the net it trains on.
-    let p = root.join("configs/default-seeds.toml");
-    let cells = SweepFile::load(&p).unwrap().cells(&p).unwrap();
-    assert_eq!(cells.len(), 3 + 3 * 5);
-    for net in ["highway", "highway-fast", "merge"] {
-        let on: Vec<_> = cells
-            .iter()
-            .filter(|c| c.train_net.as_deref() == Some(net))
-            .collect();
-        assert_eq!(on.len(), 5, "{net}");
-        for c in on {
-            assert_eq!(c.eval_nets, [net], "{}", c.name);
-            assert!(c.name.starts_with(&format!("rl-{net}-20k-s")), "{}", c.name);
-        }
-    }
 
     // Traffic: IDLE, random, SUMO's driver, our 5 seeds and the authors' 16 models, each at
     // 3 demands on 3 nets.
