@@ -82,6 +82,7 @@ SB3_KEYS = {
     "exploration_initial_eps": "exploration_initial_eps",
     "exploration_final_eps": "exploration_final_eps",
     "max_grad_norm": "max_grad_norm",
+    "n_steps": "n_steps",
 }
 # Our DqnConfig's defaults (src/agent/dqn/config.rs) for keys the file may leave out.
 DQN_DEFAULTS = {
@@ -102,6 +103,7 @@ DQN_DEFAULTS = {
     "adam_eps": 1e-8,
     "overlap": False,
     "double_q": False,
+    "n_steps": 1,
 }
 
 METRIC_COLUMNS = (

@@ -118,11 +118,19 @@ pub enum LockError {
 /// Takes the lock on `path` (creating the file), waiting for it at most `wait`
 /// (`Duration::ZERO`: not at all).
 pub fn lock(path: &Path, wait: std::time::Duration) -> Result<Lock, LockError> {
+    use std::os::unix::fs::OpenOptionsExt;
+    if fs::symlink_metadata(path).is_ok_and(|m| m.file_type().is_symlink()) {
+        return Err(LockError::Io(std::io::Error::other(
+            "is a symbolic link; a lock must be a plain file (remove the link)",
+        )));
+    }
+    // O_NOFOLLOW: a link put there after the check is refused too, never truncated through.
     let mut file = fs::OpenOptions::new()
         .create(true)
         .truncate(false)
         .read(true)
         .write(true)
+        .custom_flags(libc::O_NOFOLLOW)
         .open(path)
         .map_err(LockError::Io)?;
     // `None`: wait as long as it takes (a wait too long to represent).

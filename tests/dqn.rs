@@ -2,7 +2,7 @@
 //! resumed run continues the step count.
 
 use indicatif::ProgressBar;
-use sumo_llm_rl::agent::dqn::{Dqn, DqnConfig, OBS_DIM};
+use sumo_llm_rl::agent::dqn::{Dqn, DqnConfig, Step, OBS_DIM};
 use sumo_llm_rl::agent::train::{
     self, load_checkpoint, save_checkpoint, CheckpointMeta, CheckpointPlan, RlEnv, RlStep,
 };
@@ -386,13 +386,20 @@ fn a_loop_over_the_public_surface_trains_the_same_weights_as_train() {
                         let a = actor.act(&o, total).unwrap();
                         let s = env.step(a).unwrap();
                         obs = (!(s.terminated || s.truncated)).then_some(s.obs);
-                        staged.push((o, a, s.reward as f32, s.obs, s.terminated));
+                        staged.push(Step {
+                            obs: o,
+                            action: a,
+                            reward: s.reward as f32,
+                            next: s.obs,
+                            terminated: s.terminated,
+                            truncated: s.truncated,
+                        });
                         actor.count_steps(1);
                     }
                 })
                 .unwrap();
-            for (o, a, r, next, terminal) in staged.drain(..) {
-                dqn.record(o, a, r, next, terminal);
+            for step in staged.drain(..) {
+                dqn.record(0, step);
             }
             dqn.learn_if_due(from, 1).unwrap();
         }

@@ -107,11 +107,9 @@ fn check_consistent(dir: &Path) {
         );
         return;
     }
-    if !dir.join("model.json").is_file() {
-        // Killed between the first weights and the first model.json: no checkpoint yet, and
-        // the next run starts afresh.
-        return;
-    }
+    // Killed between the first weights and the first model.json: the weights are the
+    // checkpoint (they carry their own description), and the next run resumes them.
+    assert!(train::has_checkpoint(dir), "weights that are no checkpoint");
     let own = train::meta_in_weights(&weights)
         .unwrap()
         .expect("weights without their description");
@@ -267,7 +265,7 @@ fn train_and_sweep_killed_anywhere_resume_to_complete_results() {
     let killed_train = kill_repeatedly(
         || {
             let mut c = bin();
-            c.args(args(run.join("model.json").is_file()));
+            c.args(args(train::has_checkpoint(&run)));
             c
         },
         8,
@@ -276,7 +274,7 @@ fn train_and_sweep_killed_anywhere_resume_to_complete_results() {
         &mut rng,
     );
     ok(&bin()
-        .args(args(run.join("model.json").is_file()))
+        .args(args(train::has_checkpoint(&run)))
         .output()
         .unwrap());
     check_train_log(&run, 1500);

@@ -1,7 +1,8 @@
 //! `import-sb3`: models made by real Stable-Baselines3 (PyPI, in the reference venv) become
 //! our checkpoints with the same Q-values (to 1e-5) and greedy actions on 100 observations;
 //! architectures our DQN is not are clear errors; an imported model evaluates on SUMO. And
-//! vector training (`--envs N`) keeps SB3's `n_envs` counters, against SB3's own DQN.
+//! vector training (`--envs N`) keeps SB3's `n_envs` counters, against SB3's own DQN; n-step
+//! returns are those of SB3's `NStepReplayBuffer`.
 
 mod common;
 
@@ -10,7 +11,7 @@ use std::path::Path;
 
 use indicatif::ProgressBar;
 use serde::Deserialize;
-use sumo_llm_rl::agent::dqn::{Dqn, DqnConfig};
+use sumo_llm_rl::agent::dqn::{Dqn, DqnConfig, NStep, Step};
 use sumo_llm_rl::agent::train::{self, load_checkpoint, RlStep, RlVecEnv, RlVecStep};
 use sumo_llm_rl::env::ObsMode;
 
@@ -254,5 +255,78 @@ fn vector_training_counts_steps_updates_and_episodes_as_sb3_does() {
             "{n} envs: transitions stored"
         );
         assert_eq!(log.steps, total);
+    }
+}
+
+#[derive(Deserialize)]
+struct NStepSample {
+    reward: f32,
+    discount: f32,
+    done: bool,
+    next: [f32; 4],
+}
+
+/// Episodes that end by collision and by time limit, of lengths around n.
+fn nstep_steps() -> Vec<Step> {
+    let ends = [
+        (2, true),
+        (7, false),
+        (8, true),
+        (15, false),
+        (19, true),
+        (27, true),
+    ];
+    let mut steps = Vec::new();
+    for i in 0..28u16 {
+        let f = f32::from(i);
+        let end = ends.iter().find(|(at, _)| *at == i);
+        steps.push(Step {
+            obs: [f, 1.0, 2.0, 3.0],
+            action: usize::from(i % 5),
+            reward: (f * 0.37).sin() - 0.2,
+            next: [f + 0.5, 1.5, 2.5, 3.5],
+            terminated: end.is_some_and(|e| e.1),
+            truncated: end.is_some_and(|e| !e.1),
+        });
+    }
+    steps
+}
+
+#[test]
+fn n_step_returns_are_sb3s_n_step_replay_buffer() {
+    let steps = nstep_steps();
+    let gamma = 0.98;
+    for n in [1usize, 3, 5] {
+        let json = |s: &Step| {
+            serde_json::json!({"obs": s.obs, "action": s.action, "reward": s.reward,
+                "next": s.next, "terminated": s.terminated, "truncated": s.truncated})
+        };
+        let spec = serde_json::json!({"n": n, "gamma": gamma,
+            "steps": steps.iter().map(json).collect::<Vec<_>>()});
+        let out = common::reference::run_script("sb3_nstep.py", &[], &spec.to_string());
+        let want: Vec<NStepSample> = serde_json::from_str(&out).unwrap();
+        let mut ours = NStep::new(n, gamma);
+        let mut got = Vec::new();
+        for s in &steps {
+            ours.push(0, *s, &mut got);
+        }
+        assert_eq!(got.len(), want.len(), "n {n}");
+        let mut shortened = 0;
+        for (i, (g, w)) in got.iter().zip(&want).enumerate() {
+            assert_eq!(g.obs, steps[i].obs, "n {n}, step {i}: out of order");
+            assert!(
+                (g.reward - w.reward).abs() < 1e-5,
+                "n {n}, step {i}: {} vs {}",
+                g.reward,
+                w.reward
+            );
+            assert!((g.discount - w.discount).abs() < 1e-6, "n {n}, step {i}");
+            assert_eq!((g.terminal, g.next), (w.done, w.next), "n {n}, step {i}");
+            shortened += usize::from(n > 1 && w.discount > 0.98f32.powi(n as i32) + 1e-6);
+        }
+        assert!(
+            n == 1 || shortened > 3,
+            "n {n}: no window met an episode's end"
+        );
     }
 }

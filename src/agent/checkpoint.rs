@@ -107,8 +107,14 @@ pub fn read_meta(dir_or_file: &Path) -> Result<(PathBuf, CheckpointMeta)> {
         dir_or_file.parent().unwrap_or(Path::new(".")).to_path_buf()
     };
     let meta_path = dir.join(META_FILE);
-    let mut meta = read_meta_json(&meta_path)?;
-    if let Some(own) = meta_in_weights(&dir.join(WEIGHTS_FILE))? {
+    let own = meta_in_weights(&dir.join(WEIGHTS_FILE))?;
+    // The weights file is the checkpoint (it carries its own description); `model.json` is
+    // a copy, missing where a run stopped between the first checkpoint's two renames.
+    let mut meta = match (&own, meta_path.is_file()) {
+        (Some(own), false) => own.clone(),
+        _ => read_meta_json(&meta_path)?,
+    };
+    if let Some(own) = own {
         if own.steps > meta.steps {
             tracing::warn!(
                 "{} describes step {}, but {} holds step {} (a run stopped between writing \
@@ -147,6 +153,12 @@ fn read_meta_json(meta_path: &Path) -> Result<CheckpointMeta> {
         path: meta_path.to_path_buf(),
         detail: format!("not a valid checkpoint description: {e}"),
     })
+}
+
+/// Whether `dir` holds a checkpoint: `model.json`, or weights that carry their own
+/// description (the state a kill between the first checkpoint's two renames leaves).
+pub fn has_checkpoint(dir: &Path) -> bool {
+    dir.join(META_FILE).is_file() || matches!(meta_in_weights(&dir.join(WEIGHTS_FILE)), Ok(Some(_)))
 }
 
 /// Loads a checkpoint into a fresh learner, checking it fits `obs_mode`.

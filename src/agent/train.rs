@@ -11,7 +11,7 @@ use std::time::Instant;
 use indicatif::ProgressBar;
 use serde::Serialize;
 
-use super::dqn::Dqn;
+use super::dqn::{Dqn, Step};
 use super::rollout::{Envs, Rollout, StepFailure};
 
 pub use super::error::{Result, TrainError};
@@ -19,8 +19,8 @@ pub use super::rl_env::{training_seed, TrainResets};
 pub use super::transition::{Shaper, Transition};
 
 pub use super::checkpoint::{
-    load_checkpoint, meta_in_weights, read_meta, resumed_rows, save_checkpoint, CheckpointMeta,
-    CheckpointPlan, CHECKPOINT_FORMAT, META_FILE,
+    has_checkpoint, load_checkpoint, meta_in_weights, read_meta, resumed_rows, save_checkpoint,
+    CheckpointMeta, CheckpointPlan, CHECKPOINT_FORMAT, META_FILE, WEIGHTS_FILE,
 };
 pub use super::rl_env::{EnvAdapter, RlEnv, RlStep, RlVecEnv, RlVecStep, VecEnvAdapter};
 pub use super::train_log::{read_train_csv, TrainEpisode, TRAIN_CSV};
@@ -228,7 +228,15 @@ fn release(
 ) {
     for t in ready.drain(..) {
         let reward = t.step.reward as f32;
-        dqn.record(t.obs, t.action, reward, t.step.obs, t.step.terminated);
+        let step = Step {
+            obs: t.obs,
+            action: t.action,
+            reward,
+            next: t.step.obs,
+            terminated: t.step.terminated,
+            truncated: t.step.truncated,
+        };
+        dqn.record(t.env, step);
         if let Some(ep) = tally.add(&t) {
             log.episodes.push(ep);
             progress.set_message(format!(

@@ -53,15 +53,6 @@ pub fn eval(cli: &Cli, root: &Path, model: Option<&Path>, jobs: usize) -> Result
 
 fn run_spec(cli: &Cli, root: &Path, spec: RunSpec, train_only: bool) -> Result<()> {
     let sumo = find_sumo(cli)?;
-    if cli.resume && !spec.out.join(crate::agent::train::META_FILE).is_file() {
-        bail!(
-            "--resume: no checkpoint in {} (pass the run's --out DIR)",
-            spec.out.display()
-        );
-    }
-    if spec.agent.trains() && spec.model.is_none() && !cli.resume && !cli.overwrite {
-        refuse_finished_out(&spec.out)?;
-    }
     if !cli.quiet {
         print_header(&spec, &sumo);
     }
@@ -94,24 +85,6 @@ fn run_spec(cli: &Cli, root: &Path, spec: RunSpec, train_only: bool) -> Result<(
     Ok(())
 }
 
-/// A new training would replace what `out` holds (its `config.toml` at once, its model and
-/// results later): refused, naming the directory and the ways out. A `train.csv` or weights
-/// without `model.json` are what a run killed before its first checkpoint leaves: nothing
-/// to resume, and a new training may take the directory.
-fn refuse_finished_out(out: &Path) -> Result<()> {
-    let held = [crate::agent::train::META_FILE, "eval"]
-        .into_iter()
-        .find(|f| out.join(f).exists());
-    if let Some(f) = held {
-        bail!(
-            "{} already holds a training ({f}); continue it with --resume, train into another \
-             --out, or replace it with --overwrite",
-            out.display()
-        );
-    }
-    Ok(())
-}
-
 fn print_header(spec: &RunSpec, sumo: &SumoInstall) {
     eprintln!(
         "{} agent{}, evaluating on {} ({} episodes each); SUMO {} at {}; results in {}",
@@ -132,18 +105,33 @@ fn print_header(spec: &RunSpec, sumo: &SumoInstall) {
 /// error says how to resume, this process's own command line with `--resume` (and `--out`).
 fn stopped(detail: &str, steps: u64, dir: &Path) -> anyhow::Error {
     let args: Vec<String> = std::env::args().skip(1).collect();
-    let mut again = args.join(" ");
-    if !args.iter().any(|a| a == "--resume") {
-        again.push_str(" --resume");
-    }
-    if !args.iter().any(|a| a == "--out" || a.starts_with("--out=")) {
-        again.push_str(&format!(" --out {}", dir.display()));
-    }
     anyhow::anyhow!(
         "{detail}\nstopped at step {steps}; the checkpoint (and the LLM cache, if any) \
-         is saved in {}.\nResume with: sumo-llm-rl {again}",
-        dir.display()
+         is saved in {}.\nResume with: sumo-llm-rl {}",
+        dir.display(),
+        resume_command(&args, dir)
     )
+}
+
+/// `args` made a resume of the checkpoint in `dir`: `--resume` added, `--overwrite` (which
+/// conflicts with it, and would replace the checkpoint) dropped, `--out` added if missing.
+fn resume_command(args: &[String], dir: &Path) -> String {
+    let mut again: Vec<String> = args
+        .iter()
+        .filter(|a| a.as_str() != "--overwrite")
+        .cloned()
+        .collect();
+    if !again.iter().any(|a| a == "--resume") {
+        again.push("--resume".into());
+    }
+    if !again
+        .iter()
+        .any(|a| a == "--out" || a.starts_with("--out="))
+    {
+        again.push("--out".into());
+        again.push(dir.display().to_string());
+    }
+    again.join(" ")
 }
 
 /// `nets build [--check]`.
@@ -163,6 +151,13 @@ pub fn import_sb3(cli: &Cli, model: &Path) -> Result<()> {
         bail!("import-sb3 needs --out DIR for the checkpoint");
     };
     let mode = cli.obs_mode.map_or(ObsMode::Paper, ObsMode::from);
+    let intent = if cli.overwrite {
+        run::dir::Intent::Overwrite
+    } else {
+        run::dir::Intent::New
+    };
+    let dir = run::dir::RunDir::open(out)?;
+    dir.claim(run::dir::Command::ImportSb3, "rl", intent)?;
     let i = crate::agent::sb3::import(model, out, mode)?;
     println!(
         "imported {} (SB3 {}, {} steps): MLP 4-{}-5{}, observation mode {mode:?}; checkpoint in {}\n\
@@ -237,4 +232,23 @@ pub fn show(cli: &Cli, root: &Path, run: &Path, episode: u64, speedup: f64) -> R
         println!("{}", f.display());
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_resume_command_drops_overwrite_and_names_the_directory() {
+        let args = |a: &str| a.split(' ').map(String::from).collect::<Vec<_>>();
+        let d = Path::new("runs/x");
+        assert_eq!(
+            resume_command(&args("--net merge --overwrite --steps 9"), d),
+            "--net merge --steps 9 --resume --out runs/x"
+        );
+        assert_eq!(
+            resume_command(&args("train --out runs/y --resume"), d),
+            "train --out runs/y --resume"
+        );
+    }
 }

@@ -63,6 +63,7 @@ pub fn build_spec(cli: &Cli, root: &Path, job: CliJob) -> Result<RunSpec> {
             .train_resets
             .map_or(TrainResets::Seeded, TrainResets::from),
         resume: cli.resume,
+        overwrite: cli.overwrite,
         model: job.model,
         out,
         env,

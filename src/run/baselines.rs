@@ -7,7 +7,8 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-use super::{make_env, AgentKind, Result, RunError, RunSpec};
+use super::training::make_env;
+use super::{AgentKind, Result, RunError, RunSpec};
 use crate::agent::{IdlePolicy, Policy, RandomPolicy, SumoDriver};
 pub use crate::eval::metrics::BaselinesFile;
 use crate::eval::metrics::Metrics;

@@ -437,7 +437,7 @@ fn run_phases(cell: &Cell, opts: &RunOptions, dir: &Path, log: &Path) -> Result<
             ]);
             args.extend(["--out".into(), train.display().to_string()]);
             // No checkpoint yet: whatever an interrupted start left is the runner's to replace.
-            if train.join(crate::agent::train::META_FILE).is_file() {
+            if crate::agent::train::has_checkpoint(&train) {
                 args.push("--resume".into());
             } else {
                 args.push("--overwrite".into());

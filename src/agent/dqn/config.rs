@@ -51,6 +51,9 @@ pub struct DqnConfig {
     /// Double DQN (van Hasselt et al. 2016): the online network picks the next action, the
     /// target network values it. Off is the paper's (SB3's) max over the target network.
     pub double_q: bool,
+    /// n-step returns (SB3's `n_steps`): a transition's target sums the next `n_steps`
+    /// rewards before it bootstraps. 1 is the paper's one-step target.
+    pub n_steps: u32,
 }
 
 impl Default for DqnConfig {
@@ -74,13 +77,16 @@ impl Default for DqnConfig {
             seed: 42,
             overlap: false,
             double_q: false,
+            n_steps: 1,
         }
     }
 }
 
-/// Bytes one transition takes in the replay buffer: two observations, the action, the reward
-/// and the done flag.
-pub const TRANSITION_BYTES: u64 = (2 * OBS_DIM as u64 + 3) * 4;
+/// Bytes one transition takes in the replay buffer: two observations, the action, the reward,
+/// the done flag and the bootstrap's discount.
+pub const TRANSITION_BYTES: u64 = (2 * OBS_DIM as u64 + 4) * 4;
+/// Most steps an n-step return may sum: far past any horizon a discount below 1 reaches.
+pub const MAX_N_STEPS: u32 = 1000;
 /// Deeper plain ReLU MLPs do not train without normalisation; the paper uses two layers.
 pub const MAX_HIDDEN_LAYERS: usize = 32;
 /// Most environment steps any count of the training loop may name (steps, intervals,
@@ -164,6 +170,10 @@ impl DqnConfig {
         if self.seed > i64::MAX as u64 {
             let e = format!("an integer in 0 ..= {}", i64::MAX);
             return bad("seed", self.seed.to_string(), e);
+        }
+        if !(1..=MAX_N_STEPS).contains(&self.n_steps) {
+            let e = format!("an integer in 1 ..= {MAX_N_STEPS}");
+            return bad("n_steps", self.n_steps.to_string(), e);
         }
         if self.learning_starts > MAX_STEP_COUNT {
             let e = format!("an integer in 0 ..= {MAX_STEP_COUNT}");
@@ -284,6 +294,8 @@ mod tests {
         assert!(e.contains("`gamma` = NaN"), "{e}");
         let e = bad(&|c| c.learning_rate = f64::INFINITY);
         assert!(e.contains("`learning_rate`"), "{e}");
+        let e = bad(&|c| c.n_steps = 0);
+        assert!(e.contains("`n_steps` = 0"), "{e}");
         let e = bad(&|c| c.target_update_interval = 0);
         assert!(e.contains("`target_update_interval`"), "{e}");
         let e = bad(&|c| c.hidden = vec![MAX_HIDDEN_WIDTH; 8]);

@@ -48,11 +48,18 @@ impl Learner<'_> {
         let actions = Tensor::from_slice(&b.actions, (n, 1), d)?;
         let rewards = Tensor::from_slice(&b.rewards, n, d)?;
         let dones = Tensor::from_slice(&b.dones, n, d)?;
-        // y = r + gamma (1 - done) max_a' Q_target(s', a'); double DQN: Q_target(s', a*),
-        // a* = argmax_a' Q(s', a').
+        // y = r + gamma^k (1 - done) max_a' Q_target(s', a'), k = 1 but for n-step returns;
+        // double DQN: Q_target(s', a*), a* = argmax_a' Q(s', a').
         let next_q = self.next_values(&next)?;
         let not_done = (1.0 - dones)?;
-        let y = (rewards + (next_q * not_done)?.affine(cfg.gamma, 0.0)?)?;
+        // gamma^k for a k-step return; one step (the paper's) keeps the scalar gamma.
+        let bootstrap = if cfg.n_steps > 1 {
+            let discounts = Tensor::from_slice(&b.discounts, n, d)?;
+            ((next_q * not_done)? * discounts)?
+        } else {
+            (next_q * not_done)?.affine(cfg.gamma, 0.0)?
+        };
+        let y = (rewards + bootstrap)?;
         let q_sa = self.q.forward(&obs)?.gather(&actions, 1)?.squeeze(1)?;
         let loss = candle_nn::loss::huber(&q_sa, &y, cfg.huber_delta)?;
         let grads = loss.backward()?;
@@ -100,7 +107,7 @@ fn check_finite(b: &Batch) -> Result<()> {
 
 #[cfg(test)]
 mod tests {
-    use super::super::{Dqn, DqnConfig, N_ACTIONS, OBS_DIM};
+    use super::super::{Dqn, DqnConfig, Step, N_ACTIONS, OBS_DIM};
     use candle_core::Tensor;
 
     /// Online and target networks that disagree: a few gradient steps move the online one.
@@ -115,13 +122,15 @@ mod tests {
         .unwrap();
         for i in 0..32 {
             let f = i as f32 / 8.0;
-            dqn.record(
-                [f, 10.0 - f, 3.0, 1.0],
-                i % N_ACTIONS,
-                f - 2.0,
-                [f + 0.5; 4],
-                i % 7 == 0,
-            );
+            let step = Step {
+                obs: [f, 10.0 - f, 3.0, 1.0],
+                action: i % N_ACTIONS,
+                reward: f - 2.0,
+                next: [f + 0.5; 4],
+                terminated: i % 7 == 0,
+                truncated: false,
+            };
+            dqn.record(0, step);
         }
         for _ in 0..20 {
             dqn.train_step().unwrap();
@@ -163,6 +172,41 @@ mod tests {
         assert!(
             differ > 0,
             "the networks never disagreed: the test shows nothing"
+        );
+    }
+
+    #[test]
+    fn an_n_step_target_bootstraps_at_gamma_to_the_n() {
+        let mut dqn = Dqn::new(DqnConfig {
+            hidden: vec![8],
+            batch_size: 4,
+            buffer_size: 1,
+            gamma: 0.5,
+            n_steps: 2,
+            huber_delta: 1e6,
+            ..DqnConfig::default()
+        })
+        .unwrap();
+        let step = |x: f32, reward| Step {
+            obs: [x; OBS_DIM],
+            action: 2,
+            reward,
+            next: [x + 1.0; OBS_DIM],
+            terminated: false,
+            truncated: false,
+        };
+        // Two steps fill the window of the first: R = 1 + 0.5 * 3, from [2; 4] at 0.25.
+        dqn.record(0, step(1.0, 1.0));
+        dqn.record(0, step(2.0, 3.0));
+        let d = dqn.device.clone();
+        let q = dqn.q.q_values(&[1.0; OBS_DIM], &d).unwrap()[2];
+        let t = dqn.target.q_values(&[3.0; OBS_DIM], &d).unwrap();
+        let y = 2.5 + 0.25 * t.iter().copied().fold(f32::MIN, f32::max);
+        let loss = dqn.train_step().unwrap();
+        let want = 0.5 * (q - y) * (q - y);
+        assert!(
+            (loss - want).abs() < 1e-4 * want.max(1.0),
+            "{loss} vs {want}"
         );
     }
 }

@@ -18,6 +18,7 @@ mod adam;
 mod config;
 mod learner;
 mod network;
+mod nstep;
 mod overlap;
 mod replay;
 
@@ -30,10 +31,11 @@ use rand_chacha::ChaCha8Rng;
 
 pub use actor::Actor;
 pub use config::{
-    epsilon, memory_limit, DqnConfig, MAX_HIDDEN_LAYERS, MAX_HIDDEN_WIDTH, MAX_STEP_COUNT,
-    TRANSITION_BYTES,
+    epsilon, memory_limit, DqnConfig, MAX_HIDDEN_LAYERS, MAX_HIDDEN_WIDTH, MAX_N_STEPS,
+    MAX_STEP_COUNT, TRANSITION_BYTES,
 };
 pub use network::{argmax, QNetwork};
+pub use nstep::{NStep, Step, Stored};
 pub use overlap::Phase;
 
 use adam::Adam;
@@ -87,6 +89,10 @@ pub struct Dqn {
     target: QNetwork,
     opt: Adam,
     buffer: ReplayBuffer,
+    /// Each environment's steps whose n-step return is still open (none with `n_steps` 1).
+    nstep: NStep,
+    /// What `nstep` released for the buffer, reused between calls.
+    released: Vec<Stored>,
     explore_rng: ChaCha8Rng,
     sample_rng: ChaCha8Rng,
     batch: Batch,
@@ -131,6 +137,8 @@ impl Dqn {
         let opt = Adam::new(q.vars(), cfg.learning_rate, cfg.adam_eps);
         Ok(Dqn {
             buffer: ReplayBuffer::new(cfg.buffer_size),
+            nstep: NStep::new(cfg.n_steps as usize, cfg.gamma),
+            released: Vec::new(),
             explore_rng: ChaCha8Rng::seed_from_u64(cfg.seed.wrapping_add(1)),
             sample_rng: ChaCha8Rng::seed_from_u64(cfg.seed.wrapping_add(2)),
             batch: Batch::default(),
@@ -197,17 +205,13 @@ impl Dqn {
         &self.device
     }
 
-    /// Stores one transition in the replay buffer; `terminal`: the episode ended in a way
-    /// that does not bootstrap (a time limit does).
-    pub fn record(
-        &mut self,
-        obs: [f32; OBS_DIM],
-        action: usize,
-        reward: f32,
-        next: [f32; OBS_DIM],
-        terminal: bool,
-    ) {
-        self.buffer.push(obs, action, reward, next, terminal);
+    /// Stores environment `env`'s step in the replay buffer: at once with `n_steps` 1, or
+    /// once its n-step return is known (at the latest when its episode ends).
+    pub fn record(&mut self, env: usize, step: Step) {
+        self.nstep.push(env, step, &mut self.released);
+        for t in self.released.drain(..) {
+            self.buffer.push(&t);
+        }
     }
 
     /// One gradient step on a sampled minibatch, outside any schedule (benchmarks, tests);
@@ -402,7 +406,15 @@ mod tests {
             ..DqnConfig::default()
         };
         let mut dqn = Dqn::new(cfg).unwrap();
-        dqn.record([1.0; 4], 0, f32::NAN, [1.0; 4], false);
+        let step = Step {
+            obs: [1.0; 4],
+            action: 0,
+            reward: f32::NAN,
+            next: [1.0; 4],
+            terminated: false,
+            truncated: false,
+        };
+        dqn.record(0, step);
         let before = dqn.q.q_values(&[1.0; 4], &dqn.device).unwrap();
         let e = dqn.train_step().unwrap_err();
         assert!(

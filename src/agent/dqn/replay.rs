@@ -3,6 +3,7 @@
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 
+use super::nstep::Stored;
 use super::OBS_DIM;
 
 /// A fixed-size ring of transitions in flat arrays: pushing allocates nothing.
@@ -15,6 +16,8 @@ pub(super) struct ReplayBuffer {
     rewards: Vec<f32>,
     /// 1.0 where the episode terminated (no bootstrapping); time limits are not terminal.
     dones: Vec<f32>,
+    /// The bootstrap's discount, `gamma^k` for a `k`-step return.
+    discounts: Vec<f32>,
     pos: usize,
 }
 
@@ -26,6 +29,7 @@ pub(super) struct Batch {
     pub(super) actions: Vec<u32>,
     pub(super) rewards: Vec<f32>,
     pub(super) dones: Vec<f32>,
+    pub(super) discounts: Vec<f32>,
 }
 
 impl ReplayBuffer {
@@ -37,6 +41,7 @@ impl ReplayBuffer {
             actions: Vec::with_capacity(capacity),
             rewards: Vec::with_capacity(capacity),
             dones: Vec::with_capacity(capacity),
+            discounts: Vec::with_capacity(capacity),
             pos: 0,
         }
     }
@@ -49,28 +54,23 @@ impl ReplayBuffer {
         self.obs.is_empty()
     }
 
-    pub(super) fn push(
-        &mut self,
-        obs: [f32; OBS_DIM],
-        action: usize,
-        reward: f32,
-        next: [f32; OBS_DIM],
-        terminal: bool,
-    ) {
-        let d = if terminal { 1.0 } else { 0.0 };
+    pub(super) fn push(&mut self, t: &Stored) {
+        let d = if t.terminal { 1.0 } else { 0.0 };
         if self.obs.len() < self.capacity {
-            self.obs.push(obs);
-            self.next_obs.push(next);
-            self.actions.push(action as u32);
-            self.rewards.push(reward);
+            self.obs.push(t.obs);
+            self.next_obs.push(t.next);
+            self.actions.push(t.action as u32);
+            self.rewards.push(t.reward);
             self.dones.push(d);
+            self.discounts.push(t.discount);
         } else {
             let i = self.pos;
-            self.obs[i] = obs;
-            self.next_obs[i] = next;
-            self.actions[i] = action as u32;
-            self.rewards[i] = reward;
+            self.obs[i] = t.obs;
+            self.next_obs[i] = t.next;
+            self.actions[i] = t.action as u32;
+            self.rewards[i] = t.reward;
             self.dones[i] = d;
+            self.discounts[i] = t.discount;
         }
         self.pos = (self.pos + 1) % self.capacity;
     }
@@ -82,6 +82,7 @@ impl ReplayBuffer {
         out.actions.clear();
         out.rewards.clear();
         out.dones.clear();
+        out.discounts.clear();
         if self.is_empty() {
             return;
         }
@@ -92,6 +93,7 @@ impl ReplayBuffer {
             out.actions.push(self.actions[i]);
             out.rewards.push(self.rewards[i]);
             out.dones.push(self.dones[i]);
+            out.discounts.push(self.discounts[i]);
         }
     }
 }
@@ -106,7 +108,14 @@ mod tests {
         let mut b = ReplayBuffer::new(3);
         for i in 0..5 {
             let f = i as f32;
-            b.push([f; 4], i % 5, f, [f + 1.0; 4], i == 4);
+            b.push(&Stored {
+                obs: [f; 4],
+                action: i % 5,
+                reward: f,
+                next: [f + 1.0; 4],
+                terminal: i == 4,
+                discount: 0.5,
+            });
         }
         assert_eq!(b.len(), 3);
         // Slots hold 3, 4 and 2 (the oldest, 0 and 1, were overwritten).
