@@ -695,6 +695,18 @@ fn sweep_cases(fx: &Fixture) -> Vec<Case> {
         ),
         sweep("sweep args newline", "s8.toml", with_args("[\"--quiet\\n--x\"]"), "sweep.args"),
         sweep(
+            "sweep args that only the training child refuses (--jobs)",
+            "s8b.toml",
+            with_args("[\"--jobs\", \"2\"]"),
+            "as its training would run",
+        ),
+        sweep(
+            "sweep args --envs that do not divide the steps",
+            "s8c.toml",
+            with_args("[\"--envs\", \"3\"]"),
+            "a multiple of 3",
+        ),
+        sweep(
             "sweep group episodes 0",
             "s9.toml",
             format!("{base}{rl}episodes = 0\n"),

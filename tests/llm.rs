@@ -570,6 +570,34 @@ fn scores_in_flight_train_the_bytes_of_sequential_scoring_with_the_real_llm() {
     );
     assert_eq!(sequential, concurrent);
     assert!(w_sequential == w_concurrent, "the weights differ");
+    // The run replayed from its answers alone (--llm-cache-only): nothing is sent, and the
+    // weights and the episode log are the bytes of the live run.
+    let replay = |out: &std::path::Path, extra: &[&str]| {
+        shaped_cmd(&llm, "60", out)
+            .args(["--llm-cache-only", "--dqn", "learning_starts=20"])
+            .args(extra)
+            .arg("--llm-cache")
+            .arg(&cache)
+            .output()
+            .unwrap()
+    };
+    let out = dir.path().join("replay");
+    common::ok(&replay(&out, &[]));
+    let j: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("train-llm.json")).unwrap()).unwrap();
+    assert_eq!(j["llm"]["calls"], 0, "{j}");
+    assert_eq!(
+        std::fs::read_to_string(out.join("train.csv")).unwrap(),
+        concurrent
+    );
+    assert!(std::fs::read(out.join("model.safetensors")).unwrap() == w_concurrent);
+    // A prompt the cache lacks (another seed's traffic) stops the replay instead of a call.
+    let r = replay(&dir.path().join("miss"), &["--seed", "7"]);
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert!(
+        !r.status.success() && err.contains("the cache has no answer"),
+        "{err}"
+    );
 }
 
 #[test]

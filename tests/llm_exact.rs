@@ -225,7 +225,6 @@ fn a_resume_with_other_llm_settings_is_refused_naming_both() {
         (vec!["--llm-mode", "logprobs"], "mode"),
         (vec!["--llm-decoding", "sampled"], "decoding"),
         (vec!["--llm-constraint", "grammar"], "constraint"),
-        (vec!["--prompts", prompts.to_str().unwrap()], "prompts"),
     ] {
         let mut args = vec!["--steps", "40", "--resume"];
         args.extend(&extra);
@@ -241,11 +240,33 @@ fn a_resume_with_other_llm_settings_is_refused_naming_both() {
         err.contains("LLM url") && err.contains(&server.url) && err.contains(&other.url),
         "{err}"
     );
-    // The same settings resume.
-    common::ok(&shaped(
-        &server.spec(),
-        &out,
-        &["--steps", "40", "--resume"],
-    ));
+    // Prompts are compared by content: another scoring prompt is refused by its hash ...
+    let changed = dir.path().join("changed");
+    std::fs::create_dir(&changed).unwrap();
+    std::fs::copy(prompts.join("action.txt"), changed.join("action.txt")).unwrap();
+    let text = std::fs::read_to_string(prompts.join("shaping.txt")).unwrap();
+    std::fs::write(changed.join("shaping.txt"), format!("{text}\nBe strict.\n")).unwrap();
+    let args = [
+        "--steps",
+        "40",
+        "--resume",
+        "--prompts",
+        changed.to_str().unwrap(),
+    ];
+    let r = shaped(&server.spec(), &out, &args);
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert!(
+        !r.status.success() && err.contains("shaping_prompt_sha256"),
+        "{err}"
+    );
+    // ... and the same settings resume, with the same prompts under another path.
+    let args = [
+        "--steps",
+        "40",
+        "--resume",
+        "--prompts",
+        prompts.to_str().unwrap(),
+    ];
+    common::ok(&shaped(&server.spec(), &out, &args));
     assert_eq!(json(&out.join("model.json"))["steps"], 40);
 }

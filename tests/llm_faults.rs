@@ -678,3 +678,20 @@ fn a_body_that_trickles_forever_on_an_open_socket_times_out() {
     assert!(matches!(e, LlmError::Timeout { .. }), "{e}");
     assert!(t.elapsed() < Duration::from_secs(30), "{:?}", t.elapsed());
 }
+
+#[test]
+fn the_api_key_never_reaches_an_ollama_host() {
+    let (url, seen) = serve(|req, s| {
+        if req.path == "/api/tags" {
+            reply(s, 200, r#"{"models":[{"name":"m:latest"}]}"#);
+        } else {
+            reply(s, 404, "{}");
+        }
+    });
+    let spec: LlmSpec = format!("ollama:m@{url}").parse().unwrap();
+    let key = Some("sekrit".to_owned());
+    LlmClient::connect_with_key(spec, Decoding::default(), Duration::from_secs(10), key).unwrap();
+    let seen = seen.lock().unwrap();
+    assert!(seen.iter().any(|r| r.path == "/api/tags"), "{seen:?}");
+    assert!(seen.iter().all(|r| r.auth.is_none()), "{seen:?}");
+}

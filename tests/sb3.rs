@@ -330,3 +330,96 @@ fn n_step_returns_are_sb3s_n_step_replay_buffer() {
         );
     }
 }
+
+/// Fails on environment 0's transition of vector step `at` (the rest pass through).
+struct FailsAt {
+    at: u64,
+}
+
+impl train::Shaper for FailsAt {
+    fn push(
+        &mut self,
+        t: train::Transition,
+        ready: &mut Vec<train::Transition>,
+    ) -> train::Result<()> {
+        if t.env == 0 && t.end_step == 3 * self.at {
+            return Err(train::TrainError::Other("the scorer failed".into()));
+        }
+        ready.push(t);
+        Ok(())
+    }
+
+    fn flush(&mut self, _ready: &mut Vec<train::Transition>) -> train::Result<()> {
+        Ok(())
+    }
+}
+
+/// Episodes environment `i` of [`Fixed`] has ended after `steps` of its steps.
+fn ended_after(i: usize, steps: u64) -> u64 {
+    let (mut k, mut t) = (0, 0);
+    while t + u64::from(length(i, k)) <= steps {
+        t += u64::from(length(i, k));
+        k += 1;
+    }
+    k
+}
+
+#[test]
+fn a_shaper_failing_on_one_environment_still_counts_the_others_episodes() {
+    // A vector step where environment 2 ends an episode; the shaper fails on environment 0's.
+    let at = (20..)
+        .find(|&v| ended_after(2, v) > ended_after(2, v - 1))
+        .unwrap();
+    let d = tempfile::tempdir().unwrap();
+    let cfg = DqnConfig {
+        hidden: vec![8],
+        ..DqnConfig::default()
+    };
+    let mut plan = train::CheckpointPlan {
+        dir: d.path().to_path_buf(),
+        every: 0,
+        meta: train::CheckpointMeta {
+            format: train::CHECKPOINT_FORMAT,
+            config: cfg.clone(),
+            steps: 0,
+            total_steps: 300,
+            gradient_steps: 0,
+            episodes: 0,
+            obs_mode: ObsMode::Paper,
+            train_net: "fixed".into(),
+            logged_episodes: None,
+            agent: None,
+            scheme: None,
+            envs: Some(3),
+            env_episodes: None,
+            llm: None,
+            settings: None,
+        },
+        train_csv: true,
+        earlier: Vec::new(),
+    };
+    let mut dqn = Dqn::new(cfg).unwrap();
+    let mut env = Fixed {
+        k: vec![0; 3],
+        t: vec![0; 3],
+    };
+    let mut shaper = FailsAt { at };
+    let bar = ProgressBar::hidden();
+    let e = train::train_vec_shaped(
+        &mut dqn,
+        &mut env,
+        Some(&mut shaper),
+        300,
+        Some(&mut plan),
+        &bar,
+    )
+    .unwrap_err();
+    assert!(e.to_string().contains("the scorer failed"), "{e}");
+    let (_, meta) = train::read_meta(d.path()).unwrap();
+    assert_eq!(meta.steps, 3 * at);
+    let ended: u64 = (0..3).map(|i| ended_after(i, at)).sum();
+    assert_eq!(
+        meta.episodes, ended,
+        "vector step {at}: episodes the checkpoint counts"
+    );
+}

@@ -14,7 +14,7 @@ pub enum TrainError {
     #[error(transparent)]
     Dqn(#[from] DqnError),
     #[error(transparent)]
-    Sb3(#[from] super::sb3::Sb3Error),
+    Sb3(#[from] Sb3Error),
     #[error(transparent)]
     Log(#[from] super::train_log::TrainLogError),
     #[error("{path}: {detail}")]
@@ -38,3 +38,12 @@ pub enum TrainError {
 }
 
 pub type Result<T> = std::result::Result<T, TrainError>;
+
+/// An SB3 model zip that cannot be imported: the file and what is wrong with it. Defined
+/// here, not in `sb3`, so that this module depends on none that trains or imports.
+#[derive(Debug, thiserror::Error)]
+#[error("{path}: {detail}")]
+pub struct Sb3Error {
+    pub path: PathBuf,
+    pub detail: String,
+}

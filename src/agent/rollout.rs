@@ -156,6 +156,10 @@ impl Rollout {
                 return Err(other(TrainError::Other(detail)));
             }
             actor.count_steps(n);
+            // Every environment's step happened: each is counted (episodes, observations)
+            // even after the shaper failed on an earlier one, so the counts a checkpoint
+            // takes from here agree with the steps counted above.
+            let mut failed = None;
             for (i, (s, &a)) in out.into_iter().zip(&actions).enumerate() {
                 if s.step.terminated || s.step.truncated {
                     self.episodes_ended += 1;
@@ -169,9 +173,14 @@ impl Rollout {
                     env: i,
                     llm_score: None,
                 };
-                self.stage(shaper.as_deref_mut(), t)?;
+                if failed.is_none() {
+                    failed = self.stage(shaper.as_deref_mut(), t).err();
+                }
             }
             progress.inc(n);
+            if let Some(e) = failed {
+                return Err(e);
+            }
         }
         Ok(())
     }

@@ -9,13 +9,14 @@
 
 use std::collections::{BTreeMap, HashMap};
 use std::io::Read;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use candle_core::{DType, Tensor};
 use serde_json::Value;
 
 use super::checkpoint::{save_checkpoint, CheckpointMeta, CHECKPOINT_FORMAT};
 use super::dqn::{Dqn, DqnConfig, N_ACTIONS, OBS_DIM};
+pub use super::error::Sb3Error;
 use super::error::TrainError;
 use crate::env::ObsMode;
 
@@ -23,13 +24,6 @@ use crate::env::ObsMode;
 /// the paper's network).
 const MAX_DATA_BYTES: u64 = 16 << 20;
 const MAX_POLICY_BYTES: u64 = 512 << 20;
-
-#[derive(Debug, thiserror::Error)]
-#[error("{path}: {detail}")]
-pub struct Sb3Error {
-    pub path: PathBuf,
-    pub detail: String,
-}
 
 /// What an import found, for the user and for `model.json`.
 #[derive(Debug, Clone, PartialEq)]

@@ -108,6 +108,11 @@ pub struct Cli {
     /// The LLM answer cache (SQLite, safe to share between runs); default `<out>/llm-cache.sqlite`.
     #[arg(long, global = true, value_name = "FILE")]
     pub llm_cache: Option<PathBuf>,
+    /// Answer every LLM request from the cache and never call the server: a prompt the cache
+    /// lacks stops the run. Replays a run bit for bit from the answers it received (not with
+    /// sampled decoding, whose answers are not read back).
+    #[arg(long, global = true)]
+    pub llm_cache_only: bool,
     /// Shaping scheme of the shaped agent.
     #[arg(long, global = true, value_enum, default_value_t = Scheme::Dense)]
     pub scheme: Scheme,

@@ -41,7 +41,18 @@ pub fn sweep(cli: &Cli, root: &Path, s: &SweepArgs) -> SweepOptions {
         sumo: discovery(cli),
         quiet: cli.quiet,
         check_cell: check_cell_flags,
+        report: sweep_report,
     }
+}
+
+/// A whole sweep's report, once its cells finished.
+fn sweep_report(results: &Path, dir: &Path) -> std::result::Result<String, String> {
+    let r = crate::report::report(&[results.to_path_buf()], dir).map_err(|e| e.to_string())?;
+    Ok(format!(
+        "{} configurations, tables and figures in {}",
+        r.configurations,
+        dir.display()
+    ))
 }
 
 /// The flags the sweep runner gives every cell itself, with the grid field that sets each:
@@ -73,9 +84,10 @@ const RUNNER_FLAGS: [(&str, &str); 14] = [
     ),
 ];
 
-/// Parses a cell's flags as its `eval` child will (the runner's own flags, then the grid's
-/// `args`) and checks them as a run does, DQN and environment settings included, so a bad
-/// value in a sweep's `args` fails the sweep before any cell starts.
+/// Parses a cell's flags as its children will (the runner's own flags, then the grid's
+/// `args`: the `train` child's where the cell trains, and the `eval` child's) and checks
+/// them as those runs do, DQN and environment settings and `--envs` against the steps
+/// included, so a bad value in a sweep's `args` fails the sweep before any cell starts.
 fn check_cell_flags(c: &Cell) -> std::result::Result<(), String> {
     for a in &c.args {
         let flag = a.split_once('=').map_or(a.as_str(), |(f, _)| f);
@@ -85,14 +97,37 @@ fn check_cell_flags(c: &Cell) -> std::result::Result<(), String> {
             ));
         }
     }
-    let mut argv: Vec<String> = ["sumo-llm-rl", "eval", "--agent", &c.agent]
-        .map(String::from)
-        .into();
-    argv.extend(["--seed".into(), c.seed.to_string(), "--quiet".into()]);
+    let base = |command: &str| -> Vec<String> {
+        let mut argv: Vec<String> = ["sumo-llm-rl", command, "--agent", &c.agent]
+            .map(String::from)
+            .into();
+        argv.extend(["--seed".into(), c.seed.to_string(), "--quiet".into()]);
+        argv
+    };
+    if let (Some(steps), Some(net), true) = (c.train_steps, &c.train_net, c.trains()) {
+        let mut argv = base("train");
+        argv.extend([
+            "--net".into(),
+            net.clone(),
+            "--steps".into(),
+            steps.to_string(),
+        ]);
+        argv.extend(c.args.iter().cloned());
+        check_child(&argv, true).map_err(|e| format!("as its training would run: {e}"))?;
+    }
+    let mut argv = base("eval");
     argv.extend(["--episodes".into(), c.episodes.to_string()]);
     argv.extend(c.args.iter().cloned());
-    let cli = Cli::try_parse_from(&argv).map_err(|e| e.render().to_string())?;
+    check_child(&argv, false)
+}
+
+/// One child's command line, parsed and checked as that command checks it.
+fn check_child(argv: &[String], trains: bool) -> std::result::Result<(), String> {
+    let cli = Cli::try_parse_from(argv).map_err(|e| e.render().to_string())?;
     validate_flags(&cli).map_err(|e| e.to_string())?;
+    if trains {
+        super::checks::check_train_envs(&cli).map_err(|e| e.to_string())?;
+    }
     let root = crate::provision::project_root();
     super::spec::check_settings(&cli, &root).map_err(|e| format!("{e:#}"))
 }

@@ -79,6 +79,7 @@ pub fn build_spec(cli: &Cli, root: &Path, job: CliJob) -> Result<RunSpec> {
         prompts: prompts_dir(cli, root),
         scheme: cli.scheme.into(),
         llm_cache: cli.llm_cache.clone(),
+        llm_cache_only: cli.llm_cache_only,
         quiet: cli.quiet,
         gui: cli.gui,
         jobs: 1,

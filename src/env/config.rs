@@ -299,6 +299,24 @@ fn finite_from(field: &'static str, x: f64, min: f64, strict: bool) -> Result<()
     Err((field, format!("{x}; expected a finite number {op} {min}")))
 }
 
+/// The longest duration a setting may give, in seconds. SUMO keeps time as 64-bit
+/// milliseconds and refuses a duration past its range ("Duration parameter exceeds the time
+/// value range") mid-run; a bound well inside it (about 31 years) is checked up front.
+pub const MAX_DURATION_S: f64 = 1e9;
+
+/// A duration (named `field`): finite, at least `min` (above with `strict`), at most
+/// [`MAX_DURATION_S`].
+fn duration(field: &'static str, x: f64, min: f64, strict: bool) -> Result<(), Invalid> {
+    finite_from(field, x, min, strict)?;
+    if x <= MAX_DURATION_S {
+        return Ok(());
+    }
+    Err((
+        field,
+        format!("{x} s; expected at most {MAX_DURATION_S} s (SUMO's time range)"),
+    ))
+}
+
 fn finite(field: &'static str, x: f64) -> Result<(), Invalid> {
     finite_from(field, x, f64::NEG_INFINITY, false)
 }
@@ -321,7 +339,7 @@ fn normal_span(field: &'static str, normalize: bool, worst: f64, best: f64) -> R
 impl ObservationConfig {
     /// horizon_s, context_range_m: finite > 0; missing_lane_ttc, nearby_radius_m: finite >= 0.
     fn validate(&self) -> Result<(), Invalid> {
-        finite_from("observation.horizon_s", self.horizon_s, 0.0, true)?;
+        duration("observation.horizon_s", self.horizon_s, 0.0, true)?;
         finite_from(
             "observation.missing_lane_ttc",
             self.missing_lane_ttc,
@@ -356,7 +374,7 @@ impl ActionConfig {
                 format!("{s:?}; expected increasing finite speeds >= 0 m/s"),
             ));
         }
-        finite_from(
+        duration(
             "actions.lane_change_hold_s",
             self.lane_change_hold_s,
             0.0,
@@ -429,7 +447,7 @@ impl EgoControl {
         if self.insert_attempts == 0 {
             return Err(("ego.insert_attempts", "0; expected an integer >= 1".into()));
         }
-        finite_from("ego.merge_stuck_s", self.merge_stuck_s, 0.0, true)
+        duration("ego.merge_stuck_s", self.merge_stuck_s, 0.0, true)
     }
 }
 
@@ -522,6 +540,12 @@ mod tests {
             ("[ego]\nlane_change_mode = -1\n", "ego.lane_change_mode"),
             ("[ego]\ninsert_search_m = nan\n", "ego.insert_search_m"),
             ("[ego]\nmerge_stuck_s = 0.0\n", "ego.merge_stuck_s"),
+            (
+                "[actions]\nlane_change_hold_s = 1e308\n",
+                "actions.lane_change_hold_s",
+            ),
+            ("[observation]\nhorizon_s = 1e12\n", "observation.horizon_s"),
+            ("[ego]\nmerge_stuck_s = 2e9\n", "ego.merge_stuck_s"),
         ] {
             let e = EnvConfig::from_toml(toml, "x.toml")
                 .unwrap_err()

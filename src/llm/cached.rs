@@ -33,6 +33,14 @@ pub enum CachedError {
     WorkersGone,
     #[error("an LLM worker panicked: {0}")]
     WorkerPanicked(String),
+    /// `--llm-cache-only`: the cache has no answer for a prompt, so this run asks something
+    /// the cached one did not.
+    #[error(
+        "--llm-cache-only: the cache has no answer for the prompt {prompt:?}; this run asks \
+         what the cached run did not (another setting, model or prompt), so it cannot be \
+         replayed from it"
+    )]
+    Miss { prompt: String },
 }
 
 /// How long stopping waits for requests in flight before leaving them behind; a request left
@@ -356,6 +364,8 @@ pub struct CachedLlm {
     pub cache: Option<AnswerCache>,
     pub stats: LlmStats,
     pool: Option<Pool>,
+    /// Answer from the cache only, refusing a miss (a replay of a run from its answers).
+    cache_only: bool,
 }
 
 impl CachedLlm {
@@ -365,7 +375,15 @@ impl CachedLlm {
             cache,
             stats: LlmStats::default(),
             pool: None,
+            cache_only: false,
         }
+    }
+
+    /// Answers only from the cache: a prompt it does not hold is an error, never a call, so
+    /// a run replays bit for bit from the answers an earlier run received.
+    pub fn cache_only(mut self) -> Self {
+        self.cache_only = true;
+        self
     }
 
     /// Runs up to `workers` requests at once in background threads (0: none, every call
@@ -413,6 +431,10 @@ impl CachedLlm {
         if let Some(r) = cached {
             self.stats.record_request(true);
             return Ok(Ticket(TicketKind::Ready(r)));
+        }
+        if self.cache_only {
+            let prompt: String = query.prompt().chars().take(120).collect();
+            return Err(CachedError::Miss { prompt });
         }
         let Some(pool) = &mut self.pool else {
             return Ok(Ticket(TicketKind::Deferred { key, query }));
@@ -483,9 +505,11 @@ impl CachedLlm {
                 ..
             } => {
                 let pool = self.pool.as_mut().ok_or(CachedError::WorkersGone)?;
-                let a = pool.wait(id)?;
+                let a = pool.wait(id);
+                // Whatever became of it, the request is no longer in flight: a duplicate that
+                // joined a failed one would otherwise be sent outside the pool's cap.
                 pool.in_flight.remove(&key);
-                (key, a)
+                (key, a?)
             }
         };
         let a = answer?;
@@ -591,6 +615,25 @@ mod tests {
             e.contains("panicked") && e.contains("scorer exploded"),
             "{e}"
         );
+    }
+
+    #[test]
+    fn a_request_whose_worker_panicked_is_no_longer_in_flight() {
+        let server = crate::bench::standin::start(Duration::from_millis(1), 2).unwrap();
+        let spec = server.spec().parse().unwrap();
+        let client =
+            LlmClient::connect_with_key(spec, Default::default(), Duration::from_secs(10), None)
+                .unwrap();
+        let dir = tempfile::tempdir().unwrap();
+        let cache = AnswerCache::open(&dir.path().join("c.sqlite")).unwrap();
+        let mut llm = CachedLlm::new(client, Some(cache));
+        let run: Runner = Arc::new(|_: &Query| panic!("scorer exploded"));
+        llm.pool = Some(Pool::with_runner(2, Arc::new(AtomicBool::new(false)), run));
+        let t = llm.begin(query("boom")).unwrap();
+        let e = llm.finish(t).unwrap_err();
+        assert!(matches!(e, CachedError::WorkerPanicked(_)), "{e}");
+        let pool = llm.pool.as_ref().unwrap();
+        assert!(pool.in_flight.is_empty(), "{:?}", pool.in_flight);
     }
 
     #[test]

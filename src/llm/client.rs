@@ -15,6 +15,9 @@ use serde_json::{json, Value};
 /// The environment variable holding the API key for `openai:` backends (never a flag, so it
 /// stays out of shell history and result files).
 pub const API_KEY_ENV: &str = "SUMO_LLM_RL_API_KEY";
+/// Where set, the host the API key is for: it goes to no other (a sweep over several hosts
+/// sends a hosted API's key to that API only).
+pub const API_KEY_HOST_ENV: &str = "SUMO_LLM_RL_API_KEY_HOST";
 /// Responses larger than this are refused.
 pub const MAX_BODY_BYTES: u64 = 4 << 20;
 
@@ -67,6 +70,8 @@ pub enum LlmError {
     Proxy { proxy: String, detail: String },
     #[error("the request to {url} was cancelled: the run is stopping")]
     Cancelled { url: String },
+    #[error("${env}: {detail}", env = API_KEY_ENV)]
+    BadKey { detail: String },
 }
 
 pub type Result<T> = std::result::Result<T, LlmError>;
@@ -135,17 +140,22 @@ impl FromStr for LlmSpec {
 
     fn from_str(s: &str) -> Result<Self> {
         let bad = |detail: &str| LlmError::Spec {
-            spec: s.to_owned(),
+            spec: redact_userinfo(s),
             detail: detail.to_owned(),
         };
         let (kind, rest) = s
             .split_once(':')
             .ok_or_else(|| bad("expected ollama:MODEL[@URL] or openai:MODEL@URL"))?;
-        // Model names may contain ':' (qwen3:14b); the URL follows the last '@'.
-        let (model, url) = match rest.rsplit_once('@') {
-            Some((m, u)) => (m, Some(u)),
-            None => (rest, None),
-        };
+        let (model, url) = split_model_url(rest);
+        if url.is_some_and(|u| url_has_userinfo(u)) {
+            return Err(LlmError::Spec {
+                spec: redact_userinfo(s),
+                detail: format!(
+                    "credentials in the URL are not sent (they would be written to results and \
+                     logs); give the key in ${API_KEY_ENV}"
+                ),
+            });
+        }
         if model.is_empty() {
             return Err(bad("the model name is empty"));
         }
@@ -178,6 +188,79 @@ impl FromStr for LlmSpec {
             proxy: None,
         })
     }
+}
+
+/// `MODEL@URL` split: model names may contain ':' (qwen3:14b) and '@', so the URL starts at
+/// the first '@' followed by a scheme, else at the last '@'.
+fn split_model_url(rest: &str) -> (&str, Option<&str>) {
+    let at_scheme = ["@http://", "@https://"]
+        .iter()
+        .filter_map(|p| rest.find(p))
+        .min();
+    match at_scheme
+        .map(|i| (&rest[..i], &rest[i + 1..]))
+        .or_else(|| rest.rsplit_once('@'))
+    {
+        Some((m, u)) => (m, Some(u)),
+        None => (rest, None),
+    }
+}
+
+/// Whether `url` carries `user[:password]@` before its host.
+fn url_has_userinfo(url: &str) -> bool {
+    let after = url.split_once("://").map_or(url, |(_, a)| a);
+    let authority = after.split(['/', '?', '#']).next().unwrap_or("");
+    authority.contains('@')
+}
+
+/// `text` with every URL's `user:password@` replaced by `***@`, for errors and logs.
+pub fn redact_userinfo(text: &str) -> String {
+    let mut out = String::new();
+    let mut rest = text;
+    while let Some(i) = rest.find("://") {
+        let (head, tail) = rest.split_at(i + 3);
+        out.push_str(head);
+        let end = tail.find(['/', '?', '#', ' ']).unwrap_or(tail.len());
+        match tail[..end].rfind('@') {
+            Some(at) => {
+                out.push_str("***");
+                out.push_str(&tail[at..end]);
+            }
+            None => out.push_str(&tail[..end]),
+        }
+        rest = &tail[end..];
+    }
+    out.push_str(rest);
+    out
+}
+
+/// The API key as given, without the whitespace around it (a key file's trailing newline);
+/// a key with whitespace or control characters inside is refused without being echoed.
+pub fn clean_key(raw: &str) -> Result<Option<String>> {
+    let key = raw.trim();
+    if key.is_empty() {
+        return Ok(None);
+    }
+    if key.chars().any(|c| c.is_whitespace() || c.is_control()) {
+        return Err(LlmError::BadKey {
+            detail: format!(
+                "the key ({} characters) has whitespace or control characters inside; an HTTP \
+                 header cannot carry them",
+                key.chars().count()
+            ),
+        });
+    }
+    Ok(Some(key.to_owned()))
+}
+
+/// Whether the API key is for this spec: an `openai:` backend (Ollama takes no key), on the
+/// host `scope` names where one does.
+pub fn key_is_for(spec: &LlmSpec, scope: Option<&str>) -> bool {
+    let host = reqwest::Url::parse(&spec.url)
+        .ok()
+        .and_then(|u| u.host_str().map(str::to_owned));
+    spec.backend == Backend::OpenAi
+        && scope.is_none_or(|h| host.is_some_and(|x| x.eq_ignore_ascii_case(h.trim())))
 }
 
 /// How the server is made to produce a valid answer, where it can.
@@ -289,6 +372,7 @@ impl LlmError {
             | LlmError::MissingModel { .. }
             | LlmError::Malformed { .. }
             | LlmError::InsecureKey { .. }
+            | LlmError::BadKey { .. }
             | LlmError::Cancelled { .. } => false,
         }
     }
@@ -369,8 +453,16 @@ fn truncate(s: &str) -> String {
 impl LlmClient {
     /// Connects and checks the model is there (Ollama `/api/tags`, OpenAI `/v1/models`), with
     /// the API key of `$SUMO_LLM_RL_API_KEY` if it is set.
+    /// The key goes only where [`key_is_for`] says, `$SUMO_LLM_RL_API_KEY_HOST` scoping it.
     pub fn connect(spec: LlmSpec, decoding: Decoding, timeout: Duration) -> Result<Self> {
-        let key = std::env::var(API_KEY_ENV).ok().filter(|k| !k.is_empty());
+        let key = match std::env::var(API_KEY_ENV) {
+            Ok(k) => clean_key(&k)?,
+            Err(_) => None,
+        };
+        let scope = std::env::var(API_KEY_HOST_ENV)
+            .ok()
+            .filter(|h| !h.trim().is_empty());
+        let key = key.filter(|_| key_is_for(&spec, scope.as_deref()));
         Self::connect_with_key(spec, decoding, timeout, key)
     }
 
@@ -382,6 +474,8 @@ impl LlmClient {
         timeout: Duration,
         api_key: Option<String>,
     ) -> Result<Self> {
+        // Ollama's API takes no key: one set for a hosted API must not reach an Ollama host.
+        let api_key = api_key.filter(|_| spec.backend == Backend::OpenAi);
         if api_key.is_some() && !spec.key_allowed() {
             return Err(LlmError::InsecureKey { url: spec.url });
         }
@@ -401,6 +495,28 @@ impl LlmClient {
             http,
             timeout,
         };
+        c.check_model()?;
+        Ok(c)
+    }
+
+    /// A client that never contacts its server (`--llm-cache-only`: every answer comes from
+    /// the cache, whose keys name this spec and decoding); nothing is sent, so no key is held.
+    pub fn offline(spec: LlmSpec, decoding: Decoding, timeout: Duration) -> Result<Self> {
+        let http = http_client(&spec, timeout, false)?;
+        Ok(LlmClient {
+            api_key: None,
+            cancel: None,
+            spec,
+            decoding,
+            retry: Retry::default(),
+            http,
+            timeout,
+        })
+    }
+
+    /// Checks the model is among those the server serves.
+    fn check_model(&self) -> Result<()> {
+        let c = self;
         let available = c.models()?;
         // Ollama tags ("qwen3" serves "qwen3:latest"); llama.cpp names models by file path.
         let served = |m: &String| {
@@ -421,7 +537,7 @@ impl LlmClient {
                 },
             });
         }
-        Ok(c)
+        Ok(())
     }
 
     /// This client, giving up between tries once `flag` is set.
@@ -783,6 +899,46 @@ impl LlmClient {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_key_goes_to_the_backend_and_host_it_is_for_and_is_trimmed_not_echoed() {
+        let spec = |s: &str| s.parse::<LlmSpec>().unwrap();
+        assert!(!key_is_for(&spec("ollama:m@https://api.example.com"), None));
+        assert!(key_is_for(&spec("openai:m@https://api.example.com"), None));
+        let scoped = Some("api.example.com");
+        assert!(key_is_for(
+            &spec("openai:m@https://API.example.com/v1"),
+            scoped
+        ));
+        assert!(!key_is_for(&spec("openai:m@http://10.0.0.7:8080"), scoped));
+        assert_eq!(clean_key("sekrit\n").unwrap().as_deref(), Some("sekrit"));
+        assert_eq!(clean_key(" \n").unwrap(), None);
+        let e = clean_key("sek rit").unwrap_err().to_string();
+        assert!(e.contains("whitespace") && !e.contains("sek"), "{e}");
+    }
+
+    #[test]
+    fn credentials_in_the_url_are_refused_without_echoing_them() {
+        let e = "openai:m@https://user:s3cr3t@host.example"
+            .parse::<LlmSpec>()
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("credentials") && e.contains("***@host.example"),
+            "{e}"
+        );
+        assert!(!e.contains("s3cr3t") && !e.contains("user"), "{e}");
+        // A model name with '@' still finds the URL at its scheme.
+        let s: LlmSpec = "openai:org@model:7b@http://127.0.0.1:8080".parse().unwrap();
+        assert_eq!(
+            (s.model.as_str(), s.url.as_str()),
+            ("org@model:7b", "http://127.0.0.1:8080")
+        );
+        assert_eq!(
+            redact_userinfo("see http://a:b@h/x and https://h2"),
+            "see http://***@h/x and https://h2"
+        );
+    }
 
     #[test]
     fn answer_constraints() {

@@ -6,7 +6,8 @@ use serde::Serialize;
 use super::{Result, RunError, RunSpec};
 
 /// The shaping LLM's settings that a resume must repeat, by name: what scores the
-/// transitions (model, URL, reading mode, decoding, constraint, prompts).
+/// transitions (model, URL, reading mode, decoding, constraint). The prompt is compared by
+/// its content (`shaping_prompt_sha256` among the training settings), not by its path.
 pub(super) fn llm_settings(spec: &RunSpec) -> std::collections::BTreeMap<String, String> {
     let (backend, model, url) = spec.llm.as_ref().map_or_else(
         || (String::new(), String::new(), String::new()),
@@ -31,7 +32,6 @@ pub(super) fn llm_settings(spec: &RunSpec) -> std::collections::BTreeMap<String,
             "decoding",
             format!("{decoding}, max_tokens {}", d.max_tokens),
         ),
-        ("prompts", spec.prompts.display().to_string()),
     ]
     .into_iter()
     .map(|(k, v)| (k.to_owned(), v))
@@ -53,12 +53,29 @@ pub(super) fn cached_llm(spec: &RunSpec) -> Result<crate::llm::cached::CachedLlm
         .llm_cache
         .clone()
         .unwrap_or_else(|| spec.out.join("llm-cache.sqlite"));
+    if spec.llm_cache_only {
+        if spec.llm_decoding.sampled {
+            return Err(RunError::Usage(
+                "--llm-cache-only with --llm-decoding sampled: sampled answers are fresh draws, \
+                 never read back from the cache, so there is nothing to replay"
+                    .into(),
+            ));
+        }
+        if !path.is_file() {
+            return Err(RunError::Usage(format!(
+                "--llm-cache-only: no answer cache at {} (pass the cached run's --llm-cache)",
+                path.display()
+            )));
+        }
+    }
     let cache =
         crate::llm::cache::AnswerCache::open(&path).map_err(|e| RunError::Usage(e.to_string()))?;
-    Ok(crate::llm::cached::CachedLlm::new(
-        llm_client(spec)?,
-        Some(cache),
-    ))
+    let llm = crate::llm::cached::CachedLlm::new(llm_client(spec)?, Some(cache));
+    Ok(if spec.llm_cache_only {
+        llm.cache_only()
+    } else {
+        llm
+    })
 }
 
 pub(super) fn llm_client(spec: &RunSpec) -> Result<crate::llm::client::LlmClient> {
@@ -68,11 +85,16 @@ pub(super) fn llm_client(spec: &RunSpec) -> Result<crate::llm::client::LlmClient
             spec.agent.name()
         ))
     })?;
-    let mut c = crate::llm::client::LlmClient::connect(
-        llm,
+    let (decoding, timeout) = (
         spec.llm_decoding.clone(),
         std::time::Duration::from_secs_f64(spec.llm_timeout_s),
-    )?;
+    );
+    // A replay from the cache needs no server: its client never sends.
+    let mut c = if spec.llm_cache_only {
+        crate::llm::client::LlmClient::offline(llm, decoding, timeout)?
+    } else {
+        crate::llm::client::LlmClient::connect(llm, decoding, timeout)?
+    };
     c.retry.retries = spec.llm_retries;
     Ok(c)
 }

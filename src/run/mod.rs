@@ -154,6 +154,8 @@ pub struct RunSpec {
     pub prompts: PathBuf,
     /// The LLM answer cache (SQLite); default `<out>/llm-cache.sqlite`.
     pub llm_cache: Option<PathBuf>,
+    /// `--llm-cache-only`: every answer from the cache, a miss an error.
+    pub llm_cache_only: bool,
     /// Shaping scheme (shaped agent).
     pub scheme: crate::agent::shaping::Scheme,
     #[serde(skip)]

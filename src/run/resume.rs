@@ -28,6 +28,7 @@ pub(super) const NOT_TRAINING: &[&str] = &[
     "llm_in_flight",
     "llm_retries",
     "llm_cache",
+    "llm_cache_only",
     "sumo_binary",
     "prompts",
     "profile",
@@ -192,7 +193,8 @@ pub(super) fn check_resume_llm(dir: &Path, meta: &CheckpointMeta, spec: &RunSpec
         return Ok(());
     };
     let ours = llm_settings(spec);
-    for (name, value) in theirs {
+    // Older checkpoints record the prompts' path; their content is compared elsewhere.
+    for (name, value) in theirs.iter().filter(|(n, _)| n.as_str() != "prompts") {
         let asked = ours.get(name).map_or("(none)", String::as_str);
         if asked != value {
             return Err(RunError::Usage(format!(

@@ -8,7 +8,6 @@ use super::grid::{self, Cell, GridError, SweepFile};
 use super::runner::{self, CellOutcome, SweepError};
 use super::slurm::{self, SlurmError, SlurmOptions};
 use crate::provision::{Discovery, ProvisionError};
-use crate::report::ReportError;
 
 #[derive(Debug, thiserror::Error)]
 pub enum CommandError {
@@ -41,8 +40,8 @@ pub enum CommandError {
     Run(#[from] SweepError),
     #[error("{failed} of {total} cells failed (see above); rerun the same command to retry them")]
     Failed { failed: usize, total: usize },
-    #[error(transparent)]
-    Report(#[from] ReportError),
+    #[error("the sweep's report: {0}")]
+    Report(String),
 }
 
 type Result<T> = std::result::Result<T, CommandError>;
@@ -83,6 +82,9 @@ pub struct SweepOptions {
     /// Checks a cell's `args` as its child process will parse them, so that a bad value
     /// fails the sweep before any cell starts; the error is the message to show.
     pub check_cell: fn(&Cell) -> std::result::Result<(), String>,
+    /// Writes the report of the results in the first directory into the second, and says
+    /// what it wrote (the caller's report command: the sweep does not depend on it).
+    pub report: fn(&Path, &Path) -> std::result::Result<String, String>,
 }
 
 /// The grid as loaded, before a shard is taken of it.
@@ -293,12 +295,8 @@ fn finish(opts: &SweepOptions, out: &Path, outcomes: &[CellOutcome]) -> Result<(
     }
     if opts.shard.is_none() {
         let dir = out.join("report");
-        let r = crate::report::report(&[out.to_path_buf()], &dir)?;
-        println!(
-            "report: {} configurations, tables and figures in {}",
-            r.configurations,
-            dir.display()
-        );
+        let wrote = (opts.report)(out, &dir).map_err(CommandError::Report)?;
+        println!("report: {wrote}");
     } else {
         println!(
             "shard results in {}; merge the shards with: sumo-llm-rl report DIR...",

@@ -179,7 +179,7 @@ mod tests {
     fn an_n_step_target_bootstraps_at_gamma_to_the_n() {
         let mut dqn = Dqn::new(DqnConfig {
             hidden: vec![8],
-            batch_size: 4,
+            batch_size: 1,
             buffer_size: 1,
             gamma: 0.5,
             n_steps: 2,
