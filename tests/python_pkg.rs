@@ -4,6 +4,9 @@
 //! three scenarios, our binary's `episodes.csv` replayed step for step, the vector env against
 //! single environments, SB3's DQN through both (its models evaluated by `import-sb3` and
 //! `eval`), and the libsumo backend against TraCI.
+//!
+//! Ignored by the README's `cargo test --release` (the wheel build alone is a release
+//! compile of the crate with pyo3, minutes on a fresh clone); `.ci/run` runs them all.
 
 mod common;
 
@@ -142,6 +145,7 @@ fn check(command: &str, args: &[&Path]) -> serde_json::Value {
 }
 
 #[test]
+#[ignore = "the wheel build and SB3 runs take minutes: .ci/run runs them (cargo test --release --test python_pkg -- --ignored)"]
 fn check_env_spaces_seeding_and_errors() {
     let r = check("api", &[]);
     for id in ["Highway-v0", "HighwayFast-v0", "Merge-v0"] {
@@ -161,6 +165,7 @@ fn check_env_spaces_seeding_and_errors() {
 }
 
 #[test]
+#[ignore = "the wheel build and SB3 runs take minutes: .ci/run runs them (cargo test --release --test python_pkg -- --ignored)"]
 fn episodes_replay_the_binarys_eval_step_for_step() {
     let dir = tempfile::tempdir().unwrap();
     let run = dir.path().join("run");
@@ -179,12 +184,14 @@ fn episodes_replay_the_binarys_eval_step_for_step() {
 }
 
 #[test]
+#[ignore = "the wheel build and SB3 runs take minutes: .ci/run runs them (cargo test --release --test python_pkg -- --ignored)"]
 fn vector_env_equals_single_envs_with_the_same_seeds() {
     let r = check("vector", &[]);
     assert!(r["episodes"].as_u64().unwrap() >= 4, "{r}");
 }
 
 #[test]
+#[ignore = "the wheel build and SB3 runs take minutes: .ci/run runs them (cargo test --release --test python_pkg -- --ignored)"]
 fn libsumo_backend_gives_the_traci_episode() {
     let r = check("libsumo", &[]);
     assert!(r["steps"].as_u64().unwrap() >= 1, "{r}");
@@ -193,6 +200,7 @@ fn libsumo_backend_gives_the_traci_episode() {
 }
 
 #[test]
+#[ignore = "the wheel build and SB3 runs take minutes: .ci/run runs them (cargo test --release --test python_pkg -- --ignored)"]
 fn sb3_dqn_trains_through_the_package_and_evaluates_in_our_eval() {
     let dir = tempfile::tempdir().unwrap();
     let r = check("sb3", &[dir.path()]);
@@ -215,6 +223,7 @@ fn sb3_dqn_trains_through_the_package_and_evaluates_in_our_eval() {
 }
 
 #[test]
+#[ignore = "the wheel build and SB3 runs take minutes: .ci/run runs them (cargo test --release --test python_pkg -- --ignored)"]
 fn rgb_array_frames_and_a_video_without_a_display() {
     let dir = tempfile::tempdir().unwrap();
     let r = check("render", &[dir.path()]);
@@ -224,6 +233,7 @@ fn rgb_array_frames_and_a_video_without_a_display() {
 }
 
 #[test]
+#[ignore = "the wheel build and SB3 runs take minutes: .ci/run runs them (cargo test --release --test python_pkg -- --ignored)"]
 fn the_package_readme_example_runs_as_written() {
     let readme = common::root().join("python").join("README.md");
     let r = check("readme", &[&readme]);

@@ -117,32 +117,7 @@ pub(super) fn differing(theirs: &Settings, ours: &Settings) -> Vec<String> {
 /// scheme, or with other settings, before anything in the run directory is written.
 pub(super) fn check_resume(root: &Path, spec: &RunSpec, settings: &Settings) -> Result<()> {
     let (dir, meta) = train::read_meta(&spec.out)?;
-    let net = spec
-        .train_net
-        .as_deref()
-        .ok_or_else(|| RunError::Usage("a trained agent needs a training net (--net)".into()))?;
-    let net = Scenario::load(net, root)?.name;
-    let scheme = |agent: &str, scheme: Option<crate::agent::shaping::Scheme>| match scheme {
-        Some(s) if agent == "shaped" => format!(" (scheme {})", by_name(&s)),
-        _ => String::new(),
-    };
-    let asked_scheme = (spec.agent == AgentKind::Shaped).then_some(spec.scheme);
-    // Older checkpoints do not record their agent: only their net can be compared.
-    let same = meta.train_net == net
-        && meta.agent.as_deref().is_none_or(|a| a == spec.agent.name())
-        && (meta.agent.is_none() || meta.scheme == asked_scheme);
-    if !same {
-        let theirs = meta.agent.as_deref().unwrap_or("rl or shaped");
-        return Err(RunError::Usage(format!(
-            "checkpoint in {} was trained on {} with agent {theirs}{}; this run asks for {net} \
-             with agent {}{}; resume with the same settings or use another --out",
-            dir.display(),
-            meta.train_net,
-            scheme(theirs, meta.scheme),
-            spec.agent.name(),
-            scheme(spec.agent.name(), asked_scheme),
-        )));
-    }
+    check_same_agent(root, spec, &dir, &meta)?;
     if meta.obs_mode != spec.env.observation.mode {
         return Err(RunError::Usage(format!(
             "checkpoint in {} was trained with observation mode {:?}, but this run uses {:?} \
@@ -203,6 +178,37 @@ pub(super) fn check_resume_llm(dir: &Path, meta: &CheckpointMeta, spec: &RunSpec
                 dir.display()
             )));
         }
+    }
+    Ok(())
+}
+
+/// The checkpoint's net, agent and scheme against this run's.
+fn check_same_agent(root: &Path, spec: &RunSpec, dir: &Path, meta: &CheckpointMeta) -> Result<()> {
+    let net = spec
+        .train_net
+        .as_deref()
+        .ok_or_else(|| RunError::Usage("a trained agent needs a training net (--net)".into()))?;
+    let net = Scenario::load(net, root)?.name;
+    let scheme = |agent: &str, scheme: Option<crate::agent::shaping::Scheme>| match scheme {
+        Some(s) if agent == "shaped" => format!(" (scheme {})", by_name(&s)),
+        _ => String::new(),
+    };
+    let asked_scheme = (spec.agent == AgentKind::Shaped).then_some(spec.scheme);
+    // Older checkpoints do not record their agent: only their net can be compared.
+    let same = meta.train_net == net
+        && meta.agent.as_deref().is_none_or(|a| a == spec.agent.name())
+        && (meta.agent.is_none() || meta.scheme == asked_scheme);
+    if !same {
+        let theirs = meta.agent.as_deref().unwrap_or("rl or shaped");
+        return Err(RunError::Usage(format!(
+            "checkpoint in {} was trained on {} with agent {theirs}{}; this run asks for {net} \
+             with agent {}{}; resume with the same settings or use another --out",
+            dir.display(),
+            meta.train_net,
+            scheme(theirs, meta.scheme),
+            spec.agent.name(),
+            scheme(spec.agent.name(), asked_scheme),
+        )));
     }
     Ok(())
 }
