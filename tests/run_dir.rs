@@ -28,6 +28,19 @@ fn refused(o: &Output) -> String {
 
 const TRAIN: &[&str] = &["train", "--net", "highway-fast", "--steps", "40"];
 
+/// `eval` of `agent` for one episode on merge.
+fn eval_one(agent: &str) -> [&str; 7] {
+    [
+        "eval",
+        "--agent",
+        agent,
+        "--net",
+        "merge",
+        "--episodes",
+        "1",
+    ]
+}
+
 #[test]
 fn jobs_after_a_training_evaluate_the_model_it_wrote() {
     let d = tempfile::tempdir().unwrap();
@@ -87,18 +100,7 @@ fn other_commands_and_foreign_folders_are_refused_before_anything_is_written() {
     let trained = d.path().join("trained");
     common::ok(&run(TRAIN, &trained));
     let config = std::fs::read(trained.join("config.toml")).unwrap();
-    let err = refused(&run(
-        &[
-            "eval",
-            "--agent",
-            "random",
-            "--net",
-            "merge",
-            "--episodes",
-            "1",
-        ],
-        &trained,
-    ));
+    let err = refused(&run(&eval_one("random"), &trained));
     assert!(
         err.contains("holds a train run") && err.contains("--model"),
         "{err}"
@@ -135,15 +137,7 @@ fn other_commands_and_foreign_folders_are_refused_before_anything_is_written() {
     );
     // An evaluation replaces an earlier evaluation of its own directory.
     let evals = d.path().join("evals");
-    let idle = [
-        "eval",
-        "--agent",
-        "idle",
-        "--net",
-        "merge",
-        "--episodes",
-        "1",
-    ];
+    let idle = eval_one("idle");
     common::ok(&run(&idle, &evals));
     common::ok(&run(&idle, &evals));
     let owner = std::fs::read_to_string(evals.join("run.json")).unwrap();
@@ -210,18 +204,7 @@ fn a_lock_that_is_a_link_is_refused_and_its_target_untouched() {
     let out = d.path().join("r");
     std::fs::create_dir(&out).unwrap();
     std::os::unix::fs::symlink(&target, out.join(".lock")).unwrap();
-    let err = refused(&run(
-        &[
-            "eval",
-            "--agent",
-            "idle",
-            "--net",
-            "merge",
-            "--episodes",
-            "1",
-        ],
-        &out,
-    ));
+    let err = refused(&run(&eval_one("idle"), &out));
     assert!(
         err.contains(".lock") && err.contains("symbolic link"),
         "{err}"

@@ -367,7 +367,7 @@ fn ended_after(i: usize, steps: u64) -> u64 {
 #[test]
 fn a_shaper_failing_on_one_environment_still_counts_the_others_episodes() {
     // A vector step where environment 2 ends an episode; the shaper fails on environment 0's.
-    let at = (20..)
+    let at = (20..100)
         .find(|&v| ended_after(2, v) > ended_after(2, v - 1))
         .unwrap();
     let d = tempfile::tempdir().unwrap();

@@ -621,9 +621,13 @@ mod tests {
     fn a_request_whose_worker_panicked_is_no_longer_in_flight() {
         let server = crate::bench::standin::start(Duration::from_millis(1), 2).unwrap();
         let spec = server.spec().parse().unwrap();
-        let client =
-            LlmClient::connect_with_key(spec, Default::default(), Duration::from_secs(10), None)
-                .unwrap();
+        let client = LlmClient::connect_with_key(
+            spec,
+            super::super::client::Decoding::default(),
+            Duration::from_secs(10),
+            None,
+        )
+        .unwrap();
         let dir = tempfile::tempdir().unwrap();
         let cache = AnswerCache::open(&dir.path().join("c.sqlite")).unwrap();
         let mut llm = CachedLlm::new(client, Some(cache));

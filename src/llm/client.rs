@@ -147,7 +147,7 @@ impl FromStr for LlmSpec {
             .split_once(':')
             .ok_or_else(|| bad("expected ollama:MODEL[@URL] or openai:MODEL@URL"))?;
         let (model, url) = split_model_url(rest);
-        if url.is_some_and(|u| url_has_userinfo(u)) {
+        if url.is_some_and(url_has_userinfo) {
             return Err(LlmError::Spec {
                 spec: redact_userinfo(s),
                 detail: format!(
@@ -479,22 +479,13 @@ impl LlmClient {
         if api_key.is_some() && !spec.key_allowed() {
             return Err(LlmError::InsecureKey { url: spec.url });
         }
-        let http = http_client(&spec, timeout, api_key.is_some())?;
         if spec.backend == Backend::Ollama && decoding.constraint == Constraint::Grammar {
             return Err(LlmError::Spec {
                 spec: format!("ollama:{}@{}", spec.model, spec.url),
                 detail: "Ollama takes no GBNF grammar; use --llm-constraint json-schema".into(),
             });
         }
-        let c = LlmClient {
-            api_key,
-            cancel: None,
-            spec,
-            decoding,
-            retry: Retry::default(),
-            http,
-            timeout,
-        };
+        let c = Self::build(spec, decoding, timeout, api_key)?;
         c.check_model()?;
         Ok(c)
     }
@@ -502,9 +493,18 @@ impl LlmClient {
     /// A client that never contacts its server (`--llm-cache-only`: every answer comes from
     /// the cache, whose keys name this spec and decoding); nothing is sent, so no key is held.
     pub fn offline(spec: LlmSpec, decoding: Decoding, timeout: Duration) -> Result<Self> {
-        let http = http_client(&spec, timeout, false)?;
+        Self::build(spec, decoding, timeout, None)
+    }
+
+    fn build(
+        spec: LlmSpec,
+        decoding: Decoding,
+        timeout: Duration,
+        api_key: Option<String>,
+    ) -> Result<Self> {
+        let http = http_client(&spec, timeout, api_key.is_some())?;
         Ok(LlmClient {
-            api_key: None,
+            api_key,
             cancel: None,
             spec,
             decoding,

@@ -168,10 +168,6 @@ impl RunDir {
         super::write(&self.path.join(MANIFEST), json.as_bytes())
     }
 
-    pub fn path(&self) -> &Path {
-        &self.path
-    }
-
     /// The names to remove before `command` writes, or the refusal.
     fn decide<'a>(
         &self,

@@ -462,6 +462,8 @@ fn run_phases(cell: &Cell, opts: &RunOptions, dir: &Path, log: &Path) -> Result<
             args.extend(["--model".into(), train.display().to_string()]);
         }
         args.extend(["--out".into(), run_dir.display().to_string()]);
+        // The evaluation's directory is the runner's: what an interrupted one left is replaced.
+        args.push("--overwrite".into());
         args.extend(cell.args.iter().cloned());
         args.extend(
             level
