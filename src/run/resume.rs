@@ -107,11 +107,22 @@ pub(super) fn keep_earlier_config(dir: &Path) -> Result<()> {
 pub(super) fn differing(theirs: &Settings, ours: &Settings) -> Vec<String> {
     let keys: std::collections::BTreeSet<&String> = theirs.keys().chain(ours.keys()).collect();
     let show = |m: &Settings, k: &String| m.get(k).map_or("(none)".to_owned(), Clone::clone);
+    // A setting added since a checkpoint was written is absent from it, which means the
+    // value every run had before the setting existed.
+    let before = |k: &String| ADDED_SINCE.iter().find(|(n, _)| n == k).map(|(_, v)| *v);
+    let same = |k: &String| match (theirs.get(k), ours.get(k)) {
+        (None, Some(v)) => before(k) == Some(v.as_str()),
+        (a, b) => a == b,
+    };
     keys.into_iter()
-        .filter(|k| theirs.get(*k) != ours.get(*k))
+        .filter(|k| !same(k))
         .map(|k| format!("{k}: {} -> {}", show(theirs, k), show(ours, k)))
         .collect()
 }
+
+/// Settings that determine training but were added after checkpoints were first written,
+/// with the value those checkpoints were trained with.
+const ADDED_SINCE: &[(&str, &str)] = &[("dqn.double_q", "false"), ("dqn.n_steps", "1")];
 
 /// Refuses a `--resume` whose checkpoint was trained on another net, by another agent or
 /// scheme, or with other settings, before anything in the run directory is written.
@@ -211,4 +222,25 @@ fn check_same_agent(root: &Path, spec: &RunSpec, dir: &Path, meta: &CheckpointMe
         )));
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_setting_added_since_the_checkpoint_differs_only_from_its_old_value() {
+        let set = |kv: &[(&str, &str)]| -> Settings {
+            kv.iter()
+                .map(|(k, v)| ((*k).to_owned(), (*v).to_owned()))
+                .collect()
+        };
+        let theirs = set(&[("dqn.gamma", "0.98")]);
+        let ours = set(&[("dqn.gamma", "0.98"), ("dqn.n_steps", "1")]);
+        assert!(differing(&theirs, &ours).is_empty());
+        let ours = set(&[("dqn.gamma", "0.98"), ("dqn.n_steps", "3")]);
+        assert_eq!(differing(&theirs, &ours), ["dqn.n_steps: (none) -> 3"]);
+        let ours = set(&[("dqn.gamma", "0.9"), ("env.x", "1")]);
+        assert_eq!(differing(&theirs, &ours).len(), 2);
+    }
 }
