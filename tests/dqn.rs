@@ -194,21 +194,9 @@ fn training_is_deterministic() {
 
 fn meta(steps: u64) -> CheckpointMeta {
     CheckpointMeta {
-        format: train::CHECKPOINT_FORMAT,
-        config: cfg(),
         steps,
         total_steps: 3_000,
-        gradient_steps: 0,
-        episodes: 0,
-        obs_mode: ObsMode::Paper,
-        train_net: "corridor".into(),
-        logged_episodes: None,
-        agent: None,
-        scheme: None,
-        envs: None,
-        env_episodes: None,
-        llm: None,
-        settings: None,
+        ..CheckpointMeta::new(cfg(), ObsMode::Paper, "corridor".into())
     }
 }
 

@@ -38,8 +38,8 @@ pub struct CheckpointMeta {
     /// where this checkpoint left them (absent in older checkpoints).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub env_episodes: Option<Vec<u64>>,
-    /// The shaping LLM's settings by name (model, URL, reading mode, decoding, constraint,
-    /// prompts), which a resume must repeat (shaped agent).
+    /// The shaping LLM's settings by name (model, URL, reading mode, decoding, constraint;
+    /// older checkpoints also the prompts' path), which a resume must repeat (shaped agent).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub llm: Option<std::collections::BTreeMap<String, String>>,
     /// Every setting that determines training, by its dotted name in `config.toml` (the
@@ -47,6 +47,30 @@ pub struct CheckpointMeta {
     /// checkpoints).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub settings: Option<std::collections::BTreeMap<String, String>>,
+}
+
+impl CheckpointMeta {
+    /// The description of a learner with `config` that has not trained yet (every count 0,
+    /// nothing optional recorded); callers set what they know.
+    pub fn new(config: DqnConfig, obs_mode: ObsMode, train_net: String) -> Self {
+        CheckpointMeta {
+            format: CHECKPOINT_FORMAT,
+            config,
+            steps: 0,
+            total_steps: 0,
+            gradient_steps: 0,
+            episodes: 0,
+            obs_mode,
+            train_net,
+            logged_episodes: None,
+            agent: None,
+            scheme: None,
+            envs: None,
+            env_episodes: None,
+            llm: None,
+            settings: None,
+        }
+    }
 }
 
 pub const CHECKPOINT_FORMAT: u32 = 1;

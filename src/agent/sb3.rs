@@ -14,7 +14,7 @@ use std::path::Path;
 use candle_core::{DType, Tensor};
 use serde_json::Value;
 
-use super::checkpoint::{save_checkpoint, CheckpointMeta, CHECKPOINT_FORMAT};
+use super::checkpoint::{save_checkpoint, CheckpointMeta};
 use super::dqn::{Dqn, DqnConfig, N_ACTIONS, OBS_DIM};
 pub use super::error::Sb3Error;
 use super::error::TrainError;
@@ -341,26 +341,15 @@ fn checkpoint_meta(
 ) -> CheckpointMeta {
     let count = |key: &str| data.get(key).and_then(Value::as_u64);
     let num_timesteps = count("num_timesteps").unwrap_or(0);
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
     CheckpointMeta {
-        format: CHECKPOINT_FORMAT,
-        config,
         steps: num_timesteps,
         total_steps: count("_total_timesteps").unwrap_or(num_timesteps),
         gradient_steps: count("_n_updates").unwrap_or(0),
         episodes: count("_episode_num").unwrap_or(0),
-        obs_mode,
-        train_net: format!(
-            "sb3:{}",
-            path.file_name()
-                .map(|n| n.to_string_lossy().into_owned())
-                .unwrap_or_default()
-        ),
-        logged_episodes: None,
-        agent: None,
-        scheme: None,
-        envs: None,
-        env_episodes: None,
-        llm: None,
-        settings: None,
+        ..CheckpointMeta::new(config, obs_mode, format!("sb3:{name}"))
     }
 }

@@ -107,21 +107,8 @@ pub(super) fn checkpoint_plan(spec: &RunSpec, train_net: String) -> Result<(Dqn,
     } else {
         let dqn = Dqn::new(spec.dqn.clone())?;
         let meta = CheckpointMeta {
-            format: train::CHECKPOINT_FORMAT,
-            config: spec.dqn.clone(),
-            steps: 0,
             total_steps: spec.steps,
-            gradient_steps: 0,
-            episodes: 0,
-            obs_mode: spec.env.observation.mode,
-            train_net,
-            logged_episodes: None,
-            agent: None,
-            scheme: None,
-            envs: None,
-            env_episodes: None,
-            llm: None,
-            settings: None,
+            ..CheckpointMeta::new(spec.dqn.clone(), spec.env.observation.mode, train_net)
         };
         (dqn, meta)
     };
