@@ -13,7 +13,7 @@ use std::fs;
 use std::path::{Path, PathBuf};
 
 use sumo_llm_rl::agent::dqn::{Dqn, DqnConfig};
-use sumo_llm_rl::agent::train::{save_checkpoint, CheckpointMeta, CHECKPOINT_FORMAT};
+use sumo_llm_rl::agent::train::{save_checkpoint, CheckpointMeta};
 use sumo_llm_rl::env::ObsMode;
 
 /// One malformed input: the command line that feeds it, and a text the error must contain.
@@ -519,21 +519,10 @@ fn checkpoint(fx: &Fixture, name: &str) -> PathBuf {
     };
     let dqn = Dqn::new(cfg.clone()).unwrap();
     let meta = CheckpointMeta {
-        format: CHECKPOINT_FORMAT,
-        config: cfg,
         steps: 10,
         total_steps: 10,
-        gradient_steps: 0,
         episodes: 1,
-        obs_mode: ObsMode::Paper,
-        train_net: "highway-fast".into(),
-        logged_episodes: None,
-        agent: None,
-        scheme: None,
-        envs: None,
-        env_episodes: None,
-        llm: None,
-        settings: None,
+        ..CheckpointMeta::new(cfg, ObsMode::Paper, "highway-fast".into())
     };
     save_checkpoint(&dir, &dqn, &meta).unwrap();
     dir

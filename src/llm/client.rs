@@ -475,7 +475,7 @@ impl LlmClient {
         api_key: Option<String>,
     ) -> Result<Self> {
         // Ollama's API takes no key: one set for a hosted API must not reach an Ollama host.
-        let api_key = api_key.filter(|_| spec.backend == Backend::OpenAi);
+        let api_key = api_key.filter(|_| key_is_for(&spec, None));
         if api_key.is_some() && !spec.key_allowed() {
             return Err(LlmError::InsecureKey { url: spec.url });
         }
