@@ -581,7 +581,16 @@ fn a_busy_run_directory_and_a_removed_running_cell_are_not_taken_by_a_second_pro
         );
         std::thread::sleep(Duration::from_millis(10));
     }
-    std::fs::remove_dir_all(&cell).unwrap();
+    // The running cell keeps writing while the tree is removed (a file can appear in a
+    // directory being emptied): retry, as a user repeating `rm -r` would.
+    let t = Instant::now();
+    while let Err(e) = std::fs::remove_dir_all(&cell) {
+        if e.kind() == std::io::ErrorKind::NotFound {
+            break;
+        }
+        assert!(t.elapsed() < Duration::from_secs(30), "cannot remove: {e}");
+        std::thread::sleep(Duration::from_millis(20));
+    }
     let mut b = sweep(&["--shard", "1/1"]).spawn().unwrap();
     std::thread::sleep(Duration::from_secs(5));
     let started = journal_counts(&out, "started");
