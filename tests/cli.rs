@@ -1,6 +1,6 @@
 //! The binary as a user runs it: the main job, SUMO discovery, and its error messages.
 
-mod common;
+use crate::common;
 
 use common::{bin, pinned_home};
 

@@ -2,7 +2,7 @@
 //! its neighbours' speeds and positions over 200 steps read by our client equal those read by
 //! `traci` (Python, from the provisioned `.venv`) to 1e-9.
 
-mod common;
+use crate::common;
 
 use std::collections::BTreeMap;
 use std::process::Command;

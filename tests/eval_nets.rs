@@ -2,7 +2,7 @@
 //! in a real sweep of short idle evaluations on SUMO: each gets one safe directory inside the
 //! cell, two nets with the same file name do not share one, and `report` finds them all.
 
-mod common;
+use crate::common;
 
 use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};

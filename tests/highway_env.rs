@@ -7,7 +7,7 @@
 // A test here is one table of cases or one scripted scene list, read top to bottom.
 #![allow(clippy::too_many_lines)]
 
-mod common;
+use crate::common;
 
 use serde::Deserialize;
 use serde_json::{json, Value};

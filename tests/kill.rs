@@ -6,7 +6,7 @@
 //! command that finishes the run; a plain sweep and a shard sweep of one directory never run
 //! the same cell twice.
 
-mod common;
+use crate::common;
 
 use std::collections::BTreeMap;
 use std::os::unix::process::CommandExt;

@@ -6,7 +6,7 @@
 //! These tests assert mechanics (valid actions, probabilities, fallbacks counted,
 //! determinism), not the driving quality of a 135M model.
 
-mod common;
+use crate::common;
 
 use std::io::{Read, Write};
 use std::net::TcpListener;

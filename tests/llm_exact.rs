@@ -8,7 +8,7 @@
 //! promise (llama.cpp's answers move with its prompt-cache state, docs/llm-test-server.md).
 //! `tests/llm.rs` runs the same comparisons against the real test LLM, through its cache.
 
-mod common;
+use crate::common;
 
 use std::path::{Path, PathBuf};
 use std::time::Duration;

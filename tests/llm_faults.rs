@@ -2,7 +2,7 @@
 //! on demand (fault injection only; the real model is tested in tests/llm.rs): a body announced
 //! as huge, a body that never ends, a server that never answers; and where the API key goes.
 
-mod common;
+use crate::common;
 
 use std::io::{BufRead, BufReader, Read, Write};
 use std::net::{TcpListener, TcpStream};

@@ -1,7 +1,7 @@
 //! The shipped scenarios: up-to-date builds, loadable configs, realistic traffic, and clear
 //! errors for a user's broken scenario files.
 
-mod common;
+use crate::common;
 
 use std::fs;
 

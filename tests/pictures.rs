@@ -4,7 +4,7 @@
 //! episode. Content is checked where it can be (labels and counts in the SVGs, links that
 //! resolve, frame counts), never pixels.
 
-mod common;
+use crate::common;
 
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;

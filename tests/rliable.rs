@@ -3,7 +3,7 @@
 //! bootstrap 95 % intervals to within the bootstrap's own noise (the two draw different
 //! resamples: ours ChaCha8, rliable NumPy's).
 
-mod common;
+use crate::common;
 
 use sumo_llm_rl::report::stats;
 

@@ -3,7 +3,7 @@
 //! evaluates the model the training just wrote, and that a lock is never followed through a
 //! link. Real SUMO (the pinned one), short trainings.
 
-mod common;
+use crate::common;
 
 use std::path::Path;
 use std::process::Output;

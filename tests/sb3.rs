@@ -4,7 +4,7 @@
 //! vector training (`--envs N`) keeps SB3's `n_envs` counters, against SB3's own DQN; n-step
 //! returns are those of SB3's `NStepReplayBuffer`.
 
-mod common;
+use crate::common;
 
 use std::collections::HashMap;
 use std::path::Path;

@@ -1,7 +1,7 @@
 //! SUMO's own driver as the reference agent (`--agent sumo`): the same insertion and episodes
 //! as IDLE, SUMO's models in charge, complete records of what it did, and a kept baseline.
 
-mod common;
+use crate::common;
 
 use sumo_llm_rl::agent::{IdlePolicy, Policy, SumoDriver};
 use sumo_llm_rl::env::{Action, Driver};

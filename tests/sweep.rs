@@ -4,7 +4,7 @@
 //! the test LLM and the Slurm round trip are opt-in (`SUMO_LLM_RL_SLURM_TEST=1`, see
 //! tests/slurm.rs), as they take minutes.
 
-mod common;
+use crate::common;
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};

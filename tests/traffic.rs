@@ -3,7 +3,7 @@
 //! that ask for them (recorded in metrics.json and config.toml, refused by name when out of
 //! range).
 
-mod common;
+use crate::common;
 
 use sumo_llm_rl::traci::constants as tc;
 use sumo_llm_rl::traci::launch;

@@ -2,7 +2,7 @@
 //! the vector code gives the bytes of the single-environment loop (which `--envs 1` runs), two
 //! are deterministic and write what a resume needs, and what cannot run is refused by name.
 
-mod common;
+use crate::common;
 
 use std::path::Path;
 

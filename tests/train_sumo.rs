@@ -1,7 +1,7 @@
 //! The RL-only job end to end on real SUMO: a short `train` then `eval` on highway-fast writes
 //! every file with sane values, and the same seed twice gives identical metrics.
 
-mod common;
+use crate::common;
 
 use std::path::Path;
 
@@ -313,4 +313,91 @@ fn continued_traffic_with_no_gap_for_the_ego_goes_on_with_fresh_traffic() {
     let meta: serde_json::Value =
         serde_json::from_slice(&std::fs::read(d.path().join("run/model.json")).unwrap()).unwrap();
     assert_eq!(meta["steps"], 1500);
+}
+
+#[test]
+fn the_policy_is_the_best_snapshot_on_validation_episodes_and_evaluation_reads_it() {
+    let d = tempfile::tempdir().unwrap();
+    let train = |dir: &Path, extra: &[&str]| {
+        let out = common::pinned_bin()
+            .args(["train", "--net", "highway-fast", "--steps", "600"])
+            .args(["--dqn", "learning_starts=100", "--dqn", "select_every=200"])
+            .args(["--dqn", "select_episodes=3"])
+            .args(extra)
+            .arg("--out")
+            .arg(dir)
+            .output()
+            .unwrap();
+        common::ok(&out);
+    };
+    train(d.path(), &["--dqn", "select_candidates=4"]);
+    let sel: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(d.path().join("selection.json")).unwrap()).unwrap();
+    assert_eq!(sel["episodes"], 3);
+    assert_eq!(sel["first_seed"], 500_000, "no evaluation episode's seed");
+    let cands = sel["candidates"].as_array().unwrap();
+    let steps: Vec<u64> = cands.iter().map(|c| c["step"].as_u64().unwrap()).collect();
+    assert_eq!(
+        steps,
+        [200, 400, 600],
+        "the last snapshots, ending at the final step"
+    );
+    // The choice is the highest success rate, then speed score, then the later step.
+    let key = |c: &serde_json::Value| {
+        let f = |k: &str| c[k].as_f64().unwrap();
+        (
+            f("success_rate"),
+            f("speed_score"),
+            c["step"].as_u64().unwrap(),
+        )
+    };
+    let best = cands
+        .iter()
+        .max_by(|a, b| key(a).partial_cmp(&key(b)).unwrap())
+        .unwrap();
+    let chosen = sel["chosen"].as_u64().unwrap();
+    assert_eq!(best["step"].as_u64(), Some(chosen), "{sel}");
+    let snapshot = d
+        .path()
+        .join(format!("candidates/step-{chosen}.safetensors"));
+    let policy = std::fs::read(d.path().join("policy.safetensors")).unwrap();
+    assert_eq!(policy, std::fs::read(&snapshot).unwrap());
+    // The final snapshot is the checkpoint's weights (training is the same either way).
+    let last = std::fs::read(d.path().join("candidates/step-600.safetensors")).unwrap();
+    let model = sumo_llm_rl::agent::train::load_policy(
+        &d.path().join("model.safetensors"),
+        sumo_llm_rl::env::ObsMode::Paper,
+    )
+    .unwrap();
+    let final_snapshot = sumo_llm_rl::agent::train::load_policy(
+        &d.path().join("candidates/step-600.safetensors"),
+        sumo_llm_rl::env::ObsMode::Paper,
+    )
+    .unwrap();
+    let q = |m: &sumo_llm_rl::agent::dqn::Dqn| m.q().q_values(&[0.5, 1.0, 0.3, 0.7], m.device());
+    assert_eq!(q(&model).unwrap(), q(&final_snapshot).unwrap());
+    assert!(!last.is_empty());
+    // Evaluating the run's directory evaluates the chosen snapshot.
+    let e = tempfile::tempdir().unwrap();
+    let of_dir = common::eval_model(d.path(), "highway-fast", 3, &e.path().join("a"));
+    let of_snapshot = common::eval_model(&snapshot, "highway-fast", 3, &e.path().join("b"));
+    assert_eq!(of_dir["success_rate"], of_snapshot["success_rate"]);
+    assert_eq!(of_dir["mean_return"], of_snapshot["mean_return"]);
+    // What the directory is read as is policy.safetensors, whichever candidate it holds.
+    let first = d.path().join("candidates/step-200.safetensors");
+    std::fs::copy(&first, d.path().join("policy.safetensors")).unwrap();
+    let load = |p: &Path| {
+        sumo_llm_rl::agent::train::load_policy(p, sumo_llm_rl::env::ObsMode::Paper).unwrap()
+    };
+    assert_ne!(
+        q(&load(&first)).unwrap(),
+        q(&model).unwrap(),
+        "200 steps apart"
+    );
+    assert_eq!(q(&load(d.path())).unwrap(), q(&load(&first)).unwrap());
+    // Off (both profiles' default), the policy is the final weights: no snapshots, no choice.
+    let p = tempfile::tempdir().unwrap();
+    train(p.path(), &[]);
+    assert!(!p.path().join("candidates").exists());
+    assert!(!p.path().join("selection.json").exists());
 }

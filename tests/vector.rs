@@ -1,7 +1,7 @@
 //! Many environments at once on real SUMO: the vector env against single envs with the same
 //! seeds (same-step autoreset included), and `eval --jobs` against `--jobs 1`.
 
-mod common;
+use crate::common;
 
 use common::{bin, pinned_home};
 use sumo_llm_rl::env::vector::{self, VecEnvSpec};

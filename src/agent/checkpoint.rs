@@ -76,6 +76,17 @@ impl CheckpointMeta {
 pub const CHECKPOINT_FORMAT: u32 = 1;
 pub const WEIGHTS_FILE: &str = "model.safetensors";
 pub const META_FILE: &str = "model.json";
+/// The snapshots a training chooses its policy among (`dqn.select_candidates`), each a
+/// weights file with its own description, named by the step it was planned at.
+pub const CANDIDATES_DIR: &str = "candidates";
+/// The chosen policy, a copy of one candidate; what evaluating the run's directory reads.
+pub const POLICY_FILE: &str = "policy.safetensors";
+
+/// Where the snapshot planned at `step` is kept in the run directory `dir`.
+pub fn candidate_path(dir: &Path, step: u64) -> PathBuf {
+    dir.join(CANDIDATES_DIR)
+        .join(format!("step-{step}.safetensors"))
+}
 
 /// Saves a checkpoint: the weights with their metadata inside (one file, renamed at once:
 /// the unit a resume trusts), then `model.json`, a copy of that metadata for people and tools.
@@ -151,21 +162,26 @@ pub fn read_meta(dir_or_file: &Path) -> Result<(PathBuf, CheckpointMeta)> {
             meta = own;
         }
     }
+    check_meta(&meta, &meta_path)?;
+    Ok((dir, meta))
+}
+
+/// A description read from `path` is one this build can load: its format, and a
+/// configuration within limits (checked before any network or buffer is sized from it).
+fn check_meta(meta: &CheckpointMeta, path: &Path) -> Result<()> {
     if meta.format != CHECKPOINT_FORMAT {
         return Err(TrainError::Checkpoint {
-            path: meta_path,
+            path: path.to_path_buf(),
             detail: format!(
                 "format {} (this build reads format {CHECKPOINT_FORMAT})",
                 meta.format
             ),
         });
     }
-    // Checked before any network or buffer is sized from it.
     meta.config.validate().map_err(|e| TrainError::Checkpoint {
-        path: meta_path.clone(),
+        path: path.to_path_buf(),
         detail: e.to_string(),
-    })?;
-    Ok((dir, meta))
+    })
 }
 
 fn read_meta_json(meta_path: &Path) -> Result<CheckpointMeta> {
@@ -201,6 +217,38 @@ pub fn load_checkpoint(dir_or_file: &Path, obs_mode: ObsMode) -> Result<(Dqn, Ch
     dqn.load_weights(&dir.join(WEIGHTS_FILE))?;
     dqn.resume_at(meta.steps, meta.gradient_steps);
     Ok((dqn, meta))
+}
+
+/// The policy `path` names, for evaluation: a weights file as it is (a checkpoint's, a
+/// candidate, the chosen policy); a run directory's chosen policy where its training chose
+/// one ([`POLICY_FILE`]), else its checkpoint. A weights file without its own description is
+/// described by the `model.json` beside it.
+pub fn load_policy(path: &Path, obs_mode: ObsMode) -> Result<Dqn> {
+    let weights = match path.is_dir() {
+        true if path.join(POLICY_FILE).is_file() => path.join(POLICY_FILE),
+        true => path.join(WEIGHTS_FILE),
+        false => path.to_path_buf(),
+    };
+    let meta = match meta_in_weights(&weights)? {
+        Some(meta) => {
+            check_meta(&meta, &weights)?;
+            meta
+        }
+        None => read_meta(path)?.1,
+    };
+    if meta.obs_mode != obs_mode {
+        return Err(TrainError::Checkpoint {
+            path: weights,
+            detail: format!(
+                "trained with observation mode {:?}, but this run uses {:?} (pass --obs-mode)",
+                meta.obs_mode, obs_mode
+            ),
+        });
+    }
+    let mut dqn = Dqn::new(meta.config.clone())?;
+    dqn.load_weights(&weights)?;
+    dqn.resume_at(meta.steps, meta.gradient_steps);
+    Ok(dqn)
 }
 
 /// Where and how often to checkpoint.
@@ -255,12 +303,47 @@ impl CheckpointPlan {
         episodes: impl FnOnce() -> (u64, Vec<u64>),
         rows: &[TrainEpisode],
     ) -> Result<()> {
+        self.save_candidates(dqn, from, |c| c < total)?;
         // Stretches end at checkpoints, so with one environment this is a multiple.
         let due = self.every > 0 && dqn.steps() / self.every > from / self.every;
         if due && dqn.steps() < total {
             self.save(dqn, episodes(), rows)?;
         }
         Ok(())
+    }
+}
+
+impl CheckpointPlan {
+    /// Saves the snapshots planned in `(from, dqn.steps()]` that `wanted` accepts (their
+    /// weights, with this plan's description at this step).
+    fn save_candidates(&self, dqn: &Dqn, from: u64, wanted: impl Fn(u64) -> bool) -> Result<()> {
+        let steps = self.meta.config.candidate_steps(self.meta.total_steps);
+        for c in steps
+            .into_iter()
+            .filter(|&c| from < c && c <= dqn.steps() && wanted(c))
+        {
+            let path = candidate_path(&self.dir, c);
+            let dir = path.parent().unwrap_or(&self.dir);
+            std::fs::create_dir_all(dir).map_err(|e| TrainError::Checkpoint {
+                path: dir.to_path_buf(),
+                detail: e.to_string(),
+            })?;
+            let meta = CheckpointMeta {
+                steps: dqn.steps(),
+                gradient_steps: dqn.gradient_steps(),
+                ..self.meta.clone()
+            };
+            let json = serde_json::to_string_pretty(&meta)
+                .map_err(|e| TrainError::Other(e.to_string()))?;
+            dqn.save_weights_with(&path, Some(json.as_bytes()))?;
+        }
+        Ok(())
+    }
+
+    /// After the final checkpoint: the last snapshot, the final weights (selection on).
+    pub(super) fn save_final_candidate(&self, dqn: &Dqn) -> Result<()> {
+        let total = self.meta.total_steps;
+        self.save_candidates(dqn, total.saturating_sub(1), |c| c == total)
     }
 }
 

@@ -19,8 +19,9 @@ pub use super::rl_env::{training_seed, TrainResets};
 pub use super::transition::{Shaper, Transition};
 
 pub use super::checkpoint::{
-    has_checkpoint, load_checkpoint, meta_in_weights, read_meta, resumed_rows, save_checkpoint,
-    CheckpointMeta, CheckpointPlan, CHECKPOINT_FORMAT, META_FILE, WEIGHTS_FILE,
+    candidate_path, has_checkpoint, load_checkpoint, load_policy, meta_in_weights, read_meta,
+    resumed_rows, save_checkpoint, CheckpointMeta, CheckpointPlan, CANDIDATES_DIR,
+    CHECKPOINT_FORMAT, META_FILE, POLICY_FILE, WEIGHTS_FILE,
 };
 pub use super::rl_env::{EnvAdapter, RlEnv, RlStep, RlVecEnv, RlVecStep, VecEnvAdapter};
 pub use super::train_log::{read_train_csv, TrainEpisode, TRAIN_CSV};
@@ -193,6 +194,7 @@ fn finish(
     }
     if let Some(plan) = checkpoints {
         plan.save(dqn, (rollout.episodes_ended, started), &log.episodes)?;
+        plan.save_final_candidate(dqn)?;
     }
     Ok(())
 }

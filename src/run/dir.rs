@@ -8,6 +8,7 @@
 //! .lock                        held by the writing process (never followed if a link)
 //! config.toml, config.part-N.toml   the resolved configuration (and a resume's earlier parts)
 //! model.safetensors, model.json     the checkpoint (the weights carry their own description)
+//! candidates/, policy.safetensors, selection.json   the snapshots, the chosen policy, the choice
 //! train.csv, train-llm.json, train.png, train.svg   the training's log and figures
 //! llm-cache.sqlite[-wal|-shm|-journal]   LLM answers (a cache: kept by --overwrite)
 //! eval/                        the evaluation's results per net (show and replay add theirs)
@@ -87,6 +88,9 @@ const RESULTS: &[&str] = &[
     "config.toml",
     crate::agent::train::WEIGHTS_FILE,
     crate::agent::train::META_FILE,
+    crate::agent::train::CANDIDATES_DIR,
+    crate::agent::train::POLICY_FILE,
+    super::selection::SELECTION_FILE,
     crate::agent::train::TRAIN_CSV,
     "train-llm.json",
     "train.png",
@@ -104,8 +108,14 @@ const CACHE: &[&str] = &[
 ];
 /// What a run killed before its first checkpoint leaves: a new training may take it.
 const UNFINISHED: &[&str] = &["config.toml", crate::agent::train::TRAIN_CSV, "sumo.log"];
-/// What a resume writes anew: the earlier part's evaluation and summary.
-const RESUME_REWRITES: &[&str] = &["eval", "summary.md", "report.html"];
+/// What a resume writes anew: the earlier part's choice of policy, evaluation and summary.
+const RESUME_REWRITES: &[&str] = &[
+    crate::agent::train::POLICY_FILE,
+    super::selection::SELECTION_FILE,
+    "eval",
+    "summary.md",
+    "report.html",
+];
 
 /// Whether `name` is one a run writes: a result, the cache, the owner's files, an earlier
 /// part's configuration, or a temporary beside one of them (`.NAME.tmp-...`).

@@ -1,8 +1,9 @@
 //! One run of the study: optionally train an agent on one net, then evaluate it on one or more
 //! nets, writing everything into the run directory ([`dir`] owns it and says what it holds).
 //! The rooms: `dir` (the directory and its files), `training`, `resume` (what a resume must
-//! repeat), `evaluation`, `llm_setup` (the LLM client and cache), `summary` (the table and
-//! its verdicts) and `baselines` (IDLE, random and SUMO's driver beside the agent).
+//! repeat), `selection` (the policy among the training's last snapshots), `evaluation`,
+//! `llm_setup` (the LLM client and cache), `summary` (the table and its verdicts) and
+//! `baselines` (IDLE, random and SUMO's driver beside the agent).
 
 use std::path::{Path, PathBuf};
 
@@ -13,6 +14,7 @@ pub mod dir;
 mod evaluation;
 mod llm_setup;
 mod resume;
+pub mod selection;
 mod summary;
 mod training;
 
@@ -260,6 +262,7 @@ pub fn execute(
 
     let (trained, log) = if let Some(settings) = settings {
         let (d, l) = training::train_rl(sumo, root, spec, settings)?;
+        let d = selection::select_policy(sumo, root, spec, d)?;
         (Some(d), Some(l))
     } else {
         (None, None)

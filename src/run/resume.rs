@@ -122,7 +122,13 @@ pub(super) fn differing(theirs: &Settings, ours: &Settings) -> Vec<String> {
 
 /// Settings that determine training but were added after checkpoints were first written,
 /// with the value those checkpoints were trained with.
-const ADDED_SINCE: &[(&str, &str)] = &[("dqn.double_q", "false"), ("dqn.n_steps", "1")];
+const ADDED_SINCE: &[(&str, &str)] = &[
+    ("dqn.double_q", "false"),
+    ("dqn.n_steps", "1"),
+    ("dqn.select_candidates", "0"),
+    ("dqn.select_every", "2500"),
+    ("dqn.select_episodes", "30"),
+];
 
 /// Refuses a `--resume` whose checkpoint was trained on another net, by another agent or
 /// scheme, or with other settings, before anything in the run directory is written.

@@ -38,6 +38,9 @@ pub(super) fn metrics_table(spec: &RunSpec, s: &RunSummary) -> String {
             if l.wall_s > 0.0 { 100.0 * l.learn_s / l.wall_s } else { 0.0 },
             l.episodes.len()
         ));
+        if let Some(sel) = super::selection::read_selection(&s.dir) {
+            out.push_str(&selection_line(&sel));
+        }
     }
     out.push_str("| eval net | agent | episodes | SR | 95% CI | SR no coll. | LC | speed | speed (success) | mean speed | collisions | mean return |\n");
     out.push_str("|---|---|---:|---:|---|---:|---:|---:|---:|---:|---:|---:|\n");
@@ -54,6 +57,32 @@ pub(super) fn metrics_table(spec: &RunSpec, s: &RunSummary) -> String {
         }
     }
     out
+}
+
+/// Which snapshot is the policy, beside the final weights it was preferred to.
+fn selection_line(sel: &super::selection::Selection) -> String {
+    let of = |step: u64| sel.candidates.iter().find(|c| c.step == step);
+    let last = sel
+        .candidates
+        .iter()
+        .map(|c| c.step)
+        .max()
+        .unwrap_or(sel.chosen);
+    let (Some(c), Some(f)) = (of(sel.chosen), of(last)) else {
+        return String::new();
+    };
+    format!(
+        "policy: the snapshot at step {} (SR {:.2}, speed {:.2}), the best of {} on {} \
+         validation episodes on {} (the final weights: SR {:.2}, speed {:.2})\n\n",
+        c.step,
+        c.success_rate,
+        c.speed_score,
+        sel.candidates.len(),
+        sel.episodes,
+        sel.net,
+        f.success_rate,
+        f.speed_score
+    )
 }
 
 /// One verdict line per net that has IDLE beside it.

@@ -54,6 +54,14 @@ pub struct DqnConfig {
     /// n-step returns (SB3's `n_steps`): a transition's target sums the next `n_steps`
     /// rewards before it bootstraps. 1 is the paper's one-step target.
     pub n_steps: u32,
+    /// Which weights are the trained policy. 0 (the paper, SB3 without an evaluation
+    /// callback): the final weights. K > 0: the best of the last K snapshots, taken
+    /// `select_every` steps apart and ending at the final step, by success rate (then speed)
+    /// over `select_episodes` validation episodes on the training net, whose seeds no training
+    /// or evaluation episode uses. Training itself is the same either way.
+    pub select_candidates: u32,
+    pub select_every: u64,
+    pub select_episodes: u64,
 }
 
 impl Default for DqnConfig {
@@ -78,6 +86,9 @@ impl Default for DqnConfig {
             overlap: false,
             double_q: false,
             n_steps: 1,
+            select_candidates: 0,
+            select_every: 2_500,
+            select_episodes: 30,
         }
     }
 }
@@ -87,6 +98,10 @@ impl Default for DqnConfig {
 pub const TRANSITION_BYTES: u64 = (2 * OBS_DIM as u64 + 4) * 4;
 /// Most steps an n-step return may sum: far past any horizon a discount below 1 reaches.
 pub const MAX_N_STEPS: u32 = 1000;
+/// Most snapshots a training may choose its policy among, and most validation episodes per
+/// snapshot: far past what distinguishes them, and within the run's time.
+pub const MAX_SELECT_CANDIDATES: u32 = 100;
+pub const MAX_SELECT_EPISODES: u64 = 10_000;
 /// Deeper plain ReLU MLPs do not train without normalisation; the paper uses two layers.
 pub const MAX_HIDDEN_LAYERS: usize = 32;
 /// Most environment steps any count of the training loop may name (steps, intervals,
@@ -175,11 +190,55 @@ impl DqnConfig {
             let e = format!("an integer in 1 ..= {MAX_N_STEPS}");
             return bad("n_steps", self.n_steps.to_string(), e);
         }
+        self.validate_selection()?;
         if self.learning_starts > MAX_STEP_COUNT {
             let e = format!("an integer in 0 ..= {MAX_STEP_COUNT}");
             return bad("learning_starts", self.learning_starts.to_string(), e);
         }
         Ok(())
+    }
+
+    /// The policy's selection (checked when it is on).
+    fn validate_selection(&self) -> Result<()> {
+        let bad = |field, value: String, expected: String| {
+            Err(DqnError::Config {
+                field,
+                value,
+                expected,
+            })
+        };
+        if self.select_candidates > MAX_SELECT_CANDIDATES {
+            let e = format!("an integer in 0 ..= {MAX_SELECT_CANDIDATES}");
+            return bad("select_candidates", self.select_candidates.to_string(), e);
+        }
+        if self.select_candidates == 0 {
+            return Ok(());
+        }
+        if !(1..=MAX_STEP_COUNT).contains(&self.select_every) {
+            let e = format!("an integer in 1 ..= {MAX_STEP_COUNT}");
+            return bad("select_every", self.select_every.to_string(), e);
+        }
+        if !(1..=MAX_SELECT_EPISODES).contains(&self.select_episodes) {
+            let e = format!("an integer in 1 ..= {MAX_SELECT_EPISODES}");
+            return bad("select_episodes", self.select_episodes.to_string(), e);
+        }
+        Ok(())
+    }
+
+    /// The steps of the snapshots the policy is chosen among, in a training of `total` steps:
+    /// `total` and up to `select_candidates - 1` steps before it, `select_every` apart (none
+    /// before the first step). Empty when selection is off or there is nothing to choose
+    /// between (a training shorter than `select_every`: the final weights).
+    pub fn candidate_steps(&self, total: u64) -> Vec<u64> {
+        let mut steps: Vec<u64> = (0..u64::from(self.select_candidates))
+            .map_while(|k| total.checked_sub(k.saturating_mul(self.select_every)))
+            .filter(|&s| s > 0)
+            .collect();
+        if steps.len() < 2 {
+            return Vec::new();
+        }
+        steps.reverse();
+        steps
     }
 
     /// The fields that size allocations: the network, the replay buffer, the minibatch.
@@ -278,6 +337,22 @@ mod tests {
     }
 
     #[test]
+    fn candidates_end_at_the_final_step_and_never_reach_before_the_first() {
+        let c = DqnConfig {
+            select_candidates: 4,
+            select_every: 2_500,
+            ..DqnConfig::default()
+        };
+        assert_eq!(c.candidate_steps(20_000), [12_500, 15_000, 17_500, 20_000]);
+        assert_eq!(c.candidate_steps(5_000), [2_500, 5_000]);
+        assert!(
+            c.candidate_steps(2_500).is_empty(),
+            "one snapshot: no choice"
+        );
+        assert!(DqnConfig::default().candidate_steps(20_000).is_empty());
+    }
+
+    #[test]
     fn validation_names_the_field_and_the_limit() {
         let bad = |f: &dyn Fn(&mut DqnConfig)| {
             let mut c = DqnConfig::default();
@@ -296,6 +371,13 @@ mod tests {
         assert!(e.contains("`learning_rate`"), "{e}");
         let e = bad(&|c| c.n_steps = 0);
         assert!(e.contains("`n_steps` = 0"), "{e}");
+        let e = bad(&|c| {
+            c.select_candidates = 4;
+            c.select_episodes = 0;
+        });
+        assert!(e.contains("`select_episodes` = 0"), "{e}");
+        let e = bad(&|c| c.select_candidates = MAX_SELECT_CANDIDATES + 1);
+        assert!(e.contains("`select_candidates`"), "{e}");
         let e = bad(&|c| c.target_update_interval = 0);
         assert!(e.contains("`target_update_interval`"), "{e}");
         let e = bad(&|c| c.hidden = vec![MAX_HIDDEN_WIDTH; 8]);
