@@ -26,6 +26,7 @@ pub mod agent;
 pub mod bench;
 pub mod cli;
 pub mod env;
+pub mod ego_type;
 pub mod eval;
 pub mod fonts;
 pub mod fsutil;

@@ -49,6 +49,8 @@ pub enum ScenarioError {
     },
     #[error(transparent)]
     Traffic(Box<crate::traffic::TrafficError>),
+    #[error(transparent)]
+    EgoType(#[from] crate::ego_type::EgoTypeError),
     #[error("netconvert failed for {config}: {detail}")]
     Netconvert { config: PathBuf, detail: String },
     #[error("no *.netccfg in {}", dir.display())]
@@ -248,6 +250,9 @@ pub struct Scenario {
     pub ego_file: PathBuf,
     pub ego: EgoFile,
     pub net: NetInfo,
+    /// The ego's vehicle type the harness added, where the scenario defines none
+    /// ([`crate::ego_type`]); loaded after the scenario's own additional files.
+    pub ego_type: Option<PathBuf>,
 }
 
 impl Scenario {
@@ -281,11 +286,32 @@ impl Scenario {
                 .map(|p| p.canonicalize().unwrap_or_else(|_| p.clone()))
                 .collect()
         };
-        self.sumo_args =
+        let mut args =
             crate::traffic::sumo_args(traffic, &abs(&self.routes), &abs(&self.additional))
                 .map_err(|e| ScenarioError::Traffic(Box::new(e)))?;
+        self.add_ego_type(&mut args, &abs(&self.additional));
+        self.sumo_args = args;
         self.traffic = traffic.clone();
         Ok(self)
+    }
+
+    /// `args` with the added ego type after the additional files (`additional`, or the list
+    /// `args` already replaces them with).
+    fn add_ego_type(&self, args: &mut Vec<String>, additional: &[PathBuf]) {
+        let Some(ty) = &self.ego_type else {
+            return;
+        };
+        let ty = ty.display().to_string();
+        if let Some(i) = args.iter().position(|a| a == "--additional-files") {
+            if let Some(list) = args.get_mut(i + 1) {
+                list.push(',');
+                list.push_str(&ty);
+                return;
+            }
+        }
+        let mut list: Vec<String> = additional.iter().map(|p| p.display().to_string()).collect();
+        list.push(ty);
+        args.extend(["--additional-files".to_owned(), list.join(",")]);
     }
 
     /// Lanes of `edge` that are acceleration lanes (they sit on the right).
@@ -373,6 +399,8 @@ pub struct SumoConfig {
     /// Its `route-files` and `additional-files`, the lists a traffic variant replaces.
     pub routes: Vec<PathBuf>,
     pub additional: Vec<PathBuf>,
+    /// The sublane model is on (`<lateral-resolution>` above 0).
+    pub sublane: bool,
 }
 
 pub fn parse_sumocfg(path: &Path) -> Result<SumoConfig> {
@@ -417,12 +445,16 @@ pub fn parse_sumocfg(path: &Path) -> Result<SumoConfig> {
             .map(|f| dir.join(f))
             .collect()
     };
+    let sublane = value_of("lateral-resolution")
+        .and_then(|v| v.trim().parse::<f64>().ok())
+        .is_some_and(|r| r > 0.0);
     Ok(SumoConfig {
         net_file: dir.join(net.trim()),
         step_length,
         inputs: files(None),
         routes: files(Some("route-files")),
         additional: files(Some("additional-files")),
+        sublane,
     })
 }
 
@@ -711,7 +743,15 @@ impl Scenario {
         let ego_file = ego_file_for(&sumocfg, root)?;
         let ego = parse_ego_file(&ego_file)?;
         validate_ego(&ego_file, &ego, &net_info)?;
-        Ok(Scenario {
+        let files: Vec<PathBuf> = cfg.routes.iter().chain(&cfg.additional).cloned().collect();
+        let ego_type = match crate::ego_type::defined_in(&files)? {
+            true => None,
+            false => Some(crate::ego_type::write_in(
+                &crate::ego_type::generated_dir(),
+                cfg.sublane,
+            )?),
+        };
+        let mut scenario = Scenario {
             name: stem_of(&sumocfg),
             sumocfg,
             net_file: cfg.net_file,
@@ -724,7 +764,17 @@ impl Scenario {
             ego_file,
             ego,
             net: net_info,
-        })
+            ego_type,
+        };
+        let mut args = Vec::new();
+        let additional: Vec<PathBuf> = scenario
+            .additional
+            .iter()
+            .map(|p| p.canonicalize().unwrap_or_else(|_| p.clone()))
+            .collect();
+        scenario.add_ego_type(&mut args, &additional);
+        scenario.sumo_args = args;
+        Ok(scenario)
     }
 }
 

@@ -193,3 +193,44 @@ fn a_users_own_network_works_and_its_errors_name_the_problem() {
         "{e}"
     );
 }
+
+/// Runs IDLE for a few steps of one episode: the ego must be inserted and drive.
+fn drives(s: Scenario) {
+    let sim = TraciSim::for_scenario(common::sumo(), &s, 1, false).unwrap();
+    let mut env = Env::new(Box::new(sim), s, EnvConfig::default(), StartKind::Main).unwrap();
+    env.reset(0).unwrap();
+    for _ in 0..3 {
+        let out = env.step(sumo_llm_rl::env::Action::Idle).unwrap();
+        assert!(out.record.speed > 10.0, "{:?}", out.record);
+    }
+}
+
+#[test]
+fn a_scenario_without_an_ego_type_gets_ours_with_the_lane_model_it_needs() {
+    // Our nets define their own: nothing is added.
+    assert!(common::scenario("merge").ego_type.is_none());
+    let (d, cfg) = user_scenario(Some(GOOD));
+    let types = d.path().join("vtypes.add.xml");
+    let text = fs::read_to_string(&types).unwrap();
+    let start = text.find("<vType id=\"ego\"").unwrap();
+    let end = start + text[start..].find("/>").unwrap() + 2;
+    fs::write(&types, format!("{}{}", &text[..start], &text[end..])).unwrap();
+    let s = Scenario::load(cfg.to_str().unwrap(), &common::root()).unwrap();
+    let added = fs::read_to_string(s.ego_type.as_ref().unwrap()).unwrap();
+    assert!(added.contains("id=\"ego\"") && added.contains("\"LC2013\""), "{added}");
+    drives(s);
+    // Under the sublane model (whose background types leave SUMO to choose theirs), LC2013
+    // is refused by SUMO: the ego's type is SL2015.
+    let text = fs::read_to_string(&types).unwrap();
+    fs::write(&types, text.replace(" laneChangeModel=\"LC2013\"", "")).unwrap();
+    let sumocfg = fs::read_to_string(&cfg).unwrap().replace(
+        "<lanechange.duration value=\"1.0\"/>",
+        "<lateral-resolution value=\"0.8\"/>",
+    );
+    assert!(sumocfg.contains("lateral-resolution"));
+    fs::write(&cfg, sumocfg).unwrap();
+    let s = Scenario::load(cfg.to_str().unwrap(), &common::root()).unwrap();
+    let added = fs::read_to_string(s.ego_type.as_ref().unwrap()).unwrap();
+    assert!(added.contains("\"SL2015\""), "{added}");
+    drives(s);
+}
