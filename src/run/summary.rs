@@ -42,6 +42,10 @@ pub(super) fn metrics_table(spec: &RunSpec, s: &RunSummary) -> String {
             out.push_str(&selection_line(&sel));
         }
     }
+    // A training alone (`train`) has no table to show.
+    if s.evals.is_empty() {
+        return out;
+    }
     out.push_str("| eval net | agent | episodes | SR | 95% CI | SR no coll. | LC | speed | speed (success) | mean speed | collisions | mean return |\n");
     out.push_str("|---|---|---:|---:|---|---:|---:|---:|---:|---:|---:|---:|\n");
     for (net, m) in &s.evals {

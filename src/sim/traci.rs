@@ -72,6 +72,14 @@ pub fn launch_options(sumo: &SumoInstall, sumocfg: &Path, gui: bool) -> LaunchOp
     opts.gui = gui;
     if let Some(home) = &sumo.home {
         opts.env.push(("SUMO_HOME".into(), home.clone()));
+        // A geo-referenced network (an OpenStreetMap import) makes PROJ look for its
+        // database; SUMO's wheel ships one, which PROJ does not find on its own and says so
+        // at every start, filling sumo.log.
+        let proj = home.join("data").join("proj");
+        if proj.join("proj.db").is_file() && std::env::var_os("PROJ_DATA").is_none() {
+            opts.env.push(("PROJ_DATA".into(), proj.clone()));
+            opts.env.push(("PROJ_LIB".into(), proj));
+        }
     }
     opts
 }
