@@ -7,8 +7,13 @@
 
 use std::path::{Path, PathBuf};
 
+use crate::permissions::DEFAULT_VCLASS;
+
 /// The vehicle type every agent's vehicle is inserted with.
 pub const EGO_TYPE: &str = "ego";
+
+/// The class of the type the harness adds.
+pub const OUR_VCLASS: &str = DEFAULT_VCLASS;
 
 #[derive(Debug, thiserror::Error)]
 pub enum EgoTypeError {
@@ -26,8 +31,9 @@ pub enum EgoTypeError {
     },
 }
 
-/// Whether any of `files` (route and additional files) defines a `vType` with id `ego`.
-pub fn defined_in(files: &[PathBuf]) -> Result<bool, EgoTypeError> {
+/// The vehicle class of the `vType` with id `ego` that one of `files` (route and additional
+/// files) defines (SUMO's default where it names none), or `None` where none does.
+pub fn class_in(files: &[PathBuf]) -> Result<Option<String>, EgoTypeError> {
     for path in files {
         let text = std::fs::read_to_string(path).map_err(|error| EgoTypeError::Read {
             path: path.clone(),
@@ -41,14 +47,15 @@ pub fn defined_in(files: &[PathBuf]) -> Result<bool, EgoTypeError> {
             path: path.clone(),
             detail: e.to_string(),
         })?;
-        if doc
+        if let Some(t) = doc
             .descendants()
-            .any(|n| n.has_tag_name("vType") && n.attribute("id") == Some(EGO_TYPE))
+            .find(|n| n.has_tag_name("vType") && n.attribute("id") == Some(EGO_TYPE))
         {
-            return Ok(true);
+            let class = t.attribute("vClass").unwrap_or(DEFAULT_VCLASS);
+            return Ok(Some(class.to_owned()));
         }
     }
-    Ok(false)
+    Ok(None)
 }
 
 /// The type our nets give the ego (`sumo_nets/vtypes.add.xml`): a deterministic passenger
@@ -58,7 +65,7 @@ pub fn additional_xml(lc_model: &str) -> String {
         "<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n\
          <!-- The ego's vehicle type, added by sumo-llm-rl because the scenario defines none. -->\n\
          <additional>\n    \
-         <vType id=\"{EGO_TYPE}\" vClass=\"passenger\" length=\"5.0\" width=\"1.8\" minGap=\"2.5\" \
+         <vType id=\"{EGO_TYPE}\" vClass=\"{OUR_VCLASS}\" length=\"5.0\" width=\"1.8\" minGap=\"2.5\" \
          maxSpeed=\"40.0\" accel=\"5.0\" decel=\"6.0\" emergencyDecel=\"9.0\" sigma=\"0\" tau=\"1.0\" \
          speedFactor=\"1.0\" speedDev=\"0\" carFollowModel=\"Krauss\" laneChangeModel=\"{lc_model}\" \
          color=\"1,0,0\"/>\n\
@@ -112,9 +119,19 @@ mod tests {
             "<routes><vType id=\"egocar\"/><vehicle id=\"ego\" depart=\"0\"/></routes>",
         )
         .unwrap();
-        assert!(defined_in(&[other.clone(), own]).unwrap());
-        assert!(!defined_in(&[other]).unwrap());
-        assert!(!defined_in(&[]).unwrap());
+        assert_eq!(
+            class_in(&[other.clone(), own]).unwrap().as_deref(),
+            Some("passenger")
+        );
+        assert_eq!(class_in(&[other.clone()]).unwrap(), None);
+        assert_eq!(class_in(&[]).unwrap(), None);
+        let bus = d.path().join("bus.add.xml");
+        std::fs::write(
+            &bus,
+            "<additional><vType id=\"ego\" vClass=\"bus\"/></additional>",
+        )
+        .unwrap();
+        assert_eq!(class_in(&[other, bus]).unwrap().as_deref(), Some("bus"));
     }
 
     #[test]
@@ -126,6 +143,6 @@ mod tests {
         assert_eq!(write_in(d.path(), false).unwrap(), a);
         let text = std::fs::read_to_string(&b).unwrap();
         assert!(text.contains("laneChangeModel=\"SL2015\""), "{text}");
-        assert!(defined_in(&[a]).unwrap());
+        assert_eq!(class_in(&[a]).unwrap().as_deref(), Some(OUR_VCLASS));
     }
 }

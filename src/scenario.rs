@@ -162,6 +162,8 @@ pub struct EdgeInfo {
     /// Its start and end junctions (highway-env's road is such a node pair).
     pub from: String,
     pub to: String,
+    /// Each lane's permissions, by SUMO lane index (empty: every lane open to all).
+    pub lane_access: Vec<crate::permissions::Access>,
 }
 
 #[derive(Debug, Clone, Default, PartialEq)]
@@ -184,6 +186,33 @@ impl NetInfo {
             }
         }
         (road, lane)
+    }
+
+    /// Whether a vehicle of class `vclass` may use lane `lane` of `edge`: the lane exists and
+    /// its permissions admit the class. Edges the net file does not list (junction-internal
+    /// ones) are taken as open.
+    pub fn usable(&self, edge: &str, lane: i32, vclass: &str) -> bool {
+        let Some(e) = self.edges.get(edge) else {
+            return lane >= 0;
+        };
+        lane >= 0
+            && (lane as u32) < e.lanes
+            && e.lane_access
+                .get(lane as usize)
+                .is_none_or(|a| a.permits(vclass))
+    }
+
+    /// Whether the lanes to the driver's left (SUMO index + 1) and right of `lane` on `edge`
+    /// are lanes the class may use; `lanes` is the count the caller already resolved.
+    pub fn neighbours_usable(
+        &self,
+        edge: &str,
+        lane: i32,
+        lanes: u32,
+        vclass: &str,
+    ) -> (bool, bool) {
+        let open = |l: i32| (0..lanes as i32).contains(&l) && self.usable(edge, l, vclass);
+        (open(lane + 1), open(lane - 1))
     }
 
     /// highway-env's `is_connected_road(ego, other, route=None, depth)`: `other` is the ego's
@@ -253,6 +282,8 @@ pub struct Scenario {
     /// The ego's vehicle type the harness added, where the scenario defines none
     /// ([`crate::ego_type`]); loaded after the scenario's own additional files.
     pub ego_type: Option<PathBuf>,
+    /// The SUMO vehicle class of the ego's type: which lanes are lanes for it.
+    pub ego_class: String,
 }
 
 impl Scenario {
@@ -380,12 +411,18 @@ fn read(path: &Path) -> Result<String> {
     })
 }
 
+/// A scenario's name: its config's file name without `.sumocfg` (or SUMO's other suffix,
+/// `.cfg`), which its ego file (`<name>.ego.toml`) carries too.
 fn stem_of(sumocfg: &Path) -> String {
     let name = sumocfg
         .file_name()
         .map(|n| n.to_string_lossy().into_owned())
         .unwrap_or_default();
-    name.strip_suffix(".sumocfg").unwrap_or(&name).to_owned()
+    let stem = name
+        .strip_suffix(".sumocfg")
+        .or_else(|| name.strip_suffix(".cfg"))
+        .unwrap_or(&name);
+    stem.to_owned()
 }
 
 /// What a `.sumocfg` says about the network and the step length.
@@ -513,8 +550,28 @@ fn add_edge(net: &mut NetInfo, e: roxmltree::Node) {
             width,
             from: e.attribute("from").unwrap_or_default().to_owned(),
             to: e.attribute("to").unwrap_or_default().to_owned(),
+            lane_access: lane_access(&lanes),
         },
     );
+}
+
+/// The permissions of an edge's lanes in SUMO index order (the net lists them so, but the
+/// `index` attribute says).
+fn lane_access(lanes: &[roxmltree::Node]) -> Vec<crate::permissions::Access> {
+    let mut out = vec![crate::permissions::Access::All; lanes.len()];
+    for (i, l) in lanes.iter().enumerate() {
+        let index = l
+            .attribute("index")
+            .and_then(|v| v.parse::<usize>().ok())
+            .unwrap_or(i);
+        if let Some(slot) = out.get_mut(index) {
+            *slot = crate::permissions::Access::from_attributes(
+                l.attribute("allow"),
+                l.attribute("disallow"),
+            );
+        }
+    }
+    out
 }
 
 /// A net's `<connection>`: between two normal edges an edge-to-edge link; from a junction's
@@ -623,6 +680,17 @@ fn check_start(path: &Path, field: &str, s: &EgoStart, net: &NetInfo) -> Result<
         return Err(bad(
             "depart_speed",
             format!("{} m/s; expected 0 ..= 70", s.depart_speed),
+        ));
+    }
+    // SUMO refuses a departure faster than the lane lets the ego drive, naming only the
+    // vehicle; a net that states no limit reads 0 here and is left to SUMO.
+    if edge.speed > 0.0 && s.depart_speed > edge.speed + 1e-6 {
+        return Err(bad(
+            "depart_speed",
+            format!(
+                "{} m/s is above the speed limit of edge {first:?} ({:.2} m/s); expected at most that",
+                s.depart_speed, edge.speed
+            ),
         ));
     }
     Ok(())
@@ -744,12 +812,15 @@ impl Scenario {
         let ego = parse_ego_file(&ego_file)?;
         validate_ego(&ego_file, &ego, &net_info)?;
         let files: Vec<PathBuf> = cfg.routes.iter().chain(&cfg.additional).cloned().collect();
-        let ego_type = match crate::ego_type::defined_in(&files)? {
-            true => None,
-            false => Some(crate::ego_type::write_in(
-                &crate::ego_type::generated_dir(),
-                cfg.sublane,
-            )?),
+        let (ego_type, ego_class) = match crate::ego_type::class_in(&files)? {
+            Some(class) => (None, class),
+            None => (
+                Some(crate::ego_type::write_in(
+                    &crate::ego_type::generated_dir(),
+                    cfg.sublane,
+                )?),
+                crate::ego_type::OUR_VCLASS.to_owned(),
+            ),
         };
         let mut scenario = Scenario {
             name: stem_of(&sumocfg),
@@ -765,6 +836,7 @@ impl Scenario {
             ego,
             net: net_info,
             ego_type,
+            ego_class,
         };
         let mut args = Vec::new();
         let additional: Vec<PathBuf> = scenario
@@ -894,6 +966,7 @@ mod tests {
                     width: 3.2,
                     from: format!("{id}0"),
                     to: format!("{id}1"),
+                    lane_access: Vec::new(),
                 },
             );
         }
@@ -942,6 +1015,13 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("ego.depart_pos"), "{e}");
+        let mut fast = ego(&["a"], 0, 5.0);
+        fast.ego.depart_speed = 31.0;
+        let e = validate_ego(p, &fast, &net()).unwrap_err().to_string();
+        assert!(
+            e.contains("ego.depart_speed") && e.contains("speed limit") && e.contains("30.00"),
+            "{e}"
+        );
         let mut g = ego(&["a"], 0, 5.0);
         g.episode.goal = Some(Goal {
             edge: "b".into(),
@@ -952,6 +1032,29 @@ mod tests {
             e.contains("episode.goal.edge") && e.contains("not on the ego's route"),
             "{e}"
         );
+    }
+
+    #[test]
+    fn a_cfg_and_a_sumocfg_name_their_ego_file_alike() {
+        assert_eq!(stem_of(Path::new("a/mine.sumocfg")), "mine");
+        assert_eq!(stem_of(Path::new("a/mine.cfg")), "mine");
+        assert_eq!(stem_of(Path::new("a/mine.net.cfg")), "mine.net");
+    }
+
+    #[test]
+    fn lanes_closed_to_the_ego_are_no_lanes() {
+        use crate::permissions::Access;
+        let mut n = net();
+        let b = n.edges.get_mut("b").unwrap();
+        b.lane_access = vec![
+            Access::from_attributes(Some("emergency"), None),
+            Access::All,
+            Access::from_attributes(None, Some("all")),
+        ];
+        assert!(!n.usable("b", 0, "passenger") && n.usable("b", 0, "emergency"));
+        assert!(n.usable("b", 1, "passenger") && !n.usable("b", 3, "passenger"));
+        assert_eq!(n.neighbours_usable("b", 1, 3, "passenger"), (false, false));
+        assert_eq!(n.neighbours_usable("a", 0, 2, "passenger"), (true, false));
     }
 
     #[test]

@@ -487,3 +487,30 @@ fn removing_the_watched_ego_keeps_sumo_alive() {
     assert!(info.inserted_pos > 0.0);
     env.step(Action::Idle).unwrap();
 }
+
+#[test]
+fn per_metre_weighs_the_training_reward_by_distance_where_a_goal_ends_the_episode() {
+    let mut cfg = EnvConfig::default();
+    cfg.training.per_metre = Some(true);
+    for (net, goal) in [("merge", true), ("highway-fast", false)] {
+        let mut env = env_on(common::scenario(net), cfg.clone(), StartKind::Main);
+        env.reset(4).unwrap();
+        let mut weighed = 0;
+        for _ in 0..6 {
+            // Slowing from 25 m/s: metres per step other than the reference's 25.
+            let out = env.step(Action::Slower).unwrap();
+            // The evaluation reward is untouched; training's is it times metres / 25.
+            let want = if goal && !out.record.collision {
+                out.reward * out.record.speed / 25.0
+            } else {
+                out.reward
+            };
+            assert!((out.train_reward - want).abs() < 1e-12, "{net}: {out:?}");
+            weighed += usize::from(out.train_reward != out.reward);
+            if out.done.is_some() {
+                break;
+            }
+        }
+        assert_eq!(weighed > 0, goal, "{net}");
+    }
+}

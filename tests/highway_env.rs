@@ -62,6 +62,7 @@ fn net_of(roads: &[Road]) -> NetInfo {
                 width: 4.0,
                 from: r.from.clone(),
                 to: r.to.clone(),
+                lane_access: Vec::new(),
             },
         );
     }
@@ -108,7 +109,13 @@ fn ours(o: &Observed) -> [f64; 3] {
     let others: Vec<VehicleState> = o.others.iter().map(|p| to_sumo(p, &net)).collect();
     let road = EgoRoad::of(&net, &ego);
     let vehicles = grid_vehicles(&net, &ego, &road, sumo_angle(o.ego.lane_heading), &others);
-    decode(o.ego.target_speed, &vehicles, road.exists(), 10.0, 1.0)
+    decode(
+        o.ego.target_speed,
+        &vehicles,
+        road.exists(&net, "passenger"),
+        10.0,
+        1.0,
+    )
 }
 
 fn car(road: [&str; 2], lane: u32, s: f64, speed: f64) -> Value {

@@ -217,7 +217,10 @@ fn a_scenario_without_an_ego_type_gets_ours_with_the_lane_model_it_needs() {
     fs::write(&types, format!("{}{}", &text[..start], &text[end..])).unwrap();
     let s = Scenario::load(cfg.to_str().unwrap(), &common::root()).unwrap();
     let added = fs::read_to_string(s.ego_type.as_ref().unwrap()).unwrap();
-    assert!(added.contains("id=\"ego\"") && added.contains("\"LC2013\""), "{added}");
+    assert!(
+        added.contains("id=\"ego\"") && added.contains("\"LC2013\""),
+        "{added}"
+    );
     drives(s);
     // Under the sublane model (whose background types leave SUMO to choose theirs), LC2013
     // is refused by SUMO: the ego's type is SL2015.
@@ -233,4 +236,105 @@ fn a_scenario_without_an_ego_type_gets_ours_with_the_lane_model_it_needs() {
     let added = fs::read_to_string(s.ego_type.as_ref().unwrap()).unwrap();
     assert!(added.contains("\"SL2015\""), "{added}");
     drives(s);
+}
+
+/// A two-way road as netconvert builds it: `E1` (three lanes east, the rightmost a shoulder
+/// only emergency vehicles may use) and `-E1` (three lanes west, busy); the ego on `E1`'s
+/// middle lane. Returns the directory and the `.sumocfg`.
+fn two_way_road() -> (tempfile::TempDir, std::path::PathBuf) {
+    let d = tempfile::tempdir().unwrap();
+    let p = |n: &str| d.path().join(n);
+    fs::write(
+        p("two.nod.xml"),
+        "<nodes><node id=\"A\" x=\"0\" y=\"0\"/><node id=\"B\" x=\"2000\" y=\"0\"/></nodes>",
+    )
+    .unwrap();
+    fs::write(
+        p("two.edg.xml"),
+        "<edges><edge id=\"E1\" from=\"A\" to=\"B\" numLanes=\"3\" speed=\"33\">\
+         <lane index=\"0\" allow=\"emergency\"/></edge>\
+         <edge id=\"-E1\" from=\"B\" to=\"A\" numLanes=\"3\" speed=\"33\"/></edges>",
+    )
+    .unwrap();
+    let out = std::process::Command::new(common::pinned().netconvert())
+        .args(["--node-files", "two.nod.xml", "--edge-files", "two.edg.xml"])
+        .args(["--no-turnarounds", "true", "-o", "two.net.xml"])
+        .current_dir(d.path())
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    fs::write(
+        p("two.rou.xml"),
+        "<routes><route id=\"back\" edges=\"-E1\"/>\
+         <flow id=\"oncoming\" route=\"back\" begin=\"0\" end=\"100000\" vehsPerHour=\"4000\" \
+         departLane=\"random\" departSpeed=\"max\"/></routes>",
+    )
+    .unwrap();
+    fs::write(
+        p("two.sumocfg"),
+        "<configuration><input><net-file value=\"two.net.xml\"/>\
+         <route-files value=\"two.rou.xml\"/></input>\
+         <time><step-length value=\"0.2\"/></time>\
+         <processing><lanechange.duration value=\"1.0\"/></processing></configuration>",
+    )
+    .unwrap();
+    fs::write(
+        p("two.ego.toml"),
+        "[ego]\nroute = [\"E1\"]\ndepart_lane = 1\ndepart_pos = 300.0\n\
+         [episode]\nduration_s = 20.0\nwarmup_s = 80.0\n",
+    )
+    .unwrap();
+    let cfg = p("two.sumocfg");
+    (d, cfg)
+}
+
+#[test]
+fn oncoming_traffic_and_a_closed_lane_are_no_traffic_and_no_lane() {
+    use sumo_llm_rl::env::{Action, ObsMode};
+    let (_d, cfg) = two_way_road();
+    for mode in [ObsMode::Paper, ObsMode::Geometric] {
+        let s = Scenario::load(cfg.to_str().unwrap(), &common::root()).unwrap();
+        assert_eq!(s.ego_class, "passenger");
+        let sim = TraciSim::for_scenario(common::sumo(), &s, 1, false).unwrap();
+        let mut ec = EnvConfig::default();
+        ec.observation.mode = mode;
+        let (horizon, missing) = (ec.observation.horizon_s, ec.observation.missing_lane_ttc);
+        let mut env = Env::new(Box::new(sim), s, ec, StartKind::Main).unwrap();
+        let info = env.reset(0).unwrap();
+        assert_eq!(
+            info.observation.ttc,
+            [horizon, horizon, missing],
+            "{mode:?}"
+        );
+        // The shoulder (lane 0) is closed to the ego: no change is requested.
+        let out = env.step(Action::LaneRight).unwrap();
+        assert!(out.record.lc_commanded && !out.record.lc_executed);
+        let mut oncoming_close = 0;
+        for _ in 0..8 {
+            let out = env.step(Action::Idle).unwrap();
+            assert_eq!(out.record.lane, 1, "{mode:?}");
+            // Only oncoming traffic on the road: nothing to collide with in any lane.
+            let ttc = out.observation.ttc;
+            assert_eq!(
+                ttc,
+                [horizon, horizon, missing],
+                "{mode:?}: {:?}",
+                out.record
+            );
+            let (ego, others) = env.surroundings().unwrap();
+            oncoming_close += others
+                .iter()
+                .filter(|o| o.road == "-E1" && o.lane == 1 && (o.x - ego.x).abs() < 150.0)
+                .count();
+        }
+        // The old reading took `-E1` for a road leading into `E1` and these for the ego's
+        // own lane.
+        assert!(oncoming_close >= 4, "{mode:?}: {oncoming_close}");
+        let out = env.step(Action::LaneLeft).unwrap();
+        assert!(out.record.lc_executed, "the open lane still takes a change");
+    }
 }

@@ -232,3 +232,22 @@ fn an_episode_without_a_gap_runs_on_a_substitute_seed_for_every_agent() {
     }
     assert!(seeds[0].iter().any(|s| *s >= stride), "{:?}", seeds[0]);
 }
+
+#[test]
+fn a_training_whose_seed_leaves_no_gap_starts_on_the_substitute_seed() {
+    // The same traffic as above: seed 2 leaves the ego no gap, and a training's first reset
+    // used to stop on it with "could not insert the ego".
+    let dir = tempfile::tempdir().unwrap();
+    let out = common::pinned_bin()
+        .args([
+            "train", "--net", "merge", "--seed", "2", "--steps", "60", "-q",
+        ])
+        .args(["--speed-spread", "0", "--out"])
+        .arg(dir.path().join("run"))
+        .output()
+        .unwrap();
+    common::ok(&out);
+    let meta: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.path().join("run/model.json")).unwrap()).unwrap();
+    assert_eq!(meta["steps"], 60);
+}

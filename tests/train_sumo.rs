@@ -223,7 +223,7 @@ fn idle_and_random_stand_beside_every_result_computed_once_and_kept() {
     let d = tempfile::tempdir().unwrap();
     // Seven episodes: a key no other test uses, so the kept files below are this test's.
     let main = |out: &str, extra: &[&str]| {
-        common::pinned_bin()
+        common::pinned_bin_own_cache()
             .args(["--net", "highway-fast", "--steps", "100", "--episodes", "7"])
             .args(["--dqn", "learning_starts=50"])
             .args(extra)
@@ -278,15 +278,21 @@ fn idle_and_random_stand_beside_every_result_computed_once_and_kept() {
     assert!(html.contains("idle (baseline)") && html.contains("random (baseline)"));
     assert!(html.contains("sumo (baseline)"));
     assert!(b["kept_in"]["sumo"].is_string(), "{b}");
-    // Kept and reused: a mark put into the kept file shows in the next run.
+    // Kept inside --out, and reused: a mark put into the kept file shows in the next run
+    // there (`--overwrite` keeps the cache) and in one naming the cache.
+    let cache = d.path().join("a/baseline-cache");
     let kept = std::path::PathBuf::from(b["kept_in"]["idle"].as_str().unwrap());
+    assert!(kept.starts_with(&cache), "{kept:?}");
     let mut k = read(&kept);
     k["metrics"]["mean_return"] = serde_json::json!(-123.5);
     std::fs::write(&kept, k.to_string()).unwrap();
-    let r = main("b", &[]);
-    let _ = std::fs::remove_file(&kept);
+    let r = main("a", &["--overwrite"]);
     common::ok(&r);
     assert!(String::from_utf8_lossy(&r.stdout).contains("-123.50"));
+    let r = main("b", &["--baseline-cache", cache.to_str().unwrap()]);
+    common::ok(&r);
+    assert!(String::from_utf8_lossy(&r.stdout).contains("-123.50"));
+    assert!(!d.path().join("b/baseline-cache").exists());
     let r = main("c", &["--no-baselines"]);
     common::ok(&r);
     assert!(!d.path().join("c/eval/highway-fast/baselines.json").exists());

@@ -95,7 +95,8 @@ impl RlEnv for EnvAdapter<'_> {
         self.episodes += 1;
         let first_here = !std::mem::replace(&mut self.reset_here, true);
         let info = match (k, first_here, self.resets) {
-            (0, _, _) => self.env.reset(self.seed)?,
+            // Where the run's seed leaves no gap, the substitute seeds evaluation uses.
+            (0, _, _) => self.env.reset_with_a_gap(self.seed)?.1,
             // A resumed process has no traffic to continue: fresh traffic from the episode's
             // own training seed, so the sequence goes on instead of starting again.
             (_, true, _) | (_, _, TrainResets::Seeded) => {

@@ -137,10 +137,15 @@ pub struct Cli {
     /// own --jobs); every episode's results are those of --jobs 1. TraCI only.
     #[arg(long, value_name = "N", default_value_t = 1)]
     pub jobs: usize,
-    /// Skip evaluating IDLE and random beside the agent (they are computed once per net,
-    /// episodes, SUMO version and environment settings, and kept in runs/baseline-cache/).
+    /// Skip evaluating IDLE, random and SUMO's driver beside the agent (they are computed
+    /// once per net, episodes, SUMO version and environment settings, and kept in the
+    /// baseline cache).
     #[arg(long, global = true)]
     pub no_baselines: bool,
+    /// Where the baselines are kept for reuse (default: baseline-cache/ in --out; without
+    /// --out, runs/baseline-cache/ in the checkout, beside the default run directories).
+    #[arg(long, global = true, value_name = "DIR")]
+    pub baseline_cache: Option<PathBuf>,
     /// Continue training from the checkpoint in --out.
     #[arg(long, global = true)]
     pub resume: bool,

@@ -42,6 +42,7 @@ pub fn sweep(cli: &Cli, root: &Path, s: &SweepArgs) -> SweepOptions {
         quiet: cli.quiet,
         check_cell: check_cell_flags,
         report: sweep_report,
+        baseline_cache: cli.baseline_cache.clone(),
     }
 }
 

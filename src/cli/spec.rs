@@ -86,7 +86,20 @@ pub fn build_spec(cli: &Cli, root: &Path, job: CliJob) -> Result<RunSpec> {
         envs: if trains { cli.envs } else { 1 },
         record_neighbours: cli.record.contains(&RecordKind::Neighbours),
         baselines: !cli.no_baselines,
+        baseline_cache: baseline_cache(cli, root),
     })
+}
+
+/// `--baseline-cache`, else inside `--out` (a run writes nothing outside it), else the
+/// checkout's `runs/`, where the default run directories go too.
+fn baseline_cache(cli: &Cli, root: &Path) -> PathBuf {
+    let dir = crate::run::baselines::CACHE_DIR;
+    cli.baseline_cache
+        .clone()
+        .unwrap_or_else(|| match &cli.out {
+            Some(out) => out.join(dir),
+            None => root.join("runs").join(dir),
+        })
 }
 
 /// The DQN and environment settings `cli` resolves to, checked as a run checks them (for a

@@ -172,12 +172,21 @@ pub struct TrainingReward {
     /// Whether the training reward is normalised to [0, 1] (the reward's own `normalize`).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub normalize: Option<bool>,
+    /// Where an episode ends at a goal (merge), weight each step's training reward but a
+    /// collision's by the metres the ego covers in it over [`PER_METRE_REFERENCE_M`]: a
+    /// return per metre, which no longer pays for time spent on the way to the goal.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub per_metre: Option<bool>,
 }
+
+/// The metres of one policy step that weigh 1 under `per_metre`: a second at 25 m/s, the
+/// middle target speed (IDLE's).
+pub const PER_METRE_REFERENCE_M: f64 = 25.0;
 
 impl TrainingReward {
     /// Trains on the evaluation reward itself (the paper).
     pub fn is_paper(&self) -> bool {
-        self.collision_steps.is_none() && self.normalize.is_none()
+        self.collision_steps.is_none() && self.normalize.is_none() && self.per_metre.is_none()
     }
 
     /// The highway reward's weights as training uses them.
@@ -481,11 +490,14 @@ mod tests {
         let t = TrainingReward {
             collision_steps: Some(10.0),
             normalize: Some(false),
+            per_metre: None,
         };
         let (h, m) = (t.highway(&c.reward), t.merge(&c.merge_reward));
         assert!((h.collision + 5.0).abs() < 1e-12 && !h.normalize, "{h:?}");
         assert!((m.collision + 3.0).abs() < 1e-12 && !m.normalize, "{m:?}");
         assert_eq!((h.high_speed, m.merging_speed), (0.4, -0.5));
+        let c = EnvConfig::from_toml("[training]\nper_metre = true\n", "x.toml").unwrap();
+        assert!(!c.training.is_paper());
         let e = EnvConfig::from_toml("[training]\ncollision_steps = -1.0\n", "x.toml").unwrap_err();
         assert!(e.to_string().contains("training.collision_steps"), "{e}");
         let e = EnvConfig::from_toml("[training]\ncolision = 1.0\n", "x.toml").unwrap_err();

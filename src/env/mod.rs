@@ -33,7 +33,9 @@ pub enum EnvError {
     Sim(#[from] SimError),
     #[error(
         "could not insert the ego on {lane} near {pos} m after {attempts} attempts \
-         (no safe gap within {search} m)"
+         (no safe gap within {search} m): widen the search (`[ego] insert_search_m`, \
+         `insert_attempts` in the env config), move the start (`depart_lane`, `depart_pos` in \
+         the ego file) or thin the traffic (`--demand-scale`)"
     )]
     NoGap {
         lane: String,
@@ -347,15 +349,19 @@ impl Env {
         target: f64,
     ) -> (Observation, observation::LaneTtc) {
         let o = &self.cfg.observation;
+        let class = &self.scenario.ego_class;
+        let exist = self
+            .scenario
+            .net
+            .neighbours_usable(&ego.road, ego.lane, lanes, class);
         let exact = observation::exact_ttc(
             ego,
             neighbours,
-            lanes,
+            exist,
             self.lane_width(&ego.road),
             o.horizon_s,
             o.missing_lane_ttc,
         );
-        let exist = observation::lanes_exist(ego.lane, lanes);
         let paper = (o.mode == ObsMode::Paper).then(|| self.paper_ttc(ego, neighbours, target));
         (
             observation::observe(ego.speed, exact, paper, exist, o),
@@ -383,7 +389,7 @@ impl Env {
         ttc_grid::decode(
             target,
             &vehicles,
-            road.exists(),
+            road.exists(net, &self.scenario.ego_class),
             o.horizon_s,
             o.missing_lane_ttc,
         )

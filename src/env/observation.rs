@@ -38,7 +38,14 @@ pub fn lanes_exist(ego_lane: i32, lanes_on_edge: u32) -> (bool, bool) {
     (left, right)
 }
 
-/// Exact TTCs (continuous, capped at `horizon`), with `missing` for lanes that do not exist.
+/// Whether another vehicle drives the ego's way (headings less than 90° apart): oncoming
+/// traffic on a two-way road never counts in any TTC, whatever lane it is in.
+pub fn same_direction(ego_angle_deg: f64, other_angle_deg: f64) -> bool {
+    (other_angle_deg - ego_angle_deg).to_radians().cos() > 0.0
+}
+
+/// Exact TTCs (continuous, capped at `horizon`), with `missing` for the lanes `exists` says
+/// are none (`(left, right)`: off the road, or closed to the ego's class).
 ///
 /// For each lane, the smallest TTC with a vehicle ahead the ego is closing on and, on the side
 /// lanes, with a vehicle behind closing on the ego; gaps are bumper to bumper. A vehicle
@@ -46,7 +53,7 @@ pub fn lanes_exist(ego_lane: i32, lanes_on_edge: u32) -> (bool, bool) {
 pub fn exact_ttc(
     ego: &EgoState,
     others: &[VehicleState],
-    lanes_on_edge: u32,
+    exists: (bool, bool),
     lane_width: f64,
     horizon: f64,
     missing: f64,
@@ -56,7 +63,7 @@ pub fn exact_ttc(
     // Left normal of the heading (SUMO angles are clockwise from north).
     let (lx, ly) = (-hy, hx);
     let mut ttc = [horizon; 3];
-    for o in others {
+    for o in others.iter().filter(|o| same_direction(ego.angle, o.angle)) {
         let dx = o.x - ego.x;
         let dy = o.y - ego.y;
         let long = dx * hx + dy * hy;
@@ -90,7 +97,7 @@ pub fn exact_ttc(
         };
         ttc[slot] = ttc[slot].min(t);
     }
-    let (left, right) = lanes_exist(ego.lane, lanes_on_edge);
+    let (left, right) = exists;
     for t in &mut ttc {
         *t = t.min(horizon).max(0.0);
     }
@@ -195,7 +202,7 @@ mod tests {
             car(125.0, 1.0, 25.0),
             car(70.0, -1.0, 35.0),
         ];
-        let t = exact_ttc(&e, &others, 3, 3.2, 10.0, 1.0);
+        let t = exact_ttc(&e, &others, (true, true), 3.2, 10.0, 1.0);
         assert!((t[1] - 5.0).abs() < 1e-12, "{t:?}");
         // Left leader: gap 20 m, closing 5 m/s -> 4 s.
         assert!((t[0] - 4.0).abs() < 1e-12, "{t:?}");
@@ -208,23 +215,40 @@ mod tests {
         let e = ego(25.0, 1);
         let others = [car(50.0, 0.0, 35.0), car(200.0, 0.0, 30.0)];
         assert_eq!(
-            exact_ttc(&e, &others, 3, 3.2, 10.0, 1.0),
+            exact_ttc(&e, &others, (true, true), 3.2, 10.0, 1.0),
             [10.0, 10.0, 10.0]
         );
+    }
+
+    #[test]
+    fn oncoming_traffic_never_counts() {
+        let e = ego(30.0, 1);
+        // Two cars 60 m ahead coming the other way at 20 m/s (headings 180 degrees from the
+        // ego's): 1 s apart in the ego's lane, they would read 1.1 s.
+        let mut others = [car(165.0, 0.0, 20.0), car(165.0, 1.0, 20.0)];
+        for o in &mut others {
+            o.angle = 270.0;
+        }
+        let t = exact_ttc(&e, &others, (true, true), 3.2, 10.0, 1.0);
+        assert_eq!(t, [10.0; 3]);
+        // The same cars driving the ego's way do count.
+        others[0].angle = 95.0;
+        let t = exact_ttc(&e, &others, (true, true), 3.2, 10.0, 1.0);
+        assert!(t[1] < 10.0 && t[0] == 10.0, "{t:?}");
     }
 
     #[test]
     fn missing_lanes_and_the_horizon_cap() {
         let e = ego(30.0, 0);
         // A standing car 395 m ahead: 13 s away at 30 m/s, beyond the horizon.
-        let t = exact_ttc(&e, &[car(500.0, 0.0, 0.0)], 1, 3.2, 10.0, 1.0);
+        let t = exact_ttc(&e, &[car(500.0, 0.0, 0.0)], (false, false), 3.2, 10.0, 1.0);
         assert_eq!(t, [1.0, 10.0, 1.0]);
     }
 
     #[test]
     fn overlap_is_zero() {
         let e = ego(25.0, 1);
-        let t = exact_ttc(&e, &[car(102.0, 1.0, 25.0)], 3, 3.2, 10.0, 1.0);
+        let t = exact_ttc(&e, &[car(102.0, 1.0, 25.0)], (true, true), 3.2, 10.0, 1.0);
         assert_eq!(t[0], 0.0);
     }
 
@@ -280,7 +304,7 @@ mod tests {
         let mut e = ego(30.0, 2);
         e.lane_pos_lat = -1.28;
         e.y = -1.28;
-        let t = exact_ttc(&e, &[car(130.0, -1.0, 20.0)], 3, 3.2, 10.0, 1.0);
+        let t = exact_ttc(&e, &[car(130.0, -1.0, 20.0)], (true, true), 3.2, 10.0, 1.0);
         assert!((t[2] - 2.5).abs() < 1e-12, "{t:?}");
     }
 }

@@ -14,7 +14,8 @@ pub const SUMO_SPEED_CHANGE: f64 = 1.0;
 /// What the agent asked for and what of it reached SUMO.
 pub(super) struct Acted {
     pub action: Action,
-    /// A lane change was requested from SUMO (not on a junction, not off the road).
+    /// A lane change was requested from SUMO (not on a junction, not off the road, not
+    /// into a lane closed to the ego's class).
     pub lc_executed: bool,
 }
 
@@ -49,7 +50,10 @@ impl Env {
             // On a junction's internal edge a lane change cannot be requested.
             None
         } else {
+            // A lane closed to the ego's class is no lane: the change is not requested.
+            let net = &self.scenario.net;
             actions::target_lane(action, ep.ego.lane, ep.lanes)
+                .filter(|&t| net.usable(&ep.ego.road, t, &self.scenario.ego_class))
         };
         if let Some(t) = target_lane {
             self.sim
@@ -171,14 +175,24 @@ impl Env {
             merging_speed: self.merging_speed(&ep.ego, &ep.neighbours, speeds[ep.target_idx]),
         };
         let t = &self.cfg.training;
+        // A goal ends the episode sooner the faster the ego drives: per metre, the return
+        // stops ranking slow agents above fast ones.
+        let per_metre =
+            t.per_metre == Some(true) && self.scenario.ego.episode.goal.is_some() && !input.crashed;
+        let metres = if per_metre {
+            ep.ego.speed / super::config::PER_METRE_REFERENCE_M
+        } else {
+            1.0
+        };
         if self.scenario.ego.merge.is_some() {
             let w = &self.cfg.merge_reward;
-            (reward::merge(w, &input), reward::merge(&t.merge(w), &input))
+            let train = reward::merge(&t.merge(w), &input) * metres;
+            (reward::merge(w, &input), train)
         } else {
             let w = &self.cfg.reward;
             (
                 reward::highway(w, &input),
-                reward::highway(&t.highway(w), &input),
+                reward::highway(&t.highway(w), &input) * metres,
             )
         }
     }

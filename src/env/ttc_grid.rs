@@ -144,15 +144,18 @@ impl EgoRoad {
         }
     }
 
-    /// Whether the lanes to the driver's left and right exist on the ego's road.
-    pub fn exists(&self) -> (bool, bool) {
-        super::observation::lanes_exist(self.lane, self.lanes)
+    /// Whether the lanes to the driver's left and right exist on the ego's road and admit
+    /// its class `vclass`.
+    pub fn exists(&self, net: &NetInfo, vclass: &str) -> (bool, bool) {
+        net.neighbours_usable(&self.edge, self.lane, self.lanes, vclass)
     }
 }
 
 /// The vehicles of a SUMO frame in highway-env's terms. `lane_heading_deg` is the direction of
 /// the ego's lane at the ego (SUMO degrees); distances are measured along it, as highway-env's
-/// `lane_distance_to` does. Vehicles on roads not connected to the ego's are left out.
+/// `lane_distance_to` does. Vehicles on roads not connected to the ego's are left out, and so
+/// is oncoming traffic (highway-env has none: on a SUMO two-way road the opposite edge
+/// `-E1` leads into `E1` and would read as the ego's own lanes).
 pub fn grid_vehicles(
     net: &NetInfo,
     ego: &EgoState,
@@ -165,6 +168,9 @@ pub fn grid_vehicles(
     let (ex, ey) = centre(ego.x, ego.y, ego.angle, ego.length);
     let mut out = Vec::with_capacity(others.len());
     for o in others {
+        if !super::observation::same_direction(ego.angle, o.angle) {
+            continue;
+        }
         let (edge, lane) = net.resolve_lane(&o.road, o.lane);
         if !net.connected(&road.edge, edge, CONNECTED_DEPTH) {
             continue;

@@ -93,8 +93,11 @@ pub fn baseline_label(agent: &str) -> &str {
     }
 }
 
+/// The baseline cache's directory name, inside a run's or a sweep's `--out`.
+pub const BASELINE_CACHE_DIR: &str = "baseline-cache";
+
 /// `eval/<net>/baselines.json`: IDLE's, random's and SUMO's driver's metrics on the same episodes as the
-/// agent's, and the cache file each came from (`runs/baseline-cache/`).
+/// agent's, and the cache file each came from (the baseline cache).
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct BaselinesFile {
     pub agents: BTreeMap<String, Metrics>,

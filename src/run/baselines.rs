@@ -1,9 +1,10 @@
-//! IDLE, random and SUMO's own driver beside every result: their metrics on the run's eval net with the same
-//! episode seeds, SUMO version and environment settings, computed once and kept in
-//! `runs/baseline-cache/` for every later run with the same key (a hash of those inputs, the net
-//! by content).
+//! IDLE, random and SUMO's own driver beside every result: their metrics on the run's eval
+//! net with the same episode seeds, SUMO version and environment settings, computed once and
+//! kept in the baseline cache (`--baseline-cache`, by default `baseline-cache/` in the run's
+//! `--out`; a sweep's children share their sweep's) for every later run with the same key (a
+//! hash of those inputs, the net by content).
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 
@@ -32,10 +33,7 @@ pub struct Kept {
     pub metrics: Metrics,
 }
 
-/// Where the baselines are kept.
-pub fn cache_dir(root: &Path) -> PathBuf {
-    root.join("runs").join("baseline-cache")
-}
+pub use crate::eval::metrics::BASELINE_CACHE_DIR as CACHE_DIR;
 
 /// A hash of everything a baseline's result depends on (`net_sha256`: the net's content).
 fn key(spec: &RunSpec, net_sha256: &str, sumo_version: &str, agent: AgentKind) -> Result<String> {
@@ -69,7 +67,9 @@ pub fn for_net(
     let net_sha256 = Scenario::load(net, root)?.content_hash()?;
     for agent in AGENTS {
         let key = key(spec, &net_sha256, &sumo.version, agent)?;
-        let path = cache_dir(root).join(format!("{name}-{}-{}.json", agent.name(), &key[..16]));
+        let path = spec
+            .baseline_cache
+            .join(format!("{name}-{}-{}.json", agent.name(), &key[..16]));
         let kept = if let Some(k) = read(&path, &key) {
             k
         } else {

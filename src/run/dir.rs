@@ -11,6 +11,7 @@
 //! candidates/, policy.safetensors, selection.json   the snapshots, the chosen policy, the choice
 //! train.csv, train-llm.json, train.png, train.svg   the training's log and figures
 //! llm-cache.sqlite[-wal|-shm|-journal]   LLM answers (a cache: kept by --overwrite)
+//! baseline-cache/              IDLE's, random's and SUMO's driver's results (a cache: kept)
 //! eval/                        the evaluation's results per net (show and replay add theirs)
 //! summary.md, report.html, sumo.log
 //! ```
@@ -101,6 +102,7 @@ const RESULTS: &[&str] = &[
     "sumo.log",
 ];
 const CACHE: &[&str] = &[
+    super::baselines::CACHE_DIR,
     "llm-cache.sqlite",
     "llm-cache.sqlite-wal",
     "llm-cache.sqlite-shm",

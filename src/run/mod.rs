@@ -168,10 +168,13 @@ pub struct RunSpec {
     /// after every step; not in config.toml, since the results are the same either way.
     #[serde(skip)]
     pub record_neighbours: bool,
-    /// Evaluate IDLE and random beside the agent (kept in `runs/baseline-cache/`; `--no-baselines`
-    /// skips them); not in config.toml, since the agent's results are the same either way.
+    /// Evaluate IDLE, random and SUMO's driver beside the agent (`--no-baselines` skips
+    /// them); not in config.toml, since the agent's results are the same either way.
     #[serde(skip)]
     pub baselines: bool,
+    /// Where they are kept for reuse (`--baseline-cache`; default `<out>/baseline-cache/`).
+    #[serde(skip)]
+    pub baseline_cache: PathBuf,
     /// Evaluation environments at once (`eval --jobs`); not in config.toml, since the
     /// results are the same whatever it is.
     #[serde(skip)]

@@ -85,6 +85,8 @@ pub struct SweepOptions {
     /// Writes the report of the results in the first directory into the second, and says
     /// what it wrote (the caller's report command: the sweep does not depend on it).
     pub report: fn(&Path, &Path) -> std::result::Result<String, String>,
+    /// `--baseline-cache`: the cells' baselines kept there instead of in the sweep's `--out`.
+    pub baseline_cache: Option<PathBuf>,
 }
 
 /// The grid as loaded, before a shard is taken of it.
@@ -249,6 +251,12 @@ fn run_cells(
         common_args.extend(["--sumo-home".to_string(), absolute(h).display().to_string()]);
     }
     common_args.push("--no-provision".into());
+    // Every cell's baselines in one cache: the one named, else inside the sweep's directory.
+    let cache = opts.baseline_cache.as_deref().map_or_else(
+        || absolute(&grid.out).join(crate::eval::metrics::BASELINE_CACHE_DIR),
+        absolute,
+    );
+    common_args.extend(["--baseline-cache".into(), cache.display().to_string()]);
     let jobs = opts
         .jobs
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, std::num::NonZero::get));

@@ -13,8 +13,17 @@ use sumo_llm_rl::provision::{self, Origin, SumoInstall};
 use sumo_llm_rl::scenario::Scenario;
 use sumo_llm_rl::traci::{launch, Client, SumoProcess, VehicleSpec};
 
-/// The binary under test.
+/// The binary under test, with the baselines of every test in one cache (each test's own
+/// `--out` would compute them again; `bin_own_cache` for a test of the cache's place).
 pub fn bin() -> std::process::Command {
+    let mut c = bin_own_cache();
+    c.arg("--baseline-cache")
+        .arg(Path::new(env!("CARGO_TARGET_TMPDIR")).join("baseline-cache"));
+    c
+}
+
+/// The binary under test as a user runs it.
+pub fn bin_own_cache() -> std::process::Command {
     std::process::Command::new(env!("CARGO_BIN_EXE_sumo-llm-rl"))
 }
 
@@ -23,9 +32,18 @@ pub fn pinned_home() -> PathBuf {
     pinned().home.clone().expect("the pinned SUMO has a home")
 }
 
-/// The binary under test on the pinned SUMO, without progress bars.
+/// The binary under test on the pinned SUMO, without progress bars (the tests' shared
+/// baseline cache as [`bin`]).
 pub fn pinned_bin() -> std::process::Command {
     let mut c = bin();
+    c.arg("--sumo-home").arg(pinned_home()).arg("--quiet");
+    c
+}
+
+/// [`pinned_bin`] with the run's own baseline cache (inside its `--out`).
+#[allow(dead_code)]
+pub fn pinned_bin_own_cache() -> std::process::Command {
+    let mut c = bin_own_cache();
     c.arg("--sumo-home").arg(pinned_home()).arg("--quiet");
     c
 }
