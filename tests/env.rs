@@ -447,11 +447,14 @@ fn backend_frames_equal_plain_getters() {
 
 #[test]
 fn env_config_from_configs_dir_and_bad_files() {
-    // The paper's file is the defaults; ours differs only in what training optimises.
+    // The paper's file is the defaults; ours differs only in what training optimises and in
+    // what a missing lane reads.
     let p: PathBuf = common::root().join("configs/paper/env.toml");
     assert_eq!(EnvConfig::load(&p).unwrap(), EnvConfig::default());
-    let ours = EnvConfig::load(&common::root().join("configs/env.toml")).unwrap();
+    let mut ours = EnvConfig::load(&common::root().join("configs/env.toml")).unwrap();
     assert_eq!(ours.training.normalize, Some(false));
+    assert_eq!(ours.observation.missing_lane_ttc, 0.0);
+    ours.observation.missing_lane_ttc = EnvConfig::default().observation.missing_lane_ttc;
     assert_eq!(
         EnvConfig {
             training: EnvConfig::default().training,
