@@ -484,7 +484,8 @@ fn a_sumo_killed_under_training_stops_it_with_a_resume_command_that_finishes_it(
         .unwrap_or_else(|| panic!("no resume command in {err}"));
     let args: Vec<&str> = line.split_whitespace().collect();
     assert!(args.contains(&"--resume"), "{line}");
-    let again = common::bin().args(&args).output().unwrap();
+    // The printed command repeats every flag, the tests' baseline cache included.
+    let again = common::bin_own_cache().args(&args).output().unwrap();
     ok(&again);
     check_train_log(&run, 1500);
 }

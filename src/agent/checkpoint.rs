@@ -229,12 +229,15 @@ pub fn load_policy(path: &Path, obs_mode: ObsMode) -> Result<Dqn> {
         true => path.join(WEIGHTS_FILE),
         false => path.to_path_buf(),
     };
+    // A training's own weights are described by `model.json` beside them (checked, and
+    // named in every error) unless a kill left only the weights' copy; a chosen policy or a
+    // snapshot by its own description alone.
     let meta = match meta_in_weights(&weights)? {
-        Some(meta) => {
+        Some(meta) if weights.file_name() != Some(std::ffi::OsStr::new(WEIGHTS_FILE)) => {
             check_meta(&meta, &weights)?;
             meta
         }
-        None => read_meta(path)?.1,
+        _ => read_meta(&weights)?.1,
     };
     if meta.obs_mode != obs_mode {
         return Err(TrainError::Checkpoint {
