@@ -123,7 +123,7 @@ mod tests {
             class_in(&[other.clone(), own]).unwrap().as_deref(),
             Some("passenger")
         );
-        assert_eq!(class_in(&[other.clone()]).unwrap(), None);
+        assert_eq!(class_in(std::slice::from_ref(&other)).unwrap(), None);
         assert_eq!(class_in(&[]).unwrap(), None);
         let bus = d.path().join("bus.add.xml");
         std::fs::write(
