@@ -25,14 +25,12 @@
 pub mod agent;
 pub mod bench;
 pub mod cli;
-pub mod ego_type;
 pub mod env;
 pub mod eval;
 pub mod fonts;
 pub mod fsutil;
 pub mod llm;
 pub mod named;
-pub mod permissions;
 pub mod provision;
 pub mod replay;
 pub mod report;

@@ -247,7 +247,5 @@ fn a_training_whose_seed_leaves_no_gap_starts_on_the_substitute_seed() {
         .output()
         .unwrap();
     common::ok(&out);
-    let meta: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(dir.path().join("run/model.json")).unwrap()).unwrap();
-    assert_eq!(meta["steps"], 60);
+    assert_eq!(common::model_json(&dir.path().join("run"))["steps"], 60);
 }

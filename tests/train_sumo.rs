@@ -316,9 +316,7 @@ fn continued_traffic_with_no_gap_for_the_ego_goes_on_with_fresh_traffic() {
         .output()
         .unwrap();
     common::ok(&out);
-    let meta: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(d.path().join("run/model.json")).unwrap()).unwrap();
-    assert_eq!(meta["steps"], 1500);
+    assert_eq!(common::model_json(&d.path().join("run"))["steps"], 1500);
 }
 
 #[test]

@@ -22,6 +22,11 @@ pub fn bin() -> std::process::Command {
     c
 }
 
+/// A run directory's checkpoint description, `model.json`.
+pub fn model_json(run: &Path) -> serde_json::Value {
+    serde_json::from_slice(&std::fs::read(run.join("model.json")).unwrap()).unwrap()
+}
+
 /// The binary under test as a user runs it.
 pub fn bin_own_cache() -> std::process::Command {
     std::process::Command::new(env!("CARGO_BIN_EXE_sumo-llm-rl"))

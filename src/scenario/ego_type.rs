@@ -7,7 +7,8 @@
 
 use std::path::{Path, PathBuf};
 
-use crate::permissions::DEFAULT_VCLASS;
+use super::permissions::DEFAULT_VCLASS;
+use super::{Result, ScenarioError};
 
 /// The vehicle type every agent's vehicle is inserted with.
 pub const EGO_TYPE: &str = "ego";
@@ -15,27 +16,11 @@ pub const EGO_TYPE: &str = "ego";
 /// The class of the type the harness adds.
 pub const OUR_VCLASS: &str = DEFAULT_VCLASS;
 
-#[derive(Debug, thiserror::Error)]
-pub enum EgoTypeError {
-    #[error("cannot read {path}: {error}")]
-    Read {
-        path: PathBuf,
-        error: std::io::Error,
-    },
-    #[error("{path}: not valid XML: {detail}")]
-    Xml { path: PathBuf, detail: String },
-    #[error("cannot write the ego's vehicle type to {path}: {error}")]
-    Write {
-        path: PathBuf,
-        error: std::io::Error,
-    },
-}
-
 /// The vehicle class of the `vType` with id `ego` that one of `files` (route and additional
 /// files) defines (SUMO's default where it names none), or `None` where none does.
-pub fn class_in(files: &[PathBuf]) -> Result<Option<String>, EgoTypeError> {
+pub fn class_in(files: &[PathBuf]) -> Result<Option<String>> {
     for path in files {
-        let text = std::fs::read_to_string(path).map_err(|error| EgoTypeError::Read {
+        let text = std::fs::read_to_string(path).map_err(|error| ScenarioError::Read {
             path: path.clone(),
             error,
         })?;
@@ -43,7 +28,7 @@ pub fn class_in(files: &[PathBuf]) -> Result<Option<String>, EgoTypeError> {
         if !text.contains(EGO_TYPE) {
             continue;
         }
-        let doc = roxmltree::Document::parse(&text).map_err(|e| EgoTypeError::Xml {
+        let doc = roxmltree::Document::parse(&text).map_err(|e| ScenarioError::Xml {
             path: path.clone(),
             detail: e.to_string(),
         })?;
@@ -84,13 +69,13 @@ pub fn lc_model(sublane: bool) -> &'static str {
 
 /// Writes the ego's type for a scenario with (`sublane`) or without the sublane model into
 /// `dir`, once per content; returns its path.
-pub fn write_in(dir: &Path, sublane: bool) -> Result<PathBuf, EgoTypeError> {
+pub fn write_in(dir: &Path, sublane: bool) -> Result<PathBuf> {
     let xml = additional_xml(lc_model(sublane));
     let hash = crate::fsutil::sha256_hex(xml.as_bytes());
     let path = dir.join(format!("{}-ego.add.xml", &hash[..16]));
     if !path.is_file() {
-        let werr = |error| EgoTypeError::Write {
-            path: path.clone(),
+        let werr = |error| ScenarioError::Io {
+            what: format!("cannot write the ego's vehicle type to {}", path.display()),
             error,
         };
         std::fs::create_dir_all(dir).map_err(werr)?;

@@ -1,7 +1,12 @@
 //! Scenarios: a `.sumocfg`, the network it loads, and the ego's start and episode settings
 //! from the `<name>.ego.toml` beside it (or in `configs/`). Everything is checked against the
 //! network at load time, so a typo in an edge name fails here, naming the file and the field.
-//! Also rebuilds the committed `.net.xml` files from their plain-XML sources.
+//! Also rebuilds the committed `.net.xml` files from their plain-XML sources. Its rooms: the
+//! ego's vehicle type where a scenario has none ([`ego_type`]) and SUMO's lane permissions
+//! ([`permissions`]).
+
+pub mod ego_type;
+pub mod permissions;
 
 use std::collections::{HashMap, HashSet};
 use std::fs;
@@ -49,8 +54,6 @@ pub enum ScenarioError {
     },
     #[error(transparent)]
     Traffic(Box<crate::traffic::TrafficError>),
-    #[error(transparent)]
-    EgoType(#[from] crate::ego_type::EgoTypeError),
     #[error("netconvert failed for {config}: {detail}")]
     Netconvert { config: PathBuf, detail: String },
     #[error("no *.netccfg in {}", dir.display())]
@@ -163,7 +166,7 @@ pub struct EdgeInfo {
     pub from: String,
     pub to: String,
     /// Each lane's permissions, by SUMO lane index (empty: every lane open to all).
-    pub lane_access: Vec<crate::permissions::Access>,
+    pub lane_access: Vec<permissions::Access>,
 }
 
 #[derive(Debug, Clone, Default, PartialEq)]
@@ -557,18 +560,16 @@ fn add_edge(net: &mut NetInfo, e: roxmltree::Node) {
 
 /// The permissions of an edge's lanes in SUMO index order (the net lists them so, but the
 /// `index` attribute says).
-fn lane_access(lanes: &[roxmltree::Node]) -> Vec<crate::permissions::Access> {
-    let mut out = vec![crate::permissions::Access::All; lanes.len()];
+fn lane_access(lanes: &[roxmltree::Node]) -> Vec<permissions::Access> {
+    let mut out = vec![permissions::Access::All; lanes.len()];
     for (i, l) in lanes.iter().enumerate() {
         let index = l
             .attribute("index")
             .and_then(|v| v.parse::<usize>().ok())
             .unwrap_or(i);
         if let Some(slot) = out.get_mut(index) {
-            *slot = crate::permissions::Access::from_attributes(
-                l.attribute("allow"),
-                l.attribute("disallow"),
-            );
+            *slot =
+                permissions::Access::from_attributes(l.attribute("allow"), l.attribute("disallow"));
         }
     }
     out
@@ -812,14 +813,11 @@ impl Scenario {
         let ego = parse_ego_file(&ego_file)?;
         validate_ego(&ego_file, &ego, &net_info)?;
         let files: Vec<PathBuf> = cfg.routes.iter().chain(&cfg.additional).cloned().collect();
-        let (ego_type, ego_class) = match crate::ego_type::class_in(&files)? {
+        let (ego_type, ego_class) = match ego_type::class_in(&files)? {
             Some(class) => (None, class),
             None => (
-                Some(crate::ego_type::write_in(
-                    &crate::ego_type::generated_dir(),
-                    cfg.sublane,
-                )?),
-                crate::ego_type::OUR_VCLASS.to_owned(),
+                Some(ego_type::write_in(&ego_type::generated_dir(), cfg.sublane)?),
+                ego_type::OUR_VCLASS.to_owned(),
             ),
         };
         let mut scenario = Scenario {
@@ -1043,7 +1041,7 @@ mod tests {
 
     #[test]
     fn lanes_closed_to_the_ego_are_no_lanes() {
-        use crate::permissions::Access;
+        use permissions::Access;
         let mut n = net();
         let b = n.edges.get_mut("b").unwrap();
         b.lane_access = vec![
