@@ -31,13 +31,6 @@ impl Observation {
     }
 }
 
-/// Which neighbouring lanes exist for the ego, from the number of lanes of its edge.
-pub fn lanes_exist(ego_lane: i32, lanes_on_edge: u32) -> (bool, bool) {
-    let left = ego_lane + 1 < lanes_on_edge as i32;
-    let right = ego_lane >= 1;
-    (left, right)
-}
-
 /// Whether another vehicle drives the ego's way (headings less than 90° apart): oncoming
 /// traffic on a two-way road never counts in any TTC, whatever lane it is in.
 pub fn same_direction(ego_angle_deg: f64, other_angle_deg: f64) -> bool {
