@@ -93,7 +93,7 @@ pub fn build_spec(cli: &Cli, root: &Path, job: CliJob) -> Result<RunSpec> {
 /// `--baseline-cache`, else inside `--out` (a run writes nothing outside it), else the
 /// checkout's `runs/`, where the default run directories go too.
 fn baseline_cache(cli: &Cli, root: &Path) -> PathBuf {
-    let dir = crate::run::baselines::CACHE_DIR;
+    let dir = crate::eval::metrics::BASELINE_CACHE_DIR;
     cli.baseline_cache
         .clone()
         .unwrap_or_else(|| match &cli.out {

@@ -33,8 +33,6 @@ pub struct Kept {
     pub metrics: Metrics,
 }
 
-pub use crate::eval::metrics::BASELINE_CACHE_DIR as CACHE_DIR;
-
 /// A hash of everything a baseline's result depends on (`net_sha256`: the net's content).
 fn key(spec: &RunSpec, net_sha256: &str, sumo_version: &str, agent: AgentKind) -> Result<String> {
     let env = toml::to_string(&spec.env)

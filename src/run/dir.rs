@@ -102,7 +102,7 @@ const RESULTS: &[&str] = &[
     "sumo.log",
 ];
 const CACHE: &[&str] = &[
-    super::baselines::CACHE_DIR,
+    crate::eval::metrics::BASELINE_CACHE_DIR,
     "llm-cache.sqlite",
     "llm-cache.sqlite-wal",
     "llm-cache.sqlite-shm",
