@@ -493,9 +493,19 @@ fn removing_the_watched_ego_keeps_sumo_alive() {
 
 #[test]
 fn per_metre_weighs_the_training_reward_by_distance_where_a_goal_ends_the_episode() {
+    per_metre_weighs_on("merge", true);
+}
+
+#[test]
+fn per_metre_leaves_the_training_reward_alone_where_no_goal_ends_the_episode() {
+    // Its own test: libsumo runs one scenario per process (.ci/run runs one test per process).
+    per_metre_weighs_on("highway-fast", false);
+}
+
+fn per_metre_weighs_on(net: &str, goal: bool) {
     let mut cfg = EnvConfig::default();
     cfg.training.per_metre = Some(true);
-    for (net, goal) in [("merge", true), ("highway-fast", false)] {
+    {
         let mut env = env_on(common::scenario(net), cfg.clone(), StartKind::Main);
         env.reset(4).unwrap();
         let mut weighed = 0;
