@@ -25,6 +25,7 @@ mod report;
 mod rliable;
 mod run_dir;
 mod sb3;
+mod scenarios;
 mod sumo_driver;
 mod sweep;
 mod traci_faults;

@@ -218,6 +218,12 @@ pub enum Cmd {
         /// The SB3 model zip.
         model: PathBuf,
     },
+    /// A scenario brought from elsewhere: `init` proposes and writes its ego file from the
+    /// network and the demand, `check` validates one (fields, permissions, speeds, demand).
+    Scenario {
+        #[command(subcommand)]
+        action: ScenarioCmd,
+    },
     /// Network files: rebuild the committed .net.xml from their plain-XML sources.
     Nets {
         #[command(subcommand)]
@@ -350,5 +356,39 @@ pub enum NetsCmd {
         /// Only check that the committed files are up to date; change nothing.
         #[arg(long)]
         check: bool,
+    },
+}
+
+#[derive(Debug, Subcommand)]
+pub enum ScenarioCmd {
+    /// Propose an ego file for a .sumocfg (main start, ramp start and [merge] where an on-ramp
+    /// joins, goal, target speeds within the road's limit), write it beside the .sumocfg as
+    /// NAME.ego.toml, say why, and check it.
+    Init {
+        /// The .sumocfg (or .cfg), or a name in sumo_nets/.
+        sumocfg: String,
+        /// Replace an existing ego file.
+        #[arg(long)]
+        force: bool,
+    },
+    /// An OpenStreetMap extract (.osm, .osm.xml, .pbf) to a scenario in --out (default: a
+    /// folder beside the file, named after it): netconvert with SUMO's OSM type map and ramp
+    /// guessing, flows from every entry edge, the shipped nets' vehicle types, a .sumocfg, and
+    /// the ego file `init` proposes.
+    FromOsm {
+        /// The OpenStreetMap file.
+        osm: PathBuf,
+        /// Keep every road open to cars, not only motorways and trunk roads with their links.
+        #[arg(long)]
+        all_roads: bool,
+        /// Replace a scenario already written there.
+        #[arg(long)]
+        force: bool,
+    },
+    /// Check a scenario's ego file against its network and demand (with --steps and
+    /// --train-resets: whether the demand lasts the training); exits non-zero on an error.
+    Check {
+        /// The .sumocfg (or .cfg), or a name in sumo_nets/.
+        sumocfg: String,
     },
 }

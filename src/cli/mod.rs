@@ -6,6 +6,7 @@ mod args;
 mod checks;
 mod commands;
 mod options;
+mod scenario;
 mod spec;
 pub mod values;
 
@@ -14,7 +15,7 @@ use std::process::ExitCode;
 use anyhow::{Context, Result};
 use clap::Parser;
 
-pub use args::{BenchArgs, Cli, Cmd, NetsCmd, SweepArgs};
+pub use args::{BenchArgs, Cli, Cmd, NetsCmd, ScenarioCmd, SweepArgs};
 pub use checks::{validate_flags, MAX_LLM_IN_FLIGHT, MAX_LLM_RETRIES, MAX_LLM_TIMEOUT_S};
 pub use values::RecordKind;
 
@@ -87,6 +88,20 @@ pub fn run(cli: Cli) -> Result<()> {
         Some(Cmd::Nets {
             action: NetsCmd::Build { check },
         }) => commands::nets_build(&cli, &root, *check),
+        Some(Cmd::Scenario {
+            action: ScenarioCmd::Init { sumocfg, force },
+        }) => scenario::init(&cli, &root, sumocfg, *force),
+        Some(Cmd::Scenario {
+            action: ScenarioCmd::Check { sumocfg },
+        }) => scenario::check(&cli, &root, sumocfg),
+        Some(Cmd::Scenario {
+            action:
+                ScenarioCmd::FromOsm {
+                    osm,
+                    all_roads,
+                    force,
+                },
+        }) => scenario::from_osm(&cli, &root, osm, *all_roads, *force),
     }
 }
 

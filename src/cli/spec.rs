@@ -202,7 +202,7 @@ pub fn profile_file(cli: &Cli, root: &Path, name: &str) -> PathBuf {
 
 /// The environment settings: `--env-config`, else the profile's `env.toml`, else the
 /// defaults; then the flags that override them.
-fn env_config(cli: &Cli, root: &Path) -> Result<EnvConfig> {
+pub(super) fn env_config(cli: &Cli, root: &Path) -> Result<EnvConfig> {
     let default_path = profile_file(cli, root, "env.toml");
     let mut cfg = match &cli.env_config {
         Some(p) => EnvConfig::load(p)?,

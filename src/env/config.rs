@@ -257,6 +257,16 @@ pub enum ConfigError {
 }
 
 impl EnvConfig {
+    /// These settings with a scenario's own target speeds: FASTER and SLOWER step through
+    /// them, and the reward's speed range spans them.
+    pub fn with_target_speeds(mut self, speeds: Vec<f64>) -> EnvConfig {
+        if let (Some(lo), Some(hi)) = (speeds.first(), speeds.last()) {
+            self.reward.speed_range = [*lo, *hi];
+        }
+        self.actions.target_speeds = speeds;
+        self
+    }
+
     pub fn from_toml(text: &str, path: &str) -> Result<Self, ConfigError> {
         let cfg: EnvConfig = toml::from_str(text).map_err(|error| ConfigError::Parse {
             path: path.to_owned(),

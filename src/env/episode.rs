@@ -20,6 +20,9 @@ pub enum Termination {
     Teleported,
     /// The ego disappeared for another reason.
     Removed,
+    /// No gap for the ego on the episode's seed nor on any substitute: the episode never
+    /// started (recorded, left out of every metric but this count).
+    NoStart,
 }
 
 impl Termination {
@@ -36,6 +39,7 @@ impl Termination {
             Termination::MergeFailed => "merge_failed",
             Termination::Teleported => "teleported",
             Termination::Removed => "removed",
+            Termination::NoStart => "no_start",
         }
     }
 }

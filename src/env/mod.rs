@@ -172,6 +172,11 @@ impl Env {
                 ))
             })?,
         };
+        // An ego file's `[speeds]` replaces the settings' targets and the reward's range.
+        let cfg = match scenario.ego.target_speeds(&scenario.net) {
+            Some(t) => cfg.with_target_speeds(t),
+            None => cfg,
+        };
         Ok(Env {
             sim,
             scenario,

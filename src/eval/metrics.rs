@@ -33,6 +33,19 @@ impl EpisodeLog {
         self.termination.is_success()
     }
 
+    /// An episode that found no gap for the ego on any substitute seed.
+    pub fn not_started(episode: u64, seed: u64) -> EpisodeLog {
+        EpisodeLog {
+            episode,
+            seed: Some(seed),
+            initial_obs_speed: 0.0,
+            initial_speed: 0.0,
+            steps: Vec::new(),
+            termination: Termination::NoStart,
+            neighbours: Vec::new(),
+        }
+    }
+
     pub fn episode_return(&self) -> f64 {
         self.steps.iter().map(|s| s.reward).sum()
     }
@@ -144,9 +157,16 @@ pub fn verdict(net: &str, agent: &str, m: &Metrics, b: &BaselinesFile) -> Option
     ))
 }
 
+pub use crate::scenario::PAPER_SPEED_RANGE;
+
 /// The paper's speed score of a mean speed.
 pub fn speed_score(v: f64) -> f64 {
-    ((v - 20.0) / 10.0).clamp(0.0, 1.0)
+    speed_score_in(v, PAPER_SPEED_RANGE)
+}
+
+/// The speed score over a scenario's own target speeds (`[speeds]` in its ego file).
+pub fn speed_score_in(v: f64, [lo, hi]: [f64; 2]) -> f64 {
+    ((v - lo) / (hi - lo)).clamp(0.0, 1.0)
 }
 
 /// Wilson score interval for `k` successes out of `n` at 95 %.
@@ -199,6 +219,18 @@ fn mean(xs: impl Iterator<Item = f64>) -> f64 {
 }
 
 pub fn compute(episodes: &[EpisodeLog]) -> Metrics {
+    compute_in(episodes, PAPER_SPEED_RANGE)
+}
+
+/// [`compute`] with the speed score over `range` ([`crate::scenario::Scenario::speed_score_range`]).
+pub fn compute_in(all: &[EpisodeLog], range: [f64; 2]) -> Metrics {
+    // An episode that never started says nothing of the agent: only its count is kept.
+    let episodes: Vec<EpisodeLog> = all
+        .iter()
+        .filter(|e| e.termination != Termination::NoStart)
+        .cloned()
+        .collect();
+    let episodes = episodes.as_slice();
     let n = episodes.len();
     let ok: Vec<&EpisodeLog> = episodes.iter().filter(|e| e.success()).collect();
     let no_collision = episodes
@@ -207,6 +239,9 @@ pub fn compute(episodes: &[EpisodeLog]) -> Metrics {
         .count();
     let mut kinds = CollisionsByKind::default();
     let mut terms = BTreeMap::new();
+    for e in all.iter().filter(|e| e.termination == Termination::NoStart) {
+        *terms.entry(e.termination.name().to_owned()).or_insert(0) += 1;
+    }
     for e in episodes {
         *terms.entry(e.termination.name().to_owned()).or_insert(0) += 1;
         match collision_kind(e) {
@@ -241,9 +276,9 @@ pub fn compute(episodes: &[EpisodeLog]) -> Metrics {
                 .iter()
                 .map(|e| e.steps.iter().filter(|s| s.lc_executed).count() as f64),
         ),
-        speed_score: speed_score(mean(episodes.iter().map(EpisodeLog::mean_obs_speed))),
+        speed_score: speed_score_in(mean(episodes.iter().map(EpisodeLog::mean_obs_speed)), range),
         speed_score_success: (!ok.is_empty())
-            .then(|| speed_score(mean(ok.iter().map(|e| e.mean_obs_speed())))),
+            .then(|| speed_score_in(mean(ok.iter().map(|e| e.mean_obs_speed())), range)),
         mean_speed: mean(episodes.iter().map(EpisodeLog::mean_speed)),
         mean_return: mean(episodes.iter().map(EpisodeLog::episode_return)),
         mean_length: mean(episodes.iter().map(|e| e.steps.len() as f64)),

@@ -144,7 +144,13 @@ pub fn run_episode_recorded(
 ) -> Result<EpisodeLog, EvalError> {
     let mut around = Vec::new();
     env.set_driver(policy.driver());
-    let (seed, info) = env.reset_with_a_gap(seed)?;
+    let (seed, info) = match env.reset_with_a_gap(seed) {
+        Err(e @ EnvError::NoGap { .. }) => {
+            tracing::warn!("episode {episode} (seed {seed}) did not start: {e}");
+            return Ok(EpisodeLog::not_started(episode, seed));
+        }
+        other => other?,
+    };
     policy.begin_episode(seed);
     let mut obs = info.observation;
     let mut steps = Vec::with_capacity(env.max_steps() as usize);

@@ -117,6 +117,6 @@ fn compute(
         episodes: spec.episodes,
         sumo_version: sumo.version.clone(),
         key,
-        metrics: crate::eval::metrics::compute(&logs),
+        metrics: crate::eval::metrics::compute_in(&logs, env.scenario().speed_score_range()),
     })
 }

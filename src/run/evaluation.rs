@@ -108,7 +108,8 @@ pub(super) fn eval_net(
         (logs, env.sim_info().clone())
     };
     bar.finish_and_clear();
-    let m = eval::metrics::compute(&logs);
+    let range = crate::scenario::Scenario::load(net, root)?.speed_score_range();
+    let m = eval::metrics::compute_in(&logs, range);
     let dir = spec.out.join("eval").join(&name);
     write_eval_records(spec, &dir, &logs)?;
     let mf = MetricsFile {

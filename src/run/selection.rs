@@ -85,7 +85,8 @@ pub(super) fn select_policy(
         let mut policy = DqnPolicy::from_dqn(train::load_policy(&path, spec.env.observation.mode)?);
         let logs =
             eval::run_episodes(&mut env, &mut policy, VALIDATION_FIRST_SEED, n, false, &bar)?;
-        candidates.push(candidate(step, &eval::metrics::compute(&logs)));
+        let m = eval::metrics::compute_in(&logs, env.scenario().speed_score_range());
+        candidates.push(candidate(step, &m));
     }
     bar.finish_and_clear();
     let Some(chosen) = best(&candidates).map(|c| c.step) else {

@@ -15,7 +15,8 @@ use crate::provision::SumoInstall;
 use crate::scenario::Scenario;
 
 pub(super) fn make_env(sumo: &SumoInstall, root: &Path, net: &str, spec: &RunSpec) -> Result<Env> {
-    let scenario = Scenario::load(net, root)?.with_traffic(&spec.env.traffic)?;
+    let mut scenario = Scenario::load(net, root)?.with_traffic(&spec.env.traffic)?;
+    scenario.output_dir = Some(spec.out.join("sumo-output"));
     // SUMO's warnings (one per collision) go to the run's log, not the terminal.
     let log = spec.out.join("sumo.log");
     let sim = crate::sim::start_logged(

@@ -5,8 +5,12 @@
 //! ego's vehicle type where a scenario has none ([`ego_type`]) and SUMO's lane permissions
 //! ([`permissions`]).
 
+pub mod check;
+pub mod demand;
 pub mod ego_type;
+pub mod osm;
 pub mod permissions;
+pub mod propose;
 
 use std::collections::{HashMap, HashSet};
 use std::fs;
@@ -143,6 +147,21 @@ pub struct MergeSection {
     pub ramp_edges: Vec<String>,
 }
 
+/// The target speeds of FASTER and SLOWER on this scenario, replacing the environment
+/// settings' `[actions] target_speeds` (and the reward's and speed score's range with them):
+/// absolute, or fractions of the highest speed limit on the ego's route, so that one setting
+/// suits a 50 km/h ramp and a 130 km/h motorway alike.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SpeedsSection {
+    /// m/s, increasing.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub target: Option<Vec<f64>>,
+    /// Fractions of the route's speed limit, increasing.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub of_limit: Option<Vec<f64>>,
+}
+
 /// The contents of `<name>.ego.toml`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -150,8 +169,36 @@ pub struct EgoFile {
     pub ego: EgoSection,
     pub episode: EpisodeSection,
     /// Present for merge scenarios: selects the merge reward and the `merge_failed` outcome.
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub merge: Option<MergeSection>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub speeds: Option<SpeedsSection>,
+}
+
+impl EgoFile {
+    /// This scenario's target speeds, m/s (`None`: the environment settings' own).
+    pub fn target_speeds(&self, net: &NetInfo) -> Option<Vec<f64>> {
+        let s = self.speeds.as_ref()?;
+        if let Some(t) = &s.target {
+            return Some(t.clone());
+        }
+        let limit = route_limit(net, &self.ego.route);
+        s.of_limit
+            .as_ref()
+            .map(|f| f.iter().map(|x| x * limit).collect())
+    }
+}
+
+/// The speeds the paper's speed score maps to 0 and 1, m/s (its 20 and 30 m/s targets).
+pub const PAPER_SPEED_RANGE: [f64; 2] = [20.0, 30.0];
+
+/// The highest speed limit on `route`, m/s (0 where the net states none).
+pub fn route_limit(net: &NetInfo, route: &[String]) -> f64 {
+    route
+        .iter()
+        .filter_map(|e| net.edges.get(e))
+        .map(|e| e.speed)
+        .fold(0.0, f64::max)
 }
 
 /// What the harness needs to know of a network's edges.
@@ -177,6 +224,9 @@ pub struct NetInfo {
     pub internal_lanes: HashMap<String, (String, i32)>,
     /// Lane id -> its shape (SUMO's points, x y), for non-internal lanes.
     pub lane_shapes: HashMap<String, Vec<(f64, f64)>>,
+    /// The lanes (edge, index) that continue onto another edge: a lane absent here ends (an
+    /// acceleration lane, a lane drop).
+    pub continuing_lanes: HashSet<(String, u32)>,
 }
 
 impl NetInfo {
@@ -287,6 +337,11 @@ pub struct Scenario {
     pub ego_type: Option<PathBuf>,
     /// The SUMO vehicle class of the ego's type: which lanes are lanes for it.
     pub ego_class: String,
+    /// The output files its `.sumocfg` names, and where they go: each simulation writes them
+    /// into a directory of its own under `output_dir` (a run's `sumo-output/`; the system's
+    /// temporary directory where none is set), never beside the scenario.
+    pub outputs: Vec<(String, String)>,
+    pub output_dir: Option<PathBuf>,
 }
 
 impl Scenario {
@@ -348,6 +403,35 @@ impl Scenario {
         args.extend(["--additional-files".to_owned(), list.join(",")]);
     }
 
+    /// SUMO options sending the `.sumocfg`'s output files into a fresh directory of their
+    /// own (one per simulation started, so that `--jobs N` and `--envs N` never write one
+    /// file twice); none where the scenario names no output.
+    pub fn output_args(&self) -> Vec<String> {
+        use std::sync::atomic::{AtomicU64, Ordering};
+        static STARTED: AtomicU64 = AtomicU64::new(0);
+        if self.outputs.is_empty() {
+            return Vec::new();
+        }
+        let base = self
+            .output_dir
+            .clone()
+            .unwrap_or_else(|| std::env::temp_dir().join("sumo-llm-rl-output"));
+        let n = STARTED.fetch_add(1, Ordering::Relaxed);
+        let dir = base.join(format!("{}-{}-{n}", self.name, std::process::id()));
+        if let Err(e) = fs::create_dir_all(&dir) {
+            tracing::warn!("cannot create {} for SUMO's outputs: {e}", dir.display());
+        }
+        self.outputs
+            .iter()
+            .flat_map(|(opt, file)| {
+                let name = Path::new(file.trim())
+                    .file_name()
+                    .map_or_else(|| opt.clone().into(), std::ffi::OsStr::to_os_string);
+                [format!("--{opt}"), dir.join(name).display().to_string()]
+            })
+            .collect()
+    }
+
     /// Lanes of `edge` that are acceleration lanes (they sit on the right).
     pub fn aux_lanes_on(&self, edge: &str) -> u32 {
         self.ego.merge.as_ref().map_or(0, |m| {
@@ -359,6 +443,15 @@ impl Scenario {
     }
 
     /// Simulation steps per 1 s policy step.
+    /// The speeds the speed score maps to 0 and 1: the paper's 20 and 30 m/s, or the lowest and
+    /// highest of the ego file's `[speeds]`.
+    pub fn speed_score_range(&self) -> [f64; 2] {
+        match self.ego.target_speeds(&self.net) {
+            Some(t) if t.len() > 1 => [t[0], t[t.len() - 1]],
+            _ => PAPER_SPEED_RANGE,
+        }
+    }
+
     pub fn substeps_per_second(&self) -> u32 {
         (1.0 / self.step_length).round().max(1.0) as u32
     }
@@ -441,6 +534,18 @@ pub struct SumoConfig {
     pub additional: Vec<PathBuf>,
     /// The sublane model is on (`<lateral-resolution>` above 0).
     pub sublane: bool,
+    /// The files it tells SUMO to write (`<output>`'s `*-output` and `*-dump`, `<report>`'s
+    /// logs): option name and file name, redirected per simulation ([`Scenario::output_args`]).
+    pub outputs: Vec<(String, String)>,
+}
+
+/// The `.sumocfg` options that name a file SUMO writes.
+fn is_output_option(section: &str, tag: &str) -> bool {
+    match section {
+        "output" => tag.ends_with("-output") || tag.ends_with("-dump"),
+        "report" => matches!(tag, "log" | "message-log" | "error-log"),
+        _ => false,
+    }
 }
 
 pub fn parse_sumocfg(path: &Path) -> Result<SumoConfig> {
@@ -485,6 +590,22 @@ pub fn parse_sumocfg(path: &Path) -> Result<SumoConfig> {
             .map(|f| dir.join(f))
             .collect()
     };
+    let outputs = doc
+        .descendants()
+        .filter(|n| n.has_tag_name("output") || n.has_tag_name("report"))
+        .flat_map(|sec| {
+            let name = sec.tag_name().name();
+            sec.children()
+                .filter(move |c| c.is_element() && is_output_option(name, c.tag_name().name()))
+        })
+        .filter_map(|c| {
+            Some((
+                c.tag_name().name().to_owned(),
+                c.attribute("value")?.to_owned(),
+            ))
+        })
+        .filter(|(_, v)| !v.trim().is_empty())
+        .collect();
     let sublane = value_of("lateral-resolution")
         .and_then(|v| v.trim().parse::<f64>().ok())
         .is_some_and(|r| r > 0.0);
@@ -495,6 +616,7 @@ pub fn parse_sumocfg(path: &Path) -> Result<SumoConfig> {
         routes: files(Some("route-files")),
         additional: files(Some("additional-files")),
         sublane,
+        outputs,
     })
 }
 
@@ -583,6 +705,9 @@ fn add_connection(net: &mut NetInfo, c: roxmltree::Node) {
     };
     if !f.starts_with(':') && !t.starts_with(':') {
         net.connections.insert((f.to_owned(), t.to_owned()));
+        if let Some(l) = c.attribute("fromLane").and_then(|v| v.parse::<u32>().ok()) {
+            net.continuing_lanes.insert((f.to_owned(), l));
+        }
     } else if f.starts_with(':') && !t.starts_with(':') {
         let lane = |a: &str| c.attribute(a).and_then(|v| v.parse::<i32>().ok());
         if let (Some(fl), Some(tl)) = (lane("fromLane"), lane("toLane")) {
@@ -707,6 +832,9 @@ pub fn validate_ego(path: &Path, ego: &EgoFile, net: &NetInfo) -> Result<()> {
         check_start(path, "ego.ramp", r, net)?;
     }
     check_durations(path, &ego.episode)?;
+    if let Some(sp) = &ego.speeds {
+        check_speeds(path, sp, net, &ego.ego.route)?;
+    }
     if let Some(m) = &ego.merge {
         check_merge(path, m, net)?;
     }
@@ -740,6 +868,42 @@ fn check_durations(path: &Path, episode: &EpisodeSection) -> Result<()> {
             path,
             "episode.warmup_s",
             format!("{w}; expected seconds in [0, {MAX_EPISODE_S}]"),
+        ));
+    }
+    Ok(())
+}
+
+/// Exactly one of `target` and `of_limit`, increasing and positive; a fraction needs a route
+/// whose net states a limit.
+fn check_speeds(path: &Path, sp: &SpeedsSection, net: &NetInfo, route: &[String]) -> Result<()> {
+    let (field, values, max) = match (&sp.target, &sp.of_limit) {
+        (Some(t), None) => ("speeds.target", t, 70.0),
+        (None, Some(f)) => ("speeds.of_limit", f, 2.0),
+        _ => {
+            return Err(invalid(
+                path,
+                "speeds",
+                "expected exactly one of `target` (m/s) and `of_limit` (fractions)".into(),
+            ))
+        }
+    };
+    let ok = !values.is_empty()
+        && values
+            .iter()
+            .all(|v| v.is_finite() && *v > 0.0 && *v <= max)
+        && values.windows(2).all(|w| w[0] < w[1]);
+    if !ok {
+        return Err(invalid(
+            path,
+            field,
+            format!("{values:?}; expected increasing values in (0, {max}]"),
+        ));
+    }
+    if sp.of_limit.is_some() && route_limit(net, route) <= 0.0 {
+        return Err(invalid(
+            path,
+            field,
+            "the ego's route states no speed limit; use `target` (m/s)".into(),
         ));
     }
     Ok(())
@@ -835,6 +999,8 @@ impl Scenario {
             net: net_info,
             ego_type,
             ego_class,
+            outputs: cfg.outputs,
+            output_dir: None,
         };
         let mut args = Vec::new();
         let additional: Vec<PathBuf> = scenario
@@ -987,6 +1153,7 @@ mod tests {
                 goal: None,
             },
             merge: None,
+            speeds: None,
         }
     }
 

@@ -92,6 +92,7 @@ pub fn scenario_options(
 ) -> LaunchOptions {
     let mut opts = launch_options(sumo, &scenario.sumocfg, gui);
     opts.extra_args.extend(scenario.sumo_args.iter().cloned());
+    opts.extra_args.extend(scenario.output_args());
     opts
 }
 
