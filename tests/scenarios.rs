@@ -394,3 +394,17 @@ fn an_episode_with_no_gap_anywhere_is_recorded_and_the_run_goes_on() {
     assert_eq!(m["terminations"]["no_start"], 2, "{m}");
     assert_eq!(m["episodes"], 0, "{m}");
 }
+
+#[test]
+fn check_warns_where_the_demand_is_more_than_the_road_carries() {
+    // The Bremen game ships 7,500 vehicles per hour onto three lanes on purpose.
+    let (_d, cfg) = public("bremen-interchange", "highway.sumocfg");
+    let said = common::run(common::pinned_bin().args(["scenario", "init"]).arg(&cfg));
+    assert!(
+        said.contains("warning:") && said.contains("per lane") && said.contains("jam"),
+        "{said}"
+    );
+    let (_d, cfg) = public("bremen-interchange", "highway-moderate.sumocfg");
+    let said = common::run(common::pinned_bin().args(["scenario", "init"]).arg(&cfg));
+    assert!(!said.contains("warning:"), "{said}");
+}

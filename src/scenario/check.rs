@@ -109,7 +109,33 @@ pub fn check(
     for (sev, m) in demand_findings(ego, demand, h) {
         add(sev, "(demand)", m);
     }
+    if let Some(m) = saturated(ego, demand, net) {
+        add(Severity::Warning, "(demand)", m);
+    }
     out
+}
+
+/// Vehicles per hour and lane a motorway lane carries at most, about (SUMO's Krauss drivers
+/// with a 1 s headway reach 1,800-2,200).
+pub const LANE_CAPACITY_PER_HOUR: f64 = 1_800.0;
+
+/// The ego's route edge with the most demand per lane in the first hour, where that is above
+/// a lane's capacity: the road jams, and the ego finds no gap on many seeds.
+fn saturated(ego: &EgoFile, demand: &Demand, net: &NetInfo) -> Option<String> {
+    let rates = demand.edge_rates();
+    let (edge, per_lane) = ego
+        .ego
+        .route
+        .iter()
+        .filter_map(|e| Some((e, rates.get(e)? / f64::from(net.edges.get(e)?.lanes.max(1)))))
+        .max_by(|a, b| a.1.total_cmp(&b.1))?;
+    (per_lane > LANE_CAPACITY_PER_HOUR).then(|| {
+        format!(
+            "{per_lane:.0} vehicles/h per lane drive onto {edge:?} in the first hour, above \
+             the about {LANE_CAPACITY_PER_HOUR:.0} a lane carries: the road will jam, and many \
+             episodes will find no gap for the ego (recorded as no_start) or start in a queue"
+        )
+    })
 }
 
 /// A start lane the ego's class may not use.
@@ -146,7 +172,8 @@ fn demand_findings(ego: &EgoFile, demand: &Demand, h: &Horizon) -> Vec<(Severity
         out.push((
             Severity::Error,
             format!(
-                "the last departure onto the ego's route is at {last:.0} s, before the warm-up                  ends ({:.0} s): the ego would enter a road the demand has stopped feeding",
+                "the last departure onto the ego's route is at {last:.0} s, before the warm-up \
+                 ends ({:.0} s): the ego would enter a road the demand has stopped feeding",
                 ego.episode.warmup_s
             ),
         ));
