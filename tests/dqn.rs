@@ -50,6 +50,7 @@ impl RlEnv for Corridor {
             truncated: !goal && self.t >= 30,
             termination: None,
             env_reward: if goal { 1.0 } else { 0.0 },
+            nearby: 0,
         })
     }
 }
@@ -117,6 +118,7 @@ impl RlEnv for Recorder {
             truncated: self.actions.len().is_multiple_of(30),
             termination: None,
             env_reward: 0.0,
+            nearby: 0,
         })
     }
 }

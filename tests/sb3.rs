@@ -146,6 +146,7 @@ impl RlVecEnv for Fixed {
                     truncated: cut,
                     termination: None,
                     env_reward: reward,
+                    nearby: 0,
                 },
                 next_obs: self.obs(i),
             });

@@ -408,3 +408,36 @@ fn check_warns_where_the_demand_is_more_than_the_road_carries() {
     let said = common::run(common::pinned_bin().args(["scenario", "init"]).arg(&cfg));
     assert!(!said.contains("warning:"), "{said}");
 }
+
+#[test]
+fn a_training_on_demand_that_runs_out_says_so() {
+    // Continued traffic from 150 s on, the flows end at 200 s: the later episodes run alone.
+    let (d, cfg) = shipped_without_ego("highway");
+    fs::copy(
+        common::root().join("sumo_nets/highway.ego.toml"),
+        d.path().join("highway.ego.toml"),
+    )
+    .unwrap();
+    let rou = d.path().join("highway.rou.xml");
+    let flows = fs::read_to_string(&rou).unwrap();
+    fs::write(&rou, flows.replace("end=\"100000\"", "end=\"200\"")).unwrap();
+    let out = d.path().join("run");
+    let said = common::run(
+        common::pinned_bin()
+            .args([
+                "train",
+                "--steps",
+                "400",
+                "--train-resets",
+                "continue",
+                "--net",
+            ])
+            .arg(&cfg)
+            .arg("--out")
+            .arg(&out),
+    );
+    assert!(said.contains("had the ego alone"), "{said}");
+    let log = sumo_llm_rl::agent::train::read_train_csv(&out.join("train.csv")).unwrap();
+    let alone = log.iter().filter(|e| e.alone == Some(true)).count();
+    assert!(alone > 0 && log[0].alone == Some(false), "{log:?}");
+}

@@ -40,6 +40,9 @@ pub struct RlStep {
     pub termination: Option<Termination>,
     /// The environment's own reward (differs from `reward` when it is shaped).
     pub env_reward: f64,
+    /// Other vehicles near the ego after the step (an episode with none in any step ran on an
+    /// empty road: the demand ran out).
+    pub nearby: usize,
 }
 
 /// What the training loop needs from an environment.
@@ -130,6 +133,7 @@ impl RlEnv for EnvAdapter<'_> {
             truncated: out.done == Some(Termination::TimeLimit),
             termination: out.done,
             env_reward: out.reward,
+            nearby: out.record.nearby,
         })
     }
 }
@@ -259,6 +263,7 @@ impl RlVecEnv for VecEnvAdapter {
                         truncated: info.termination == Some(Termination::TimeLimit),
                         termination: info.termination,
                         env_reward,
+                        nearby: info.record.nearby,
                     },
                     next_obs: next.to_array(),
                 }

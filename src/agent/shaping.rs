@@ -167,6 +167,7 @@ mod tests {
             truncated,
             termination: None,
             env_reward: 0.5,
+            nearby: 1,
         };
         assert!(is_shaped(&step(false, false)));
         assert!(

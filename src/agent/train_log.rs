@@ -30,6 +30,10 @@ pub struct TrainEpisode {
     /// ends the episode is not scored; absent in logs written before this column existed).
     #[serde(default)]
     pub llm_score: Option<f64>,
+    /// No other vehicle came near the ego in any step (the demand ran out, or never reached
+    /// the ego's road; absent in logs written before this column existed).
+    #[serde(default)]
+    pub alone: Option<bool>,
 }
 
 /// A `train.csv` that cannot be read, or a row of it that is not a training episode.

@@ -38,6 +38,9 @@ pub(super) fn metrics_table(spec: &RunSpec, s: &RunSummary) -> String {
             if l.wall_s > 0.0 { 100.0 * l.learn_s / l.wall_s } else { 0.0 },
             l.episodes.len()
         ));
+        if let Some(line) = alone_line(&l.episodes) {
+            out.push_str(&line);
+        }
         if let Some(sel) = super::selection::read_selection(&s.dir) {
             out.push_str(&selection_line(&sel));
         }
@@ -61,6 +64,20 @@ pub(super) fn metrics_table(spec: &RunSpec, s: &RunSummary) -> String {
         }
     }
     out
+}
+
+/// Training episodes in which no other vehicle came near the ego: the scenario's demand ran
+/// out, or never reaches the ego's road, and the agent learnt on an empty road.
+fn alone_line(episodes: &[crate::agent::train::TrainEpisode]) -> Option<String> {
+    let alone = episodes.iter().filter(|e| e.alone == Some(true)).count();
+    (alone > 0).then(|| {
+        format!(
+            "warning: {alone} of {} training episodes had the ego alone on the road (no vehicle \
+             within the nearby radius at any step): the demand ran out or misses the ego's \
+             route; `scenario check NET --steps N` shows the demand over time\n\n",
+            episodes.len()
+        )
+    })
 }
 
 /// Which snapshot is the policy, beside the final weights it was preferred to.
