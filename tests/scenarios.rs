@@ -304,10 +304,19 @@ fn a_sumocfgs_output_files_go_under_the_run_one_directory_per_simulation() {
         d.path().join("highway-fast.ego.toml"),
     )
     .unwrap();
-    let text = fs::read_to_string(&cfg).unwrap().replace(
-        "</configuration>",
-        "<output><tripinfo-output value=\"trips.xml\"/></output></configuration>",
-    );
+    fs::write(
+        d.path().join("loops.add.xml"),
+        "<additional><inductionLoop id=\"loop\" lane=\"e_main_0\" pos=\"900\" \
+         period=\"10\" file=\"loops.xml\"/></additional>",
+    )
+    .unwrap();
+    let text = fs::read_to_string(&cfg)
+        .unwrap()
+        .replace(
+            "</configuration>",
+            "<output><tripinfo-output value=\"trips.xml\"/></output></configuration>",
+        )
+        .replace("vtypes.add.xml", "vtypes.add.xml,loops.add.xml");
     fs::write(&cfg, text).unwrap();
     let out = d.path().join("run");
     common::run(
@@ -325,10 +334,12 @@ fn a_sumocfgs_output_files_go_under_the_run_one_directory_per_simulation() {
             .arg("--out")
             .arg(&out),
     );
-    assert!(
-        !d.path().join("trips.xml").exists(),
-        "written beside the scenario"
-    );
+    for f in ["trips.xml", "loops.xml"] {
+        assert!(
+            !d.path().join(f).exists(),
+            "{f} written beside the scenario"
+        );
+    }
     let dirs: Vec<PathBuf> = fs::read_dir(out.join("sumo-output"))
         .unwrap()
         .map(|e| e.unwrap().path())
@@ -340,6 +351,8 @@ fn a_sumocfgs_output_files_go_under_the_run_one_directory_per_simulation() {
             trips.contains("<tripinfos") || trips.contains("tripinfo"),
             "{dir:?}"
         );
+        let loops = fs::read_to_string(dir.join("loops.xml")).unwrap();
+        assert!(loops.contains("<interval"), "{dir:?}: {loops}");
     }
 }
 

@@ -169,6 +169,11 @@ pub struct TrainingReward {
     /// speed alike on every net.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub collision_steps: Option<f64>,
+    /// The same for the merge reward (`[merge_reward]`) alone; unset: `collision_steps`. The
+    /// two rewards pay speed differently (0.4 against 0.2 at the top target), so one price of
+    /// a collision in steps does not buy the same safety on both.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub merge_collision_steps: Option<f64>,
     /// Whether the training reward is normalised to [0, 1] (the reward's own `normalize`).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub normalize: Option<bool>,
@@ -186,7 +191,10 @@ pub const PER_METRE_REFERENCE_M: f64 = 25.0;
 impl TrainingReward {
     /// Trains on the evaluation reward itself (the paper).
     pub fn is_paper(&self) -> bool {
-        self.collision_steps.is_none() && self.normalize.is_none() && self.per_metre.is_none()
+        self.collision_steps.is_none()
+            && self.merge_collision_steps.is_none()
+            && self.normalize.is_none()
+            && self.per_metre.is_none()
     }
 
     /// The highway reward's weights as training uses them.
@@ -204,7 +212,8 @@ impl TrainingReward {
     pub fn merge(&self, w: &MergeReward) -> MergeReward {
         MergeReward {
             collision: self
-                .collision_steps
+                .merge_collision_steps
+                .or(self.collision_steps)
                 .map_or(w.collision, |n| -n * (w.high_speed + w.right_lane)),
             normalize: self.normalize.unwrap_or(w.normalize),
             ..w.clone()
@@ -214,6 +223,9 @@ impl TrainingReward {
     fn validate(&self, reward: &HighwayReward, merge: &MergeReward) -> Result<(), Invalid> {
         if let Some(n) = self.collision_steps {
             finite_from("training.collision_steps", n, 0.0, true)?;
+        }
+        if let Some(n) = self.merge_collision_steps {
+            finite_from("training.merge_collision_steps", n, 0.0, true)?;
         }
         self.highway(reward)
             .validate()
@@ -497,14 +509,30 @@ mod tests {
         assert!(c.training.is_paper());
         assert_eq!(c.training.highway(&c.reward), c.reward);
         assert_eq!(c.training.merge(&c.merge_reward), c.merge_reward);
-        let t = TrainingReward {
+        let mut t = TrainingReward {
             collision_steps: Some(10.0),
+            merge_collision_steps: None,
             normalize: Some(false),
             per_metre: None,
         };
         let (h, m) = (t.highway(&c.reward), t.merge(&c.merge_reward));
         assert!((h.collision + 5.0).abs() < 1e-12 && !h.normalize, "{h:?}");
         assert!((m.collision + 3.0).abs() < 1e-12 && !m.normalize, "{m:?}");
+        // The merge reward's own price, where set, leaves the highway reward's alone.
+        t.merge_collision_steps = Some(5.0);
+        assert!((t.merge(&c.merge_reward).collision + 1.5).abs() < 1e-12);
+        assert!((t.highway(&c.reward).collision + 5.0).abs() < 1e-12);
+        let e = EnvConfig::from_toml(
+            "[training]
+merge_collision_steps = nan
+",
+            "x.toml",
+        )
+        .unwrap_err();
+        assert!(
+            e.to_string().contains("training.merge_collision_steps"),
+            "{e}"
+        );
         assert_eq!((h.high_speed, m.merging_speed), (0.4, -0.5));
         let c = EnvConfig::from_toml("[training]\nper_metre = true\n", "x.toml").unwrap();
         assert!(!c.training.is_paper());

@@ -9,6 +9,7 @@ pub mod check;
 pub mod demand;
 pub mod ego_type;
 pub mod osm;
+pub mod outputs;
 pub mod permissions;
 pub mod propose;
 
@@ -337,10 +338,12 @@ pub struct Scenario {
     pub ego_type: Option<PathBuf>,
     /// The SUMO vehicle class of the ego's type: which lanes are lanes for it.
     pub ego_class: String,
-    /// The output files its `.sumocfg` names, and where they go: each simulation writes them
-    /// into a directory of its own under `output_dir` (a run's `sumo-output/`; the system's
-    /// temporary directory where none is set), never beside the scenario.
+    /// The output files its `.sumocfg` names, its additional files that name detector outputs,
+    /// and where they go: each simulation writes them into a directory of its own under
+    /// `output_dir` (a run's `sumo-output/`; the system's temporary directory where none is
+    /// set), never beside the scenario ([`outputs`]).
     pub outputs: Vec<(String, String)>,
+    pub detector_files: Vec<PathBuf>,
     pub output_dir: Option<PathBuf>,
 }
 
@@ -401,35 +404,6 @@ impl Scenario {
         let mut list: Vec<String> = additional.iter().map(|p| p.display().to_string()).collect();
         list.push(ty);
         args.extend(["--additional-files".to_owned(), list.join(",")]);
-    }
-
-    /// SUMO options sending the `.sumocfg`'s output files into a fresh directory of their
-    /// own (one per simulation started, so that `--jobs N` and `--envs N` never write one
-    /// file twice); none where the scenario names no output.
-    pub fn output_args(&self) -> Vec<String> {
-        use std::sync::atomic::{AtomicU64, Ordering};
-        static STARTED: AtomicU64 = AtomicU64::new(0);
-        if self.outputs.is_empty() {
-            return Vec::new();
-        }
-        let base = self
-            .output_dir
-            .clone()
-            .unwrap_or_else(|| std::env::temp_dir().join("sumo-llm-rl-output"));
-        let n = STARTED.fetch_add(1, Ordering::Relaxed);
-        let dir = base.join(format!("{}-{}-{n}", self.name, std::process::id()));
-        if let Err(e) = fs::create_dir_all(&dir) {
-            tracing::warn!("cannot create {} for SUMO's outputs: {e}", dir.display());
-        }
-        self.outputs
-            .iter()
-            .flat_map(|(opt, file)| {
-                let name = Path::new(file.trim())
-                    .file_name()
-                    .map_or_else(|| opt.clone().into(), std::ffi::OsStr::to_os_string);
-                [format!("--{opt}"), dir.join(name).display().to_string()]
-            })
-            .collect()
     }
 
     /// Lanes of `edge` that are acceleration lanes (they sit on the right).
@@ -539,15 +513,6 @@ pub struct SumoConfig {
     pub outputs: Vec<(String, String)>,
 }
 
-/// The `.sumocfg` options that name a file SUMO writes.
-fn is_output_option(section: &str, tag: &str) -> bool {
-    match section {
-        "output" => tag.ends_with("-output") || tag.ends_with("-dump"),
-        "report" => matches!(tag, "log" | "message-log" | "error-log"),
-        _ => false,
-    }
-}
-
 pub fn parse_sumocfg(path: &Path) -> Result<SumoConfig> {
     let text = read(path)?;
     let doc = roxmltree::Document::parse(&text).map_err(|e| ScenarioError::Xml {
@@ -595,8 +560,9 @@ pub fn parse_sumocfg(path: &Path) -> Result<SumoConfig> {
         .filter(|n| n.has_tag_name("output") || n.has_tag_name("report"))
         .flat_map(|sec| {
             let name = sec.tag_name().name();
-            sec.children()
-                .filter(move |c| c.is_element() && is_output_option(name, c.tag_name().name()))
+            sec.children().filter(move |c| {
+                c.is_element() && outputs::is_output_option(name, c.tag_name().name())
+            })
         })
         .filter_map(|c| {
             Some((
@@ -984,6 +950,7 @@ impl Scenario {
                 ego_type::OUR_VCLASS.to_owned(),
             ),
         };
+        let detector_files = outputs::detector_files(&cfg.additional)?;
         let mut scenario = Scenario {
             name: stem_of(&sumocfg),
             sumocfg,
@@ -1000,6 +967,7 @@ impl Scenario {
             ego_type,
             ego_class,
             outputs: cfg.outputs,
+            detector_files,
             output_dir: None,
         };
         let mut args = Vec::new();

@@ -92,7 +92,13 @@ pub fn scenario_options(
 ) -> LaunchOptions {
     let mut opts = launch_options(sumo, &scenario.sumocfg, gui);
     opts.extra_args.extend(scenario.sumo_args.iter().cloned());
-    opts.extra_args.extend(scenario.output_args());
+    if let Err(e) = scenario.redirect_outputs(&mut opts.extra_args) {
+        tracing::warn!(
+            "{}: its output files stay where it names them: {e}",
+            scenario.name
+        );
+    }
+    opts.close_on_drop = !(scenario.outputs.is_empty() && scenario.detector_files.is_empty());
     opts
 }
 
@@ -200,11 +206,31 @@ impl TraciSim {
 
     /// Ends the simulation and reaps the process.
     pub fn close(mut self) {
+        self.end_gracefully(Duration::from_secs(2));
+    }
+
+    /// Sends SUMO the close command (within `timeout`) and waits as long for it to exit, so that
+    /// it writes and closes its output files; dropping the process then kills what is left.
+    fn end_gracefully(&mut self, timeout: Duration) {
         if let Some(c) = self.client.take() {
-            let _ = self.rt.block_on(c.close());
+            let _ = self
+                .rt
+                .block_on(async { tokio::time::timeout(timeout, c.close()).await });
         }
-        let TraciSim { process, .. } = self;
-        process.shutdown(Duration::from_secs(2));
+        let deadline = std::time::Instant::now() + timeout;
+        while self.process.is_running() && std::time::Instant::now() < deadline {
+            std::thread::sleep(Duration::from_millis(5));
+        }
+    }
+}
+
+impl Drop for TraciSim {
+    /// A scenario that writes output files (its `.sumocfg`'s or its detectors') gets them
+    /// complete: SUMO is closed, not killed. Others are killed at once, as before.
+    fn drop(&mut self) {
+        if self.opts.close_on_drop {
+            self.end_gracefully(Duration::from_secs(5));
+        }
     }
 }
 

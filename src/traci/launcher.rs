@@ -80,6 +80,9 @@ pub struct LaunchOptions {
     pub log: Option<PathBuf>,
     /// `sumo-gui` only: start the simulation without waiting for the play button.
     pub gui: bool,
+    /// End the simulation with a close command rather than a kill when it is dropped, so
+    /// that SUMO writes its output files out (set where a scenario names some).
+    pub close_on_drop: bool,
 }
 
 impl LaunchOptions {
@@ -98,6 +101,7 @@ impl LaunchOptions {
             ports: Vec::new(),
             log: None,
             gui: false,
+            close_on_drop: false,
         }
     }
 
