@@ -46,6 +46,12 @@ pub struct ObservationConfig {
     pub context_range_m: f64,
     /// Radius for the "vehicles nearby" statistic.
     pub nearby_radius_m: f64,
+    /// Ours: the current-lane reading is at most this many times the time headway to the
+    /// leader (bumper gap over the ego's speed), quantised like the TTC. A TTC alone reads
+    /// "clear" behind a leader at the ego's own speed however close it is; unset: the TTC
+    /// alone (the paper).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub headway_factor: Option<f64>,
 }
 
 impl Default for ObservationConfig {
@@ -56,6 +62,7 @@ impl Default for ObservationConfig {
             missing_lane_ttc: 1.0,
             context_range_m: 320.0,
             nearby_radius_m: 200.0,
+            headway_factor: None,
         }
     }
 }
@@ -383,6 +390,9 @@ impl ObservationConfig {
             0.0,
             true,
         )?;
+        if let Some(k) = self.headway_factor {
+            finite_from("observation.headway_factor", k, 0.0, true)?;
+        }
         finite_from(
             "observation.nearby_radius_m",
             self.nearby_radius_m,

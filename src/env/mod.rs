@@ -368,8 +368,11 @@ impl Env {
             o.missing_lane_ttc,
         );
         let paper = (o.mode == ObsMode::Paper).then(|| self.paper_ttc(ego, neighbours, target));
+        let headway = o
+            .headway_factor
+            .and_then(|_| observation::leader_headway(ego, neighbours, self.lane_width(&ego.road)));
         (
-            observation::observe(ego.speed, exact, paper, exist, o),
+            observation::observe(ego.speed, exact, paper, exist, headway, o),
             exact,
         )
     }

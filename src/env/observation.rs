@@ -103,6 +103,42 @@ pub fn exact_ttc(
     ttc
 }
 
+/// The time headway to the nearest leader in the ego's lane: the bumper gap over the ego's
+/// speed, seconds (0 where they overlap; `None` without a leader or while the ego stands).
+pub fn leader_headway(ego: &EgoState, others: &[VehicleState], lane_width: f64) -> Option<f64> {
+    let th = ego.angle.to_radians();
+    let (hx, hy) = (th.sin(), th.cos());
+    let (lx, ly) = (-hy, hx);
+    if ego.speed <= 0.1 {
+        return None;
+    }
+    others
+        .iter()
+        .filter(|o| same_direction(ego.angle, o.angle))
+        .filter_map(|o| {
+            let (dx, dy) = (o.x - ego.x, o.y - ego.y);
+            let long = dx * hx + dy * hy;
+            let lat = dx * lx + dy * ly + ego.lane_pos_lat;
+            ((lat / lane_width).round() == 0.0 && long > 0.0).then(|| (long - o.length).max(0.0))
+        })
+        .reduce(f64::min)
+        .map(|gap| gap / ego.speed)
+}
+
+/// The current-lane reading capped by `factor` times the time headway (`[observation]
+/// headway_factor`), quantised as the mode quantises TTCs.
+fn cap_by_headway(obs: &mut Observation, headway: Option<f64>, cfg: &ObservationConfig) {
+    let (Some(k), Some(h)) = (cfg.headway_factor, headway) else {
+        return;
+    };
+    let v = (k * h).min(cfg.horizon_s);
+    let v = match cfg.mode {
+        ObsMode::Exact => v,
+        ObsMode::Paper | ObsMode::Geometric => quantize_ttc(v, cfg.horizon_s),
+    };
+    obs.ttc[1] = obs.ttc[1].min(v);
+}
+
 /// The authors' decoding of highway-env's TTC grid: a TTC below the horizon falls in 1 s bin
 /// `floor(t)`, reported as bin + 1; no occupied bin reads as the horizon.
 pub fn quantize_ttc(t: f64, horizon: f64) -> f64 {
@@ -116,6 +152,19 @@ pub fn quantize_ttc(t: f64, horizon: f64) -> f64 {
 /// Builds the observation agents see from the exact geometric values; in paper mode from
 /// highway-env's grid (`paper_ttc`, already decoded) instead.
 pub fn observe(
+    speed: f64,
+    exact: LaneTtc,
+    paper_ttc: Option<LaneTtc>,
+    lanes_exist: (bool, bool),
+    headway: Option<f64>,
+    cfg: &ObservationConfig,
+) -> Observation {
+    let mut obs = observe_ttc(speed, exact, paper_ttc, lanes_exist, cfg);
+    cap_by_headway(&mut obs, headway, cfg);
+    obs
+}
+
+fn observe_ttc(
     speed: f64,
     exact: LaneTtc,
     paper_ttc: Option<LaneTtc>,
@@ -257,11 +306,11 @@ mod tests {
             mode: ObsMode::Geometric,
             ..ObservationConfig::default()
         };
-        let o = observe(24.5, [1.0, 4.5, 10.0], None, (false, true), &cfg);
+        let o = observe(24.5, [1.0, 4.5, 10.0], None, (false, true), None, &cfg);
         assert_eq!(o.speed, 24.0, "ties to even like Python's round");
         assert_eq!(o.ttc, [1.0, 5.0, 10.0]);
         assert_eq!(
-            observe(25.5, [3.0; 3], None, (true, true), &cfg).speed,
+            observe(25.5, [3.0; 3], None, (true, true), None, &cfg).speed,
             26.0
         );
         let exact = ObservationConfig {
@@ -269,7 +318,7 @@ mod tests {
             ..cfg.clone()
         };
         assert_eq!(
-            observe(24.5, [1.5, 4.5, 10.0], None, (true, true), &exact).ttc,
+            observe(24.5, [1.5, 4.5, 10.0], None, (true, true), None, &exact).ttc,
             [1.5, 4.5, 10.0]
         );
         let paper = ObservationConfig {
@@ -281,12 +330,46 @@ mod tests {
             [1.5; 3],
             Some([1.0, 7.0, 10.0]),
             (false, true),
+            None,
             &paper,
         );
         assert_eq!(
             (o.speed, o.ttc),
             (24.0, [1.0, 7.0, 10.0]),
             "the grid's values"
+        );
+    }
+
+    #[test]
+    fn a_close_leader_at_the_egos_own_speed_reads_as_danger_with_a_headway_factor() {
+        // 10 m ahead (front to front): a 5 m gap, 0.2 s at 25 m/s; no closing, so TTC 10.
+        let e = ego(25.0, 1);
+        let others = [car(110.0, 0.0, 25.0), car(160.0, 1.0, 20.0)];
+        let h = leader_headway(&e, &others, 3.2);
+        assert!((h.unwrap() - 0.2).abs() < 1e-12, "{h:?}");
+        let exact = exact_ttc(&e, &others, (true, true), 3.2, 10.0, 0.0);
+        let mut cfg = ObservationConfig {
+            mode: ObsMode::Geometric,
+            ..ObservationConfig::default()
+        };
+        assert_eq!(
+            observe(25.0, exact, None, (true, true), h, &cfg).ttc[1],
+            10.0
+        );
+        cfg.headway_factor = Some(2.0);
+        let o = observe(25.0, exact, None, (true, true), h, &cfg);
+        assert_eq!(o.ttc, [10.0, 1.0, 10.0], "0.4 s falls in the first bin");
+        // A leader 2 s ahead reads 2 x 2 s: above any TTC it would cap below the horizon.
+        let far = leader_headway(&e, &[car(155.0, 0.0, 25.0)], 3.2);
+        assert!((far.unwrap() - 2.0).abs() < 1e-12);
+        assert_eq!(
+            observe(25.0, [10.0; 3], None, (true, true), far, &cfg).ttc[1],
+            5.0
+        );
+        assert_eq!(
+            leader_headway(&e, &[car(50.0, 0.0, 25.0)], 3.2),
+            None,
+            "behind"
         );
     }
 
