@@ -447,16 +447,14 @@ fn backend_frames_equal_plain_getters() {
 
 #[test]
 fn env_config_from_configs_dir_and_bad_files() {
-    // The paper's file is the defaults; ours differs only in what training optimises, in
-    // what a missing lane reads and in the current lane's headway cap.
+    // The paper's file is the defaults; ours differs only in what training optimises and in
+    // what a missing lane reads.
     let p: PathBuf = common::root().join("configs/paper/env.toml");
     assert_eq!(EnvConfig::load(&p).unwrap(), EnvConfig::default());
     let mut ours = EnvConfig::load(&common::root().join("configs/env.toml")).unwrap();
     assert_eq!(ours.training.normalize, Some(false));
     assert_eq!(ours.observation.missing_lane_ttc, 0.0);
     ours.observation.missing_lane_ttc = EnvConfig::default().observation.missing_lane_ttc;
-    assert_eq!(ours.observation.headway_factor, Some(2.0));
-    ours.observation.headway_factor = None;
     assert_eq!(
         EnvConfig {
             training: EnvConfig::default().training,
