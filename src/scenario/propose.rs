@@ -70,32 +70,11 @@ pub fn propose(net: &NetInfo, demand: &Demand, vclass: &str) -> Result<Proposal,
         }
     ));
     let goal = merge.as_ref().and_then(|m| goal_after(net, &route, m));
-    let driven = match &goal {
-        Some(g) => {
-            let at = route
-                .iter()
-                .position(|e| *e == g.edge)
-                .unwrap_or(route.len());
-            offset(at) + g.pos - offset(k) - pos
-        }
-        None => offset(route.len()) - offset(k) - pos,
-    };
-    let duration_s = duration(driven, &targets, goal.is_some());
-    let warmup_s =
-        round_up(1.5 * offset(route.len()) / (0.8 * limit.max(1.0)), 10.0).clamp(60.0, 600.0);
-    reasons.push(format!(
-        "episode: {duration_s:.0} s for {driven:.0} m{}; warm-up {warmup_s:.0} s, the time \
-         traffic needs to fill the main road at 80 % of its limit, times 1.5",
-        if goal.is_some() {
-            " to the goal"
-        } else {
-            " of road ahead"
-        }
-    ));
+    let episode = episode_for(&route, &lens, (k, pos), goal, &targets, limit, &mut reasons);
     let ramp = merge
         .as_ref()
         .map(|m| ramp_start(net, &route, m, &targets, vclass));
-    if let (Some(m), Some(g)) = (&merge, &goal) {
+    if let (Some(m), Some(g)) = (&merge, &episode.goal) {
         reasons.push(format!(
             "merge: {:?} joins at {:?}, acceleration lane(s) {:?}; goal {:.0} m into {:?}, \
              past the end of the acceleration lane; ramp start on {:?}",
@@ -110,11 +89,7 @@ pub fn propose(net: &NetInfo, demand: &Demand, vclass: &str) -> Result<Proposal,
             depart_speed,
             ramp,
         },
-        episode: EpisodeSection {
-            duration_s,
-            warmup_s,
-            goal,
-        },
+        episode,
         merge: merge.map(|m| MergeSection {
             acceleration_lanes: m.acceleration_lanes,
             ramp_edges: vec![m.ramp],
@@ -122,6 +97,48 @@ pub fn propose(net: &NetInfo, demand: &Demand, vclass: &str) -> Result<Proposal,
         speeds,
     };
     Ok(Proposal { ego, reasons })
+}
+
+/// The episode: long enough for the road ahead of the start (`k`, `pos` on `route`) or to the
+/// goal, after a warm-up in which traffic fills the main road.
+fn episode_for(
+    route: &[String],
+    lens: &[f64],
+    (k, pos): (usize, f64),
+    goal: Option<Goal>,
+    targets: &[f64],
+    limit: f64,
+    reasons: &mut Vec<String>,
+) -> EpisodeSection {
+    let offset = |i: usize| lens[..i].iter().sum::<f64>();
+    let end = match &goal {
+        Some(g) => {
+            let at = route
+                .iter()
+                .position(|e| *e == g.edge)
+                .unwrap_or(route.len());
+            offset(at) + g.pos
+        }
+        None => offset(route.len()),
+    };
+    let driven = end - offset(k) - pos;
+    let duration_s = duration(driven, targets, goal.is_some());
+    let warmup_s =
+        round_up(1.5 * offset(route.len()) / (0.8 * limit.max(1.0)), 10.0).clamp(60.0, 600.0);
+    reasons.push(format!(
+        "episode: {duration_s:.0} s for {driven:.0} m{}; warm-up {warmup_s:.0} s, the time \
+         traffic needs to fill the main road at 80 % of its limit, times 1.5",
+        if goal.is_some() {
+            " to the goal"
+        } else {
+            " of road ahead"
+        }
+    ));
+    EpisodeSection {
+        duration_s,
+        warmup_s,
+        goal,
+    }
 }
 
 impl super::EdgeInfo {
@@ -173,6 +190,7 @@ fn find_merge(net: &NetInfo, route: &[String]) -> Option<Merge> {
             .connections
             .iter()
             .filter(|(from, to)| to == e && *from != route[at - 1] && !route.contains(from))
+            .filter(|(from, _)| net.edges.contains_key(from))
             .map(|(from, _)| from)
             .collect();
         ramps.sort();
