@@ -42,6 +42,38 @@ fn toml_of(path: &Path) -> toml::Value {
     toml::from_str(&fs::read_to_string(path).unwrap()).unwrap()
 }
 
+/// Two IDLE episodes on `cfg` into `out` (no baselines), with `extra` flags.
+fn idle_on(cfg: &Path, out: &Path, extra: &[&str]) {
+    common::run(
+        common::pinned_bin()
+            .args([
+                "eval",
+                "--agent",
+                "idle",
+                "--no-baselines",
+                "--episodes",
+                "2",
+            ])
+            .args(extra)
+            .arg("--net")
+            .arg(cfg)
+            .arg("--out")
+            .arg(out),
+    );
+}
+
+/// The one evaluation net's directory of a run, and its `metrics.json`.
+fn the_evaluation(out: &Path) -> (PathBuf, serde_json::Value) {
+    let eval = fs::read_dir(out.join("eval"))
+        .unwrap()
+        .next()
+        .unwrap()
+        .unwrap()
+        .path();
+    let m = serde_json::from_slice(&fs::read(eval.join("metrics.json")).unwrap()).unwrap();
+    (eval, m)
+}
+
 fn init(cfg: &Path) -> std::process::Output {
     common::pinned_bin()
         .args(["scenario", "init"])
@@ -151,14 +183,7 @@ fn train_evaluate(folder: &str, cfg: &Path, out: &Path) {
             .arg("--out")
             .arg(out),
     );
-    let eval = fs::read_dir(out.join("eval"))
-        .unwrap()
-        .next()
-        .unwrap()
-        .unwrap()
-        .path();
-    let m: serde_json::Value =
-        serde_json::from_slice(&fs::read(eval.join("metrics.json")).unwrap()).unwrap();
+    let (eval, m) = the_evaluation(out);
     assert!(m["mean_length"].as_f64().unwrap() >= 5.0, "{folder}: {m}");
     assert!(
         m["mean_vehicles_nearby"].as_f64().unwrap() >= 1.0,
@@ -266,29 +291,8 @@ fn target_speeds_follow_the_roads_limit_where_the_ego_file_says_so() {
     let text = common::run(common::pinned_bin().args(["scenario", "check"]).arg(&cfg));
     assert!(!text.contains("warning:"), "{text}");
     let out = d.path().join("idle");
-    common::run(
-        common::pinned_bin()
-            .args([
-                "eval",
-                "--agent",
-                "idle",
-                "--no-baselines",
-                "--episodes",
-                "2",
-                "--net",
-            ])
-            .arg(&cfg)
-            .arg("--out")
-            .arg(&out),
-    );
-    let eval = fs::read_dir(out.join("eval"))
-        .unwrap()
-        .next()
-        .unwrap()
-        .unwrap()
-        .path();
-    let m: serde_json::Value =
-        serde_json::from_slice(&fs::read(eval.join("metrics.json")).unwrap()).unwrap();
+    idle_on(&cfg, &out, &[]);
+    let (_, m) = the_evaluation(&out);
     // IDLE keeps the middle target: 0.833 of 13.89 m/s, scored half-way between the others.
     let v = m["mean_speed"].as_f64().unwrap();
     assert!((v - 0.833 * 13.89).abs() < 0.6, "{m}");
@@ -319,21 +323,7 @@ fn a_sumocfgs_output_files_go_under_the_run_one_directory_per_simulation() {
         .replace("vtypes.add.xml", "vtypes.add.xml,loops.add.xml");
     fs::write(&cfg, text).unwrap();
     let out = d.path().join("run");
-    common::run(
-        common::pinned_bin()
-            .args([
-                "eval",
-                "--agent",
-                "idle",
-                "--no-baselines",
-                "--episodes",
-                "2",
-            ])
-            .args(["--jobs", "2", "--net"])
-            .arg(&cfg)
-            .arg("--out")
-            .arg(&out),
-    );
+    idle_on(&cfg, &out, &["--jobs", "2"]);
     for f in ["trips.xml", "loops.xml"] {
         assert!(
             !d.path().join(f).exists(),
@@ -381,29 +371,8 @@ fn an_episode_with_no_gap_anywhere_is_recorded_and_the_run_goes_on() {
     let ego = fs::read_to_string(common::root().join("sumo_nets/highway-fast.ego.toml")).unwrap();
     fs::write(d.path().join("highway-fast.ego.toml"), ego).unwrap();
     let out = d.path().join("run");
-    common::run(
-        common::pinned_bin()
-            .args([
-                "eval",
-                "--agent",
-                "idle",
-                "--no-baselines",
-                "--episodes",
-                "2",
-                "--net",
-            ])
-            .arg(&cfg)
-            .arg("--out")
-            .arg(&out),
-    );
-    let eval = fs::read_dir(out.join("eval"))
-        .unwrap()
-        .next()
-        .unwrap()
-        .unwrap()
-        .path();
-    let m: serde_json::Value =
-        serde_json::from_slice(&fs::read(eval.join("metrics.json")).unwrap()).unwrap();
+    idle_on(&cfg, &out, &[]);
+    let (_, m) = the_evaluation(&out);
     assert_eq!(m["terminations"]["no_start"], 2, "{m}");
     assert_eq!(m["episodes"], 0, "{m}");
 }
