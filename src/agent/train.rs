@@ -333,8 +333,8 @@ struct Running {
     /// Its transitions' LLM scores, for the episode's mean.
     score_sum: f64,
     score_n: u32,
-    /// Steps with another vehicle near the ego.
-    company: u32,
+    /// Another vehicle came near the ego in one of its steps.
+    company: bool,
 }
 
 impl EpisodeTally {
@@ -352,7 +352,7 @@ impl EpisodeTally {
         r.ret += t.step.reward;
         r.env_ret += t.step.env_reward;
         r.len += 1;
-        r.company += u32::from(t.step.nearby > 0);
+        r.company |= t.step.nearby > 0;
         if !(t.step.terminated || t.step.truncated) {
             return None;
         }
@@ -366,7 +366,7 @@ impl EpisodeTally {
             termination: t.step.termination,
             loss: (self.loss_n > 0).then(|| (self.loss_sum / f64::from(self.loss_n)) as f32),
             llm_score: (r.score_n > 0).then(|| r.score_sum / f64::from(r.score_n)),
-            alone: Some(r.company == 0),
+            alone: Some(!r.company),
         };
         (self.loss_sum, self.loss_n) = (0.0, 0);
         self.logged += 1;

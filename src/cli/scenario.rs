@@ -36,24 +36,10 @@ fn read_parts(net: &str, root: &Path) -> Result<Parts> {
     })
 }
 
-/// The ego file `scenario init` writes: `NAME.ego.toml` beside the `.sumocfg`.
-fn ego_path_of(sumocfg: &Path) -> PathBuf {
-    let stem = sumocfg
-        .file_name()
-        .and_then(|n| n.to_str())
-        .map(|n| {
-            n.trim_end_matches(".sumocfg")
-                .trim_end_matches(".cfg")
-                .to_owned()
-        })
-        .unwrap_or_default();
-    sumocfg.with_file_name(format!("{stem}.ego.toml"))
-}
-
 /// `scenario init NET [--force]`.
 pub fn init(cli: &Cli, root: &Path, net: &str, force: bool) -> Result<()> {
     let p = read_parts(net, root)?;
-    let out = ego_path_of(&p.sumocfg);
+    let out = sc::ego_file_beside(&p.sumocfg);
     if out.exists() && !force {
         bail!(
             "{} exists; `scenario check {net}` checks it, `--force` replaces it",

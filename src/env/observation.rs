@@ -51,18 +51,9 @@ pub fn exact_ttc(
     horizon: f64,
     missing: f64,
 ) -> LaneTtc {
-    let th = ego.angle.to_radians();
-    let (hx, hy) = (th.sin(), th.cos());
-    // Left normal of the heading (SUMO angles are clockwise from north).
-    let (lx, ly) = (-hy, hx);
     let mut ttc = [horizon; 3];
-    for o in others.iter().filter(|o| same_direction(ego.angle, o.angle)) {
-        let dx = o.x - ego.x;
-        let dy = o.y - ego.y;
-        let long = dx * hx + dy * hy;
-        let lat = dx * lx + dy * ly + ego.lane_pos_lat;
-        let rel = (lat / lane_width).round();
-        let slot = match rel as i64 {
+    for (o, long, rel) in in_ego_frame(ego, others, lane_width) {
+        let slot = match rel {
             1 => 0,
             0 => 1,
             -1 => 2,
@@ -106,23 +97,36 @@ pub fn exact_ttc(
 /// The time headway to the nearest leader in the ego's lane: the bumper gap over the ego's
 /// speed, seconds (0 where they overlap; `None` without a leader or while the ego stands).
 pub fn leader_headway(ego: &EgoState, others: &[VehicleState], lane_width: f64) -> Option<f64> {
-    let th = ego.angle.to_radians();
-    let (hx, hy) = (th.sin(), th.cos());
-    let (lx, ly) = (-hy, hx);
     if ego.speed <= 0.1 {
         return None;
     }
-    others
-        .iter()
-        .filter(|o| same_direction(ego.angle, o.angle))
-        .filter_map(|o| {
-            let (dx, dy) = (o.x - ego.x, o.y - ego.y);
-            let long = dx * hx + dy * hy;
-            let lat = dx * lx + dy * ly + ego.lane_pos_lat;
-            ((lat / lane_width).round() == 0.0 && long > 0.0).then(|| (long - o.length).max(0.0))
-        })
+    in_ego_frame(ego, others, lane_width)
+        .filter(|&(_, long, rel)| rel == 0 && long > 0.0)
+        .map(|(o, long, _)| (long - o.length).max(0.0))
         .reduce(f64::min)
         .map(|gap| gap / ego.speed)
+}
+
+/// The vehicles driving the ego's way, each with its front's distance along the ego's heading
+/// (positive ahead, from the ego's front) and its lane relative to the ego's lane centre
+/// (+1 the driver's left, -1 the right), lanes `lane_width` wide.
+fn in_ego_frame<'a>(
+    ego: &'a EgoState,
+    others: &'a [VehicleState],
+    lane_width: f64,
+) -> impl Iterator<Item = (&'a VehicleState, f64, i64)> + 'a {
+    let th = ego.angle.to_radians();
+    let (hx, hy) = (th.sin(), th.cos());
+    // Left normal of the heading (SUMO angles are clockwise from north).
+    let (lx, ly) = (-hy, hx);
+    others
+        .iter()
+        .filter(move |o| same_direction(ego.angle, o.angle))
+        .map(move |o| {
+            let (dx, dy) = (o.x - ego.x, o.y - ego.y);
+            let lat = dx * lx + dy * ly + ego.lane_pos_lat;
+            (o, dx * hx + dy * hy, (lat / lane_width).round() as i64)
+        })
 }
 
 /// The current-lane reading capped by `factor` times the time headway (`[observation]

@@ -225,24 +225,20 @@ pub fn compute(episodes: &[EpisodeLog]) -> Metrics {
 /// [`compute`] with the speed score over `range` ([`crate::scenario::Scenario::speed_score_range`]).
 pub fn compute_in(all: &[EpisodeLog], range: [f64; 2]) -> Metrics {
     // An episode that never started says nothing of the agent: only its count is kept.
-    let episodes: Vec<EpisodeLog> = all
+    let episodes: Vec<&EpisodeLog> = all
         .iter()
         .filter(|e| e.termination != Termination::NoStart)
-        .cloned()
         .collect();
-    let episodes = episodes.as_slice();
     let n = episodes.len();
-    let ok: Vec<&EpisodeLog> = episodes.iter().filter(|e| e.success()).collect();
+    let ok: Vec<&EpisodeLog> = episodes.iter().copied().filter(|e| e.success()).collect();
     let no_collision = episodes
         .iter()
         .filter(|e| e.termination != Termination::Collision)
         .count();
     let mut kinds = CollisionsByKind::default();
     let mut terms = BTreeMap::new();
-    for e in all.iter().filter(|e| e.termination == Termination::NoStart) {
-        *terms.entry(e.termination.name().to_owned()).or_insert(0) += 1;
-    }
-    for e in episodes {
+    // `no_start` is counted here too; it is never a collision.
+    for e in all {
         *terms.entry(e.termination.name().to_owned()).or_insert(0) += 1;
         match collision_kind(e) {
             Some("rear_end") => kinds.rear_end += 1,
@@ -276,11 +272,11 @@ pub fn compute_in(all: &[EpisodeLog], range: [f64; 2]) -> Metrics {
                 .iter()
                 .map(|e| e.steps.iter().filter(|s| s.lc_executed).count() as f64),
         ),
-        speed_score: speed_score_in(mean(episodes.iter().map(EpisodeLog::mean_obs_speed)), range),
+        speed_score: speed_score_in(mean(episodes.iter().map(|e| e.mean_obs_speed())), range),
         speed_score_success: (!ok.is_empty())
             .then(|| speed_score_in(mean(ok.iter().map(|e| e.mean_obs_speed())), range)),
-        mean_speed: mean(episodes.iter().map(EpisodeLog::mean_speed)),
-        mean_return: mean(episodes.iter().map(EpisodeLog::episode_return)),
+        mean_speed: mean(episodes.iter().map(|e| e.mean_speed())),
+        mean_return: mean(episodes.iter().map(|e| e.episode_return())),
         mean_length: mean(episodes.iter().map(|e| e.steps.len() as f64)),
         collisions_by_kind: kinds,
         min_ttc_p5: percentile(all_steps().map(|s| s.ttc_current).collect(), 0.05),

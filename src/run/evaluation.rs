@@ -89,12 +89,14 @@ pub(super) fn eval_net(
     let name = eval::net_dir_name(net);
     let bar = eval::episode_bar(spec.episodes, &format!("eval {name}"), spec.quiet);
     let mut llm = None;
-    let (logs, info) = if spec.jobs > 1 {
+    let (logs, info, range) = if spec.jobs > 1 {
         let e = eval_parallel(sumo, root, net, spec, &bar)?;
         llm = e
             .llm
             .map(|s| serde_json::to_value(s.report()).unwrap_or_default());
-        (e.logs, e.sim)
+        // The workers' environments are gone; the scenario says the range.
+        let range = crate::scenario::Scenario::load(net, root)?.speed_score_range();
+        (e.logs, e.sim, range)
     } else {
         let mut env = make_env(sumo, root, net, spec)?;
         let logs = eval::run_episodes(
@@ -105,10 +107,13 @@ pub(super) fn eval_net(
             spec.record_neighbours,
             &bar,
         )?;
-        (logs, env.sim_info().clone())
+        (
+            logs,
+            env.sim_info().clone(),
+            env.scenario().speed_score_range(),
+        )
     };
     bar.finish_and_clear();
-    let range = crate::scenario::Scenario::load(net, root)?.speed_score_range();
     let m = eval::metrics::compute_in(&logs, range);
     let dir = spec.out.join("eval").join(&name);
     write_eval_records(spec, &dir, &logs)?;

@@ -694,13 +694,18 @@ fn parse_shape(shape: &str) -> Vec<(f64, f64)> {
         .collect()
 }
 
+/// Where a `.sumocfg`'s (or `.cfg`'s) own ego file is: `<stem>.ego.toml` beside it.
+pub fn ego_file_beside(sumocfg: &Path) -> PathBuf {
+    sumocfg
+        .parent()
+        .unwrap_or(Path::new("."))
+        .join(format!("{}.ego.toml", stem_of(sumocfg)))
+}
+
 /// Finds `<stem>.ego.toml` beside the `.sumocfg`, else in `configs/`.
 pub fn ego_file_for(sumocfg: &Path, root: &Path) -> Result<PathBuf> {
     let stem = stem_of(sumocfg);
-    let beside = sumocfg
-        .parent()
-        .unwrap_or(Path::new("."))
-        .join(format!("{stem}.ego.toml"));
+    let beside = ego_file_beside(sumocfg);
     if beside.is_file() {
         return Ok(beside);
     }

@@ -77,13 +77,18 @@ pub fn redirect_text(text: &str, dir: &Path) -> std::result::Result<String, Stri
     let mut ranges = output_ranges(text)?;
     ranges.sort_by_key(|r| std::cmp::Reverse(r.start));
     for r in ranges {
-        let name = Path::new(text[r.clone()].trim())
-            .file_name()
-            .map_or_else(|| "output.xml".into(), |n| n.to_string_lossy().into_owned());
-        let target = dir.join(name).display().to_string();
+        let target = moved_into(dir, &text[r.clone()], "output.xml");
         out.replace_range(r, &xml_escape(&target));
     }
     Ok(out)
+}
+
+/// The file `file` names, in `dir` (`fallback` where it names no file).
+fn moved_into(dir: &Path, file: &str, fallback: &str) -> String {
+    let name = Path::new(file.trim())
+        .file_name()
+        .map_or_else(|| fallback.into(), std::ffi::OsStr::to_os_string);
+    dir.join(name).display().to_string()
 }
 
 fn xml_escape(s: &str) -> String {
@@ -112,10 +117,7 @@ impl Scenario {
         let io = |what: String| move |error| ScenarioError::Io { what, error };
         std::fs::create_dir_all(&dir).map_err(io(format!("creating {}", dir.display())))?;
         for (opt, file) in &self.outputs {
-            let name = Path::new(file.trim())
-                .file_name()
-                .map_or_else(|| opt.clone().into(), std::ffi::OsStr::to_os_string);
-            args.extend([format!("--{opt}"), dir.join(name).display().to_string()]);
+            args.extend([format!("--{opt}"), moved_into(&dir, file, opt)]);
         }
         let mut swaps = Vec::new();
         for f in &self.detector_files {

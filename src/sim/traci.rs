@@ -644,14 +644,8 @@ impl Simulator for TraciSim {
     }
 
     fn finish(&mut self) -> Result<()> {
-        if let Some(c) = self.client.take() {
-            let _ = self.rt.block_on(c.close());
-        }
         // SUMO writes and closes its outputs after the close command; a kill would cut them.
-        let deadline = std::time::Instant::now() + Duration::from_secs(10);
-        while self.process.is_running() && std::time::Instant::now() < deadline {
-            std::thread::sleep(Duration::from_millis(20));
-        }
+        self.end_gracefully(Duration::from_secs(10));
         Ok(())
     }
 
