@@ -80,6 +80,46 @@ fn the_vector_env_equals_single_envs_with_the_same_seeds() {
 }
 
 #[test]
+fn environments_in_worker_processes_step_exactly_as_in_threads() {
+    // The libsumo vector's path (the whole environment in a worker, one message a step) on
+    // TraCI, so that it runs without libsumo: the same steps, records and resets.
+    sumo_llm_rl::sim::remote::set_worker_command(sumo_llm_rl::sim::remote::WorkerCommand {
+        program: env!("CARGO_BIN_EXE_sumo-llm-rl").into(),
+        args: vec!["sim-worker".into()],
+    });
+    let spec = VecEnvSpec {
+        backend: Backend::Traci,
+        sumo: common::sumo().clone(),
+        scenario: common::scenario("highway-fast"),
+        cfg: EnvConfig::default(),
+        start: StartKind::Main,
+        log: None,
+    };
+    let run = |workers: bool| {
+        let mut v = vector::launch_with(spec.clone(), 2, 5, workers).unwrap();
+        let first = v.reset().unwrap();
+        let steps: Vec<_> = (0..40)
+            .map(|t| v.step(&[action(t, 0), action(t, 1)]).unwrap())
+            .collect();
+        (first, steps)
+    };
+    let (remote, local) = (run(true), run(false));
+    let resets = remote
+        .1
+        .iter()
+        .flat_map(|s| &s.infos)
+        .filter(|i| i.reset.is_some());
+    assert!(
+        resets.count() >= 2,
+        "40 steps of 30-step episodes reset each"
+    );
+    assert_eq!(remote.0, local.0, "first resets");
+    for (t, (a, b)) in remote.1.iter().zip(&local.1).enumerate() {
+        assert_eq!(a, b, "vector step {t}");
+    }
+}
+
+#[test]
 fn a_libsumo_vector_without_the_feature_names_its_worker_and_an_empty_one_is_refused() {
     let spec = VecEnvSpec {
         backend: Backend::Libsumo,

@@ -14,7 +14,7 @@ use pyo3::prelude::*;
 /// stdout (started by the vector itself, see `sumo_llm_rl::sim::remote`).
 #[pyfunction]
 fn sim_worker() -> PyResult<()> {
-    sumo_llm_rl::sim::remote::serve()
+    sumo_llm_rl::env::remote::serve()
         .map_err(|e| pyo3::exceptions::PyRuntimeError::new_err(format!("simulator worker: {e}")))
 }
 

@@ -76,7 +76,7 @@ pub fn run(cli: Cli) -> Result<()> {
             let opts = options::replay(&cli, run, *episode, *from_step, *record_fcd)?;
             commands::replay(&cli, &root, opts)
         }
-        Some(Cmd::SimWorker) => crate::sim::remote::serve().context("simulator worker"),
+        Some(Cmd::SimWorker) => crate::env::remote::serve().context("simulator worker"),
         Some(Cmd::Sumo) => {
             print_sumo(&find_sumo(&cli)?);
             Ok(())

@@ -52,6 +52,12 @@ pub struct ObservationConfig {
     /// alone (the paper).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub headway_factor: Option<f64>,
+    /// Ours: each side lane's reading is at most this many times the time gap to the nearer of
+    /// that lane's leader and follower (bumper gaps over the ego's speed; 0 for a car
+    /// alongside). The paper's grid reads a car alongside at the ego's speed as "clear";
+    /// unset: the TTC alone (the paper).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub side_headway_factor: Option<f64>,
 }
 
 impl Default for ObservationConfig {
@@ -63,6 +69,7 @@ impl Default for ObservationConfig {
             context_range_m: 320.0,
             nearby_radius_m: 200.0,
             headway_factor: None,
+            side_headway_factor: None,
         }
     }
 }
@@ -181,6 +188,15 @@ pub struct TrainingReward {
     /// a collision in steps does not buy the same safety on both.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub merge_collision_steps: Option<f64>,
+    /// The merge reward's `high_speed` weight in training; unset: `[merge_reward]`'s (0.2,
+    /// highway-env's). The merge reward pays half the highway's for speed over a route that
+    /// ends, so re-accelerating after a merge is worth a few tenths of a point in all.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub merge_high_speed: Option<f64>,
+    /// The highway reward's `speed_range` in training: the speeds over which `high_speed` is
+    /// paid, in full from the top one on; unset: `[reward]`'s.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub speed_range: Option<[f64; 2]>,
     /// Whether the training reward is normalised to [0, 1] (the reward's own `normalize`).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub normalize: Option<bool>,
@@ -200,6 +216,8 @@ impl TrainingReward {
     pub fn is_paper(&self) -> bool {
         self.collision_steps.is_none()
             && self.merge_collision_steps.is_none()
+            && self.merge_high_speed.is_none()
+            && self.speed_range.is_none()
             && self.normalize.is_none()
             && self.per_metre.is_none()
     }
@@ -210,6 +228,7 @@ impl TrainingReward {
             collision: self
                 .collision_steps
                 .map_or(w.collision, |n| -n * (w.high_speed + w.right_lane)),
+            speed_range: self.speed_range.unwrap_or(w.speed_range),
             normalize: self.normalize.unwrap_or(w.normalize),
             ..w.clone()
         }
@@ -217,11 +236,13 @@ impl TrainingReward {
 
     /// The merge reward's weights as training uses them.
     pub fn merge(&self, w: &MergeReward) -> MergeReward {
+        let high_speed = self.merge_high_speed.unwrap_or(w.high_speed);
         MergeReward {
             collision: self
                 .merge_collision_steps
                 .or(self.collision_steps)
-                .map_or(w.collision, |n| -n * (w.high_speed + w.right_lane)),
+                .map_or(w.collision, |n| -n * (high_speed + w.right_lane)),
+            high_speed,
             normalize: self.normalize.unwrap_or(w.normalize),
             ..w.clone()
         }
@@ -233,6 +254,9 @@ impl TrainingReward {
         }
         if let Some(n) = self.merge_collision_steps {
             finite_from("training.merge_collision_steps", n, 0.0, true)?;
+        }
+        if let Some(w) = self.merge_high_speed {
+            finite_from("training.merge_high_speed", w, 0.0, false)?;
         }
         self.highway(reward)
             .validate()
@@ -393,6 +417,9 @@ impl ObservationConfig {
         if let Some(k) = self.headway_factor {
             finite_from("observation.headway_factor", k, 0.0, true)?;
         }
+        if let Some(k) = self.side_headway_factor {
+            finite_from("observation.side_headway_factor", k, 0.0, true)?;
+        }
         finite_from(
             "observation.nearby_radius_m",
             self.nearby_radius_m,
@@ -522,6 +549,8 @@ mod tests {
         let mut t = TrainingReward {
             collision_steps: Some(10.0),
             merge_collision_steps: None,
+            merge_high_speed: None,
+            speed_range: None,
             normalize: Some(false),
             per_metre: None,
         };
@@ -532,6 +561,19 @@ mod tests {
         t.merge_collision_steps = Some(5.0);
         assert!((t.merge(&c.merge_reward).collision + 1.5).abs() < 1e-12);
         assert!((t.highway(&c.reward).collision + 5.0).abs() < 1e-12);
+        // The merge reward's speed weight in training, the collision priced from it.
+        t.merge_high_speed = Some(0.4);
+        let m = t.merge(&c.merge_reward);
+        assert!((m.high_speed - 0.4).abs() < 1e-12 && (m.collision + 2.5).abs() < 1e-12);
+        assert_eq!(
+            t.highway(&c.reward).high_speed,
+            0.4,
+            "the highway's own weight"
+        );
+        assert!(!t.is_paper());
+        let e =
+            EnvConfig::from_toml("[training]\nmerge_high_speed = -0.1\n", "x.toml").unwrap_err();
+        assert!(e.to_string().contains("training.merge_high_speed"), "{e}");
         let e = EnvConfig::from_toml(
             "[training]
 merge_collision_steps = nan

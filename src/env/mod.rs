@@ -11,13 +11,14 @@ pub mod episode;
 pub mod insert;
 mod merge;
 pub mod observation;
+pub mod remote;
 pub mod render;
 pub mod reward;
 mod step;
 pub mod ttc_grid;
 pub mod vector;
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 pub use actions::Action;
 pub use config::{EnvConfig, ObsMode};
@@ -57,7 +58,7 @@ pub const NO_GAP_STRIDE: u64 = 200_000_000;
 pub const NO_GAP_TRIES: u64 = 4;
 
 /// Which start of the scenario's ego file an environment uses.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum StartKind {
     #[default]
@@ -96,7 +97,7 @@ pub const SUMO_DEFAULT_SPEED_MODE: i32 = 31;
 pub const SUMO_DEFAULT_LANE_CHANGE_MODE: i32 = 1621;
 
 /// Where the ego went in at the start of an episode.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ResetInfo {
     /// `None` for a continued (unseeded) reset.
     pub seed: Option<u64>,
@@ -368,11 +369,14 @@ impl Env {
             o.missing_lane_ttc,
         );
         let paper = (o.mode == ObsMode::Paper).then(|| self.paper_ttc(ego, neighbours, target));
-        let headway = o
-            .headway_factor
-            .and_then(|_| observation::leader_headway(ego, neighbours, self.lane_width(&ego.road)));
+        let capped = o.headway_factor.is_some() || o.side_headway_factor.is_some();
+        let headways = if capped {
+            observation::lane_headways(ego, neighbours, self.lane_width(&ego.road))
+        } else {
+            [None; 3]
+        };
         (
-            observation::observe(ego.speed, exact, paper, exist, headway, o),
+            observation::observe(ego.speed, exact, paper, exist, headways, o),
             exact,
         )
     }

@@ -5,7 +5,7 @@
 //! its lane centre, lane width from the network), so vehicles on other edges (the next edge, an
 //! on-ramp running alongside) count like those on the ego's edge, as in highway-env.
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use super::config::{ObsMode, ObservationConfig};
 use crate::sim::{EgoState, VehicleState};
@@ -14,7 +14,7 @@ use crate::sim::{EgoState, VehicleState};
 pub type LaneTtc = [f64; 3];
 
 /// What the ego sees, in both presentations.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Observation {
     pub speed: f64,
     pub ttc: LaneTtc,
@@ -94,17 +94,33 @@ pub fn exact_ttc(
     ttc
 }
 
-/// The time headway to the nearest leader in the ego's lane: the bumper gap over the ego's
-/// speed, seconds (0 where they overlap; `None` without a leader or while the ego stands).
-pub fn leader_headway(ego: &EgoState, others: &[VehicleState], lane_width: f64) -> Option<f64> {
+/// Per lane `[left, current, right]`, the time gap to the nearest vehicle, seconds: the bumper
+/// gap over the ego's speed, to the leader in the current lane and to the nearer of leader and
+/// follower in a side lane (0 for one alongside). `None` for a lane with nobody in it, and
+/// everywhere while the ego stands.
+pub fn lane_headways(ego: &EgoState, others: &[VehicleState], lane_width: f64) -> [Option<f64>; 3] {
+    let mut gaps: [Option<f64>; 3] = [None; 3];
     if ego.speed <= 0.1 {
-        return None;
+        return gaps;
     }
-    in_ego_frame(ego, others, lane_width)
-        .filter(|&(_, long, rel)| rel == 0 && long > 0.0)
-        .map(|(o, long, _)| (long - o.length).max(0.0))
-        .reduce(f64::min)
-        .map(|gap| gap / ego.speed)
+    for (o, long, rel) in in_ego_frame(ego, others, lane_width) {
+        let slot = match rel {
+            1 => 0,
+            0 => 1,
+            -1 => 2,
+            _ => continue,
+        };
+        let gap = if long > 0.0 {
+            long - o.length
+        } else if slot != 1 {
+            -long - ego.length
+        } else {
+            continue;
+        };
+        let gap = gap.max(0.0);
+        gaps[slot] = Some(gaps[slot].map_or(gap, |g: f64| g.min(gap)));
+    }
+    gaps.map(|g| g.map(|g| g / ego.speed))
 }
 
 /// The vehicles driving the ego's way, each with its front's distance along the ego's heading
@@ -129,18 +145,31 @@ fn in_ego_frame<'a>(
         })
 }
 
-/// The current-lane reading capped by `factor` times the time headway (`[observation]
-/// headway_factor`), quantised as the mode quantises TTCs.
-fn cap_by_headway(obs: &mut Observation, headway: Option<f64>, cfg: &ObservationConfig) {
-    let (Some(k), Some(h)) = (cfg.headway_factor, headway) else {
-        return;
-    };
-    let v = (k * h).min(cfg.horizon_s);
-    let v = match cfg.mode {
-        ObsMode::Exact => v,
-        ObsMode::Paper | ObsMode::Geometric => quantize_ttc(v, cfg.horizon_s),
-    };
-    obs.ttc[1] = obs.ttc[1].min(v);
+/// Each lane's reading capped by its factor times its time gap (`[observation]
+/// headway_factor` for the current lane, `side_headway_factor` for the side lanes that
+/// exist), quantised as the mode quantises TTCs.
+fn cap_by_headway(
+    obs: &mut Observation,
+    headways: [Option<f64>; 3],
+    lanes_exist: (bool, bool),
+    cfg: &ObservationConfig,
+) {
+    let factors = [
+        cfg.side_headway_factor.filter(|_| lanes_exist.0),
+        cfg.headway_factor,
+        cfg.side_headway_factor.filter(|_| lanes_exist.1),
+    ];
+    for ((reading, k), h) in obs.ttc.iter_mut().zip(factors).zip(headways) {
+        let (Some(k), Some(h)) = (k, h) else {
+            continue;
+        };
+        let v = (k * h).min(cfg.horizon_s);
+        let v = match cfg.mode {
+            ObsMode::Exact => v,
+            ObsMode::Paper | ObsMode::Geometric => quantize_ttc(v, cfg.horizon_s),
+        };
+        *reading = reading.min(v);
+    }
 }
 
 /// The authors' decoding of highway-env's TTC grid: a TTC below the horizon falls in 1 s bin
@@ -160,11 +189,11 @@ pub fn observe(
     exact: LaneTtc,
     paper_ttc: Option<LaneTtc>,
     lanes_exist: (bool, bool),
-    headway: Option<f64>,
+    headways: [Option<f64>; 3],
     cfg: &ObservationConfig,
 ) -> Observation {
     let mut obs = observe_ttc(speed, exact, paper_ttc, lanes_exist, cfg);
-    cap_by_headway(&mut obs, headway, cfg);
+    cap_by_headway(&mut obs, headways, lanes_exist, cfg);
     obs
 }
 
@@ -310,11 +339,11 @@ mod tests {
             mode: ObsMode::Geometric,
             ..ObservationConfig::default()
         };
-        let o = observe(24.5, [1.0, 4.5, 10.0], None, (false, true), None, &cfg);
+        let o = observe(24.5, [1.0, 4.5, 10.0], None, (false, true), [None; 3], &cfg);
         assert_eq!(o.speed, 24.0, "ties to even like Python's round");
         assert_eq!(o.ttc, [1.0, 5.0, 10.0]);
         assert_eq!(
-            observe(25.5, [3.0; 3], None, (true, true), None, &cfg).speed,
+            observe(25.5, [3.0; 3], None, (true, true), [None; 3], &cfg).speed,
             26.0
         );
         let exact = ObservationConfig {
@@ -322,7 +351,15 @@ mod tests {
             ..cfg.clone()
         };
         assert_eq!(
-            observe(24.5, [1.5, 4.5, 10.0], None, (true, true), None, &exact).ttc,
+            observe(
+                24.5,
+                [1.5, 4.5, 10.0],
+                None,
+                (true, true),
+                [None; 3],
+                &exact
+            )
+            .ttc,
             [1.5, 4.5, 10.0]
         );
         let paper = ObservationConfig {
@@ -334,7 +371,7 @@ mod tests {
             [1.5; 3],
             Some([1.0, 7.0, 10.0]),
             (false, true),
-            None,
+            [None; 3],
             &paper,
         );
         assert_eq!(
@@ -349,8 +386,8 @@ mod tests {
         // 10 m ahead (front to front): a 5 m gap, 0.2 s at 25 m/s; no closing, so TTC 10.
         let e = ego(25.0, 1);
         let others = [car(110.0, 0.0, 25.0), car(160.0, 1.0, 20.0)];
-        let h = leader_headway(&e, &others, 3.2);
-        assert!((h.unwrap() - 0.2).abs() < 1e-12, "{h:?}");
+        let h = lane_headways(&e, &others, 3.2);
+        assert!((h[1].unwrap() - 0.2).abs() < 1e-12, "{h:?}");
         let exact = exact_ttc(&e, &others, (true, true), 3.2, 10.0, 0.0);
         let mut cfg = ObservationConfig {
             mode: ObsMode::Geometric,
@@ -362,18 +399,57 @@ mod tests {
         );
         cfg.headway_factor = Some(2.0);
         let o = observe(25.0, exact, None, (true, true), h, &cfg);
-        assert_eq!(o.ttc, [10.0, 1.0, 10.0], "0.4 s falls in the first bin");
+        assert_eq!(
+            o.ttc,
+            [10.0, 1.0, 10.0],
+            "0.4 s falls in the first bin; the sides stay"
+        );
         // A leader 2 s ahead reads 2 x 2 s: above any TTC it would cap below the horizon.
-        let far = leader_headway(&e, &[car(155.0, 0.0, 25.0)], 3.2);
-        assert!((far.unwrap() - 2.0).abs() < 1e-12);
+        let far = lane_headways(&e, &[car(155.0, 0.0, 25.0)], 3.2);
+        assert!((far[1].unwrap() - 2.0).abs() < 1e-12);
         assert_eq!(
             observe(25.0, [10.0; 3], None, (true, true), far, &cfg).ttc[1],
             5.0
         );
         assert_eq!(
-            leader_headway(&e, &[car(50.0, 0.0, 25.0)], 3.2),
-            None,
-            "behind"
+            lane_headways(&e, &[car(50.0, 0.0, 25.0)], 3.2),
+            [None; 3],
+            "a follower in the ego's own lane has no say"
+        );
+    }
+
+    #[test]
+    fn a_car_alongside_or_close_behind_at_the_egos_speed_reads_as_danger_on_its_side() {
+        // Left: a car overlapping the ego (front 2 m behind the ego's front) at its speed, which
+        // no TTC sees. Right: a follower whose front is 10 m behind the ego's rear, 0.4 s.
+        let e = ego(25.0, 1);
+        let others = [car(98.0, 1.0, 25.0), car(85.0, -1.0, 25.0)];
+        let h = lane_headways(&e, &others, 3.2);
+        assert_eq!(h[0], Some(0.0));
+        assert!((h[2].unwrap() - 0.4).abs() < 1e-12, "{h:?}");
+        assert_eq!(h[1], None);
+        let mut cfg = ObservationConfig {
+            mode: ObsMode::Geometric,
+            ..ObservationConfig::default()
+        };
+        let uncapped = observe(25.0, [10.0; 3], None, (true, true), h, &cfg);
+        assert_eq!(uncapped.ttc, [10.0; 3]);
+        cfg.side_headway_factor = Some(2.0);
+        let o = observe(25.0, [10.0; 3], None, (true, true), h, &cfg);
+        assert_eq!(
+            o.ttc,
+            [1.0, 10.0, 1.0],
+            "0 and 0.8 s both fall in the first bin"
+        );
+        // A lane that does not exist keeps its missing value whatever is measured there.
+        cfg.missing_lane_ttc = 0.0;
+        let o = observe(25.0, [10.0; 3], None, (false, true), h, &cfg);
+        assert_eq!(o.ttc[0], 0.0);
+        cfg.missing_lane_ttc = 5.0;
+        let o = observe(25.0, [10.0; 3], None, (false, true), h, &cfg);
+        assert_eq!(
+            o.ttc[0], 5.0,
+            "not capped to the gap measured on a lane that is none"
         );
     }
 

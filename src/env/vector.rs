@@ -12,10 +12,12 @@
 use std::sync::mpsc::{self, Receiver, Sender};
 use std::thread::JoinHandle;
 
+use serde::{Deserialize, Serialize};
+
 use super::{Action, Env, EnvError, Observation, ResetInfo, Result, StepRecord, Termination};
 
 /// What one environment reports from a vector step.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct VecInfo {
     /// The step as the environment saw it (the finished episode's last step on autoreset).
     pub record: StepRecord,
@@ -44,7 +46,7 @@ pub struct VecStep {
 }
 
 /// How an episode of one environment of the vector begins.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub enum EpisodeStart {
     /// Fresh warmed-up traffic from this seed ([`Env::reset`]).
     Seed(u64),
@@ -60,7 +62,26 @@ pub type StartPlan = Box<dyn Fn(usize, u64) -> EpisodeStart + Send + Sync>;
 
 /// One environment's step: the observation to act on next, the (evaluation, training)
 /// rewards and what happened.
-type Stepped = (Observation, (f64, f64), VecInfo);
+pub(super) type Stepped = (Observation, (f64, f64), VecInfo);
+
+/// What one thread of a vector drives: an [`Env`] here, or one in a worker process
+/// ([`super::remote::RemoteEnv`]).
+pub(super) trait Member {
+    /// Begins the next episode.
+    fn begin(&mut self, start: EpisodeStart) -> Result<ResetInfo>;
+    /// Steps, and begins the next episode as `next` says where this one ends.
+    fn step_autoreset(&mut self, action: Action, next: EpisodeStart) -> Result<Stepped>;
+}
+
+impl Member for Env {
+    fn begin(&mut self, start: EpisodeStart) -> Result<ResetInfo> {
+        begin(self, start)
+    }
+
+    fn step_autoreset(&mut self, action: Action, next: EpisodeStart) -> Result<Stepped> {
+        step_autoreset(self, action, next)
+    }
+}
 
 enum Cmd {
     Reset(EpisodeStart),
@@ -98,6 +119,15 @@ impl VecEnv {
     pub fn new<F>(n: usize, seed: u64, make: F) -> Result<VecEnv>
     where
         F: Fn(usize) -> Result<Env> + Send + Sync + 'static,
+    {
+        VecEnv::of_members(n, seed, move |i| {
+            make(i).map(|e| Box::new(e) as Box<dyn Member>)
+        })
+    }
+
+    fn of_members<F>(n: usize, seed: u64, make: F) -> Result<VecEnv>
+    where
+        F: Fn(usize) -> Result<Box<dyn Member>> + Send + Sync + 'static,
     {
         if n == 0 {
             return Err(EnvError::Usage(
@@ -270,7 +300,7 @@ fn protocol(i: usize) -> EnvError {
 
 fn spawn<F>(i: usize, make: std::sync::Arc<F>) -> Result<Worker>
 where
-    F: Fn(usize) -> Result<Env> + Send + Sync + 'static,
+    F: Fn(usize) -> Result<Box<dyn Member>> + Send + Sync + 'static,
 {
     let (tx, cmds) = mpsc::channel::<Cmd>();
     let (replies, rx) = mpsc::channel::<Reply>();
@@ -295,11 +325,11 @@ where
 }
 
 /// One environment's thread: answers each command until the vector hangs up.
-fn serve(mut env: Env, cmds: Receiver<Cmd>, replies: Sender<Reply>) {
+fn serve(mut env: Box<dyn Member>, cmds: Receiver<Cmd>, replies: Sender<Reply>) {
     for cmd in cmds {
         let reply = match cmd {
-            Cmd::Reset(start) => Reply::Reset(begin(&mut env, start)),
-            Cmd::Step(a, next) => Reply::Step(Box::new(step_autoreset(&mut env, a, next))),
+            Cmd::Reset(start) => Reply::Reset(env.begin(start)),
+            Cmd::Step(a, next) => Reply::Step(Box::new(env.step_autoreset(a, next))),
         };
         if replies.send(reply).is_err() {
             return;
@@ -307,7 +337,7 @@ fn serve(mut env: Env, cmds: Receiver<Cmd>, replies: Sender<Reply>) {
     }
 }
 
-fn begin(env: &mut Env, start: EpisodeStart) -> Result<ResetInfo> {
+pub(super) fn begin(env: &mut Env, start: EpisodeStart) -> Result<ResetInfo> {
     match start {
         EpisodeStart::Seed(s) => Ok(env.reset_with_a_gap(s)?.1),
         EpisodeStart::Continue => env.reset_continue(),
@@ -318,7 +348,7 @@ fn begin(env: &mut Env, start: EpisodeStart) -> Result<ResetInfo> {
     }
 }
 
-fn step_autoreset(env: &mut Env, a: Action, next: EpisodeStart) -> Result<Stepped> {
+pub(super) fn step_autoreset(env: &mut Env, a: Action, next: EpisodeStart) -> Result<Stepped> {
     let out = env.step(a)?;
     let rewards = (out.reward, out.train_reward);
     let mut info = VecInfo {
@@ -350,26 +380,38 @@ pub struct VecEnvSpec {
 }
 
 /// `n` environments of `spec`, each on its own SUMO (SUMO seeded like its first episode).
-/// libsumo is one simulation per process, so a libsumo vector of more than one runs each in
-/// a worker process of its own ([`crate::sim::remote`]), driven from its thread here.
+/// libsumo is one simulation per process, so a libsumo vector of more than one runs each
+/// environment whole in a worker process of its own ([`super::remote`]), one message per
+/// reset or step, driven from its thread here.
 pub fn launch(spec: VecEnvSpec, n: usize, seed: u64) -> Result<VecEnv> {
     let workers = spec.backend == crate::sim::Backend::Libsumo && n > 1;
-    VecEnv::new(n, seed, move |i| {
+    launch_with(spec, n, seed, workers)
+}
+
+/// [`launch`], each environment in a worker process where `workers` says so, on any backend
+/// (a TraCI vector in workers tests the workers' protocol without libsumo).
+pub fn launch_with(spec: VecEnvSpec, n: usize, seed: u64, workers: bool) -> Result<VecEnv> {
+    VecEnv::of_members(n, seed, move |i| {
         let s = seed + i as u64;
         let log = spec.log.as_deref();
-        let sim: Box<dyn crate::sim::Simulator> = if workers {
-            let r = crate::sim::remote::RemoteSim::spawn(
-                i,
-                spec.backend,
-                &spec.sumo,
-                &spec.scenario,
-                s,
-                log,
-            )?;
-            Box::new(r)
-        } else {
-            crate::sim::start_logged(spec.backend, &spec.sumo, &spec.scenario, s, false, log)?
-        };
-        Env::new(sim, spec.scenario.clone(), spec.cfg.clone(), spec.start)
+        if workers {
+            let init = super::remote::EnvInit {
+                env: crate::sim::remote::SimInit::new(
+                    spec.backend,
+                    &spec.sumo,
+                    &spec.scenario,
+                    s,
+                    log,
+                ),
+                cfg: spec.cfg.clone(),
+                start: spec.start,
+            };
+            let remote = super::remote::RemoteEnv::spawn(i, &init)?;
+            return Ok(Box::new(remote) as Box<dyn Member>);
+        }
+        let sim =
+            crate::sim::start_logged(spec.backend, &spec.sumo, &spec.scenario, s, false, log)?;
+        let env = Env::new(sim, spec.scenario.clone(), spec.cfg.clone(), spec.start)?;
+        Ok(Box::new(env) as Box<dyn Member>)
     })
 }

@@ -1,5 +1,6 @@
 //! A simulator in another process: [`RemoteSim`] forwards every [`Simulator`] call over the
-//! child's stdin and stdout to [`serve`], which runs the real backend there. libsumo runs one
+//! child's stdin and stdout to [`serve_sim`], which runs the real backend there; the same
+//! [`WorkerProcess`] carries `env::remote`'s whole environment steps. libsumo runs one
 //! simulation per process, so a vector of libsumo environments is a vector of these, one
 //! worker process each.
 //!
@@ -49,9 +50,9 @@ fn worker_command() -> Result<WorkerCommand> {
     })
 }
 
-/// What a worker simulates: the first line it reads.
+/// What a simulator worker simulates: the first line it reads.
 #[derive(Debug, Clone, Serialize, Deserialize)]
-struct Init {
+pub struct SimInit {
     backend: Backend,
     sumo: SumoInstall,
     sumocfg: PathBuf,
@@ -104,33 +105,82 @@ struct WireError {
 
 /// The worker's first line: the simulator it started, or why it could not.
 #[derive(Debug, Clone, Serialize, Deserialize)]
-struct Hello {
+pub struct Hello {
     info: std::result::Result<(String, i32, f64), String>,
 }
 
-/// A simulator running in worker process `index`.
-pub struct RemoteSim {
-    index: usize,
-    child: Child,
-    stdin: ChildStdin,
-    stdout: BufReader<ChildStdout>,
-    stderr_tail: Arc<Mutex<VecDeque<String>>>,
-    info: SimInfo,
-    time: f64,
+impl Hello {
+    /// What a worker says once it started `sim` (or why it could not).
+    pub fn of(sim: std::result::Result<&dyn Simulator, String>) -> Hello {
+        Hello {
+            info: sim.map(|s| {
+                let i = s.info();
+                (i.sumo_version.clone(), i.api_version, i.step_length)
+            }),
+        }
+    }
 }
 
-const TAIL_LINES: usize = 20;
-
-impl RemoteSim {
-    /// Starts worker `index` running `backend` on the scenario, SUMO seeded with `seed`.
-    pub fn spawn(
-        index: usize,
+impl SimInit {
+    /// Worker's simulation of `scenario` on `backend`, SUMO seeded with `seed`.
+    pub fn new(
         backend: Backend,
         sumo: &SumoInstall,
         scenario: &crate::scenario::Scenario,
         seed: u64,
         log: Option<&Path>,
-    ) -> Result<RemoteSim> {
+    ) -> SimInit {
+        SimInit {
+            backend,
+            sumo: sumo.clone(),
+            sumocfg: scenario.sumocfg.clone(),
+            traffic: scenario.traffic.clone(),
+            seed,
+            log: log.map(Path::to_path_buf),
+        }
+    }
+
+    /// The scenario as the parent had it: loaded from its .sumocfg with the same traffic.
+    pub fn scenario(&self) -> Result<crate::scenario::Scenario> {
+        let root = crate::provision::project_root();
+        crate::scenario::Scenario::load(&self.sumocfg.display().to_string(), &root)
+            .and_then(|s| s.with_traffic(&self.traffic))
+            .map_err(|e| SimError::Other(e.to_string()))
+    }
+
+    /// Starts the simulation of `scenario` (this init's) in this process.
+    pub fn start(&self, scenario: &crate::scenario::Scenario) -> Result<Box<dyn Simulator>> {
+        super::start_logged(
+            self.backend,
+            &self.sumo,
+            scenario,
+            self.seed,
+            false,
+            self.log.as_deref(),
+        )
+    }
+}
+
+/// A worker process: its pipes and the tail of its stderr. [`RemoteSim`] and
+/// `env::remote::RemoteEnv` speak their own protocols over one of these.
+pub struct WorkerProcess {
+    index: usize,
+    child: Child,
+    stdin: ChildStdin,
+    stdout: BufReader<ChildStdout>,
+    stderr_tail: Arc<Mutex<VecDeque<String>>>,
+}
+
+const TAIL_LINES: usize = 20;
+
+impl WorkerProcess {
+    /// Starts worker `index` (the command [`set_worker_command`] set, or this program's
+    /// `sim-worker`), sends it `init` and reads its [`Hello`]: the simulator's SUMO version,
+    /// TraCI API and step length.
+    pub fn spawn<T: Serialize>(
+        index: usize,
+        init: &T,
+    ) -> Result<(WorkerProcess, (String, i32, f64))> {
         let wc = worker_command()?;
         let mut cmd = Command::new(&wc.program);
         cmd.args(&wc.args)
@@ -150,35 +200,17 @@ impl RemoteSim {
         };
         let stderr_tail = Arc::new(Mutex::new(VecDeque::new()));
         keep_tail(stderr, stderr_tail.clone());
-        let mut sim = RemoteSim {
+        let mut w = WorkerProcess {
             index,
             child,
             stdin,
             stdout: BufReader::new(stdout),
             stderr_tail,
-            info: SimInfo {
-                backend: backend.name(),
-                sumo_version: sumo.version.clone(),
-                api_version: 0,
-                step_length: 0.0,
-            },
-            time: 0.0,
         };
-        let init = Init {
-            backend,
-            sumo: sumo.clone(),
-            sumocfg: scenario.sumocfg.clone(),
-            traffic: scenario.traffic.clone(),
-            seed,
-            log: log.map(Path::to_path_buf),
-        };
-        sim.send(&init)?;
-        let hello: Hello = sim.receive()?;
-        let (version, api, step) = hello.info.map_err(|e| sim.failed(&e))?;
-        sim.info.sumo_version = version;
-        sim.info.api_version = api;
-        sim.info.step_length = step;
-        Ok(sim)
+        w.send(init)?;
+        let hello: Hello = w.receive()?;
+        let info = hello.info.map_err(|e| w.failed(&e))?;
+        Ok((w, info))
     }
 
     /// This worker's process id.
@@ -186,7 +218,13 @@ impl RemoteSim {
         self.child.id()
     }
 
-    fn send<T: Serialize>(&mut self, msg: &T) -> Result<()> {
+    /// Its index among the workers of a vector.
+    pub fn index(&self) -> usize {
+        self.index
+    }
+
+    /// Writes `msg` as one line.
+    pub fn send<T: Serialize>(&mut self, msg: &T) -> Result<()> {
         let mut line = serde_json::to_vec(msg)
             .map_err(|e| SimError::Other(format!("worker {}: {e}", self.index)))?;
         line.push(b'\n');
@@ -200,7 +238,8 @@ impl RemoteSim {
         Ok(())
     }
 
-    fn receive<T: for<'de> Deserialize<'de>>(&mut self) -> Result<T> {
+    /// Reads one line as a `T`.
+    pub fn receive<T: for<'de> Deserialize<'de>>(&mut self) -> Result<T> {
         let mut line = String::new();
         match self.stdout.read_line(&mut line) {
             Ok(0) => Err(self.dead("its output ended")),
@@ -214,19 +253,6 @@ impl RemoteSim {
                 ))
             }),
         }
-    }
-
-    fn call(&mut self, req: Request) -> Result<Answer> {
-        self.send(&req)?;
-        let reply: Reply = self.receive()?;
-        self.time = reply.time;
-        reply.answer.map_err(|e| {
-            if e.refused {
-                SimError::Refused(e.message)
-            } else {
-                SimError::Other(format!("simulator worker {}: {}", self.index, e.message))
-            }
-        })
     }
 
     fn failed(&mut self, why: &str) -> SimError {
@@ -253,6 +279,67 @@ impl RemoteSim {
             self.child.id()
         ))
     }
+}
+
+impl Drop for WorkerProcess {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+/// A simulator running in worker process `index`.
+pub struct RemoteSim {
+    process: WorkerProcess,
+    info: SimInfo,
+    time: f64,
+}
+
+impl RemoteSim {
+    /// Starts worker `index` running `backend` on the scenario, SUMO seeded with `seed`.
+    pub fn spawn(
+        index: usize,
+        backend: Backend,
+        sumo: &SumoInstall,
+        scenario: &crate::scenario::Scenario,
+        seed: u64,
+        log: Option<&Path>,
+    ) -> Result<RemoteSim> {
+        let init = SimInit::new(backend, sumo, scenario, seed, log);
+        let (process, (sumo_version, api_version, step_length)) =
+            WorkerProcess::spawn(index, &init)?;
+        Ok(RemoteSim {
+            process,
+            info: SimInfo {
+                backend: backend.name(),
+                sumo_version,
+                api_version,
+                step_length,
+            },
+            time: 0.0,
+        })
+    }
+
+    /// This worker's process id.
+    pub fn pid(&self) -> u32 {
+        self.process.pid()
+    }
+
+    fn call(&mut self, req: Request) -> Result<Answer> {
+        self.process.send(&req)?;
+        let reply: Reply = self.process.receive()?;
+        self.time = reply.time;
+        reply.answer.map_err(|e| {
+            if e.refused {
+                SimError::Refused(e.message)
+            } else {
+                SimError::Other(format!(
+                    "simulator worker {}: {}",
+                    self.process.index, e.message
+                ))
+            }
+        })
+    }
 
     fn unit(&mut self, req: Request) -> Result<()> {
         match self.call(req)? {
@@ -271,7 +358,7 @@ impl RemoteSim {
     fn unexpected(&self, a: &Answer) -> SimError {
         SimError::Other(format!(
             "simulator worker {} answered out of turn: {a:?}",
-            self.index
+            self.process.index
         ))
     }
 }
@@ -300,13 +387,6 @@ fn keep_tail(stderr: impl std::io::Read + Send + 'static, tail: Arc<Mutex<VecDeq
             }
         }
     });
-}
-
-impl Drop for RemoteSim {
-    fn drop(&mut self) {
-        let _ = self.child.kill();
-        let _ = self.child.wait();
-    }
 }
 
 impl Simulator for RemoteSim {
@@ -384,28 +464,27 @@ impl Simulator for RemoteSim {
     }
 }
 
-/// The worker's side: reads its [`Init`] and then requests from stdin, answers on what was
-/// stdout, until stdin ends. Anything else printing to stdout (SUMO) goes to stderr.
-pub fn serve() -> std::io::Result<()> {
-    let mut out = protocol_stdout()?;
-    let stdin = std::io::stdin();
-    let mut lines = stdin.lock().lines();
-    let Some(first) = lines.next().transpose()? else {
-        return Ok(());
-    };
-    let started = serde_json::from_str::<Init>(&first)
+/// The simulator worker's side, once its first line (`first`, a [`SimInit`]) is read:
+/// answers each request of `lines` on `out` until they end. Anything else printing to stdout
+/// (SUMO) goes to stderr ([`protocol_stdout`]).
+pub fn serve_sim(
+    first: &str,
+    lines: impl Iterator<Item = std::io::Result<String>>,
+    out: &mut impl Write,
+) -> std::io::Result<()> {
+    let started = serde_json::from_str::<SimInit>(first)
         .map_err(|e| format!("not a worker's first line ({e}): {first}"))
-        .and_then(|init| start(&init).map_err(|e| e.to_string()));
+        .and_then(|init| {
+            init.scenario()
+                .and_then(|sc| init.start(&sc))
+                .map_err(|e| e.to_string())
+        });
     let mut sim = match started {
         Ok(sim) => {
-            let i = sim.info();
-            let hello = Hello {
-                info: Ok((i.sumo_version.clone(), i.api_version, i.step_length)),
-            };
-            write_line(&mut out, &hello)?;
+            write_line(out, &Hello::of(Ok(sim.as_ref())))?;
             sim
         }
-        Err(e) => return write_line(&mut out, &Hello { info: Err(e) }),
+        Err(e) => return write_line(out, &Hello::of(Err(e))),
     };
     for line in lines {
         let line = line?;
@@ -423,24 +502,9 @@ pub fn serve() -> std::io::Result<()> {
             time: sim.time(),
             answer,
         };
-        write_line(&mut out, &reply)?;
+        write_line(out, &reply)?;
     }
     Ok(())
-}
-
-fn start(init: &Init) -> Result<Box<dyn Simulator>> {
-    let root = crate::provision::project_root();
-    let scenario = crate::scenario::Scenario::load(&init.sumocfg.display().to_string(), &root)
-        .and_then(|s| s.with_traffic(&init.traffic))
-        .map_err(|e| SimError::Other(e.to_string()))?;
-    super::start_logged(
-        init.backend,
-        &init.sumo,
-        &scenario,
-        init.seed,
-        false,
-        init.log.as_deref(),
-    )
 }
 
 fn handle(sim: &mut dyn Simulator, req: Request) -> Result<Answer> {
@@ -465,7 +529,7 @@ fn handle(sim: &mut dyn Simulator, req: Request) -> Result<Answer> {
     })
 }
 
-fn write_line<T: Serialize>(out: &mut impl Write, msg: &T) -> std::io::Result<()> {
+pub fn write_line<T: Serialize>(out: &mut impl Write, msg: &T) -> std::io::Result<()> {
     let mut line = serde_json::to_vec(msg).map_err(std::io::Error::other)?;
     line.push(b'\n');
     out.write_all(&line)?;
@@ -474,7 +538,7 @@ fn write_line<T: Serialize>(out: &mut impl Write, msg: &T) -> std::io::Result<()
 
 /// The process's stdout for the protocol alone: a duplicate of it is returned and fd 1 is
 /// pointed at stderr, so that SUMO's prints cannot interleave with replies.
-fn protocol_stdout() -> std::io::Result<std::fs::File> {
+pub fn protocol_stdout() -> std::io::Result<std::fs::File> {
     use std::os::fd::FromRawFd;
     // SAFETY: dup and dup2 on the process's own standard descriptors; the duplicate is a new
     // descriptor that the returned File owns alone.
