@@ -2,7 +2,7 @@
 //! resumed run continues the step count.
 
 use indicatif::ProgressBar;
-use sumo_llm_rl::agent::dqn::{Dqn, DqnConfig, Step, OBS_DIM};
+use sumo_llm_rl::agent::dqn::{padded, Dqn, DqnConfig, Step, OBS_DIM};
 use sumo_llm_rl::agent::train::{
     self, load_checkpoint, save_checkpoint, CheckpointMeta, CheckpointPlan, RlEnv, RlStep,
 };
@@ -106,13 +106,13 @@ struct Recorder {
 
 impl RlEnv for Recorder {
     fn reset(&mut self) -> train::Result<[f32; OBS_DIM]> {
-        Ok([25.0, 10.0, 5.0, 1.0])
+        Ok(padded([25.0, 10.0, 5.0, 1.0]))
     }
 
     fn step(&mut self, action: usize) -> train::Result<RlStep> {
         self.actions.push(action);
         Ok(RlStep {
-            obs: [25.0, 10.0, 5.0, 1.0],
+            obs: padded([25.0, 10.0, 5.0, 1.0]),
             reward: if action == 2 { 1.0 } else { 0.0 },
             terminated: false,
             truncated: self.actions.len().is_multiple_of(30),
@@ -224,7 +224,7 @@ fn checkpoints_round_trip_and_resume_continues_the_count() {
     .unwrap();
     let probe = [0.0, 0.0, 1.0, 0.0];
     let q = dqn.q().q_values(&probe, dqn.device()).unwrap();
-    let (back, m) = load_checkpoint(d.path(), ObsMode::Paper).unwrap();
+    let (back, m) = load_checkpoint(d.path(), &ObsMode::Paper.into()).unwrap();
     assert_eq!(m.steps, 1_200);
     assert!(m.episodes > 0);
     assert_eq!(
@@ -255,7 +255,10 @@ fn checkpoints_round_trip_and_resume_continues_the_count() {
     .unwrap();
     assert_eq!(log.steps, 2_000);
     assert_eq!(
-        load_checkpoint(d.path(), ObsMode::Paper).unwrap().1.steps,
+        load_checkpoint(d.path(), &ObsMode::Paper.into())
+            .unwrap()
+            .1
+            .steps,
         2_000
     );
 }
@@ -265,16 +268,37 @@ fn corrupt_and_mismatched_checkpoints_are_clear_errors() {
     let d = tempfile::tempdir().unwrap();
     let dqn = Dqn::new(cfg()).unwrap();
     save_checkpoint(d.path(), &dqn, &meta(10)).unwrap();
-    let e = load_checkpoint(d.path(), ObsMode::Exact)
+    let e = load_checkpoint(d.path(), &ObsMode::Exact.into())
         .unwrap_err()
         .to_string();
     assert!(
         e.contains("model.json") && e.contains("observation mode"),
         "{e}"
     );
+    // A four-value model under an observation of sixteen, and the other way round.
+    let wide = sumo_llm_rl::env::config::ObservationConfig {
+        kinematics: true,
+        ..ObsMode::Paper.into()
+    };
+    let e = load_checkpoint(d.path(), &wide).unwrap_err().to_string();
+    assert!(e.contains("takes 4") && e.contains("kinematics"), "{e}");
+    let w = tempfile::tempdir().unwrap();
+    let wide_dqn = Dqn::new(DqnConfig {
+        obs_dim: 16,
+        ..cfg()
+    })
+    .unwrap();
+    let mut wide_meta = meta(10);
+    wide_meta.config.obs_dim = 16;
+    save_checkpoint(w.path(), &wide_dqn, &wide_meta).unwrap();
+    assert_eq!(load_checkpoint(w.path(), &wide).unwrap().0.steps(), 0);
+    let e = load_checkpoint(w.path(), &ObsMode::Paper.into())
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("takes 16"), "{e}");
 
     std::fs::write(d.path().join("model.safetensors"), b"not a tensor file").unwrap();
-    let e = load_checkpoint(d.path(), ObsMode::Paper)
+    let e = load_checkpoint(d.path(), &ObsMode::Paper.into())
         .unwrap_err()
         .to_string();
     assert!(
@@ -291,17 +315,17 @@ fn corrupt_and_mismatched_checkpoints_are_clear_errors() {
     other
         .save_weights(&d.path().join("model.safetensors"))
         .unwrap();
-    let e = load_checkpoint(d.path(), ObsMode::Paper)
+    let e = load_checkpoint(d.path(), &ObsMode::Paper.into())
         .unwrap_err()
         .to_string();
     assert!(e.contains("q.0.weight") || e.contains("missing"), "{e}");
 
     std::fs::write(d.path().join("model.json"), b"{\"format\": 9}").unwrap();
-    let e = load_checkpoint(d.path(), ObsMode::Paper)
+    let e = load_checkpoint(d.path(), &ObsMode::Paper.into())
         .unwrap_err()
         .to_string();
     assert!(e.contains("model.json"), "{e}");
-    let e = load_checkpoint(&d.path().join("nowhere"), ObsMode::Paper)
+    let e = load_checkpoint(&d.path().join("nowhere"), &ObsMode::Paper.into())
         .unwrap_err()
         .to_string();
     assert!(e.contains("model.json"), "{e}");

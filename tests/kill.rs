@@ -115,7 +115,7 @@ fn check_consistent(dir: &Path) {
         .expect("weights without their description");
     let (_, meta) = train::read_meta(dir).unwrap();
     assert_eq!(meta.steps, own.steps);
-    let (dqn, _) = train::load_checkpoint(dir, ObsMode::Paper).unwrap();
+    let (dqn, _) = train::load_checkpoint(dir, &ObsMode::Paper.into()).unwrap();
     assert_eq!(dqn.steps(), own.steps);
     let rows = train::resumed_rows(dir, &meta).unwrap();
     assert_eq!(Some(rows.len() as u64), own.logged_episodes);
@@ -163,7 +163,7 @@ fn check_train_log(dir: &Path, steps: u64) -> Vec<Row> {
         );
         prev_end = r.end_step;
     }
-    train::load_checkpoint(dir, ObsMode::Paper).unwrap();
+    train::load_checkpoint(dir, &ObsMode::Paper.into()).unwrap();
     rows
 }
 
@@ -207,7 +207,7 @@ fn check_readable(dir: &Path) -> usize {
                         .unwrap_or_else(|e| panic!("{}: {e}", p.display()));
                 }
                 Some("safetensors") => {
-                    train::load_checkpoint(&p, ObsMode::Paper)
+                    train::load_checkpoint(&p, &ObsMode::Paper.into())
                         .unwrap_or_else(|e| panic!("{}: {e}", p.display()));
                 }
                 _ => continue,

@@ -27,6 +27,7 @@ fn obs() -> Observation {
     Observation {
         speed: 25.0,
         ttc: [1.0, 4.0, 10.0],
+        lanes: None,
     }
 }
 
@@ -93,10 +94,12 @@ fn grammar_and_json_schema_constraints_give_valid_answers() {
         Observation {
             speed: 30.0,
             ttc: [10.0, 0.5, 2.0],
+            lanes: None,
         },
         Observation {
             speed: 21.0,
             ttc: [1.0, 1.0, 1.0],
+            lanes: None,
         },
     ];
     for constraint in [Constraint::Grammar, Constraint::JsonSchema] {
@@ -696,7 +699,8 @@ fn an_overflowing_logprob_never_poisons_the_weights() {
     let err = String::from_utf8_lossy(&r.stderr);
     assert!(r.status.success(), "{err}");
     let (dqn, _) =
-        sumo_llm_rl::agent::train::load_checkpoint(&out, sumo_llm_rl::env::ObsMode::Paper).unwrap();
+        sumo_llm_rl::agent::train::load_checkpoint(&out, &sumo_llm_rl::env::ObsMode::Paper.into())
+            .unwrap();
     assert!(
         dqn.gradient_steps() > 0,
         "training must have updated the weights"

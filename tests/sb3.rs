@@ -11,7 +11,7 @@ use std::path::Path;
 
 use indicatif::ProgressBar;
 use serde::Deserialize;
-use sumo_llm_rl::agent::dqn::{Dqn, DqnConfig, NStep, Step};
+use sumo_llm_rl::agent::dqn::{padded, Dqn, DqnConfig, NStep, Step, OBS_DIM};
 use sumo_llm_rl::agent::train::{self, load_checkpoint, RlStep, RlVecEnv, RlVecStep};
 use sumo_llm_rl::env::ObsMode;
 
@@ -47,7 +47,7 @@ fn sb3_models_import_with_their_q_values_and_bad_ones_are_named() {
         let out = dir.path().join(format!("{name}-ours"));
         let o = import(&dir.path().join(format!("{name}.zip")), &out);
         common::ok(&o);
-        let (dqn, meta) = load_checkpoint(&out, ObsMode::Paper).unwrap();
+        let (dqn, meta) = load_checkpoint(&out, &ObsMode::Paper.into()).unwrap();
         assert_eq!(meta.steps, 400, "SB3's num_timesteps");
         let reference = &made.models[name];
         let mut worst = 0f32;
@@ -112,8 +112,8 @@ fn length(i: usize, k: u64) -> u32 {
 }
 
 impl Fixed {
-    fn obs(&self, i: usize) -> [f32; 4] {
-        [i as f32, self.k[i] as f32, self.t[i] as f32, 1.0]
+    fn obs(&self, i: usize) -> [f32; OBS_DIM] {
+        padded([i as f32, self.k[i] as f32, self.t[i] as f32, 1.0])
     }
 }
 
@@ -122,7 +122,7 @@ impl RlVecEnv for Fixed {
         self.k.len()
     }
 
-    fn reset(&mut self) -> train::Result<Vec<[f32; 4]>> {
+    fn reset(&mut self) -> train::Result<Vec<[f32; OBS_DIM]>> {
         Ok((0..self.k.len()).map(|i| self.obs(i)).collect())
     }
 
@@ -282,10 +282,10 @@ fn nstep_steps() -> Vec<Step> {
         let f = f32::from(i);
         let end = ends.iter().find(|(at, _)| *at == i);
         steps.push(Step {
-            obs: [f, 1.0, 2.0, 3.0],
+            obs: padded([f, 1.0, 2.0, 3.0]),
             action: usize::from(i % 5),
             reward: (f * 0.37).sin() - 0.2,
-            next: [f + 0.5, 1.5, 2.5, 3.5],
+            next: padded([f + 0.5, 1.5, 2.5, 3.5]),
             terminated: end.is_some_and(|e| e.1),
             truncated: end.is_some_and(|e| !e.1),
         });
@@ -299,8 +299,8 @@ fn n_step_returns_are_sb3s_n_step_replay_buffer() {
     let gamma = 0.98;
     for n in [1usize, 3, 5] {
         let json = |s: &Step| {
-            serde_json::json!({"obs": s.obs, "action": s.action, "reward": s.reward,
-                "next": s.next, "terminated": s.terminated, "truncated": s.truncated})
+            serde_json::json!({"obs": s.obs[..4], "action": s.action, "reward": s.reward,
+                "next": s.next[..4], "terminated": s.terminated, "truncated": s.truncated})
         };
         let spec = serde_json::json!({"n": n, "gamma": gamma,
             "steps": steps.iter().map(json).collect::<Vec<_>>()});
@@ -322,7 +322,11 @@ fn n_step_returns_are_sb3s_n_step_replay_buffer() {
                 w.reward
             );
             assert!((g.discount - w.discount).abs() < 1e-6, "n {n}, step {i}");
-            assert_eq!((g.terminal, g.next), (w.done, w.next), "n {n}, step {i}");
+            assert_eq!(
+                (g.terminal, &g.next[..4]),
+                (w.done, &w.next[..]),
+                "n {n}, step {i}"
+            );
             shortened += usize::from(n > 1 && w.discount > 0.98f32.powi(n as i32) + 1e-6);
         }
         assert!(

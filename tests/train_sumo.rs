@@ -370,12 +370,12 @@ fn the_policy_is_the_best_snapshot_on_validation_episodes_and_evaluation_reads_i
     let last = std::fs::read(d.path().join("candidates/step-600.safetensors")).unwrap();
     let model = sumo_llm_rl::agent::train::load_policy(
         &d.path().join("model.safetensors"),
-        sumo_llm_rl::env::ObsMode::Paper,
+        &sumo_llm_rl::env::ObsMode::Paper.into(),
     )
     .unwrap();
     let final_snapshot = sumo_llm_rl::agent::train::load_policy(
         &d.path().join("candidates/step-600.safetensors"),
-        sumo_llm_rl::env::ObsMode::Paper,
+        &sumo_llm_rl::env::ObsMode::Paper.into(),
     )
     .unwrap();
     let q = |m: &sumo_llm_rl::agent::dqn::Dqn| m.q().q_values(&[0.5, 1.0, 0.3, 0.7], m.device());
@@ -391,7 +391,7 @@ fn the_policy_is_the_best_snapshot_on_validation_episodes_and_evaluation_reads_i
     let first = d.path().join("candidates/step-200.safetensors");
     std::fs::copy(&first, d.path().join("policy.safetensors")).unwrap();
     let load = |p: &Path| {
-        sumo_llm_rl::agent::train::load_policy(p, sumo_llm_rl::env::ObsMode::Paper).unwrap()
+        sumo_llm_rl::agent::train::load_policy(p, &sumo_llm_rl::env::ObsMode::Paper.into()).unwrap()
     };
     assert_ne!(
         q(&load(&first)).unwrap(),
@@ -404,4 +404,52 @@ fn the_policy_is_the_best_snapshot_on_validation_episodes_and_evaluation_reads_i
     train(p.path(), &[]);
     assert!(!p.path().join("candidates").exists());
     assert!(!p.path().join("selection.json").exists());
+}
+
+#[test]
+fn the_kinematics_observation_trains_a_sixteen_value_network_that_only_it_evaluates() {
+    let d = tempfile::tempdir().unwrap();
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let ours = std::fs::read_to_string(root.join("configs/env.toml")).unwrap();
+    let env = d.path().join("env.toml");
+    let wide = ours.replacen("[observation]\n", "[observation]\nkinematics = true\n", 1);
+    std::fs::write(&env, wide).unwrap();
+    let run = d.path().join("run");
+    let out = common::pinned_bin()
+        .args(["train", "--net", "highway-fast", "--steps", "600"])
+        .arg("--env-config")
+        .arg(&env)
+        .arg("--out")
+        .arg(&run)
+        .output()
+        .unwrap();
+    common::ok(&out);
+    let meta: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(run.join("model.json")).unwrap()).unwrap();
+    assert_eq!(meta["config"]["obs_dim"], 16);
+    let eval = |env_config: Option<&Path>| {
+        let mut cmd = common::pinned_bin();
+        cmd.args(["eval", "--net", "highway-fast", "--episodes", "2"])
+            .args(["--no-baselines", "--model"])
+            .arg(&run)
+            .arg("--out")
+            .arg(d.path().join("eval"))
+            .arg("--overwrite");
+        if let Some(e) = env_config {
+            cmd.arg("--env-config").arg(e);
+        }
+        cmd.output().unwrap()
+    };
+    let out = eval(Some(&env));
+    common::ok(&out);
+    let m: serde_json::Value = serde_json::from_slice(
+        &std::fs::read(d.path().join("eval/eval/highway-fast/metrics.json")).unwrap(),
+    )
+    .unwrap();
+    assert_eq!(m["episodes"], 2);
+    // Under the paper's four values the network would read twelve zeros: refused, by name.
+    let out = eval(None);
+    assert!(!out.status.success());
+    let e = String::from_utf8_lossy(&out.stderr);
+    assert!(e.contains("takes 16") && e.contains("kinematics"), "{e}");
 }

@@ -68,6 +68,12 @@ fn env_config(args: &Args, root: &Path) -> PyResult<EnvConfig> {
         cfg.observation.mode = choice::<ObsMode>("obs_mode", m)?;
     }
     cfg.validate("config").map_err(|e| bad(&e))?;
+    if cfg.observation.kinematics {
+        return Err(PyValueError::new_err(
+            "config: `[observation] kinematics` is not in the Python package yet: its spaces are \
+             the paper's four values",
+        ));
+    }
     Ok(cfg)
 }
 

@@ -9,6 +9,7 @@ use serde::{Deserialize, Serialize};
 use super::dqn::{Dqn, DqnConfig};
 use super::error::{Result, TrainError};
 use super::train_log::{read_train_csv, write_train_csv, TrainEpisode, TRAIN_CSV};
+use crate::env::config::ObservationConfig;
 use crate::env::ObsMode;
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -201,18 +202,33 @@ pub fn has_checkpoint(dir: &Path) -> bool {
     dir.join(META_FILE).is_file() || matches!(meta_in_weights(&dir.join(WEIGHTS_FILE)), Ok(Some(_)))
 }
 
-/// Loads a checkpoint into a fresh learner, checking it fits `obs_mode`.
-pub fn load_checkpoint(dir_or_file: &Path, obs_mode: ObsMode) -> Result<(Dqn, CheckpointMeta)> {
+/// Whether a model described by `meta` takes what `obs` observes: the same mode and width.
+fn check_fits(meta: &CheckpointMeta, obs: &ObservationConfig, path: PathBuf) -> Result<()> {
+    let detail = if meta.obs_mode != obs.mode {
+        format!(
+            "trained with observation mode {:?}, but this run uses {:?} (pass --obs-mode)",
+            meta.obs_mode, obs.mode
+        )
+    } else if meta.config.obs_dim != obs.width() {
+        format!(
+            "takes {} observed values, but this run observes {} (`[observation] kinematics` \
+             in the env config: 16 with it, 4 without)",
+            meta.config.obs_dim,
+            obs.width()
+        )
+    } else {
+        return Ok(());
+    };
+    Err(TrainError::Checkpoint { path, detail })
+}
+
+/// Loads a checkpoint into a fresh learner, checking it fits the observation `obs`.
+pub fn load_checkpoint(
+    dir_or_file: &Path,
+    obs: &ObservationConfig,
+) -> Result<(Dqn, CheckpointMeta)> {
     let (dir, meta) = read_meta(dir_or_file)?;
-    if meta.obs_mode != obs_mode {
-        return Err(TrainError::Checkpoint {
-            path: dir.join(META_FILE),
-            detail: format!(
-                "trained with observation mode {:?}, but this run uses {:?} (pass --obs-mode)",
-                meta.obs_mode, obs_mode
-            ),
-        });
-    }
+    check_fits(&meta, obs, dir.join(META_FILE))?;
     let mut dqn = Dqn::new(meta.config.clone())?;
     dqn.load_weights(&dir.join(WEIGHTS_FILE))?;
     dqn.resume_at(meta.steps, meta.gradient_steps);
@@ -223,7 +239,7 @@ pub fn load_checkpoint(dir_or_file: &Path, obs_mode: ObsMode) -> Result<(Dqn, Ch
 /// candidate, the chosen policy); a run directory's chosen policy where its training chose
 /// one ([`POLICY_FILE`]), else its checkpoint. A weights file without its own description is
 /// described by the `model.json` beside it.
-pub fn load_policy(path: &Path, obs_mode: ObsMode) -> Result<Dqn> {
+pub fn load_policy(path: &Path, obs: &ObservationConfig) -> Result<Dqn> {
     let weights = match path.is_dir() {
         true if path.join(POLICY_FILE).is_file() => path.join(POLICY_FILE),
         true => path.join(WEIGHTS_FILE),
@@ -239,15 +255,7 @@ pub fn load_policy(path: &Path, obs_mode: ObsMode) -> Result<Dqn> {
         }
         _ => read_meta(&weights)?.1,
     };
-    if meta.obs_mode != obs_mode {
-        return Err(TrainError::Checkpoint {
-            path: weights,
-            detail: format!(
-                "trained with observation mode {:?}, but this run uses {:?} (pass --obs-mode)",
-                meta.obs_mode, obs_mode
-            ),
-        });
-    }
+    check_fits(&meta, obs, weights.clone())?;
     let mut dqn = Dqn::new(meta.config.clone())?;
     dqn.load_weights(&weights)?;
     dqn.resume_at(meta.steps, meta.gradient_steps);

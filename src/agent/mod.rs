@@ -128,6 +128,7 @@ mod tests {
         let obs = Observation {
             speed: 25.0,
             ttc: [10.0; 3],
+            lanes: None,
         };
         let mut a = RandomPolicy::new(42);
         let mut b = RandomPolicy::new(42);

@@ -115,7 +115,7 @@ impl RlEnv for EnvAdapter<'_> {
                 other => other?,
             },
         };
-        Ok(info.observation.to_array())
+        Ok(info.observation.features())
     }
 
     fn episodes_started(&self) -> Vec<u64> {
@@ -127,7 +127,7 @@ impl RlEnv for EnvAdapter<'_> {
             .ok_or_else(|| TrainError::Other(format!("action {action} is not one of 0..4")))?;
         let out = self.env.step(a)?;
         Ok(RlStep {
-            obs: out.observation.to_array(),
+            obs: out.observation.features(),
             reward: out.train_reward,
             terminated: out.done.is_some_and(|d| d != Termination::TimeLimit),
             truncated: out.done == Some(Termination::TimeLimit),
@@ -236,7 +236,7 @@ impl RlVecEnv for VecEnvAdapter {
             .env
             .reset()?
             .iter()
-            .map(|r| r.observation.to_array())
+            .map(|r| r.observation.features())
             .collect())
     }
 
@@ -255,7 +255,7 @@ impl RlVecEnv for VecEnvAdapter {
                 let last = info.final_observation.as_ref().unwrap_or(&next);
                 RlVecStep {
                     step: RlStep {
-                        obs: last.to_array(),
+                        obs: last.features(),
                         reward,
                         terminated: info
                             .termination
@@ -265,7 +265,7 @@ impl RlVecEnv for VecEnvAdapter {
                         env_reward,
                         nearby: info.record.nearby,
                     },
-                    next_obs: next.to_array(),
+                    next_obs: next.features(),
                 }
             })
             .collect())

@@ -15,9 +15,10 @@ use candle_core::{DType, Tensor};
 use serde_json::Value;
 
 use super::checkpoint::{save_checkpoint, CheckpointMeta};
-use super::dqn::{Dqn, DqnConfig, N_ACTIONS, OBS_DIM};
+use super::dqn::{Dqn, DqnConfig, N_ACTIONS};
 pub use super::error::Sb3Error;
 use super::error::TrainError;
+use crate::env::observation::PAPER_FEATURES as OBS_DIM;
 use crate::env::ObsMode;
 
 /// The largest `data` and `policy.pth` entries read (SB3's are a few kB and about 0.5 MB for

@@ -62,6 +62,7 @@ fn observation_of(o: &[f32; OBS_DIM]) -> Observation {
     Observation {
         speed: f64::from(o[0]),
         ttc: [f64::from(o[1]), f64::from(o[2]), f64::from(o[3])],
+        lanes: None,
     }
 }
 

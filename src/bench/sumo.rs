@@ -414,15 +414,15 @@ fn reset_line(be: &BackendBench) -> String {
 
 /// DQN gradient updates per second (batch 64, the paper's network), without SUMO.
 pub fn dqn_updates_per_s(n: u32) -> Result<f64, BenchError> {
-    use crate::agent::dqn::{Dqn, DqnConfig, Step};
+    use crate::agent::dqn::{padded, Dqn, DqnConfig, Step};
     let mut dqn = Dqn::new(DqnConfig::default()).map_err(|e| BenchError::Run(e.to_string()))?;
     for i in 0..2_000u32 {
         let f = i as f32;
         let step = Step {
-            obs: [20.0 + f % 10.0, 10.0, 5.0, 1.0],
+            obs: padded([20.0 + f % 10.0, 10.0, 5.0, 1.0]),
             action: (i % 5) as usize,
             reward: 0.5,
-            next: [21.0, 9.0, 5.0, 1.0],
+            next: padded([21.0, 9.0, 5.0, 1.0]),
             terminated: i % 40 == 0,
             truncated: false,
         };

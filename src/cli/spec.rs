@@ -39,7 +39,8 @@ pub fn build_spec(cli: &Cli, root: &Path, job: CliJob) -> Result<RunSpec> {
     let trains = job.agent.trains() && job.model.is_none();
     let (train_net, eval_nets) = nets(cli, root, trains)?;
     let env = env_config(cli, root)?;
-    let dqn = dqn_config(cli, root)?;
+    let mut dqn = dqn_config(cli, root)?;
+    dqn.obs_dim = observation_width(&dqn, &env)?;
     let label = train_net
         .as_deref()
         .or(eval_nets.first().map(String::as_str))
@@ -269,6 +270,21 @@ fn dqn_config(cli: &Cli, root: &Path) -> Result<DqnConfig> {
     cfg.seed = cli.seed;
     cfg.validate().with_context(context)?;
     Ok(cfg)
+}
+
+/// The width the Q-network takes: the environment's observation's. A DQN setting of its own
+/// (`obs_dim`, which a config rarely names) must agree.
+fn observation_width(dqn: &DqnConfig, env: &EnvConfig) -> Result<usize> {
+    let width = env.observation.width();
+    let paper = crate::env::observation::PAPER_FEATURES;
+    if dqn.obs_dim != paper && dqn.obs_dim != width {
+        bail!(
+            "DQN setting `obs_dim` = {}: the observation has {width} values \
+             (`[observation] kinematics` in the env config sets 4 or 16)",
+            dqn.obs_dim
+        );
+    }
+    Ok(width)
 }
 
 /// The value of `--dqn KEY=VALUE` as TOML reads it (`5e-4`, `true`, `[256, 256]`), else as

@@ -58,6 +58,32 @@ pub struct ObservationConfig {
     /// unset: the TTC alone (the paper).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub side_headway_factor: Option<f64>,
+    /// Ours: the observation also carries each lane's gaps and closing speeds ahead and
+    /// behind (`observation::LaneKinematics`, 12 values after the paper's 4), which tell a
+    /// close car at the ego's speed from an empty lane; false: the paper's four values.
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub kinematics: bool,
+}
+
+impl From<ObsMode> for ObservationConfig {
+    /// The paper's observation in `mode`.
+    fn from(mode: ObsMode) -> Self {
+        ObservationConfig {
+            mode,
+            ..ObservationConfig::default()
+        }
+    }
+}
+
+impl ObservationConfig {
+    /// How many values an agent observes.
+    pub fn width(&self) -> usize {
+        if self.kinematics {
+            super::observation::MAX_FEATURES
+        } else {
+            super::observation::PAPER_FEATURES
+        }
+    }
 }
 
 impl Default for ObservationConfig {
@@ -70,6 +96,7 @@ impl Default for ObservationConfig {
             nearby_radius_m: 200.0,
             headway_factor: None,
             side_headway_factor: None,
+            kinematics: false,
         }
     }
 }

@@ -84,6 +84,7 @@ impl StepRecord {
         Observation {
             speed: self.obs_speed,
             ttc: [self.obs_ttc_left, self.obs_ttc_current, self.obs_ttc_right],
+            lanes: None,
         }
     }
 }

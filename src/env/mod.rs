@@ -375,10 +375,17 @@ impl Env {
         } else {
             [None; 3]
         };
-        (
-            observation::observe(ego.speed, exact, paper, exist, headways, o),
-            exact,
-        )
+        let mut obs = observation::observe(ego.speed, exact, paper, exist, headways, o);
+        if o.kinematics {
+            obs.lanes = Some(observation::lane_kinematics(
+                ego,
+                neighbours,
+                exist,
+                self.lane_width(&ego.road),
+                o.horizon_s,
+            ));
+        }
+        (obs, exact)
     }
 
     /// highway-env's TTC grid for the ego's speed index, decoded as the authors did.

@@ -13,21 +13,62 @@ use crate::sim::{EgoState, VehicleState};
 /// Per-lane times to collision, seconds, capped at the horizon: `[left, current, right]`.
 pub type LaneTtc = [f64; 3];
 
+/// Per lane `[left, current, right]`: `[gap ahead, closing speed ahead, gap behind, closing
+/// speed behind]`, gaps in seconds at the ego's speed (bumper to bumper, capped at the
+/// horizon; the horizon with nobody there, 0 for a lane that does not exist), closing speeds
+/// in m/s (positive: the gap shrinks; 0 with nobody there), clamped to
+/// +-[`MAX_CLOSING_SPEED`].
+pub type LaneKinematics = [[f64; 4]; 3];
+
+/// The paper's observation: speed and three TTCs.
+pub const PAPER_FEATURES: usize = 4;
+/// The widest observation an agent takes: the paper's and [`LaneKinematics`].
+pub const MAX_FEATURES: usize = PAPER_FEATURES + 12;
+/// The closing speeds' bound, m/s.
+pub const MAX_CLOSING_SPEED: f64 = 15.0;
+
 /// What the ego sees, in both presentations.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Observation {
     pub speed: f64,
     pub ttc: LaneTtc,
+    /// Ours (`[observation] kinematics`): what four TTCs cannot say, each lane's gaps and
+    /// closing speeds; `None` in the paper's observation.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub lanes: Option<LaneKinematics>,
 }
 
 impl Observation {
-    pub fn to_array(&self) -> [f32; 4] {
+    /// The paper's four values (what the prompt and the Python package's spaces show).
+    pub fn to_array(&self) -> [f32; PAPER_FEATURES] {
         [
             self.speed as f32,
             self.ttc[0] as f32,
             self.ttc[1] as f32,
             self.ttc[2] as f32,
         ]
+    }
+
+    /// What an agent's network takes: [`Self::to_array`], then the lanes' kinematics where
+    /// observed, zero-padded to [`MAX_FEATURES`]; the first [`Self::width`] count.
+    pub fn features(&self) -> [f32; MAX_FEATURES] {
+        let mut f = [0.0; MAX_FEATURES];
+        f[..PAPER_FEATURES].copy_from_slice(&self.to_array());
+        if let Some(lanes) = &self.lanes {
+            for (slot, v) in f[PAPER_FEATURES..].iter_mut().zip(lanes.iter().flatten()) {
+                *slot = *v as f32;
+            }
+        }
+        f
+    }
+
+    /// How many of [`Self::features`] are observed.
+    pub fn width(&self) -> usize {
+        if self.lanes.is_some() {
+            MAX_FEATURES
+        } else {
+            PAPER_FEATURES
+        }
     }
 }
 
@@ -123,6 +164,58 @@ pub fn lane_headways(ego: &EgoState, others: &[VehicleState], lane_width: f64) -
     gaps.map(|g| g.map(|g| g / ego.speed))
 }
 
+/// Each lane's gaps and closing speeds ([`LaneKinematics`]) to the nearest vehicle ahead and
+/// behind; `exists` as for [`exact_ttc`].
+pub fn lane_kinematics(
+    ego: &EgoState,
+    others: &[VehicleState],
+    exists: (bool, bool),
+    lane_width: f64,
+    horizon: f64,
+) -> LaneKinematics {
+    // Per slot: (gap ahead m, its speed), (gap behind m, its speed).
+    let mut near: [[Option<(f64, f64)>; 2]; 3] = [[None; 2]; 3];
+    for (o, long, rel) in in_ego_frame(ego, others, lane_width) {
+        let slot = match rel {
+            1 => 0,
+            0 => 1,
+            -1 => 2,
+            _ => continue,
+        };
+        let v = o.speed * (o.angle - ego.angle).to_radians().cos();
+        let (side, gap) = if long > 0.0 {
+            (0, long - o.length)
+        } else {
+            (1, -long - ego.length)
+        };
+        let gap = gap.max(0.0);
+        let cell = &mut near[slot][side];
+        if cell.is_none_or(|(g, _)| gap < g) {
+            *cell = Some((gap, v));
+        }
+    }
+    let seconds = |gap: f64| (gap / ego.speed.max(1.0)).min(horizon);
+    let closing = |c: f64| c.clamp(-MAX_CLOSING_SPEED, MAX_CLOSING_SPEED);
+    let mut out = [[horizon, 0.0, horizon, 0.0]; 3];
+    for (k, lane) in near.iter().enumerate() {
+        if let Some((g, v)) = lane[0] {
+            out[k][0] = seconds(g);
+            out[k][1] = closing(ego.speed - v);
+        }
+        if let Some((g, v)) = lane[1] {
+            out[k][2] = seconds(g);
+            out[k][3] = closing(v - ego.speed);
+        }
+    }
+    if !exists.0 {
+        out[0] = [0.0; 4];
+    }
+    if !exists.1 {
+        out[2] = [0.0; 4];
+    }
+    out
+}
+
 /// The vehicles driving the ego's way, each with its front's distance along the ego's heading
 /// (positive ahead, from the ego's front) and its lane relative to the ego's lane centre
 /// (+1 the driver's left, -1 the right), lanes `lane_width` wide.
@@ -205,10 +298,15 @@ fn observe_ttc(
     cfg: &ObservationConfig,
 ) -> Observation {
     match cfg.mode {
-        ObsMode::Exact => Observation { speed, ttc: exact },
+        ObsMode::Exact => Observation {
+            speed,
+            ttc: exact,
+            lanes: None,
+        },
         ObsMode::Paper => Observation {
             speed: speed.round_ties_even(),
             ttc: paper_ttc.unwrap_or(exact),
+            lanes: None,
         },
         ObsMode::Geometric => {
             let mut ttc = exact.map(|t| quantize_ttc(t, cfg.horizon_s));
@@ -223,6 +321,7 @@ fn observe_ttc(
             Observation {
                 speed: speed.round_ties_even(),
                 ttc,
+                lanes: None,
             }
         }
     }
@@ -451,6 +550,44 @@ mod tests {
             o.ttc[0], 5.0,
             "not capped to the gap measured on a lane that is none"
         );
+    }
+
+    #[test]
+    fn lane_kinematics_tell_a_close_car_at_the_egos_speed_from_an_empty_lane() {
+        // Current lane: a leader 10 m ahead front to front (5 m gap) at the ego's 25 m/s,
+        // which every TTC reads as "clear". Left: a follower 20 m behind (15 m gap) at 30 m/s.
+        // Right: nobody.
+        let e = ego(25.0, 1);
+        let others = [car(110.0, 0.0, 25.0), car(80.0, 1.0, 30.0)];
+        let k = lane_kinematics(&e, &others, (true, true), 3.2, 10.0);
+        assert_eq!(k[1][..2], [0.2, 0.0], "5 m at 25 m/s, not closing");
+        assert_eq!(k[1][2..], [10.0, 0.0], "nobody behind in the ego's lane");
+        assert_eq!(k[0][..2], [10.0, 0.0], "nobody ahead on the left");
+        assert!(
+            (k[0][2] - 0.6).abs() < 1e-12 && k[0][3] == 5.0,
+            "{:?}",
+            k[0]
+        );
+        assert_eq!(k[2], [10.0, 0.0, 10.0, 0.0], "an empty lane");
+        // A lane that does not exist is all zeros, not an empty lane.
+        let k = lane_kinematics(&e, &others, (true, false), 3.2, 10.0);
+        assert_eq!(k[2], [0.0; 4]);
+        // The features: the paper's four, then the twelve; without them, zero padding.
+        let mut o = Observation {
+            speed: 25.0,
+            ttc: [10.0; 3],
+            lanes: None,
+        };
+        assert_eq!(o.width(), PAPER_FEATURES);
+        assert_eq!(o.features()[PAPER_FEATURES..], [0.0; 12]);
+        o.lanes = Some(k);
+        assert_eq!(o.width(), MAX_FEATURES);
+        assert_eq!(o.features()[..4], [25.0, 10.0, 10.0, 10.0]);
+        assert_eq!(o.features()[4..6], [10.0, 0.0]);
+        assert_eq!(o.features()[12..], [0.0; 4]);
+        // Closing speeds are bounded.
+        let k = lane_kinematics(&e, &[car(200.0, 0.0, -50.0)], (true, true), 3.2, 10.0);
+        assert_eq!(k[1][1], MAX_CLOSING_SPEED);
     }
 
     #[test]

@@ -33,7 +33,7 @@ enum EnvRequest {
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
 enum EnvAnswer {
-    Begun(ResetInfo),
+    Begun(Box<ResetInfo>),
     Stepped(Box<Stepped>),
 }
 
@@ -134,7 +134,7 @@ impl RemoteEnv {
 impl Member for RemoteEnv {
     fn begin(&mut self, start: EpisodeStart) -> Result<ResetInfo> {
         match self.call(&EnvRequest::Begin(start))? {
-            EnvAnswer::Begun(r) => Ok(r),
+            EnvAnswer::Begun(r) => Ok(*r),
             EnvAnswer::Stepped(_) => Err(self.out_of_turn()),
         }
     }
@@ -180,7 +180,9 @@ pub fn serve() -> std::io::Result<()> {
         let line = line?;
         let answer: std::result::Result<EnvAnswer, WireError> =
             match serde_json::from_str::<EnvRequest>(&line) {
-                Ok(EnvRequest::Begin(s)) => vector::begin(&mut env, s).map(EnvAnswer::Begun),
+                Ok(EnvRequest::Begin(s)) => {
+                    vector::begin(&mut env, s).map(|r| EnvAnswer::Begun(Box::new(r)))
+                }
                 Ok(EnvRequest::Step(a, next)) => vector::step_autoreset(&mut env, a, next)
                     .map(|s| EnvAnswer::Stepped(Box::new(s))),
                 Err(e) => Err(EnvError::Usage(format!("not a request ({e}): {line}"))),

@@ -204,6 +204,7 @@ mod tests {
         let obs = Observation {
             speed: 25.0,
             ttc: [1.0, 4.0, 10.0],
+            lanes: None,
         };
         let p = action_prompt(&shipped(PromptKind::Action), &obs);
         assert!(p.contains("- Speed: 25.0 m/s\n- Left lane TTC: 1.0 s\n- Center lane TTC: 4.0 s\n- Right lane TTC: 10.0 s"), "{p}");
@@ -212,6 +213,7 @@ mod tests {
         let after = Observation {
             speed: 30.0,
             ttc: [1.0, 2.5, 10.0],
+            lanes: None,
         };
         let s = shaping_prompt(&shipped(PromptKind::Shaping), &obs, Action::Faster, &after);
         assert!(

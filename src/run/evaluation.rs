@@ -42,7 +42,7 @@ pub(super) fn policy_for(spec: &RunSpec, trained: Option<Dqn>) -> Result<Box<dyn
         AgentKind::Rl | AgentKind::Shaped => {
             let dqn = match (trained, model_source(spec)) {
                 (Some(d), _) => d,
-                (None, Some(m)) => train::load_policy(&m, spec.env.observation.mode)?,
+                (None, Some(m)) => train::load_policy(&m, &spec.env.observation)?,
                 (None, None) => {
                     return Err(RunError::Usage(
                         "nothing to evaluate: train first or pass --model".into(),

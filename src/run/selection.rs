@@ -82,7 +82,7 @@ pub(super) fn select_policy(
     let mut candidates = Vec::with_capacity(present.len());
     for &step in &present {
         let path = train::candidate_path(&spec.out, step);
-        let mut policy = DqnPolicy::from_dqn(train::load_policy(&path, spec.env.observation.mode)?);
+        let mut policy = DqnPolicy::from_dqn(train::load_policy(&path, &spec.env.observation)?);
         let logs =
             eval::run_episodes(&mut env, &mut policy, VALIDATION_FIRST_SEED, n, false, &bar)?;
         let m = eval::metrics::compute_in(&logs, env.scenario().speed_score_range());
@@ -112,7 +112,7 @@ pub(super) fn select_policy(
     tracing::info!("policy: the snapshot at step {chosen} of {}", spec.steps);
     Ok(train::load_policy(
         &spec.out.join(train::POLICY_FILE),
-        spec.env.observation.mode,
+        &spec.env.observation,
     )?)
 }
 

@@ -102,7 +102,7 @@ pub(super) fn train_rl(
 pub(super) fn checkpoint_plan(spec: &RunSpec, train_net: String) -> Result<(Dqn, CheckpointPlan)> {
     let mut earlier = Vec::new();
     let (dqn, meta) = if resuming(spec) {
-        let (dqn, meta) = train::load_checkpoint(&spec.out, spec.env.observation.mode)?;
+        let (dqn, meta) = train::load_checkpoint(&spec.out, &spec.env.observation)?;
         earlier = train::resumed_rows(&spec.out, &meta)?;
         (dqn, meta)
     } else {

@@ -62,6 +62,17 @@ pub struct DqnConfig {
     pub select_candidates: u32,
     pub select_every: u64,
     pub select_episodes: u64,
+    /// Values the Q-network takes: the environment's observation width (4, the paper's; 16
+    /// with `[observation] kinematics`). Training sets it from the environment; written only
+    /// where it is not 4, so that every earlier config, checkpoint and cache key is unchanged.
+    #[serde(skip_serializing_if = "is_paper_width")]
+    pub obs_dim: usize,
+}
+
+// serde's `skip_serializing_if` passes a reference.
+#[allow(clippy::trivially_copy_pass_by_ref)]
+fn is_paper_width(d: &usize) -> bool {
+    *d == crate::env::observation::PAPER_FEATURES
 }
 
 impl Default for DqnConfig {
@@ -89,6 +100,7 @@ impl Default for DqnConfig {
             select_candidates: 0,
             select_every: 2_500,
             select_episodes: 30,
+            obs_dim: crate::env::observation::PAPER_FEATURES,
         }
     }
 }
@@ -251,6 +263,10 @@ impl DqnConfig {
             })
         };
         let limit = memory_limit();
+        if !(1..=OBS_DIM).contains(&self.obs_dim) {
+            let e = format!("an integer in 1 ..= {OBS_DIM}, the observation's width");
+            return bad("obs_dim", self.obs_dim.to_string(), e);
+        }
         if self.hidden.len() > MAX_HIDDEN_LAYERS {
             let v = format!("{} layers", self.hidden.len());
             return bad("hidden", v, format!("at most {MAX_HIDDEN_LAYERS} layers"));
@@ -300,7 +316,7 @@ impl DqnConfig {
 
     /// Weights and biases of the Q-network (widths already bounded, so no overflow).
     fn parameters(&self) -> u64 {
-        let mut sizes = vec![OBS_DIM as u64];
+        let mut sizes = vec![self.obs_dim as u64];
         sizes.extend(self.hidden.iter().map(|&w| w as u64));
         sizes.push(N_ACTIONS as u64);
         sizes.windows(2).map(|w| w[0] * w[1] + w[1]).sum()

@@ -7,7 +7,7 @@ use rand_chacha::ChaCha8Rng;
 use super::adam::Adam;
 use super::network::QNetwork;
 use super::replay::{Batch, ReplayBuffer};
-use super::{DqnConfig, DqnError, Result, OBS_DIM};
+use super::{DqnConfig, DqnError, Result};
 
 /// What a training phase reads and writes, borrowed apart from [`super::Actor`] so the two
 /// can run on two threads.
@@ -43,8 +43,8 @@ impl Learner<'_> {
         self.buffer.sample_into(n, self.rng, self.batch);
         let b = &*self.batch;
         check_finite(b)?;
-        let obs = Tensor::from_slice(&b.obs, (n, OBS_DIM), d)?;
-        let next = Tensor::from_slice(&b.next_obs, (n, OBS_DIM), d)?;
+        let obs = Tensor::from_slice(&b.obs, (n, cfg.obs_dim), d)?;
+        let next = Tensor::from_slice(&b.next_obs, (n, cfg.obs_dim), d)?;
         let actions = Tensor::from_slice(&b.actions, (n, 1), d)?;
         let rewards = Tensor::from_slice(&b.rewards, n, d)?;
         let dones = Tensor::from_slice(&b.dones, n, d)?;
@@ -107,7 +107,7 @@ fn check_finite(b: &Batch) -> Result<()> {
 
 #[cfg(test)]
 mod tests {
-    use super::super::{Dqn, DqnConfig, Step, N_ACTIONS, OBS_DIM};
+    use super::super::{padded, Dqn, DqnConfig, Step, N_ACTIONS, OBS_DIM};
     use candle_core::Tensor;
 
     /// Online and target networks that disagree: a few gradient steps move the online one.
@@ -123,10 +123,10 @@ mod tests {
         for i in 0..32 {
             let f = i as f32 / 8.0;
             let step = Step {
-                obs: [f, 10.0 - f, 3.0, 1.0],
+                obs: padded([f, 10.0 - f, 3.0, 1.0]),
                 action: i % N_ACTIONS,
                 reward: f - 2.0,
-                next: [f + 0.5; 4],
+                next: padded([f + 0.5; 4]),
                 terminated: i % 7 == 0,
                 truncated: false,
             };
@@ -140,7 +140,7 @@ mod tests {
 
     #[test]
     fn the_bootstrap_is_the_targets_max_or_its_value_of_the_online_choice() {
-        let xs: Vec<[f32; OBS_DIM]> = (0..6)
+        let xs: Vec<[f32; 4]> = (0..6)
             .map(|i| [i as f32, 1.0, 2.0 * i as f32, 5.0])
             .collect();
         let flat: Vec<f32> = xs.iter().flatten().copied().collect();
@@ -148,7 +148,7 @@ mod tests {
         for double_q in [false, true] {
             let mut dqn = apart(double_q);
             let d = dqn.device.clone();
-            let next = Tensor::from_slice(&flat, (xs.len(), OBS_DIM), &d).unwrap();
+            let next = Tensor::from_slice(&flat, (xs.len(), 4), &d).unwrap();
             let got: Vec<f32> = dqn
                 .split(false)
                 .0

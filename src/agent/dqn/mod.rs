@@ -42,9 +42,17 @@ use adam::Adam;
 use learner::Learner;
 use replay::{Batch, ReplayBuffer};
 
-/// Observation size (speed + three TTCs) and number of meta-actions.
-pub const OBS_DIM: usize = 4;
+/// The widest observation (the paper's speed and three TTCs, then the lanes' kinematics where
+/// observed; `DqnConfig::obs_dim` counts how many a network takes), and the meta-actions.
+pub const OBS_DIM: usize = crate::env::observation::MAX_FEATURES;
 pub const N_ACTIONS: usize = 5;
+
+/// The paper's four values as a network input (zero-padded to [`OBS_DIM`]).
+pub fn padded(paper: [f32; 4]) -> [f32; OBS_DIM] {
+    let mut x = [0.0; OBS_DIM];
+    x[..4].copy_from_slice(&paper);
+    x
+}
 
 #[derive(Debug, thiserror::Error)]
 pub enum DqnError {
@@ -127,7 +135,7 @@ impl Dqn {
     pub fn new(cfg: DqnConfig) -> Result<Self> {
         cfg.validate()?;
         let device = Device::Cpu;
-        let mut sizes = vec![OBS_DIM];
+        let mut sizes = vec![cfg.obs_dim];
         sizes.extend(&cfg.hidden);
         sizes.push(N_ACTIONS);
         let mut init = ChaCha8Rng::seed_from_u64(cfg.seed);
@@ -136,7 +144,7 @@ impl Dqn {
         target.copy_from(&q)?;
         let opt = Adam::new(q.vars(), cfg.learning_rate, cfg.adam_eps);
         Ok(Dqn {
-            buffer: ReplayBuffer::new(cfg.buffer_size),
+            buffer: ReplayBuffer::new(cfg.buffer_size, cfg.obs_dim),
             nstep: NStep::new(cfg.n_steps as usize, cfg.gamma),
             released: Vec::new(),
             explore_rng: ChaCha8Rng::seed_from_u64(cfg.seed.wrapping_add(1)),
@@ -372,7 +380,7 @@ impl super::Policy for DqnPolicy {
     ) -> std::result::Result<crate::env::Action, super::AgentError> {
         use crate::env::Action;
         // A forward pass over our own tensors cannot fail on valid shapes; IDLE if it did.
-        let a = self.q.greedy(&obs.to_array(), &self.device).unwrap_or(1);
+        let a = self.q.greedy(&obs.features(), &self.device).unwrap_or(1);
         Ok(Action::from_index(a).unwrap_or(Action::Idle))
     }
 }
@@ -407,10 +415,10 @@ mod tests {
         };
         let mut dqn = Dqn::new(cfg).unwrap();
         let step = Step {
-            obs: [1.0; 4],
+            obs: padded([1.0; 4]),
             action: 0,
             reward: f32::NAN,
-            next: [1.0; 4],
+            next: padded([1.0; 4]),
             terminated: false,
             truncated: false,
         };

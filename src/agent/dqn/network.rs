@@ -117,15 +117,37 @@ impl QNetwork {
     }
 
     /// The greedy action for one observation.
-    pub fn greedy(&self, obs: &[f32; OBS_DIM], device: &Device) -> Result<usize> {
-        let x = Tensor::from_slice(obs, (1, OBS_DIM), device)?;
+    pub fn greedy(&self, obs: &[f32], device: &Device) -> Result<usize> {
+        let x = self.input(obs, device)?;
         let q = self.forward(&x)?.squeeze(0)?.to_vec1::<f32>()?;
         Ok(argmax(&q))
     }
 
-    pub fn q_values(&self, obs: &[f32; OBS_DIM], device: &Device) -> Result<Vec<f32>> {
-        let x = Tensor::from_slice(obs, (1, OBS_DIM), device)?;
+    pub fn q_values(&self, obs: &[f32], device: &Device) -> Result<Vec<f32>> {
+        let x = self.input(obs, device)?;
         Ok(self.forward(&x)?.squeeze(0)?.to_vec1::<f32>()?)
+    }
+
+    /// Values the network takes: its first layer's input width.
+    pub fn width(&self) -> usize {
+        self.layers
+            .first()
+            .and_then(|(w, _)| w.as_tensor().dims().get(1).copied())
+            .unwrap_or(OBS_DIM)
+            .min(OBS_DIM)
+    }
+
+    /// One observation as a batch of one, of the values the network takes (its first
+    /// [`Self::width`]; an observation may carry padding after them).
+    fn input(&self, obs: &[f32], device: &Device) -> Result<Tensor> {
+        let n = self.width();
+        let Some(x) = obs.get(..n) else {
+            return Err(DqnError::Candle(candle_core::Error::Msg(format!(
+                "an observation of {} values for a network that takes {n}",
+                obs.len()
+            ))));
+        };
+        Ok(Tensor::from_slice(x, (1, n), device)?)
     }
 }
 

@@ -10,6 +10,8 @@ use super::OBS_DIM;
 #[derive(Debug)]
 pub(super) struct ReplayBuffer {
     capacity: usize,
+    /// Values of each observation that count (the rest is padding).
+    width: usize,
     obs: Vec<[f32; OBS_DIM]>,
     next_obs: Vec<[f32; OBS_DIM]>,
     actions: Vec<u32>,
@@ -33,9 +35,10 @@ pub(super) struct Batch {
 }
 
 impl ReplayBuffer {
-    pub(super) fn new(capacity: usize) -> Self {
+    pub(super) fn new(capacity: usize, width: usize) -> Self {
         ReplayBuffer {
             capacity: capacity.max(1),
+            width: width.min(OBS_DIM),
             obs: Vec::with_capacity(capacity),
             next_obs: Vec::with_capacity(capacity),
             actions: Vec::with_capacity(capacity),
@@ -88,8 +91,9 @@ impl ReplayBuffer {
         }
         for _ in 0..n {
             let i = rng.random_range(0..self.len());
-            out.obs.extend_from_slice(&self.obs[i]);
-            out.next_obs.extend_from_slice(&self.next_obs[i]);
+            out.obs.extend_from_slice(&self.obs[i][..self.width]);
+            out.next_obs
+                .extend_from_slice(&self.next_obs[i][..self.width]);
             out.actions.push(self.actions[i]);
             out.rewards.push(self.rewards[i]);
             out.dones.push(self.dones[i]);
@@ -105,14 +109,14 @@ mod tests {
 
     #[test]
     fn replay_buffer_wraps_and_samples_what_was_pushed() {
-        let mut b = ReplayBuffer::new(3);
+        let mut b = ReplayBuffer::new(3, OBS_DIM);
         for i in 0..5 {
             let f = i as f32;
             b.push(&Stored {
-                obs: [f; 4],
+                obs: super::super::padded([f; 4]),
                 action: i % 5,
                 reward: f,
-                next: [f + 1.0; 4],
+                next: super::super::padded([f + 1.0; 4]),
                 terminal: i == 4,
                 discount: 0.5,
             });
