@@ -291,7 +291,7 @@ fn corrupt_and_mismatched_checkpoints_are_clear_errors() {
     let mut wide_meta = meta(10);
     wide_meta.config.obs_dim = 16;
     save_checkpoint(w.path(), &wide_dqn, &wide_meta).unwrap();
-    assert_eq!(load_checkpoint(w.path(), &wide).unwrap().0.steps(), 0);
+    assert_eq!(load_checkpoint(w.path(), &wide).unwrap().0.steps(), 10);
     let e = load_checkpoint(w.path(), &ObsMode::Paper.into())
         .unwrap_err()
         .to_string();

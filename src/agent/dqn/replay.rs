@@ -109,7 +109,7 @@ mod tests {
 
     #[test]
     fn replay_buffer_wraps_and_samples_what_was_pushed() {
-        let mut b = ReplayBuffer::new(3, OBS_DIM);
+        let mut b = ReplayBuffer::new(3, 4);
         for i in 0..5 {
             let f = i as f32;
             b.push(&Stored {
@@ -127,7 +127,7 @@ mod tests {
         let mut batch = Batch::default();
         b.sample_into(200, &mut rng, &mut batch);
         assert_eq!(batch.actions.len(), 200);
-        assert_eq!(batch.obs.len(), 800);
+        assert_eq!(batch.obs.len(), 800, "four values of each, not the padding");
         for k in 0..200 {
             let r = batch.rewards[k];
             assert!([2.0, 3.0, 4.0].contains(&r), "{r}");
