@@ -18,7 +18,7 @@ use super::checkpoint::{save_checkpoint, CheckpointMeta};
 use super::dqn::{Dqn, DqnConfig, N_ACTIONS};
 pub use super::error::Sb3Error;
 use super::error::TrainError;
-use crate::env::observation::PAPER_FEATURES as OBS_DIM;
+use crate::env::observation::PAPER_FEATURES;
 use crate::env::ObsMode;
 
 /// The largest `data` and `policy.pth` entries read (SB3's are a few kB and about 0.5 MB for
@@ -94,12 +94,12 @@ fn check_data(data: &Value, path: &Path) -> Result<(), Sb3Error> {
         .and_then(Value::as_array)
         .and_then(|a| a.iter().map(|v| json_usize(Some(v))).collect());
     match shape {
-        Some(s) if s.iter().product::<usize>() == OBS_DIM => {}
+        Some(s) if s.iter().product::<usize>() == PAPER_FEATURES => {}
         other => {
             return Err(err(
                 path,
                 format!(
-                    "observation_space shape {other:?}; expected {OBS_DIM} values \
+                    "observation_space shape {other:?}; expected {PAPER_FEATURES} values \
                      ([speed, TTC left, TTC current, TTC right], e.g. (4, 1) as the authors')"
                 ),
             ))
@@ -134,7 +134,7 @@ fn layers(
     path: &Path,
 ) -> Result<Vec<(Tensor, Tensor)>, Sb3Error> {
     let mut out = Vec::new();
-    let mut width = OBS_DIM;
+    let mut width = PAPER_FEATURES;
     for (idx, (w, b)) in layer_tensors(t, prefix, path)? {
         let (Some(w), Some(b)) = (w, b) else {
             return Err(err(

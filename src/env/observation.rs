@@ -94,11 +94,8 @@ pub fn exact_ttc(
 ) -> LaneTtc {
     let mut ttc = [horizon; 3];
     for (o, long, rel) in in_ego_frame(ego, others, lane_width) {
-        let slot = match rel {
-            1 => 0,
-            0 => 1,
-            -1 => 2,
-            _ => continue,
+        let Some(slot) = slot_of(rel) else {
+            continue;
         };
         let v_other = o.speed * (o.angle - ego.angle).to_radians().cos();
         let t = if long > 0.0 {
@@ -145,11 +142,8 @@ pub fn lane_headways(ego: &EgoState, others: &[VehicleState], lane_width: f64) -
         return gaps;
     }
     for (o, long, rel) in in_ego_frame(ego, others, lane_width) {
-        let slot = match rel {
-            1 => 0,
-            0 => 1,
-            -1 => 2,
-            _ => continue,
+        let Some(slot) = slot_of(rel) else {
+            continue;
         };
         let gap = if long > 0.0 {
             long - o.length
@@ -176,11 +170,8 @@ pub fn lane_kinematics(
     // Per slot: (gap ahead m, its speed), (gap behind m, its speed).
     let mut near: [[Option<(f64, f64)>; 2]; 3] = [[None; 2]; 3];
     for (o, long, rel) in in_ego_frame(ego, others, lane_width) {
-        let slot = match rel {
-            1 => 0,
-            0 => 1,
-            -1 => 2,
-            _ => continue,
+        let Some(slot) = slot_of(rel) else {
+            continue;
         };
         let v = o.speed * (o.angle - ego.angle).to_radians().cos();
         let (side, gap) = if long > 0.0 {
@@ -214,6 +205,17 @@ pub fn lane_kinematics(
         out[2] = [0.0; 4];
     }
     out
+}
+
+/// The `[left, current, right]` index of a lane `rel` lanes left of the ego's; `None` for
+/// lanes further out.
+fn slot_of(rel: i64) -> Option<usize> {
+    match rel {
+        1 => Some(0),
+        0 => Some(1),
+        -1 => Some(2),
+        _ => None,
+    }
 }
 
 /// The vehicles driving the ego's way, each with its front's distance along the ego's heading
