@@ -79,22 +79,20 @@ fn the_vector_env_equals_single_envs_with_the_same_seeds() {
     }
 }
 
-#[test]
-fn environments_in_worker_processes_step_exactly_as_in_threads() {
-    // The libsumo vector's path (the whole environment in a worker, one message a step) on
-    // TraCI, so that it runs without libsumo: the same steps, records and resets.
+/// Workers of a vector in worker processes are the binary under test (`sim-worker`).
+fn binary_workers() {
     sumo_llm_rl::sim::remote::set_worker_command(sumo_llm_rl::sim::remote::WorkerCommand {
         program: env!("CARGO_BIN_EXE_sumo-llm-rl").into(),
         args: vec!["sim-worker".into()],
     });
-    let spec = VecEnvSpec {
-        backend: Backend::Traci,
-        sumo: common::sumo().clone(),
-        scenario: common::scenario("highway-fast"),
-        cfg: EnvConfig::default(),
-        start: StartKind::Main,
-        log: None,
-    };
+}
+
+#[test]
+fn environments_in_worker_processes_step_exactly_as_in_threads() {
+    // The libsumo vector's path (the whole environment in a worker, one message a step) on
+    // TraCI, so that it runs without libsumo: the same steps, records and resets.
+    binary_workers();
+    let spec = common::traci_vec_spec(common::scenario("highway-fast"));
     let run = |workers: bool| {
         let mut v = vector::launch_with(spec.clone(), 2, 5, workers).unwrap();
         let first = v.reset().unwrap();
@@ -133,10 +131,7 @@ fn a_libsumo_vector_without_the_feature_names_its_worker_and_an_empty_one_is_ref
     // it has no libsumo, which the error says, naming the worker. With the feature,
     // tests/libsumo.rs runs the vector for real.
     if !cfg!(feature = "libsumo") {
-        sumo_llm_rl::sim::remote::set_worker_command(sumo_llm_rl::sim::remote::WorkerCommand {
-            program: env!("CARGO_BIN_EXE_sumo-llm-rl").into(),
-            args: vec!["sim-worker".into()],
-        });
+        binary_workers();
         let e = vector::launch(spec.clone(), 2, 0)
             .err()
             .unwrap()
